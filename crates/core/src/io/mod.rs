@@ -1,0 +1,242 @@
+//! Reading and writing scenario files: TFRecord framing, transparent gzip, typed decoding.
+
+pub mod tfrecord;
+
+pub use tfrecord::{Record, RecordReader, RecordWriter, masked_crc32c};
+
+use crate::error::Error;
+use crate::scenario::Scenario;
+use flate2::read::MultiGzDecoder;
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];
+
+/// Counts bytes pulled from the underlying (possibly compressed) source, for progress bars.
+#[derive(Debug, Clone, Default)]
+pub struct ByteCounter(Arc<AtomicU64>);
+
+impl ByteCounter {
+    /// Bytes read so far.
+    pub fn get(&self) -> u64 {
+        self.0.load(Ordering::Relaxed)
+    }
+}
+
+struct Counting<R> {
+    inner: R,
+    counter: ByteCounter,
+}
+
+impl<R: Read> Read for Counting<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.counter.0.fetch_add(n as u64, Ordering::Relaxed);
+        Ok(n)
+    }
+}
+
+/// A boxed byte source.
+pub type Source<'a> = Box<dyn Read + Send + 'a>;
+
+/// Opens a TFRecord file, decompressing gzip when the file starts with the gzip magic.
+/// The counter reports raw file bytes consumed (compare with the file size for progress).
+pub fn open_records(path: &Path) -> Result<(RecordReader<Source<'static>>, ByteCounter), Error> {
+    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut magic = [0u8; 2];
+    let n = file.read(&mut magic).map_err(|e| Error::io(path, e))?;
+    file.seek(SeekFrom::Start(0))
+        .map_err(|e| Error::io(path, e))?;
+    let counter = ByteCounter::default();
+    let counted = Counting {
+        inner: BufReader::with_capacity(1 << 16, file),
+        counter: counter.clone(),
+    };
+    let src: Source<'static> = if n == 2 && magic == GZIP_MAGIC {
+        Box::new(BufReader::new(MultiGzDecoder::new(counted)))
+    } else {
+        Box::new(counted)
+    };
+    Ok((RecordReader::new(src, path.display().to_string()), counter))
+}
+
+/// A TFRecord reader over in-memory bytes (e.g. a file picked in the browser); gzip is detected.
+pub fn records_from_bytes<'a>(name: &str, bytes: &'a [u8]) -> RecordReader<Source<'a>> {
+    let src: Source<'a> = if bytes.starts_with(&GZIP_MAGIC) {
+        Box::new(MultiGzDecoder::new(bytes))
+    } else {
+        Box::new(bytes)
+    };
+    RecordReader::new(src, name)
+}
+
+/// Reads a whole file, gunzipping it if it is gzip-compressed.
+pub fn read_maybe_gzip(path: &Path) -> Result<Vec<u8>, Error> {
+    let raw = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    if raw.starts_with(&GZIP_MAGIC) {
+        let mut out = Vec::new();
+        MultiGzDecoder::new(raw.as_slice())
+            .read_to_end(&mut out)
+            .map_err(|e| Error::io(path, e))?;
+        Ok(out)
+    } else {
+        Ok(raw)
+    }
+}
+
+/// Decodes each record of a TFRecord stream as a [`Scenario`].
+///
+/// Framing errors end the stream; a record that frames correctly but does not decode yields an
+/// error and reading continues with the next record.
+pub struct ScenarioReader<R> {
+    records: RecordReader<R>,
+}
+
+impl<R: Read> ScenarioReader<R> {
+    pub fn new(records: RecordReader<R>) -> Self {
+        ScenarioReader { records }
+    }
+
+    /// Bytes of the record stream consumed so far.
+    pub fn position(&self) -> u64 {
+        self.records.position()
+    }
+}
+
+impl<R: Read> Iterator for ScenarioReader<R> {
+    type Item = Result<Scenario, Error>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let rec = match self.records.next()? {
+            Ok(r) => r,
+            Err(e) => return Some(Err(e)),
+        };
+        Some(
+            Scenario::decode(&rec.payload).map_err(|fault| Error::Record {
+                source_name: self.records.source_name().to_string(),
+                record: rec.index,
+                offset: rec.offset,
+                fault,
+            }),
+        )
+    }
+}
+
+/// Opens a scenario TFRecord file (plain or gzip).
+pub fn open_scenarios(
+    path: &Path,
+) -> Result<(ScenarioReader<Source<'static>>, ByteCounter), Error> {
+    let (r, c) = open_records(path)?;
+    Ok((ScenarioReader::new(r), c))
+}
+
+/// Reads every scenario of a file, failing on the first bad record.
+pub fn read_scenarios(path: &Path) -> Result<Vec<Scenario>, Error> {
+    open_scenarios(path)?.0.collect()
+}
+
+/// Decodes every scenario in an in-memory TFRecord (plain or gzip).
+pub fn scenarios_from_bytes<'a>(name: &str, bytes: &'a [u8]) -> ScenarioReader<Source<'a>> {
+    ScenarioReader::new(records_from_bytes(name, bytes))
+}
+
+/// Writes scenarios as a TFRecord file, gzip-compressed when the name ends in `.gz`.
+/// The file is written under a temporary name and renamed at the end, so a failure never
+/// leaves a half-written file in place of a good one.
+pub fn write_scenarios<'a>(
+    path: &Path,
+    scenarios: impl IntoIterator<Item = &'a Scenario>,
+) -> Result<usize, Error> {
+    write_records(path, scenarios.into_iter().map(|s| s.encode()))
+}
+
+/// Writes already-encoded payloads as a TFRecord file (atomically, gzip for `.gz`).
+pub fn write_records(
+    path: &Path,
+    payloads: impl IntoIterator<Item = Vec<u8>>,
+) -> Result<usize, Error> {
+    let tmp = temp_path(path);
+    let result = (|| -> std::io::Result<usize> {
+        let file = BufWriter::new(File::create(&tmp)?);
+        let gz = path.extension().is_some_and(|e| e == "gz");
+        let sink: Box<dyn Write> = if gz {
+            Box::new(flate2::write::GzEncoder::new(
+                file,
+                flate2::Compression::default(),
+            ))
+        } else {
+            Box::new(file)
+        };
+        let mut w = RecordWriter::new(sink);
+        for p in payloads {
+            w.write_record(&p)?;
+        }
+        let n = w.records();
+        let mut sink = w.finish()?;
+        sink.flush()?;
+        drop(sink);
+        Ok(n)
+    })();
+    match result {
+        Ok(n) => {
+            std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+            Ok(n)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(Error::io(path, e))
+        }
+    }
+}
+
+/// Writes bytes to `path` atomically (temporary file + rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    let tmp = temp_path(path);
+    std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+fn temp_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".tmp{}", std::process::id()));
+    path.with_file_name(name)
+}
+
+/// Scenario files named by the user: files as given, directories expanded to the
+/// `*.tfrecord*` files inside (sorted by name).
+pub fn scenario_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, Error> {
+    let mut out = Vec::new();
+    for p in inputs {
+        if p.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(p)
+                .map_err(|e| Error::io(p, e))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| {
+                    f.is_file()
+                        && f.file_name()
+                            .and_then(|n| n.to_str())
+                            .is_some_and(|n| n.contains(".tfrecord"))
+                })
+                .collect();
+            found.sort();
+            if found.is_empty() {
+                return Err(Error::invalid(
+                    p.display().to_string(),
+                    "directory contains no *.tfrecord files",
+                ));
+            }
+            out.extend(found);
+        } else if p.exists() {
+            out.push(p.clone());
+        } else {
+            return Err(Error::io(
+                p,
+                std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or directory"),
+            ));
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,16 @@
+//! stopgo core: everything that is not a neural network.
+//!
+//! The modules read as the data flow: [`proto`] (Waymo wire types) → [`scenario`] and
+//! [`submission`] (typed domain model) → [`io`] (TFRecord, gzip) → later: maps, noise, data
+//! pipeline, tokenizer, policies, rollouts and metrics. Nothing here depends on Burn, and the
+//! crate builds for `wasm32-unknown-unknown`.
+
+pub mod error;
+pub mod io;
+pub mod proto;
+pub mod scenario;
+pub mod submission;
+
+pub use error::{Error, Result};
+pub use scenario::{ObjectState, ObjectType, Scenario, Track};
+pub use submission::{JointScene, ScenarioRollouts, SimulatedTrajectory, Submission};

@@ -1,0 +1,1 @@
+//! SMART in Burn (see issue "SMART in Burn"); the model arrives with that work.

@@ -1,0 +1,2 @@
+//! stopgo command line.
+fn main() {}
