@@ -1,2 +1,43 @@
-//! stopgo command line.
-fn main() {}
+//! `stopgo`: generative microscopic traffic simulation on noisy infrastructure-camera data.
+//! One file per subcommand; each parses its arguments and calls into the libraries.
+
+mod inspect;
+mod progress;
+
+use clap::{Parser, Subcommand};
+
+/// stopgo: train and evaluate generative traffic models (SMART) against IDM and constant-speed
+/// baselines on Waymo-format scenarios (I24-MSD, WOMD), with WOSAC realism metrics.
+#[derive(Parser)]
+#[command(name = "stopgo", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Summarise scenario TFRecord files: counts, ids, steps, tracks and map features by type.
+    Inspect(inspect::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("STOPGO_LOG")
+                .unwrap_or_else(|_| "warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Inspect(a) => inspect::run(a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

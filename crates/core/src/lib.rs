@@ -5,11 +5,18 @@
 //! pipeline, tokenizer, policies, rollouts and metrics. Nothing here depends on Burn, and the
 //! crate builds for `wasm32-unknown-unknown`.
 
+pub mod data;
 pub mod error;
 pub mod io;
+pub mod map;
+pub mod metrics;
+pub mod noise;
+pub mod policy;
 pub mod proto;
+pub mod rollout;
 pub mod scenario;
 pub mod submission;
+pub mod tokenizer;
 
 pub use error::{Error, Result};
 pub use scenario::{ObjectState, ObjectType, Scenario, Track};

@@ -1,0 +1,1 @@
+//! Freeway maps as Waymo map features, and geometry on polylines.

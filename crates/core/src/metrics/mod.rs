@@ -1,0 +1,1 @@
+//! WOSAC realism metrics at parity with the official implementation.

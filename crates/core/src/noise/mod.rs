@@ -1,0 +1,1 @@
+//! The noise model ψ: seeded, composable corruption of clean trajectories.

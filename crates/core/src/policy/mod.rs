@@ -1,0 +1,96 @@
+//! Policies decide the next pose of every simulated agent, one 0.1 s step at a time.
+//!
+//! A [`Policy`] is shared, immutable configuration (parameters, a trained model); for every
+//! rollout it hands out a [`Controller`] that may keep per-rollout state (an RNG, a token
+//! buffer, cached attention keys). The rollout engine owns the [`SimTrace`].
+
+use crate::error::Error;
+use crate::scenario::Scenario;
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+/// Where an agent is: box centre (metres, scenario frame) and yaw (radians, CCW from +x).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pose {
+    pub position: DVec3,
+    pub heading: f64,
+}
+
+/// Poses of the simulated agents for global steps `0..=last_step()`: logged history up to the
+/// scenario's current index, then whatever the controller produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimTrace {
+    /// Track indices (into `Scenario::tracks`) of the simulated agents, in output order.
+    pub agents: Vec<usize>,
+    /// `[agent][step]` poses.
+    pub poses: Vec<Vec<Pose>>,
+    /// `[agent][step]`: logged validity in the history, `true` for simulated steps.
+    pub valid: Vec<Vec<bool>>,
+}
+
+impl SimTrace {
+    /// The logged history (steps `0..=current_index`) of the given agents.
+    pub fn from_history(scenario: &Scenario, agents: &[usize]) -> Self {
+        let upto = scenario.current_index;
+        let mut poses = Vec::with_capacity(agents.len());
+        let mut valid = Vec::with_capacity(agents.len());
+        for &a in agents {
+            let states = &scenario.tracks[a].states;
+            poses.push(
+                (0..=upto)
+                    .map(|t| {
+                        states.get(t).map_or(Pose::default(), |s| Pose {
+                            position: s.center,
+                            heading: f64::from(s.heading),
+                        })
+                    })
+                    .collect(),
+            );
+            valid.push(
+                (0..=upto)
+                    .map(|t| states.get(t).is_some_and(|s| s.valid))
+                    .collect(),
+            );
+        }
+        SimTrace {
+            agents: agents.to_vec(),
+            poses,
+            valid,
+        }
+    }
+
+    /// Index of the newest step in the trace.
+    pub fn last_step(&self) -> usize {
+        self.poses.first().map_or(0, |p| p.len().saturating_sub(1))
+    }
+
+    /// Appends one simulated step (one pose per agent, in `agents` order).
+    pub fn push(&mut self, next: &[Pose]) {
+        assert_eq!(next.len(), self.agents.len(), "one pose per agent");
+        for (i, p) in next.iter().enumerate() {
+            self.poses[i].push(*p);
+            self.valid[i].push(true);
+        }
+    }
+}
+
+/// A way of driving agents (log replay, constant speed, IDM, SMART, ...).
+pub trait Policy: Sync {
+    /// Short name used in reports and submissions (e.g. `idm`, `smart-ls`).
+    fn name(&self) -> String;
+
+    /// Starts one rollout of `agents` (track indices valid at the current step) in `scenario`;
+    /// `seed` makes stochastic policies reproducible per rollout.
+    fn begin<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        seed: u64,
+    ) -> Result<Box<dyn Controller + 'a>, Error>;
+}
+
+/// Per-rollout driver handed out by a [`Policy`].
+pub trait Controller {
+    /// Poses of every agent (in `trace.agents` order) for global step `trace.last_step() + 1`.
+    fn step(&mut self, trace: &SimTrace) -> Vec<Pose>;
+}

@@ -1,0 +1,1 @@
+//! The rollout engine: N seeded rollouts × 80 steps of a policy, and submission output.

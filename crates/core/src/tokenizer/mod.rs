@@ -1,0 +1,1 @@
+//! Motion and map tokenization for SMART (k-disks vocabulary, closed-loop matching).
