@@ -1,5 +1,16 @@
 //! The browser side of stopgo: a thin wasm-bindgen surface over `stopgo-core`.
+//! All computation happens in the page; JavaScript (`web/app.js`) only wires DOM events.
 
+pub mod render;
+pub mod scene;
+pub mod timespace;
+pub mod view;
+
+use glam::DVec2;
+use scene::Scene;
+use stopgo_core::Scenario;
+use view::View;
+use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
 /// Summary of one scenario, as shown in the explorer's list.
@@ -12,28 +23,74 @@ pub struct ScenarioSummary {
     pub vehicles: usize,
     pub map_features: usize,
     pub duration_s: f64,
+    /// Mean speed over valid vehicle states, m/s.
+    pub mean_speed: f64,
+}
+
+impl ScenarioSummary {
+    pub fn of(s: &Scenario) -> Self {
+        let vehicles: Vec<_> = s
+            .tracks
+            .iter()
+            .filter(|t| t.object_type == stopgo_core::ObjectType::Vehicle)
+            .collect();
+        let scene = Scene::from_log(s);
+        let (mut sum, mut n) = (0.0, 0usize);
+        for t in scene
+            .tracks
+            .iter()
+            .filter(|t| t.object_type == stopgo_core::ObjectType::Vehicle)
+        {
+            for k in 0..t.poses.len() {
+                if let Some(v) = t.speed(k, scene.dt) {
+                    sum += v;
+                    n += 1;
+                }
+            }
+        }
+        ScenarioSummary {
+            id: s.id.clone(),
+            steps: s.num_steps(),
+            current_index: s.current_index,
+            tracks: s.tracks.len(),
+            vehicles: vehicles.len(),
+            map_features: s.map_features.len(),
+            duration_s: s.duration(),
+            mean_speed: if n > 0 { sum / n as f64 } else { 0.0 },
+        }
+    }
+}
+
+/// Largest scenario file the page accepts, bytes.
+pub const MAX_FILE_BYTES: usize = 512 << 20;
+
+/// Decodes a TFRecord file's bytes (plain or gzip) into scenarios; any bad record fails the
+/// whole file with a message naming the file, record and offset.
+pub fn decode_file(name: &str, bytes: &[u8]) -> Result<Vec<Scenario>, String> {
+    if bytes.len() > MAX_FILE_BYTES {
+        return Err(format!(
+            "{name}: {} MB is larger than the {} MB the page accepts",
+            bytes.len() >> 20,
+            MAX_FILE_BYTES >> 20
+        ));
+    }
+    let scenarios = stopgo_core::io::scenarios_from_bytes(name, bytes)
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| e.to_string())?;
+    if scenarios.is_empty() {
+        return Err(format!(
+            "{name}: no scenarios in this file (is it a TFRecord of Waymo Scenario protos?)"
+        ));
+    }
+    Ok(scenarios)
 }
 
 /// Decodes a TFRecord file's bytes (plain or gzip) into scenario summaries.
 pub fn summarize(name: &str, bytes: &[u8]) -> Result<Vec<ScenarioSummary>, String> {
-    stopgo_core::io::scenarios_from_bytes(name, bytes)
-        .map(|s| {
-            let s = s.map_err(|e| e.to_string())?;
-            Ok(ScenarioSummary {
-                vehicles: s
-                    .tracks
-                    .iter()
-                    .filter(|t| t.object_type == stopgo_core::ObjectType::Vehicle)
-                    .count(),
-                id: s.id.clone(),
-                steps: s.num_steps(),
-                current_index: s.current_index,
-                tracks: s.tracks.len(),
-                map_features: s.map_features.len(),
-                duration_s: s.duration(),
-            })
-        })
-        .collect()
+    Ok(decode_file(name, bytes)?
+        .iter()
+        .map(ScenarioSummary::of)
+        .collect())
 }
 
 /// JavaScript entry: scenario summaries as a JSON string, or an error message.
@@ -41,4 +98,225 @@ pub fn summarize(name: &str, bytes: &[u8]) -> Result<Vec<ScenarioSummary>, Strin
 pub fn summarize_scenarios(name: &str, bytes: &[u8]) -> Result<String, JsError> {
     let rows = summarize(name, bytes).map_err(|e| JsError::new(&e))?;
     serde_json::to_string(&rows).map_err(|e| JsError::new(&e.to_string()))
+}
+
+fn context(canvas_id: &str) -> Result<(web_sys::CanvasRenderingContext2d, f64, f64), JsValue> {
+    let doc = web_sys::window()
+        .and_then(|w| w.document())
+        .ok_or_else(|| JsValue::from_str("no document"))?;
+    let canvas: web_sys::HtmlCanvasElement = doc
+        .get_element_by_id(canvas_id)
+        .ok_or_else(|| JsValue::from_str(&format!("no element #{canvas_id}")))?
+        .dyn_into()?;
+    let ctx = canvas
+        .get_context("2d")?
+        .ok_or_else(|| JsValue::from_str("no 2d context"))?
+        .dyn_into()?;
+    Ok((ctx, f64::from(canvas.width()), f64::from(canvas.height())))
+}
+
+/// The explorer's state: loaded scenarios, the selected one, the view and playback time.
+#[wasm_bindgen]
+pub struct Explorer {
+    scenarios: Vec<Scenario>,
+    selected: usize,
+    log: Option<Scene>,
+    simulated: Option<Scene>,
+    view: Option<View>,
+    step: f64,
+    follow: Option<i32>,
+    canvas: String,
+}
+
+#[wasm_bindgen]
+impl Explorer {
+    /// An empty explorer drawing into the canvas with id `canvas_id`.
+    #[wasm_bindgen(constructor)]
+    pub fn new(canvas_id: &str) -> Explorer {
+        Explorer {
+            scenarios: vec![],
+            selected: 0,
+            log: None,
+            simulated: None,
+            view: None,
+            step: 0.0,
+            follow: None,
+            canvas: canvas_id.to_string(),
+        }
+    }
+
+    /// Adds the scenarios of a file; on error nothing already loaded changes.
+    /// Returns the JSON list of all loaded scenario summaries.
+    pub fn load(&mut self, name: &str, bytes: &[u8]) -> Result<String, JsError> {
+        let new = decode_file(name, bytes).map_err(|e| JsError::new(&e))?;
+        let first_new = self.scenarios.len();
+        self.scenarios.extend(new);
+        if self.log.is_none() {
+            self.select(first_new);
+        }
+        self.list()
+    }
+
+    /// JSON list of loaded scenario summaries.
+    pub fn list(&self) -> Result<String, JsError> {
+        let rows: Vec<ScenarioSummary> = self.scenarios.iter().map(ScenarioSummary::of).collect();
+        serde_json::to_string(&rows).map_err(|e| JsError::new(&e.to_string()))
+    }
+
+    pub fn count(&self) -> usize {
+        self.scenarios.len()
+    }
+
+    /// Shows scenario `i` (index into the list).
+    pub fn select(&mut self, i: usize) {
+        if let Some(s) = self.scenarios.get(i) {
+            self.selected = i;
+            self.log = Some(Scene::from_log(s));
+            self.simulated = None;
+            self.view = None;
+            self.step = s.current_index as f64;
+            self.follow = None;
+        }
+    }
+
+    pub fn selected(&self) -> usize {
+        self.selected
+    }
+
+    pub fn num_steps(&self) -> usize {
+        self.log.as_ref().map_or(0, Scene::num_steps)
+    }
+
+    pub fn step(&self) -> f64 {
+        self.step
+    }
+
+    pub fn set_step(&mut self, step: f64) {
+        let max = self.num_steps().saturating_sub(1) as f64;
+        self.step = step.clamp(0.0, max);
+    }
+
+    pub fn pan(&mut self, dx: f64, dy: f64) {
+        self.follow = None;
+        if let Some(v) = &mut self.view {
+            v.pan(dx, dy);
+        }
+    }
+
+    pub fn zoom(&mut self, factor: f64, sx: f64, sy: f64) {
+        if let Some(v) = &mut self.view {
+            v.zoom(factor, sx, sy);
+        }
+    }
+
+    /// Keeps the view centred on object `id` (negative: stop following).
+    pub fn follow(&mut self, id: i32) {
+        self.follow = (id >= 0).then_some(id);
+    }
+
+    /// The scene being played: the simulation when one is shown, else the log.
+    fn shown(&self) -> Option<&Scene> {
+        self.simulated.as_ref().or(self.log.as_ref())
+    }
+
+    /// Draws the current frame.
+    pub fn draw(&mut self) -> Result<(), JsValue> {
+        let (ctx, w, h) = context(&self.canvas)?;
+        let Some(scene) = self.shown() else {
+            ctx.clear_rect(0.0, 0.0, w, h);
+            return Ok(());
+        };
+        let mut view = match self.view {
+            Some(v) if v.width == w && v.height == h => v,
+            _ => {
+                let (lo, hi) = scene.bounds().unwrap_or((DVec2::ZERO, DVec2::ONE));
+                View::fit(lo, hi, w, h)
+            }
+        };
+        let t = self.step.floor() as usize;
+        if let Some(id) = self.follow {
+            if let Some(Some((p, _))) = scene
+                .tracks
+                .iter()
+                .find(|tr| tr.id == id)
+                .and_then(|tr| tr.poses.get(t).copied())
+            {
+                view.center = p;
+            }
+        }
+        render::draw_scene(&ctx, &view, scene, self.step, self.follow)?;
+        self.view = Some(view);
+        Ok(())
+    }
+
+    /// JSON `{id, speed, acceleration, gap}` of the object under canvas pixel `(sx, sy)`, or
+    /// an empty string.
+    pub fn hover(&self, sx: f64, sy: f64) -> String {
+        let (Some(scene), Some(view)) = (self.shown(), self.view) else {
+            return String::new();
+        };
+        let p = view.to_world(DVec2::new(sx, sy));
+        let t = self.step.floor() as usize;
+        let hit = scene.tracks.iter().find(|tr| {
+            tr.poses.get(t).copied().flatten().is_some_and(|(c, h)| {
+                let d = p - c;
+                let along = d.dot(DVec2::from_angle(h));
+                let across = d.perp_dot(DVec2::from_angle(h));
+                along.abs() <= tr.size[0] / 2.0 + 0.5 && across.abs() <= tr.size[1] / 2.0 + 0.5
+            })
+        });
+        let Some(tr) = hit else { return String::new() };
+        let gap = gap_to_leader(scene, tr.id, t);
+        serde_json::json!({
+            "id": tr.id,
+            "type": tr.object_type.name(),
+            "speed": tr.speed(t, scene.dt),
+            "acceleration": tr.acceleration(t, scene.dt),
+            "gap": gap,
+        })
+        .to_string()
+    }
+
+    /// Draws the time-space diagrams of the log and (if any) the simulation side by side
+    /// into the canvases `log_id` and `sim_id`.
+    pub fn draw_timespace(&self, log_id: &str, sim_id: &str) -> Result<(), JsValue> {
+        let Some(log) = &self.log else { return Ok(()) };
+        let axis = log.travel_axis();
+        let scenes: Vec<&Scene> = std::iter::once(log)
+            .chain(self.simulated.as_ref())
+            .collect();
+        let range = timespace::s_range(&scenes, axis);
+        let now = self.step * log.dt;
+        let (ctx, w, h) = context(log_id)?;
+        timespace::draw(&ctx, w, h, log, axis, range, "logged", now)?;
+        let (ctx, w, h) = context(sim_id)?;
+        match &self.simulated {
+            Some(sim) => timespace::draw(&ctx, w, h, sim, axis, range, "simulated", now),
+            None => {
+                ctx.set_fill_style_str("#111418");
+                ctx.fill_rect(0.0, 0.0, w, h);
+                ctx.set_fill_style_str("#909090");
+                ctx.fill_text("run a simulation to compare", 40.0, h / 2.0)
+            }
+        }
+    }
+}
+
+/// Bumper gap (m) from object `id` to the nearest object ahead within half a lane sideways.
+pub fn gap_to_leader(scene: &Scene, id: i32, t: usize) -> Option<f64> {
+    let me = scene.tracks.iter().find(|tr| tr.id == id)?;
+    let (c, h) = me.poses.get(t).copied().flatten()?;
+    let fwd = DVec2::from_angle(h);
+    scene
+        .tracks
+        .iter()
+        .filter(|o| o.id != id)
+        .filter_map(|o| {
+            let (oc, _) = o.poses.get(t).copied().flatten()?;
+            let d = oc - c;
+            let along = d.dot(fwd);
+            (along > 0.0 && d.perp_dot(fwd).abs() < 1.8)
+                .then(|| along - me.size[0] / 2.0 - o.size[0] / 2.0)
+        })
+        .min_by(f64::total_cmp)
 }

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Builds the static explorer into web/dist (no trunk needed): wasm32 release build,
+# wasm-bindgen, page files and bundled assets. Serve it with any static server, e.g.
+#   python3 -m http.server 8000 -d web/dist
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/stopgo-target}"
+cargo build -p stopgo-web --target wasm32-unknown-unknown --profile wasm-release --locked
+rm -rf web/dist && mkdir -p web/dist/pkg
+wasm-bindgen --target web --out-dir web/dist/pkg \
+  "$CARGO_TARGET_DIR/wasm32-unknown-unknown/wasm-release/stopgo_web.wasm"
+cp web/index.html web/app.js web/style.css web/dist/
+cp -r web/assets web/dist/
+echo "explorer built in web/dist"

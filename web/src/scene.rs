@@ -1,0 +1,189 @@
+//! What the explorer draws: per-track poses over time, from a logged scenario or a rollout.
+
+use glam::DVec2;
+use stopgo_core::scenario::{MapFeatureKind, RoadLineType};
+use stopgo_core::{ObjectType, Scenario};
+
+/// One object's drawable history.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneTrack {
+    pub id: i32,
+    pub object_type: ObjectType,
+    /// Length, width (m).
+    pub size: [f64; 2],
+    /// Per step: centre and heading, `None` where unobserved.
+    pub poses: Vec<Option<(DVec2, f64)>>,
+}
+
+impl SceneTrack {
+    /// Speed at `step` (m/s) from the neighbouring valid poses, if any.
+    pub fn speed(&self, step: usize, dt: f64) -> Option<f64> {
+        let here = self.poses.get(step).copied().flatten()?;
+        let prev = step.checked_sub(1).and_then(|s| self.poses[s]);
+        let next = self.poses.get(step + 1).copied().flatten();
+        match (prev, next) {
+            (Some(p), Some(n)) => Some((n.0 - p.0).length() / (2.0 * dt)),
+            (Some(p), None) => Some((here.0 - p.0).length() / dt),
+            (None, Some(n)) => Some((n.0 - here.0).length() / dt),
+            (None, None) => None,
+        }
+    }
+
+    /// Longitudinal acceleration at `step` (m/s²).
+    pub fn acceleration(&self, step: usize, dt: f64) -> Option<f64> {
+        let a = self.speed(step.checked_sub(1)?, dt)?;
+        let b = self.speed(step + 1, dt)?;
+        Some((b - a) / (2.0 * dt))
+    }
+}
+
+/// How a map polyline is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LineStyle {
+    RoadEdge,
+    SolidLine,
+    BrokenLine,
+    LaneCenter,
+    Area,
+}
+
+/// A logged or simulated scene ready to draw.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    pub id: String,
+    pub dt: f64,
+    pub current_index: usize,
+    pub tracks: Vec<SceneTrack>,
+    pub map: Vec<(LineStyle, Vec<DVec2>)>,
+}
+
+impl Scene {
+    /// The logged scene of a scenario.
+    pub fn from_log(s: &Scenario) -> Self {
+        let tracks = s
+            .tracks
+            .iter()
+            .map(|t| {
+                let first = t
+                    .states
+                    .get(s.current_index)
+                    .filter(|st| st.valid)
+                    .or_else(|| t.states.iter().find(|st| st.valid));
+                SceneTrack {
+                    id: t.id,
+                    object_type: t.object_type,
+                    size: first.map_or([4.5, 1.8], |st| {
+                        [f64::from(st.size.x), f64::from(st.size.y)]
+                    }),
+                    poses: t
+                        .states
+                        .iter()
+                        .map(|st| {
+                            st.valid
+                                .then(|| (st.center.truncate(), f64::from(st.heading)))
+                        })
+                        .collect(),
+                }
+            })
+            .collect();
+        Scene {
+            id: s.id.clone(),
+            dt: 0.1,
+            current_index: s.current_index,
+            tracks,
+            map: map_lines(s),
+        }
+    }
+
+    /// Number of steps.
+    pub fn num_steps(&self) -> usize {
+        self.tracks.iter().map(|t| t.poses.len()).max().unwrap_or(0)
+    }
+
+    /// Bounding box of the map and all valid poses.
+    pub fn bounds(&self) -> Option<(DVec2, DVec2)> {
+        let pts = self.map.iter().flat_map(|(_, l)| l.iter().copied()).chain(
+            self.tracks
+                .iter()
+                .flat_map(|t| t.poses.iter().flatten().map(|p| p.0)),
+        );
+        pts.fold(None, |acc, p| match acc {
+            None => Some((p, p)),
+            Some((lo, hi)) => Some((lo.min(p), hi.max(p))),
+        })
+    }
+
+    /// Unit vector of the dominant direction of travel (for the time-space axis).
+    pub fn travel_axis(&self) -> DVec2 {
+        let mut sum = DVec2::ZERO;
+        for t in &self.tracks {
+            let valid: Vec<DVec2> = t.poses.iter().flatten().map(|p| p.0).collect();
+            if let (Some(a), Some(b)) = (valid.first(), valid.last()) {
+                let d = *b - *a;
+                // fold opposite directions onto one axis (both carriageways count)
+                sum += if d.dot(sum) < 0.0 { -d } else { d };
+            }
+        }
+        sum.try_normalize().unwrap_or(DVec2::X)
+    }
+}
+
+fn map_lines(s: &Scenario) -> Vec<(LineStyle, Vec<DVec2>)> {
+    s.map_features
+        .iter()
+        .filter_map(|f| {
+            let style = match &f.kind {
+                MapFeatureKind::RoadEdge(_) => LineStyle::RoadEdge,
+                MapFeatureKind::RoadLine(l) => match l.line_type {
+                    Some(t) if t.is_broken() => LineStyle::BrokenLine,
+                    Some(RoadLineType::Unknown) | None => LineStyle::BrokenLine,
+                    Some(_) => LineStyle::SolidLine,
+                },
+                MapFeatureKind::Lane(_) => LineStyle::LaneCenter,
+                MapFeatureKind::Crosswalk(_)
+                | MapFeatureKind::SpeedBump(_)
+                | MapFeatureKind::Driveway(_) => LineStyle::Area,
+                MapFeatureKind::StopSign(_) | MapFeatureKind::Unset => return None,
+            };
+            let pts: Vec<DVec2> = f.kind.points().iter().map(|p| p.truncate()).collect();
+            (pts.len() >= 2).then_some((style, pts))
+        })
+        .collect()
+}
+
+/// Traffic-engineering speed colours: red when stopped, yellow around 15 m/s, green at 30+.
+pub fn speed_color(speed: f64) -> String {
+    let u = (speed / 30.0).clamp(0.0, 1.0);
+    let (r, g) = if u < 0.5 {
+        (230.0, 40.0 + 400.0 * u)
+    } else {
+        (230.0 - 400.0 * (u - 0.5), 240.0)
+    };
+    format!("rgb({:.0},{:.0},60)", r, g)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speed_colours_run_red_to_green() {
+        assert_eq!(speed_color(0.0), "rgb(230,40,60)");
+        assert_eq!(speed_color(30.0), "rgb(30,240,60)");
+        assert_eq!(speed_color(99.0), speed_color(30.0));
+    }
+
+    #[test]
+    fn speed_from_neighbouring_poses() {
+        let t = SceneTrack {
+            id: 1,
+            object_type: ObjectType::Vehicle,
+            size: [4.0, 2.0],
+            poses: (0..5)
+                .map(|i| Some((DVec2::new(2.0 * f64::from(i), 0.0), 0.0)))
+                .collect(),
+        };
+        assert!((t.speed(2, 0.1).unwrap() - 20.0).abs() < 1e-9);
+        assert!(t.acceleration(2, 0.1).unwrap().abs() < 1e-9);
+    }
+}
