@@ -67,6 +67,16 @@ pub enum Error {
     /// A decoded message violates the schema's rules (indices out of range, unknown enums).
     #[error("invalid {what}: {reason}")]
     Invalid { what: String, reason: String },
+    /// A JSON input (I-24 MOTION trajectories) is malformed where reading cannot continue.
+    #[error("{source_name}: line {line}, column {column} (in trajectory #{element}): {reason}")]
+    Json {
+        source_name: String,
+        line: usize,
+        column: usize,
+        /// 0-based index of the array element being read.
+        element: usize,
+        reason: String,
+    },
 }
 
 impl Error {

@@ -1,5 +1,6 @@
 //! Reading and writing scenario files: TFRecord framing, transparent gzip, typed decoding.
 
+pub mod i24;
 pub mod tfrecord;
 
 pub use tfrecord::{Record, RecordReader, RecordWriter, masked_crc32c};

@@ -1,1 +1,7 @@
 //! Freeway maps as Waymo map features, and geometry on polylines.
+
+pub mod edges;
+pub mod freeway;
+
+pub use edges::EdgeIndex;
+pub use freeway::{Freeway, FreewaySpec, RampSpec};
