@@ -3,6 +3,12 @@
 //! [`TrajectorySet`] is the hand-over format between the sources (I-24 MOTION import, the
 //! built-in simulator, each after the noise model) and the I24-MSD scenario pipeline.
 
+pub mod pipeline;
+
+pub use pipeline::{
+    FilterSummary, PipelineConfig, Split, SplitConfig, build_scenarios, split_by_time, write_shards,
+};
+
 use crate::scenario::{MapFeature, ObjectState, ObjectType};
 use serde::{Deserialize, Serialize};
 

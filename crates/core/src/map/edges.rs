@@ -13,6 +13,19 @@ struct Segment {
     prev: Option<DVec2>,
     /// Direction of the next segment of the same polyline, if any.
     next: Option<DVec2>,
+    /// Arc length of the polyline at `a`.
+    arc: f64,
+}
+
+/// Where a point lies relative to the nearest polyline of an [`EdgeIndex`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Projection {
+    /// Arc length along that polyline of the nearest point, metres.
+    pub s: f64,
+    /// Signed offset, positive on the polyline's left (the opposite sign of the distance).
+    pub d: f64,
+    /// Unit direction of the nearest segment.
+    pub direction: DVec2,
 }
 
 /// Road-edge segments bucketed on a square grid.
@@ -49,13 +62,16 @@ impl EdgeIndex {
                 .map(|(_, p)| *p)
                 .collect();
             let dirs: Vec<DVec2> = pts.windows(2).map(|w| (w[1] - w[0]).normalize()).collect();
+            let mut arc = 0.0;
             for (i, w) in pts.windows(2).enumerate() {
                 segments.push(Segment {
                     a: w[0],
                     b: w[1],
                     prev: i.checked_sub(1).map(|j| dirs[j]),
                     next: dirs.get(i + 1).copied(),
+                    arc,
                 });
+                arc += (w[1] - w[0]).length();
             }
         }
         let cell = 25.0;
@@ -82,6 +98,11 @@ impl EdgeIndex {
     }
 
     fn signed(&self, s: &Segment, p: DVec2) -> (f64, f64) {
+        let (dist, signed, _) = self.signed_t(s, p);
+        (dist, signed)
+    }
+
+    fn signed_t(&self, s: &Segment, p: DVec2) -> (f64, f64, f64) {
         let ab = s.b - s.a;
         let t = ((p - s.a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
         let q = s.a + t * ab;
@@ -105,12 +126,31 @@ impl EdgeIndex {
         } else {
             side
         };
-        (dist, if side > 0.0 { -dist } else { dist })
+        (dist, if side > 0.0 { -dist } else { dist }, t)
     }
 
     /// Signed distance from `p` to the nearest edge: negative on the road (left of the
     /// edge), positive off it; `None` without edges.
     pub fn signed_distance(&self, p: DVec2) -> Option<f64> {
+        self.nearest(p)
+            .map(|(i, _)| self.signed(&self.segments[i], p).1)
+    }
+
+    /// Arc length, signed offset and direction of the nearest polyline point.
+    pub fn project(&self, p: DVec2) -> Option<Projection> {
+        let (i, _) = self.nearest(p)?;
+        let seg = &self.segments[i];
+        let (_, signed, t) = self.signed_t(seg, p);
+        let len = (seg.b - seg.a).length();
+        Some(Projection {
+            s: seg.arc + t * len,
+            d: -signed,
+            direction: (seg.b - seg.a) / len,
+        })
+    }
+
+    /// Index and distance of the nearest segment.
+    fn nearest(&self, p: DVec2) -> Option<(usize, f64)> {
         if self.segments.is_empty() {
             return None;
         }
@@ -118,7 +158,7 @@ impl EdgeIndex {
             (p.x / self.cell).floor() as i64,
             (p.y / self.cell).floor() as i64,
         );
-        let mut best: Option<(f64, f64)> = None;
+        let mut best: Option<(usize, f64)> = None;
         let max_ring = 40;
         for r in 0..=max_ring {
             for x in cx - r..=cx + r {
@@ -127,25 +167,25 @@ impl EdgeIndex {
                         continue;
                     }
                     for &i in self.grid.get(&(x, y)).map_or(&[][..], |v| v.as_slice()) {
-                        let c = self.signed(&self.segments[i as usize], p);
-                        if best.is_none_or(|b| c.0 < b.0 - 1e-12) {
-                            best = Some(c);
+                        let dist = self.signed(&self.segments[i as usize], p).0;
+                        if best.is_none_or(|b| dist < b.1 - 1e-12) {
+                            best = Some((i as usize, dist));
                         }
                     }
                 }
             }
             if let Some(b) = best
-                && b.0 <= r as f64 * self.cell
+                && b.1 <= r as f64 * self.cell
             {
-                return Some(b.1);
+                return Some(b);
             }
         }
         // Far from every edge: exhaustive search.
         self.segments
             .iter()
-            .map(|s| self.signed(s, p))
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .map(|b| b.1)
+            .enumerate()
+            .map(|(i, s)| (i, self.signed(s, p).0))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
     }
 }
 

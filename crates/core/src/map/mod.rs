@@ -3,5 +3,5 @@
 pub mod edges;
 pub mod freeway;
 
-pub use edges::EdgeIndex;
+pub use edges::{EdgeIndex, Projection};
 pub use freeway::{Freeway, FreewaySpec, RampSpec};
