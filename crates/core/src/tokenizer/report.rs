@@ -1,0 +1,102 @@
+//! Tokenize → detokenize position error: how well a vocabulary represents the data.
+
+use super::agent::{tokenize_agents, vehicle_agents};
+use super::vocab::MotionVocab;
+use super::{STEPS_PER_TOKEN, TokenPose};
+use crate::scenario::Scenario;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// Speed (m/s) above which a step counts as freeway-fast in [`ReconstructionReport`].
+pub const FAST_SPEED: f32 = 25.0;
+
+/// Position error of the detokenized tracks against the observed states, metres.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+pub struct ReconstructionReport {
+    pub mean_error_m: f64,
+    pub p95_error_m: f64,
+    pub max_error_m: f64,
+    /// Observed steps compared.
+    pub samples: usize,
+    /// Mean error over the steps observed at ≥ 25 m/s.
+    pub fast_mean_error_m: f64,
+    pub fast_samples: usize,
+}
+
+impl fmt::Display for ReconstructionReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "reconstruction error over {} steps: mean {:.3} m, p95 {:.3} m, max {:.3} m",
+            self.samples, self.mean_error_m, self.p95_error_m, self.max_error_m
+        )?;
+        if self.fast_samples > 0 {
+            write!(
+                f,
+                "; at ≥ {FAST_SPEED} m/s ({} steps): mean {:.3} m",
+                self.fast_samples, self.fast_mean_error_m
+            )?;
+        }
+        Ok(())
+    }
+}
+
+impl ReconstructionReport {
+    /// Summary of raw per-step errors (errors and the fast flag, same length).
+    pub fn from_errors(mut errors: Vec<f64>, fast: &[bool]) -> Self {
+        let n = errors.len();
+        if n == 0 {
+            return Self::default();
+        }
+        let (fast_sum, fast_n) = errors
+            .iter()
+            .zip(fast)
+            .filter(|(_, f)| **f)
+            .fold((0.0, 0usize), |(s, c), (e, _)| (s + e, c + 1));
+        let mean = errors.iter().sum::<f64>() / n as f64;
+        errors.sort_by(f64::total_cmp);
+        let p95 = errors[((0.95 * n as f64).ceil() as usize).clamp(1, n) - 1];
+        ReconstructionReport {
+            mean_error_m: mean,
+            p95_error_m: p95,
+            max_error_m: errors[n - 1],
+            samples: n,
+            fast_mean_error_m: if fast_n > 0 {
+                fast_sum / fast_n as f64
+            } else {
+                0.0
+            },
+            fast_samples: fast_n,
+        }
+    }
+}
+
+/// Tokenizes every vehicle valid at the current step (closed loop), detokenizes each valid
+/// token from its boundary pose and measures the position error at every observed step.
+pub fn reconstruction_error(scenarios: &[Scenario], vocab: &MotionVocab) -> ReconstructionReport {
+    let mut errors = Vec::new();
+    let mut fast = Vec::new();
+    for sc in scenarios {
+        let agents = vehicle_agents(sc);
+        let toks = tokenize_agents(sc, vocab, &agents);
+        for a in 0..toks.len() {
+            let track = &sc.tracks[toks.track_indices[a]];
+            for k in 0..toks.num_tokens() {
+                if !toks.valid[a][k] {
+                    continue;
+                }
+                let steps = vocab.apply(toks.tokens[a][k] as usize, toks.poses[a][k]);
+                for (f, p) in steps.iter().enumerate() {
+                    let t = k * STEPS_PER_TOKEN + f + 1;
+                    let Some(s) = track.valid_state(t) else {
+                        continue;
+                    };
+                    let truth = TokenPose::new(s.center.x as f32, s.center.y as f32, s.heading);
+                    errors.push(p.distance(truth) as f64);
+                    fast.push(s.speed() >= FAST_SPEED);
+                }
+            }
+        }
+    }
+    ReconstructionReport::from_errors(errors, &fast)
+}
