@@ -94,3 +94,5 @@ pub trait Controller {
     /// Poses of every agent (in `trace.agents` order) for global step `trace.last_step() + 1`.
     fn step(&mut self, trace: &SimTrace) -> Vec<Pose>;
 }
+
+pub mod whatif;

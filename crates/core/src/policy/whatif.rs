@@ -1,0 +1,220 @@
+//! What-if perturbations: wrap any policy and override one agent, e.g. brake hard at a chosen
+//! time; every other agent keeps reacting through the wrapped policy.
+
+use super::{Controller, Policy, Pose, SimTrace};
+use crate::error::Error;
+use crate::scenario::Scenario;
+use serde::{Deserialize, Serialize};
+
+/// Make object `object_id` brake at `decel` m/s² from global step `from_step` until it stops,
+/// then hold it still for `hold_steps` steps (0 = until the end of the rollout).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HardBrake {
+    pub object_id: i32,
+    pub from_step: usize,
+    pub decel: f64,
+    pub hold_steps: usize,
+}
+
+/// A policy with one agent overridden by a [`HardBrake`].
+pub struct Braking<P> {
+    pub inner: P,
+    pub brake: HardBrake,
+}
+
+impl<P: Policy> Policy for Braking<P> {
+    fn name(&self) -> String {
+        format!("{}+brake#{}", self.inner.name(), self.brake.object_id)
+    }
+
+    fn begin<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        seed: u64,
+    ) -> Result<Box<dyn Controller + 'a>, Error> {
+        let slot = agents
+            .iter()
+            .position(|&a| scenario.tracks[a].id == self.brake.object_id)
+            .ok_or_else(|| {
+                Error::invalid(
+                    format!("what-if on scenario {}", scenario.id),
+                    format!(
+                        "object {} is not simulated (not valid at the current step)",
+                        self.brake.object_id
+                    ),
+                )
+            })?;
+        if !(self.brake.decel.is_finite() && self.brake.decel > 0.0) {
+            return Err(Error::invalid(
+                "what-if brake",
+                format!(
+                    "deceleration must be a positive number of m/s², got {}",
+                    self.brake.decel
+                ),
+            ));
+        }
+        Ok(Box::new(BrakingController {
+            inner: self.inner.begin(scenario, agents, seed)?,
+            brake: self.brake,
+            slot,
+            speed: None,
+            stopped_at: None,
+        }))
+    }
+}
+
+struct BrakingController<'a> {
+    inner: Box<dyn Controller + 'a>,
+    brake: HardBrake,
+    slot: usize,
+    /// Speed of the braking agent once the manoeuvre has started, m/s.
+    speed: Option<f64>,
+    stopped_at: Option<usize>,
+}
+
+impl Controller for BrakingController<'_> {
+    fn step(&mut self, trace: &SimTrace) -> Vec<Pose> {
+        let mut next = self.inner.step(trace);
+        let t = trace.last_step() + 1;
+        if t < self.brake.from_step {
+            return next;
+        }
+        let released = self
+            .stopped_at
+            .is_some_and(|s| self.brake.hold_steps > 0 && t > s + self.brake.hold_steps);
+        if released {
+            return next;
+        }
+        let poses = &trace.poses[self.slot];
+        let here = poses[t - 1];
+        let speed = *self.speed.get_or_insert_with(|| {
+            let prev = poses[t.saturating_sub(2)];
+            (here.position - prev.position).truncate().length() / 0.1
+        });
+        let v = (speed - self.brake.decel * 0.1).max(0.0);
+        self.speed = Some(v);
+        if v == 0.0 && self.stopped_at.is_none() {
+            self.stopped_at = Some(t);
+        }
+        let dir = glam::DVec3::new(here.heading.cos(), here.heading.sin(), 0.0);
+        next[self.slot] = Pose {
+            position: here.position + dir * v * 0.1,
+            heading: here.heading,
+        };
+        next
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::{ObjectState, ObjectType, Track};
+    use glam::{DVec3, Vec2, Vec3};
+
+    /// Keeps every agent at its last velocity (enough to test the override).
+    struct Cruise;
+    impl Policy for Cruise {
+        fn name(&self) -> String {
+            "cruise".into()
+        }
+        fn begin<'a>(
+            &'a self,
+            _: &'a Scenario,
+            _: &[usize],
+            _: u64,
+        ) -> Result<Box<dyn Controller + 'a>, Error> {
+            Ok(Box::new(CruiseController))
+        }
+    }
+    struct CruiseController;
+    impl Controller for CruiseController {
+        fn step(&mut self, trace: &SimTrace) -> Vec<Pose> {
+            let t = trace.last_step();
+            trace
+                .poses
+                .iter()
+                .map(|p| Pose {
+                    position: p[t].position * 2.0 - p[t - 1].position,
+                    heading: p[t].heading,
+                })
+                .collect()
+        }
+    }
+
+    fn scenario() -> Scenario {
+        let track = |id: i32, x0: f64| Track {
+            id,
+            object_type: ObjectType::Vehicle,
+            states: (0..91)
+                .map(|t| ObjectState {
+                    center: DVec3::new(x0 + 2.0 * t as f64, 0.0, 0.0),
+                    size: Vec3::new(4.5, 1.8, 1.5),
+                    velocity: Vec2::new(20.0, 0.0),
+                    valid: true,
+                    ..Default::default()
+                })
+                .collect(),
+        };
+        Scenario {
+            id: "whatif".into(),
+            timestamps: (0..91).map(|t| t as f64 * 0.1).collect(),
+            current_index: 10,
+            tracks: vec![track(1, 0.0), track(2, 50.0)],
+            dynamic_map_states: vec![],
+            map_features: vec![],
+            sdc_track_index: Some(0),
+            objects_of_interest: vec![],
+            tracks_to_predict: vec![],
+            sensors: Default::default(),
+        }
+    }
+
+    #[test]
+    fn braking_agent_stops_after_v_over_b_seconds_and_others_are_untouched() {
+        let s = scenario();
+        let p = Braking {
+            inner: Cruise,
+            brake: HardBrake {
+                object_id: 2,
+                from_step: 20,
+                decel: 8.0,
+                hold_steps: 0,
+            },
+        };
+        let mut trace = SimTrace::from_history(&s, &[0, 1]);
+        let mut c = p.begin(&s, &[0, 1], 0).unwrap();
+        for _ in 11..=90 {
+            let next = c.step(&trace);
+            trace.push(&next);
+        }
+        let x = |a: usize, t: usize| trace.poses[a][t].position.x;
+        // before the manoeuvre it cruises at 20 m/s
+        assert!((x(1, 19) - (50.0 + 38.0)).abs() < 1e-9);
+        // 20 m/s at 8 m/s² stops within 2.5 s = 25 steps, then stands still
+        assert!((x(1, 46) - x(1, 45)).abs() < 1e-12);
+        assert!(x(1, 43) - x(1, 42) > 0.0);
+        // braking distance ≈ v²/(2b) = 25 m (Euler: a little less)
+        let dist = x(1, 60) - x(1, 19);
+        assert!((dist - 25.0).abs() < 1.5, "{dist}");
+        // the other agent keeps cruising through the wrapped policy
+        assert!((x(0, 90) - 180.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn unknown_object_or_bad_decel_is_an_error() {
+        let s = scenario();
+        let bad = |object_id, decel| Braking {
+            inner: Cruise,
+            brake: HardBrake {
+                object_id,
+                from_step: 20,
+                decel,
+                hold_steps: 0,
+            },
+        };
+        assert!(bad(99, 5.0).begin(&s, &[0, 1], 0).is_err());
+        assert!(bad(2, f64::NAN).begin(&s, &[0, 1], 0).is_err());
+        assert!(bad(2, -1.0).begin(&s, &[0, 1], 0).is_err());
+    }
+}
