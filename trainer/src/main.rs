@@ -1,6 +1,7 @@
 //! `stopgo`: generative microscopic traffic simulation on noisy infrastructure-camera data.
 //! One file per subcommand; each parses its arguments and calls into the libraries.
 
+mod eval;
 mod inspect;
 mod progress;
 
@@ -19,6 +20,8 @@ struct Cli {
 enum Command {
     /// Summarise scenario TFRecord files: counts, ids, steps, tracks and map features by type.
     Inspect(inspect::Args),
+    /// Score a submission's rollouts with the WOSAC realism metrics (2025/2024/custom config).
+    Eval(eval::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -32,6 +35,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect(a) => inspect::run(a),
+        Command::Eval(a) => eval::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

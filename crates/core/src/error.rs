@@ -67,6 +67,9 @@ pub enum Error {
     /// A decoded message violates the schema's rules (indices out of range, unknown enums).
     #[error("invalid {what}: {reason}")]
     Invalid { what: String, reason: String },
+    /// A submission's rollouts break the WOSAC submission rules (every problem listed).
+    #[error(transparent)]
+    Submission(#[from] crate::metrics::SubmissionErrors),
 }
 
 impl Error {

@@ -1,0 +1,243 @@
+//! `stopgo eval --scenarios DIR|FILE --submission FILE`: WOSAC realism metrics of a submission.
+
+use crate::progress;
+use anyhow::{Context, Result, bail};
+use serde::Serialize;
+use std::collections::HashMap;
+use std::path::PathBuf;
+use stopgo_core::metrics::{
+    self, DatasetMetrics, MetricsConfig, ScenarioMetrics, ValidationMode,
+};
+use stopgo_core::{ScenarioRollouts, Submission, io};
+
+/// Score simulated rollouts against logged scenarios with the Waymo Sim Agents metrics.
+///
+/// Rollouts are matched to scenarios by scenario_id. Prints the paper's columns (realism
+/// meta-metric, kinematic, interactive, map-based, minADE) and every likelihood, aggregated
+/// over all matched scenarios.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario TFRecord files (plain or .gz) or directories of them.
+    #[arg(long, required = true, num_args = 1..)]
+    scenarios: Vec<PathBuf>,
+    /// Submission .binproto files (SimAgentsChallengeSubmission; shards allowed, .gz allowed).
+    #[arg(long, required = true, num_args = 1..)]
+    submission: Vec<PathBuf>,
+    /// Metrics config: `2025` (current challenge, default), `2024`, `freeway`, or the path of
+    /// an official SimAgentMetricsConfig textproto.
+    #[arg(long, default_value = "2025")]
+    config: String,
+    /// Also report the freeway variant (speed histogram to 40 m/s) beside the chosen config.
+    #[arg(long)]
+    freeway: bool,
+    /// Require exactly 32 rollouts per scenario, as the challenge does.
+    #[arg(long)]
+    strict: bool,
+    /// Print one JSON document on stdout (official field names) instead of tables.
+    #[arg(long)]
+    json: bool,
+    /// Also list every scenario's scores.
+    #[arg(long)]
+    per_scenario: bool,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Serialize)]
+struct Report {
+    #[serde(flatten)]
+    main: DatasetMetrics,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freeway: Option<DatasetMetrics>,
+    unmatched_scenarios: usize,
+    unmatched_rollouts: Vec<String>,
+    failed: Vec<Failure>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    per_scenario: Vec<ScenarioMetrics>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    per_scenario_freeway: Vec<ScenarioMetrics>,
+}
+
+#[derive(Serialize)]
+struct Failure {
+    scenario_id: String,
+    error: String,
+}
+
+fn load_config(spec: &str) -> Result<MetricsConfig> {
+    if let Some(c) = MetricsConfig::builtin(spec) {
+        return Ok(c);
+    }
+    let path = PathBuf::from(spec);
+    if !path.exists() {
+        bail!("--config {spec:?} is neither 2025, 2024, freeway nor an existing textproto file");
+    }
+    Ok(MetricsConfig::from_textproto_file(&path)?)
+}
+
+fn load_rollouts(files: &[PathBuf]) -> Result<HashMap<String, ScenarioRollouts>> {
+    let mut by_id = HashMap::new();
+    for f in files {
+        let sub = Submission::read_binproto(f)?;
+        for r in sub.scenario_rollouts {
+            if r.scenario_id.is_empty() {
+                bail!("{}: a ScenarioRollouts has no scenario_id", f.display());
+            }
+            let id = r.scenario_id.clone();
+            if by_id.insert(id.clone(), r).is_some() {
+                bail!("{}: scenario {id} has rollouts twice in the submission", f.display());
+            }
+        }
+    }
+    if by_id.is_empty() {
+        bail!("the submission contains no scenario rollouts");
+    }
+    Ok(by_id)
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let config = load_config(&args.config)?;
+    let freeway = args.freeway.then(MetricsConfig::freeway);
+    let mut rollouts = load_rollouts(&args.submission)?;
+    let files = io::scenario_files(&args.scenarios)?;
+    let bar = progress::items(rollouts.len() as u64, "scenarios");
+    if args.quiet || args.json && !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let mode = if args.strict {
+        ValidationMode::Strict
+    } else {
+        ValidationMode::Lenient
+    };
+    let (mut scores, mut scores_fw, mut failed) = (vec![], vec![], vec![]);
+    let mut unmatched_scenarios = 0;
+    let mut odd_counts = 0;
+    for file in &files {
+        let (reader, _) = io::open_scenarios(file)?;
+        for scenario in reader {
+            let scenario = scenario.with_context(|| format!("reading {}", file.display()))?;
+            let Some(r) = rollouts.remove(&scenario.id) else {
+                unmatched_scenarios += 1;
+                continue;
+            };
+            if r.joint_scenes.len() != metrics::validate::CHALLENGE_ROLLOUTS {
+                odd_counts += 1;
+            }
+            let result = metrics::validate_rollouts_with(&scenario, &r, mode)
+                .map_err(stopgo_core::Error::from)
+                .and_then(|()| metrics::scenario_features(&scenario, &r, true));
+            match result {
+                Ok(f) => {
+                    scores.push(metrics::score_features(&scenario.id, &f, &config));
+                    if let Some(fw) = &freeway {
+                        scores_fw.push(metrics::score_features(&scenario.id, &f, fw));
+                    }
+                }
+                Err(e) => failed.push(Failure {
+                    scenario_id: scenario.id.clone(),
+                    error: e.to_string(),
+                }),
+            }
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    let mut unmatched_rollouts: Vec<String> = rollouts.into_keys().collect();
+    unmatched_rollouts.sort();
+    if odd_counts > 0 && !args.json {
+        eprintln!(
+            "note: {odd_counts} scenario(s) have a rollout count other than 32; the numbers are not comparable with the challenge's (use --strict to refuse them)"
+        );
+    }
+    let report = Report {
+        main: metrics::aggregate(&scores, &config),
+        freeway: freeway.as_ref().map(|fw| metrics::aggregate(&scores_fw, fw)),
+        unmatched_scenarios,
+        unmatched_rollouts,
+        failed,
+        per_scenario: if args.per_scenario { scores } else { vec![] },
+        per_scenario_freeway: if args.per_scenario { scores_fw } else { vec![] },
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_tables(&report, &config);
+    }
+    for f in &report.failed {
+        eprintln!("error: scenario {}: {}", f.scenario_id, f.error);
+    }
+    if report.main.num_scenarios == 0 {
+        bail!("no scenario was scored (no scenario_id of the submission was found among the scenarios)");
+    }
+    if !report.failed.is_empty() {
+        bail!("{} scenario(s) could not be scored (see above)", report.failed.len());
+    }
+    Ok(())
+}
+
+fn print_tables(r: &Report, config: &MetricsConfig) {
+    let sets: Vec<&DatasetMetrics> = std::iter::once(&r.main).chain(r.freeway.as_ref()).collect();
+    println!(
+        "WOSAC metrics over {} scenario(s); config {}",
+        r.main.num_scenarios, config.name
+    );
+    if r.unmatched_scenarios > 0 || !r.unmatched_rollouts.is_empty() {
+        println!(
+            "({} scenario(s) without rollouts skipped; {} rollout set(s) without a scenario)",
+            r.unmatched_scenarios,
+            r.unmatched_rollouts.len()
+        );
+    }
+    println!();
+    println!(
+        "{:<16} {:>9} {:>10} {:>12} {:>10} {:>8}",
+        "config", "realism", "kinematic", "interactive", "map-based", "minADE"
+    );
+    for d in &sets {
+        let b = &d.bucketed_metrics;
+        println!(
+            "{:<16} {:>9.4} {:>10.4} {:>12.4} {:>10.4} {:>8.4}",
+            d.config,
+            b.realism_meta_metric,
+            b.kinematic_metrics,
+            b.interactive_metrics,
+            b.map_based_metrics,
+            b.min_ade
+        );
+    }
+    println!();
+    print!("{:<40}", "field");
+    for d in &sets {
+        print!(" {:>16}", d.config);
+    }
+    println!();
+    let rows: Vec<[(&str, f32); 16]> = sets.iter().map(|d| d.metrics.fields()).collect();
+    for k in 0..16 {
+        print!("{:<40}", rows[0][k].0);
+        for row in &rows {
+            print!(" {:>16.6}", row[k].1);
+        }
+        println!();
+    }
+    if !r.per_scenario.is_empty() {
+        println!();
+        println!(
+            "{:<20} {:>9} {:>10} {:>12} {:>10} {:>8} {:>8}",
+            "scenario", "realism", "kinematic", "interactive", "map-based", "minADE", "ADE"
+        );
+        for s in &r.per_scenario {
+            let b = metrics::aggregate(std::slice::from_ref(s), config).bucketed_metrics;
+            println!(
+                "{:<20} {:>9.4} {:>10.4} {:>12.4} {:>10.4} {:>8.4} {:>8.4}",
+                s.scenario_id,
+                b.realism_meta_metric,
+                b.kinematic_metrics,
+                b.interactive_metrics,
+                b.map_based_metrics,
+                b.min_ade,
+                s.average_displacement_error
+            );
+        }
+    }
+}
