@@ -77,6 +77,9 @@ pub enum Error {
         element: usize,
         reason: String,
     },
+    /// A submission's rollouts break the WOSAC submission rules (every problem listed).
+    #[error(transparent)]
+    Submission(#[from] crate::metrics::SubmissionErrors),
 }
 
 impl Error {
