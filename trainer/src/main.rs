@@ -1,8 +1,10 @@
 //! `stopgo`: generative microscopic traffic simulation on noisy infrastructure-camera data.
 //! One file per subcommand; each parses its arguments and calls into the libraries.
 
+mod calibrate;
 mod inspect;
 mod progress;
+mod rollout;
 
 use clap::{Parser, Subcommand};
 
@@ -19,6 +21,10 @@ struct Cli {
 enum Command {
     /// Summarise scenario TFRecord files: counts, ids, steps, tracks and map features by type.
     Inspect(inspect::Args),
+    /// Roll out a policy (cv, idm[:params.json]) on scenarios and write a WOSAC submission.
+    Rollout(rollout::Args),
+    /// Calibrate a baseline (IDM) to logged car following.
+    Calibrate(calibrate::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -32,6 +38,8 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect(a) => inspect::run(a),
+        Command::Rollout(a) => rollout::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

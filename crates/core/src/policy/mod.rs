@@ -4,6 +4,14 @@
 //! rollout it hands out a [`Controller`] that may keep per-rollout state (an RNG, a token
 //! buffer, cached attention keys). The rollout engine owns the [`SimTrace`].
 
+#[cfg(feature = "calibrate")]
+pub mod calibrate;
+pub mod constant_speed;
+pub mod idm;
+
+pub use constant_speed::ConstantSpeed;
+pub use idm::{IdmParams, IdmPolicy, PositionUpdate};
+
 use crate::error::Error;
 use crate::scenario::Scenario;
 use glam::DVec3;

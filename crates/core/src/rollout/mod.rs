@@ -1,1 +1,267 @@
 //! The rollout engine: N seeded rollouts × 80 steps of a policy, and submission output.
+//!
+//! Every agent valid at the scenario's current step is simulated (WOSAC §2). Rollout `i` gets
+//! the seed [`rollout_seed`]`(base, i)`, so results do not depend on scheduling; with the
+//! `parallel` feature the rollouts run on rayon's pool.
+
+mod writer;
+
+pub use writer::{SubmissionFormat, SubmissionWriter, read_rollouts_tfrecord};
+
+use crate::error::Error;
+use crate::policy::{Policy, Pose, SimTrace};
+use crate::scenario::Scenario;
+use crate::submission::{JointScene, ScenarioRollouts, SimulatedTrajectory};
+
+/// WOSAC's rollout count and horizon.
+pub const DEFAULT_ROLLOUTS: usize = 32;
+pub const DEFAULT_STEPS: usize = 80;
+
+/// How many rollouts of how many steps, from which base seed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RolloutConfig {
+    pub rollouts: usize,
+    pub steps: usize,
+    pub seed: u64,
+}
+
+impl Default for RolloutConfig {
+    fn default() -> Self {
+        RolloutConfig {
+            rollouts: DEFAULT_ROLLOUTS,
+            steps: DEFAULT_STEPS,
+            seed: 0,
+        }
+    }
+}
+
+/// Seed of rollout `index` (SplitMix64 of base and index: distinct, well-mixed streams).
+pub fn rollout_seed(base: u64, index: usize) -> u64 {
+    let mut z = base.wrapping_add((index as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The simulated futures of one scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rollouts {
+    pub scenario_id: String,
+    /// Track indices of the sim agents, in scenario order.
+    pub agents: Vec<usize>,
+    /// Object ids of the sim agents.
+    pub object_ids: Vec<i32>,
+    /// `[rollout][agent][step]` poses for global steps `current + 1 ..= current + steps`.
+    pub poses: Vec<Vec<Vec<Pose>>>,
+}
+
+impl Rollouts {
+    /// Number of rollouts.
+    pub fn len(&self) -> usize {
+        self.poses.len()
+    }
+
+    /// Whether there are no rollouts.
+    pub fn is_empty(&self) -> bool {
+        self.poses.is_empty()
+    }
+
+    /// WOSAC's per-scenario message: one joint scene per rollout, float32, headings wrapped.
+    pub fn to_scenario_rollouts(&self) -> ScenarioRollouts {
+        ScenarioRollouts {
+            scenario_id: self.scenario_id.clone(),
+            joint_scenes: self
+                .poses
+                .iter()
+                .map(|agents| JointScene {
+                    trajectories: agents
+                        .iter()
+                        .zip(&self.object_ids)
+                        .map(|(steps, &id)| SimulatedTrajectory {
+                            object_id: id,
+                            x: steps.iter().map(|p| p.position.x as f32).collect(),
+                            y: steps.iter().map(|p| p.position.y as f32).collect(),
+                            z: steps.iter().map(|p| p.position.z as f32).collect(),
+                            heading: steps
+                                .iter()
+                                .map(|p| crate::map::lanes::wrap_angle(p.heading) as f32)
+                                .collect(),
+                            ..Default::default()
+                        })
+                        .collect(),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Runs `cfg.rollouts` rollouts of `policy` on `scenario`.
+pub fn run(
+    policy: &dyn Policy,
+    scenario: &Scenario,
+    cfg: &RolloutConfig,
+) -> Result<Rollouts, Error> {
+    run_with_progress(policy, scenario, cfg, &|| {})
+}
+
+/// [`run`], calling `done` after each finished rollout (from any thread).
+pub fn run_with_progress(
+    policy: &dyn Policy,
+    scenario: &Scenario,
+    cfg: &RolloutConfig,
+    done: &(dyn Fn() + Sync),
+) -> Result<Rollouts, Error> {
+    if scenario.current_index >= scenario.num_steps() {
+        return Err(Error::invalid(
+            format!("scenario {}", scenario.id),
+            format!(
+                "current index {} is past its {} steps",
+                scenario.current_index,
+                scenario.num_steps()
+            ),
+        ));
+    }
+    let agents = scenario.sim_agent_indices();
+    let one = |i: usize| {
+        let r = rollout_once(
+            policy,
+            scenario,
+            &agents,
+            rollout_seed(cfg.seed, i),
+            cfg.steps,
+        );
+        done();
+        r
+    };
+    #[cfg(feature = "parallel")]
+    let poses: Result<Vec<_>, Error> = {
+        use rayon::prelude::*;
+        (0..cfg.rollouts).into_par_iter().map(one).collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let poses: Result<Vec<_>, Error> = (0..cfg.rollouts).map(one).collect();
+    Ok(Rollouts {
+        scenario_id: scenario.id.clone(),
+        object_ids: agents.iter().map(|&a| scenario.tracks[a].id).collect(),
+        agents,
+        poses: poses?,
+    })
+}
+
+/// One closed-loop rollout: `[agent][step]` future poses.
+pub fn rollout_once(
+    policy: &dyn Policy,
+    scenario: &Scenario,
+    agents: &[usize],
+    seed: u64,
+    steps: usize,
+) -> Result<Vec<Vec<Pose>>, Error> {
+    let mut controller = policy.begin(scenario, agents, seed)?;
+    let mut trace = SimTrace::from_history(scenario, agents);
+    trace.poses.iter_mut().for_each(|p| p.reserve(steps));
+    trace.valid.iter_mut().for_each(|v| v.reserve(steps));
+    for k in 0..steps {
+        let next = controller.step(&trace);
+        if next.len() != agents.len() {
+            return Err(Error::invalid(
+                format!("policy {}", policy.name()),
+                format!("returned {} poses for {} agents", next.len(), agents.len()),
+            ));
+        }
+        if let Some((i, _)) = next
+            .iter()
+            .enumerate()
+            .find(|(_, p)| !(p.position.is_finite() && p.heading.is_finite()))
+        {
+            return Err(Error::invalid(
+                format!("policy {}", policy.name()),
+                format!(
+                    "non-finite pose for object {} at future step {} of scenario {}",
+                    scenario.tracks[agents[i]].id,
+                    k + 1,
+                    scenario.id
+                ),
+            ));
+        }
+        trace.push(&next);
+    }
+    let from = scenario.current_index + 1;
+    Ok(trace
+        .poses
+        .into_iter()
+        .map(|p| p[from..].to_vec())
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::constant_speed::tests::straight_scenario;
+    use crate::policy::{ConstantSpeed, Controller};
+
+    #[test]
+    fn seeds_are_distinct_and_stable() {
+        let s: Vec<u64> = (0..1000).map(|i| rollout_seed(42, i)).collect();
+        let mut d = s.clone();
+        d.sort_unstable();
+        d.dedup();
+        assert_eq!(d.len(), 1000);
+        assert_eq!(rollout_seed(42, 3), s[3]);
+        assert_ne!(rollout_seed(43, 3), s[3]);
+    }
+
+    #[test]
+    fn constant_speed_rollouts_have_the_wosac_shape() {
+        let sc = straight_scenario(&[(10.0, true), (0.0, true), (3.0, false)]);
+        let r = run(&ConstantSpeed, &sc, &RolloutConfig::default()).unwrap();
+        assert_eq!(r.len(), 32);
+        assert_eq!(r.object_ids, vec![100, 101, 102]);
+        let sr = r.to_scenario_rollouts();
+        assert_eq!(sr.joint_scenes.len(), 32);
+        for scene in &sr.joint_scenes {
+            assert_eq!(scene.trajectories.len(), 3);
+            for t in &scene.trajectories {
+                assert_eq!(t.num_steps(), Some(80));
+            }
+            assert!((scene.trajectories[0].x[79] - 90.0).abs() < 1e-4);
+        }
+    }
+
+    /// A policy whose controller misbehaves in a chosen way.
+    struct Broken(bool);
+    struct BrokenController(bool, usize);
+    impl Policy for Broken {
+        fn name(&self) -> String {
+            "broken".into()
+        }
+        fn begin<'a>(
+            &'a self,
+            _: &'a Scenario,
+            agents: &[usize],
+            _: u64,
+        ) -> Result<Box<dyn Controller + 'a>, Error> {
+            Ok(Box::new(BrokenController(self.0, agents.len())))
+        }
+    }
+    impl Controller for BrokenController {
+        fn step(&mut self, _: &SimTrace) -> Vec<Pose> {
+            if self.0 {
+                vec![Pose::default(); self.1 + 1]
+            } else {
+                let mut p = vec![Pose::default(); self.1];
+                p[0].heading = f64::NAN;
+                p
+            }
+        }
+    }
+
+    #[test]
+    fn bad_policy_output_is_a_typed_error() {
+        let sc = straight_scenario(&[(1.0, true), (1.0, true)]);
+        let cfg = RolloutConfig::default();
+        let e = run(&Broken(true), &sc, &cfg).unwrap_err().to_string();
+        assert!(e.contains("returned 3 poses for 2 agents"), "{e}");
+        let e = run(&Broken(false), &sc, &cfg).unwrap_err().to_string();
+        assert!(e.contains("non-finite pose for object 100"), "{e}");
+    }
+}

@@ -1,0 +1,395 @@
+//! IDM as a scenario policy: vehicles snap to the lane they occupy and follow it (and its
+//! straightest successors) with SUMO's longitudinal rule, keeping their lateral offset; the
+//! leader is the nearest lane-following agent ahead on the same lane chain. Agents that are not
+//! vehicles, or are off every lane, keep their last velocity.
+
+use super::IdmParams;
+use crate::error::Error;
+use crate::map::LaneIndex;
+use crate::policy::constant_speed::last_velocity;
+use crate::policy::{Controller, Policy, Pose, SimTrace};
+use crate::scenario::{ObjectType, STEP_SECONDS, Scenario};
+use glam::{DVec2, DVec3};
+use std::sync::{Arc, Mutex};
+
+/// The IDM baseline policy.
+#[derive(Debug)]
+pub struct IdmPolicy {
+    pub params: IdmParams,
+    /// A vehicle farther than this from every lane centre keeps its velocity instead, m.
+    pub snap_radius: f64,
+    /// Largest angle between vehicle and lane heading for snapping, radians.
+    pub max_heading_diff: f64,
+    /// One-entry cache: the lane index and initial states of the last scenario prepared.
+    cache: Mutex<Option<(CacheKey, Arc<Prepared>)>>,
+}
+
+type CacheKey = (String, usize, Vec<usize>);
+
+#[derive(Debug, Clone, Copy)]
+enum Start {
+    Lane {
+        lane: usize,
+        s: f64,
+        lateral: f64,
+        dz: f64,
+        v: f64,
+        v0: f64,
+    },
+    Constant {
+        center: DVec3,
+        velocity: DVec2,
+        heading: f64,
+    },
+}
+
+#[derive(Debug)]
+struct Prepared {
+    index: LaneIndex,
+    start: Vec<Start>,
+    length: Vec<f64>,
+}
+
+impl IdmPolicy {
+    /// An IDM policy with validated parameters and default snapping (2 m, 45°).
+    pub fn new(params: IdmParams) -> Result<Self, Error> {
+        params.validate()?;
+        Ok(IdmPolicy {
+            params,
+            snap_radius: 2.0,
+            max_heading_diff: std::f64::consts::FRAC_PI_4,
+            cache: Mutex::new(None),
+        })
+    }
+
+    fn prepare(&self, scenario: &Scenario, agents: &[usize]) -> Result<Arc<Prepared>, Error> {
+        let key: CacheKey = (
+            scenario.id.clone(),
+            scenario.map_features.as_ptr() as usize,
+            agents.to_vec(),
+        );
+        let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((k, p)) = cache.as_ref()
+            && *k == key
+        {
+            return Ok(p.clone());
+        }
+        let index = LaneIndex::from_scenario(scenario);
+        let now = scenario.current_index;
+        let mut start = Vec::with_capacity(agents.len());
+        let mut length = Vec::with_capacity(agents.len());
+        for &a in agents {
+            let track = scenario.tracks.get(a).ok_or_else(|| {
+                Error::invalid("sim agents", format!("track index {a} out of range"))
+            })?;
+            let st = track.valid_state(now).ok_or_else(|| {
+                Error::invalid(
+                    format!("scenario {}", scenario.id),
+                    format!("object {} is not valid at step {now}", track.id),
+                )
+            })?;
+            let heading = f64::from(st.heading);
+            let velocity = last_velocity(track, now, &scenario.timestamps);
+            let snapped = (track.object_type == ObjectType::Vehicle)
+                .then(|| {
+                    index.project_filtered(
+                        st.center.truncate(),
+                        Some((heading, self.max_heading_diff)),
+                        self.snap_radius,
+                        |_| true,
+                    )
+                })
+                .flatten();
+            start.push(match snapped {
+                Some(p) => {
+                    let dir = DVec2::from_angle(p.heading);
+                    let lane_z = index.pose_at(p.lane, p.s, p.lateral).0.z;
+                    Start::Lane {
+                        lane: p.lane,
+                        s: p.s,
+                        lateral: p.lateral,
+                        dz: st.center.z - lane_z,
+                        v: velocity.dot(dir).max(0.0),
+                        v0: self.params.desired_speed(index.lanes()[p.lane].speed_limit),
+                    }
+                }
+                None => Start::Constant {
+                    center: st.center,
+                    velocity,
+                    heading,
+                },
+            });
+            length.push(f64::from(st.length()).max(0.0));
+        }
+        let prepared = Arc::new(Prepared {
+            index,
+            start,
+            length,
+        });
+        *cache = Some((key, prepared.clone()));
+        Ok(prepared)
+    }
+}
+
+impl Policy for IdmPolicy {
+    fn name(&self) -> String {
+        "idm".into()
+    }
+
+    fn begin<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        _seed: u64,
+    ) -> Result<Box<dyn Controller + 'a>, Error> {
+        let prepared = self.prepare(scenario, agents)?;
+        let mut lane_state = Vec::new();
+        for (i, s) in prepared.start.iter().enumerate() {
+            if let Start::Lane {
+                lane,
+                s,
+                lateral,
+                dz,
+                v,
+                v0,
+            } = *s
+            {
+                lane_state.push(LaneAgent {
+                    agent: i,
+                    lane,
+                    s,
+                    lateral,
+                    dz,
+                    v,
+                    v0,
+                });
+            }
+        }
+        Ok(Box::new(IdmController {
+            params: self.params,
+            prepared,
+            lane_state,
+            current: scenario.current_index,
+            order: Vec::new(),
+            next_v: Vec::new(),
+        }))
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct LaneAgent {
+    agent: usize,
+    lane: usize,
+    s: f64,
+    lateral: f64,
+    dz: f64,
+    v: f64,
+    v0: f64,
+}
+
+struct IdmController {
+    params: IdmParams,
+    prepared: Arc<Prepared>,
+    lane_state: Vec<LaneAgent>,
+    current: usize,
+    /// Scratch: (lane, s, index into lane_state), sorted.
+    order: Vec<(usize, f64, usize)>,
+    next_v: Vec<f64>,
+}
+
+impl IdmController {
+    /// (gap, leader speed) of lane agent `i`, from the sorted previous-step states.
+    fn leader(&self, i: usize) -> Option<(f64, f64)> {
+        let me = &self.lane_state[i];
+        let idx = &self.prepared.index;
+        let len = &self.prepared.length;
+        let look = self.params.look_ahead;
+        let mut lane = me.lane;
+        let mut offset = 0.0; // arc length from the start of `lane` back to me, negated
+        for _ in 0..16 {
+            // First agent on `lane` strictly ahead of me (by sort order on ties).
+            let from = self
+                .order
+                .partition_point(|o| (o.0, o.1) < (lane, me.s - offset));
+            for o in &self.order[from..] {
+                if o.0 != lane {
+                    break;
+                }
+                if o.2 == i {
+                    continue;
+                }
+                let other = &self.lane_state[o.2];
+                let ahead = other.s + offset - me.s;
+                if ahead < 0.0 {
+                    continue;
+                }
+                if ahead > look {
+                    return None;
+                }
+                let gap = ahead - 0.5 * (len[me.agent] + len[other.agent]);
+                return Some((gap, other.v));
+            }
+            offset += idx.lanes()[lane].length();
+            if offset - me.s > look {
+                return None;
+            }
+            lane = idx.straightest_exit(lane)?;
+        }
+        None
+    }
+}
+
+impl Controller for IdmController {
+    fn step(&mut self, trace: &SimTrace) -> Vec<Pose> {
+        let dt = STEP_SECONDS;
+        self.order.clear();
+        self.order.extend(
+            self.lane_state
+                .iter()
+                .enumerate()
+                .map(|(k, a)| (a.lane, a.s, k)),
+        );
+        self.order
+            .sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)).then(x.2.cmp(&y.2)));
+        self.next_v.clear();
+        for i in 0..self.lane_state.len() {
+            let a = &self.lane_state[i];
+            let v = self.params.next_speed(a.v, a.v0, self.leader(i), dt);
+            self.next_v.push(v);
+        }
+        let idx = &self.prepared.index;
+        for (a, &v) in self.lane_state.iter_mut().zip(&self.next_v) {
+            let s = a.s + self.params.advance(a.v, v, dt);
+            let (lane, s) = idx.normalize(a.lane, s);
+            if lane != a.lane {
+                a.v0 = self.params.desired_speed(idx.lanes()[lane].speed_limit);
+            }
+            (a.lane, a.s, a.v) = (lane, s, v);
+        }
+        let k = (trace.last_step() + 1).saturating_sub(self.current) as f64;
+        let mut out: Vec<Pose> = self
+            .prepared
+            .start
+            .iter()
+            .map(|s| match *s {
+                Start::Constant {
+                    center,
+                    velocity,
+                    heading,
+                } => Pose {
+                    position: center + (velocity * (k * dt)).extend(0.0),
+                    heading,
+                },
+                Start::Lane { .. } => Pose::default(),
+            })
+            .collect();
+        for a in &self.lane_state {
+            let (mut position, heading) = idx.pose_at(a.lane, a.s, a.lateral);
+            position.z += a.dz;
+            out[a.agent] = Pose { position, heading };
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::constant_speed::tests::straight_scenario;
+    use crate::scenario::{Lane, LaneType, MapFeature, MapFeatureKind};
+
+    fn with_lanes(mut sc: Scenario) -> Scenario {
+        for (id, y) in [(1i64, 0.0), (2, 4.0)] {
+            let mut lane = Lane::new(
+                LaneType::Freeway,
+                vec![DVec3::new(-50.0, y, 0.0), DVec3::new(2000.0, y, 0.0)],
+            );
+            lane.speed_limit_mph = Some(200.0);
+            sc.map_features.push(MapFeature {
+                id,
+                kind: MapFeatureKind::Lane(lane),
+            });
+        }
+        sc
+    }
+
+    fn run(sc: &Scenario, policy: &IdmPolicy) -> SimTrace {
+        let agents = sc.sim_agent_indices();
+        let mut trace = SimTrace::from_history(sc, &agents);
+        let mut c = policy.begin(sc, &agents, 7).unwrap();
+        for _ in 0..80 {
+            let next = c.step(&trace);
+            trace.push(&next);
+        }
+        trace
+    }
+
+    #[test]
+    fn free_vehicle_follows_sumo_rule_and_keeps_its_lane_offset() {
+        // One vehicle per lane at 10 m/s, lane 2 holds the second vehicle 0 m lateral.
+        let mut sc = with_lanes(straight_scenario(&[(10.0, true), (10.0, true)]));
+        for s in &mut sc.tracks[0].states {
+            s.center.y = 0.7;
+        }
+        let p = IdmParams::default();
+        let trace = run(&sc, &IdmPolicy::new(p).unwrap());
+        let (mut x, mut v) = (sc.tracks[0].states[10].center.x, 10.0);
+        for t in 11..=90 {
+            let v1 = p.next_speed(v, 30.0, None, 0.1);
+            x += p.advance(v, v1, 0.1);
+            v = v1;
+            let got = trace.poses[0][t];
+            assert!(
+                (got.position.x - x).abs() < 1e-9,
+                "step {t}: {} vs {x}",
+                got.position.x
+            );
+            assert!((got.position.y - 0.7).abs() < 1e-12);
+            assert!((got.position.z - 0.5).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn follower_brakes_for_a_stopped_leader_in_its_lane_only() {
+        // Agent 0 stopped at x = 60 in lane 1 (it pulls away under IDM); agent 1 at 15 m/s
+        // behind it in lane 1; agent 2 at 15 m/s alone in lane 2.
+        let mut sc = with_lanes(straight_scenario(&[
+            (0.0, true),
+            (15.0, true),
+            (15.0, true),
+        ]));
+        for s in &mut sc.tracks[0].states {
+            s.center.x = 60.0;
+        }
+        for s in &mut sc.tracks[1].states {
+            s.center.y = 0.0;
+        }
+        for s in &mut sc.tracks[2].states {
+            s.center.y = 4.0;
+        }
+        let trace = run(&sc, &IdmPolicy::new(IdmParams::default()).unwrap());
+        let speed = |a: usize, t: usize| {
+            (trace.poses[a][t].position.x - trace.poses[a][t - 1].position.x) / 0.1
+        };
+        let mut min_follower = f64::MAX;
+        for t in 11..=90 {
+            let gap = trace.poses[0][t].position.x - trace.poses[1][t].position.x - 4.5;
+            assert!(gap > 1.0, "step {t}: gap {gap}");
+            min_follower = min_follower.min(speed(1, t));
+        }
+        assert!(min_follower < 12.0, "follower braked to {min_follower}");
+        assert!(speed(2, 11) > 15.0, "the free lane accelerates");
+        assert!(speed(2, 90) > speed(1, 90) + 3.0);
+    }
+
+    #[test]
+    fn off_lane_agents_keep_constant_velocity() {
+        let mut sc = with_lanes(straight_scenario(&[(3.0, true)]));
+        for s in &mut sc.tracks[0].states {
+            s.center.y = -10.0;
+        }
+        let trace = run(&sc, &IdmPolicy::new(IdmParams::default()).unwrap());
+        let p = trace.poses[0][90].position;
+        assert!((p.x - 27.0).abs() < 1e-9 && p.y == -10.0);
+    }
+}
