@@ -2,8 +2,10 @@
 //! One file per subcommand; each parses its arguments and calls into the libraries.
 
 mod eval;
+mod calibrate;
 mod inspect;
 mod progress;
+mod rollout;
 
 use clap::{Parser, Subcommand};
 
@@ -22,6 +24,10 @@ enum Command {
     Inspect(inspect::Args),
     /// Score a submission's rollouts with the WOSAC realism metrics (2025/2024/custom config).
     Eval(eval::Args),
+    /// Roll out a policy (cv, idm[:params.json]) on scenarios and write a WOSAC submission.
+    Rollout(rollout::Args),
+    /// Calibrate a baseline (IDM) to logged car following.
+    Calibrate(calibrate::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -36,6 +42,8 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Inspect(a) => inspect::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Rollout(a) => rollout::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -5,3 +5,6 @@ pub mod freeway;
 
 pub use edges::{EdgeIndex, Projection};
 pub use freeway::{Freeway, FreewaySpec, RampSpec};
+pub mod lanes;
+
+pub use lanes::{LaneGeometry, LaneIndex, LaneProjection};
