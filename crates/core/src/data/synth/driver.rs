@@ -1,0 +1,196 @@
+//! Heterogeneous drivers: per-driver parameters drawn from distributions, an IDM+ style
+//! acceleration law (Schakel et al. 2010: the free and interaction terms combined by `min`),
+//! a Krauss-type safe speed as collision guard, and MOBIL lane-change incentives.
+
+use crate::noise::rng::normal;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// A normal distribution clipped to `[lo, hi]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Clipped {
+    pub mean: f64,
+    pub sd: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+impl Clipped {
+    pub const fn new(mean: f64, sd: f64, lo: f64, hi: f64) -> Self {
+        Clipped { mean, sd, lo, hi }
+    }
+
+    pub fn sample(&self, rng: &mut impl Rng) -> f64 {
+        (self.mean + self.sd * normal(rng)).clamp(self.lo, self.hi)
+    }
+}
+
+/// Parameter distributions of one vehicle class.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClassParams {
+    /// Desired speed, m/s.
+    pub desired_speed: Clipped,
+    /// Desired time headway, s.
+    pub time_headway: Clipped,
+    /// Standstill gap, m.
+    pub min_gap: Clipped,
+    /// Maximum acceleration, m/s².
+    pub accel: Clipped,
+    /// Comfortable deceleration, m/s².
+    pub decel: Clipped,
+    /// Box length, m.
+    pub length: Clipped,
+    /// Box width, m.
+    pub width: Clipped,
+    /// Box height, m.
+    pub height: Clipped,
+}
+
+/// All driver distributions.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DriverMix {
+    pub car: ClassParams,
+    pub truck: ClassParams,
+    /// Share of trucks in the inflow.
+    pub truck_share: f64,
+    /// Perception delay, s (uniform).
+    pub reaction_delay_s: (f64, f64),
+    /// Standard deviation of the acceleration noise, m/s² (uniform per driver).
+    pub accel_noise: (f64, f64),
+    /// Correlation time of the acceleration noise, s.
+    pub accel_noise_correlation_s: f64,
+    /// MOBIL politeness (uniform per driver).
+    pub politeness: (f64, f64),
+    /// MOBIL switching threshold, m/s² (uniform per driver).
+    pub change_threshold: (f64, f64),
+    /// Spread of the per-decision random term in the MOBIL incentive, m/s².
+    pub change_randomness: f64,
+    /// Duration of a lane change, s (uniform per driver).
+    pub change_duration_s: (f64, f64),
+}
+
+impl Default for DriverMix {
+    /// Freeway drivers in the ranges of Treiber & Kesting (v0 29–36 m/s free flow on I-24).
+    /// The mean jam spacing (length + s0 ≈ 8 m) over the congested headway (≈ 1.5 s) sets
+    /// the stop-and-go wave speed near −(l + s0)/T ≈ −5 m/s ≈ −18 km/h.
+    fn default() -> Self {
+        DriverMix {
+            car: ClassParams {
+                desired_speed: Clipped::new(32.5, 1.8, 29.0, 36.5),
+                time_headway: Clipped::new(1.4, 0.25, 0.9, 2.2),
+                min_gap: Clipped::new(2.2, 0.5, 1.2, 3.5),
+                accel: Clipped::new(1.1, 0.25, 0.6, 1.8),
+                decel: Clipped::new(1.8, 0.35, 1.2, 3.0),
+                length: Clipped::new(4.7, 0.4, 3.8, 5.8),
+                width: Clipped::new(1.85, 0.1, 1.6, 2.1),
+                height: Clipped::new(1.6, 0.2, 1.3, 2.1),
+            },
+            truck: ClassParams {
+                desired_speed: Clipped::new(28.0, 1.2, 25.0, 31.0),
+                time_headway: Clipped::new(1.7, 0.25, 1.2, 2.4),
+                min_gap: Clipped::new(3.0, 0.5, 2.0, 4.5),
+                accel: Clipped::new(0.6, 0.12, 0.35, 0.9),
+                decel: Clipped::new(1.5, 0.2, 1.0, 2.0),
+                length: Clipped::new(15.5, 2.5, 9.0, 19.0),
+                width: Clipped::new(2.55, 0.05, 2.4, 2.6),
+                height: Clipped::new(3.8, 0.3, 3.0, 4.2),
+            },
+            truck_share: 0.12,
+            reaction_delay_s: (0.4, 1.0),
+            accel_noise: (0.08, 0.25),
+            accel_noise_correlation_s: 1.5,
+            politeness: (0.0, 0.6),
+            change_threshold: (0.1, 0.35),
+            change_randomness: 0.1,
+            change_duration_s: (3.0, 5.0),
+        }
+    }
+}
+
+/// One driver-vehicle unit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Driver {
+    pub truck: bool,
+    pub v0: f64,
+    pub t: f64,
+    pub s0: f64,
+    pub a: f64,
+    pub b: f64,
+    pub length: f64,
+    pub width: f64,
+    pub height: f64,
+    /// Perception delay in simulation steps.
+    pub delay_steps: usize,
+    pub noise_sd: f64,
+    pub politeness: f64,
+    pub threshold: f64,
+    pub change_duration_s: f64,
+}
+
+fn uniform(rng: &mut impl Rng, (lo, hi): (f64, f64)) -> f64 {
+    if hi > lo { rng.random_range(lo..hi) } else { lo }
+}
+
+impl DriverMix {
+    /// Draws a driver; `dt` is the simulation step (for the delay in steps).
+    pub fn sample(&self, rng: &mut impl Rng, dt: f64, max_delay_steps: usize) -> Driver {
+        let truck = rng.random::<f64>() < self.truck_share;
+        self.sample_class(rng, truck, dt, max_delay_steps)
+    }
+
+    /// Draws a driver of the given class.
+    pub fn sample_class(
+        &self,
+        rng: &mut impl Rng,
+        truck: bool,
+        dt: f64,
+        max_delay_steps: usize,
+    ) -> Driver {
+        let c = if truck { &self.truck } else { &self.car };
+        let delay = uniform(rng, self.reaction_delay_s);
+        Driver {
+            truck,
+            v0: c.desired_speed.sample(rng),
+            t: c.time_headway.sample(rng),
+            s0: c.min_gap.sample(rng),
+            a: c.accel.sample(rng),
+            b: c.decel.sample(rng),
+            length: c.length.sample(rng),
+            width: c.width.sample(rng),
+            height: c.height.sample(rng),
+            delay_steps: ((delay / dt).round() as usize).min(max_delay_steps),
+            noise_sd: uniform(rng, self.accel_noise),
+            politeness: uniform(rng, self.politeness),
+            threshold: uniform(rng, self.change_threshold),
+            change_duration_s: uniform(rng, self.change_duration_s),
+        }
+    }
+}
+
+/// Physical braking limit, m/s².
+pub const MAX_BRAKE: f64 = 9.0;
+
+impl Driver {
+    /// IDM+ acceleration at speed `v` behind a leader at bumper gap `gap` driving `vl`
+    /// (`None`: free road). Bounded below by −[`MAX_BRAKE`].
+    pub fn accel(&self, v: f64, gap: f64, vl: Option<f64>) -> f64 {
+        let free = 1.0 - (v / self.v0).powi(4);
+        let acc = match vl {
+            None => self.a * free,
+            Some(vl) => {
+                let s_star =
+                    self.s0 + (v * self.t + v * (v - vl) / (2.0 * (self.a * self.b).sqrt())).max(0.0);
+                let inter = 1.0 - (s_star / gap.max(0.1)).powi(2);
+                self.a * free.min(inter)
+            }
+        };
+        acc.max(-MAX_BRAKE)
+    }
+
+    /// Krauss safe speed: the highest speed from which the driver can still stop behind a
+    /// leader braking at `MAX_BRAKE`-level emergency deceleration, with reaction time `tau`.
+    pub fn safe_speed(&self, gap: f64, vl: f64, v: f64, tau: f64) -> f64 {
+        let b = 6.0;
+        vl + (gap - vl * tau) / ((v + vl) / (2.0 * b) + tau)
+    }
+}

@@ -1,0 +1,95 @@
+//! Seeding: one independent ChaCha stream per (seed, component, key), so results do not depend
+//! on the order in which tracks, poles or scenarios are processed.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// SplitMix64 finaliser: a bijective 64-bit mix.
+pub(crate) fn mix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// FNV-1a over bytes (stable across platforms and releases, unlike `DefaultHasher`).
+pub(crate) fn hash_str(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// The random stream of one component for one key (track id, pole index, ...).
+pub(crate) fn stream(seed: u64, component: u64, key: u64) -> ChaCha8Rng {
+    let a = mix64(seed ^ mix64(component.wrapping_add(0x5157)));
+    let b = mix64(a ^ mix64(key.wrapping_mul(0x2545_f491_4f6c_dd1d)));
+    let mut bytes = [0u8; 32];
+    for (i, chunk) in bytes.chunks_exact_mut(8).enumerate() {
+        chunk.copy_from_slice(&mix64(b.wrapping_add(i as u64)).to_le_bytes());
+    }
+    ChaCha8Rng::from_seed(bytes)
+}
+
+/// A standard normal sample (Box–Muller; avoids a distribution object per call site).
+pub(crate) fn normal(rng: &mut impl rand::Rng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// A Poisson sample with mean `lambda` (Knuth's method for small means, normal approx above 30).
+pub(crate) fn poisson(rng: &mut impl rand::Rng, lambda: f64) -> usize {
+    if lambda <= 0.0 || !lambda.is_finite() {
+        return 0;
+    }
+    if lambda > 30.0 {
+        return (lambda + lambda.sqrt() * normal(rng)).round().max(0.0) as usize;
+    }
+    let l = (-lambda).exp();
+    let mut k = 0;
+    let mut p = 1.0;
+    loop {
+        p *= rng.random::<f64>();
+        if p <= l {
+            return k;
+        }
+        k += 1;
+    }
+}
+
+/// An exponential sample with the given mean.
+pub(crate) fn exponential(rng: &mut impl rand::Rng, mean: f64) -> f64 {
+    -mean * (1.0 - rng.random::<f64>()).ln()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    #[test]
+    fn streams_are_reproducible_and_distinct() {
+        let a: u64 = stream(1, 2, 3).random();
+        let b: u64 = stream(1, 2, 3).random();
+        let c: u64 = stream(1, 2, 4).random();
+        let d: u64 = stream(1, 3, 3).random();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert_ne!(a, d);
+    }
+
+    #[test]
+    fn samplers_have_the_right_moments() {
+        let mut rng = stream(9, 9, 9);
+        let n = 20_000;
+        let xs: Vec<f64> = (0..n).map(|_| normal(&mut rng)).collect();
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+        assert!(mean.abs() < 0.03, "{mean}");
+        assert!((var - 1.0).abs() < 0.05, "{var}");
+        let p = (0..n).map(|_| poisson(&mut rng, 2.5)).sum::<usize>() as f64 / n as f64;
+        assert!((p - 2.5).abs() < 0.06, "{p}");
+        let e = (0..n).map(|_| exponential(&mut rng, 4.0)).sum::<f64>() / n as f64;
+        assert!((e - 4.0).abs() < 0.15, "{e}");
+    }
+}
