@@ -53,3 +53,6 @@ impl TrajectorySet {
             .unwrap_or(0)
     }
 }
+
+pub mod synth;
+pub mod waves;

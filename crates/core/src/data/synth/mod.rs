@@ -1,2 +1,237 @@
 //! The built-in I-24-like dataset: a microscopic simulation of a westbound freeway with an
-//! on-ramp merge bottleneck and heterogeneous drivers.
+//! on-ramp merge bottleneck and heterogeneous drivers (see [`driver`]), run under a
+//! time-varying [`demand`] so that congested periods with stop-and-go waves alternate with
+//! free flow. The run is handed out in time chunks of clean [`TrajectorySet`]s (memory stays
+//! bounded however long the run), plus a [`SpeedField`] of the whole run.
+
+pub mod demand;
+pub mod driver;
+pub mod sim;
+
+use super::waves::SpeedField;
+use super::{RawTrack, TrajectorySet};
+use crate::error::{Error, Result};
+use crate::map::freeway::{Freeway, FreewaySpec, RampSpec};
+use crate::scenario::{ObjectState, ObjectType, Presence, STEP_SECONDS};
+use demand::Demand;
+use driver::DriverMix;
+use glam::{DVec2, DVec3, Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+use sim::{Layout, Simulation, TrackRecord};
+
+/// Everything that defines a synthetic run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SynthConfig {
+    pub seed: u64,
+    /// Recorded time, seconds (after the warm-up).
+    pub duration_s: f64,
+    /// Unrecorded time to fill the road first, seconds.
+    pub warmup_s: f64,
+    /// Length of one handed-out chunk, seconds.
+    pub chunk_s: f64,
+    pub road: FreewaySpec,
+    pub drivers: DriverMix,
+    pub demand: Demand,
+    /// Speed-field cell size, metres and seconds.
+    pub field_ds: f64,
+    pub field_dt: f64,
+}
+
+impl SynthConfig {
+    /// The I-24-like default: 4 westbound lanes over 6.5 km, an on-ramp merge at 4.6 km.
+    pub fn i24(seed: u64, hours: f64) -> Self {
+        SynthConfig {
+            seed,
+            duration_s: hours * 3600.0,
+            warmup_s: 300.0,
+            chunk_s: 180.0,
+            road: FreewaySpec {
+                lanes: 4,
+                length: 6500.0,
+                on_ramp: Some(RampSpec {
+                    position: 4600.0,
+                    length: 250.0,
+                    taper: 80.0,
+                }),
+                ..FreewaySpec::default()
+            },
+            drivers: DriverMix::default(),
+            demand: Demand::default(),
+            field_ds: 25.0,
+            field_dt: 1.0,
+        }
+    }
+
+    /// Seconds of simulated time, warm-up included.
+    pub fn total_s(&self) -> f64 {
+        self.warmup_s + self.duration_s
+    }
+
+    pub(crate) fn layout(&self) -> Layout {
+        let r = &self.road;
+        Layout {
+            lanes: r.lanes.max(1),
+            lane_width: r.lane_width,
+            length: r.length,
+            ramp: r.on_ramp.map(|m| sim::Ramp {
+                entry: m.position - r.ramp_approach,
+                gore: m.position,
+                end: m.position + m.length + 0.5 * m.taper,
+                approach: r.ramp_approach,
+            }),
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !(pos(self.duration_s) && self.warmup_s >= 0.0 && pos(self.chunk_s)) {
+            return Err(Error::invalid(
+                "synthetic run",
+                "duration and chunk length must be positive, warm-up zero or positive",
+            ));
+        }
+        if !(pos(self.road.length) && self.road.lanes >= 1 && self.road.lanes <= 8) {
+            return Err(Error::invalid("synthetic road", "needs 1–8 lanes and a positive length"));
+        }
+        if let Some(r) = self.road.on_ramp {
+            if r.position - self.road.ramp_approach < 0.0
+                || r.position + r.length + r.taper > self.road.length
+            {
+                return Err(Error::invalid(
+                    "synthetic road",
+                    "the on-ramp (with its approach and taper) must lie on the road",
+                ));
+            }
+        }
+        if !(pos(self.field_ds) && pos(self.field_dt)) {
+            return Err(Error::invalid("speed field", "cell sizes must be positive"));
+        }
+        self.demand.validate()
+    }
+}
+
+/// One time chunk of clean trajectories.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SynthChunk {
+    pub index: usize,
+    pub clean: TrajectorySet,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SynthOutcome {
+    /// Distinct vehicles recorded.
+    pub vehicles: usize,
+    /// Mean speed over all recorded samples, m/s.
+    pub mean_speed: f64,
+    /// Share of samples below 3 m/s.
+    pub share_below_3: f64,
+    /// Main-lane speeds of the whole recorded run.
+    pub field: SpeedField,
+    pub chunks: usize,
+}
+
+/// Converts recorded samples to a trajectory set on the chunk's grid.
+fn to_set(
+    freeway: &Freeway,
+    records: Vec<TrackRecord>,
+    name: String,
+    first_step: u64,
+) -> TrajectorySet {
+    let tracks = records
+        .into_iter()
+        .map(|r| {
+            let drv = r.driver;
+            let states = r
+                .samples
+                .iter()
+                .map(|smp| {
+                    let (p, theta) = freeway.to_xy(smp.s - 0.5 * drv.length, smp.d);
+                    let yaw = f64::from(smp.vd).atan2(f64::from(smp.v).max(0.5));
+                    let (t, n) = (DVec2::from_angle(theta), DVec2::from_angle(theta).perp());
+                    let vel = t * f64::from(smp.v) + n * f64::from(smp.vd);
+                    ObjectState {
+                        center: DVec3::new(p.x, p.y, 0.5 * drv.height),
+                        size: Vec3::new(drv.length as f32, drv.width as f32, drv.height as f32),
+                        heading: crate::map::freeway::wrap_angle(theta + yaw) as f32,
+                        velocity: Vec2::new(vel.x as f32, vel.y as f32),
+                        valid: true,
+                        present: Presence::ALL,
+                    }
+                })
+                .collect();
+            RawTrack {
+                id: r.id,
+                object_type: ObjectType::Vehicle,
+                first_step: (r.first_step - first_step) as usize,
+                states,
+            }
+        })
+        .collect();
+    TrajectorySet {
+        name,
+        start_time: first_step as f64 * STEP_SECONDS,
+        map_features: freeway.features.clone(),
+        tracks,
+    }
+}
+
+/// Runs the simulation, handing each chunk to `on_chunk` and the progress (0..1) to `progress`.
+pub fn run(
+    cfg: &SynthConfig,
+    mut on_chunk: impl FnMut(SynthChunk) -> Result<()>,
+    mut progress: impl FnMut(f64),
+) -> Result<SynthOutcome> {
+    cfg.validate()?;
+    let freeway = Freeway::build(cfg.road.clone());
+    let mut sim = Simulation::new(cfg);
+    let dt = sim::DT;
+    let warm = (cfg.warmup_s / dt).round() as u64;
+    let total = warm + (cfg.duration_s / dt).round() as u64;
+    let chunk = ((cfg.chunk_s / dt).round() as u64).max(1);
+    let layout = cfg.layout();
+    let mut field = SpeedField::new(0.0, layout.length, cfg.field_ds, cfg.duration_s, cfg.field_dt);
+    let (mut n_samples, mut speed_sum, mut slow) = (0u64, 0.0f64, 0u64);
+    let mut chunks = 0usize;
+    let mut chunk_start = warm + 1;
+    while sim.step_index() < total {
+        if sim.step_index() == warm {
+            sim.set_recording(true);
+        }
+        sim.advance();
+        let k = sim.step_index();
+        if k > warm {
+            let t = (k - warm - 1) as f64 * dt;
+            sim.for_each_vehicle(|s, len, lane, v| {
+                if lane < layout.lanes {
+                    field.add(s - 0.5 * len, t, v);
+                }
+                n_samples += 1;
+                speed_sum += v;
+                slow += u64::from(v < 3.0);
+            });
+            if (k - warm) % chunk == 0 || k == total {
+                let name = format!("synth-seed{}-chunk{chunks:04}", cfg.seed);
+                let set = to_set(&freeway, sim.take_records(), name, chunk_start);
+                on_chunk(SynthChunk { index: chunks, clean: set })?;
+                chunks += 1;
+                chunk_start = k + 1;
+            }
+        }
+        if k % 600 == 0 {
+            if std::env::var_os("STOPGO_SYNTH_DEBUG").is_some() {
+                eprintln!("t={:.0} {:?}", k as f64 * dt, sim.occupancy());
+            }
+            progress(k as f64 / total as f64);
+        }
+    }
+    let vehicles = sim.recorded_vehicles();
+    progress(1.0);
+    Ok(SynthOutcome {
+        vehicles,
+        mean_speed: if n_samples > 0 { speed_sum / n_samples as f64 } else { 0.0 },
+        share_below_3: if n_samples > 0 { slow as f64 / n_samples as f64 } else { 0.0 },
+        field,
+        chunks,
+    })
+}

@@ -24,14 +24,38 @@ pub struct Layout {
     pub lanes: usize,
     pub lane_width: f64,
     pub length: f64,
-    /// Auxiliary merge lane (index `lanes`) from `.0` to `.1` metres.
-    pub ramp: Option<(f64, f64)>,
+    pub ramp: Option<Ramp>,
+}
+
+/// The on-ramp: its road joins at the gore, and the auxiliary lane (index `lanes`) ends at `end`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ramp {
+    /// Where ramp vehicles appear (start of the ramp road), metres.
+    pub entry: f64,
+    /// Gore nose: merging is allowed after it.
+    pub gore: f64,
+    /// Where the auxiliary lane ends for drivers (a standing obstacle), metres.
+    pub end: f64,
+    /// Length of the ramp road before the gore, metres.
+    pub approach: f64,
 }
 
 impl Layout {
     /// Lateral position of a lane centre (lane 0 leftmost, d decreasing to the right).
     pub fn lane_d(&self, lane: usize) -> f64 {
         -(lane as f64 + 0.5) * self.lane_width
+    }
+
+    /// Lateral position of a vehicle driving in `lane` at `s` (ramp vehicles curve in).
+    pub fn lane_d_at(&self, lane: usize, s: f64) -> f64 {
+        let base = self.lane_d(lane);
+        match self.ramp {
+            Some(r) if lane == self.lanes && s < r.gore => {
+                let t = ((s - r.entry) / r.approach).clamp(0.0, 1.0);
+                base - 2.5 * self.lane_width * (1.0 - t * t * (3.0 - 2.0 * t))
+            }
+            _ => base,
+        }
     }
 
     fn is_aux(&self, lane: usize) -> bool {
@@ -83,6 +107,7 @@ struct Vehicle {
     rng: ChaCha8Rng,
     rec_first: u64,
     rec: Vec<Sample>,
+    counted: bool,
 }
 
 impl Vehicle {
@@ -121,6 +146,7 @@ pub struct Simulation {
     recording: bool,
     /// Vehicles that left the road so far.
     pub exited: u64,
+    recorded: usize,
 }
 
 /// (gap, leader speed) ahead of position `s` in a lane, from slot `ahead` if any.
@@ -144,6 +170,7 @@ impl Simulation {
             finished: Vec::new(),
             recording: false,
             exited: 0,
+            recorded: 0,
         }
     }
 
@@ -160,6 +187,16 @@ impl Simulation {
     /// Vehicles on the road.
     pub fn vehicle_count(&self) -> usize {
         self.lanes.iter().map(Vec::len).sum()
+    }
+
+    /// Vehicles per lane (the auxiliary lane last) and vehicles waiting at each entry.
+    pub fn occupancy(&self) -> (Vec<usize>, Vec<f64>) {
+        (self.lanes.iter().map(Vec::len).collect(), self.pending.clone())
+    }
+
+    /// Distinct vehicles recorded so far.
+    pub fn recorded_vehicles(&self) -> usize {
+        self.recorded
     }
 
     /// Starts (or stops) recording samples.
@@ -189,7 +226,7 @@ impl Simulation {
             (l.back() - s, l.v)
         });
         let end = match (self.layout.is_aux(lane), self.layout.ramp) {
-            (true, Some((_, e))) => Some((e - s, 0.0)),
+            (true, Some(r)) => Some((r.end - s, 0.0)),
             _ => None,
         };
         match (real, end) {
@@ -255,6 +292,8 @@ impl Simulation {
                 let x = (veh.lc_elapsed / veh.drv.change_duration_s).min(1.0);
                 let w = 0.5 - 0.5 * (std::f64::consts::PI * x).cos();
                 veh.d = veh.lc_from + (veh.lc_to - veh.lc_from) * w;
+            } else if veh.lane == self.layout.lanes {
+                veh.d = self.layout.lane_d_at(veh.lane, veh.s);
             }
             let h = ((step + 1) as usize) % HISTORY;
             veh.hist_s[h] = veh.s;
@@ -262,6 +301,10 @@ impl Simulation {
             if self.recording {
                 if veh.rec.is_empty() {
                     veh.rec_first = step + 1;
+                    if !veh.counted {
+                        veh.counted = true;
+                        self.recorded += 1;
+                    }
                 }
                 veh.rec.push(Sample {
                     s: veh.s,
@@ -293,7 +336,7 @@ impl Simulation {
         if lane < self.layout.lanes {
             return true;
         }
-        matches!(self.layout.ramp, Some((a, e)) if lane == self.layout.lanes && s > a && s < e)
+        matches!(self.layout.ramp, Some(r) if lane == self.layout.lanes && s > r.gore && s < r.end)
     }
 
     /// MOBIL incentive and safety for moving slot `i` from its lane to `target`.
@@ -309,6 +352,9 @@ impl Simulation {
             return None;
         }
         let mandatory = self.layout.is_aux(lane);
+        if mandatory && self.layout.ramp.is_some_and(|r| me.s - me.drv.length < r.gore) {
+            return None;
+        }
         let a_new = Self::accel_with(&me.drv, me.v, front);
         // New follower: safety first.
         let dn = match nf {
@@ -347,7 +393,7 @@ impl Simulation {
         // Mild keep-right habit; the merge lane must be left before it ends.
         incentive += if target > lane { 0.1 } else { -0.1 };
         if mandatory {
-            let to_end = self.layout.ramp.map_or(0.0, |(_, e)| e - me.s);
+            let to_end = self.layout.ramp.map_or(0.0, |r| r.end - me.s);
             incentive = incentive.max(0.0) + 1.0 + 200.0 / to_end.max(10.0);
         }
         let need = me.drv.threshold + self.mix.change_randomness * r;
@@ -360,7 +406,8 @@ impl Simulation {
         for list in &self.lanes {
             for &i in list {
                 let v = self.veh(i);
-                if (step + v.phase) % DECISION_EVERY == 0 && !v.changing() && v.v > 1.0 {
+                let moving = v.v > 1.0 || v.lane == self.layout.lanes;
+                if (step + v.phase) % DECISION_EVERY == 0 && !v.changing() && moving {
                     candidates.push(i);
                 }
             }
@@ -457,7 +504,7 @@ impl Simulation {
             (e, 0.0)
         } else {
             match self.layout.ramp {
-                Some((a, _)) => (self.layout.lanes, a + 1.0),
+                Some(r) => (self.layout.lanes, r.entry),
                 None => return false,
             }
         };
@@ -471,12 +518,15 @@ impl Simulation {
         if follower.is_some_and(|f| self.veh(f).s > s_entry - 2.0) {
             return false;
         }
-        let mut v = drv.v0 * if lane == self.layout.lanes { 0.75 } else { 0.95 };
+        let base = drv.v0 * if lane == self.layout.lanes { 0.75 } else { 0.95 };
+        let mut v = base;
         if let Some((gap, vl)) = self.ahead_of(s, lane, leader) {
-            if gap < drv.s0 + 1.0 {
+            // Enter about as fast as the traffic ahead, with at least 70 % of the desired gap.
+            let v_gap = ((gap - drv.s0) / (0.7 * drv.t)).max(0.0);
+            if gap < drv.s0 + 1.0 || v_gap < vl.min(base) - 1.0 {
                 return false;
             }
-            v = v.min(((gap - drv.s0) / drv.t).max(0.0)).min(vl + 0.1 * gap);
+            v = base.min(vl + 1.0).min(v_gap);
         }
         let idx = self.lanes[lane].partition_point(|&j| self.veh(j).s < s);
         let veh = Vehicle {
@@ -485,7 +535,7 @@ impl Simulation {
             s,
             v,
             lane,
-            d: self.layout.lane_d(lane),
+            d: self.layout.lane_d_at(lane, s),
             lc_from: 0.0,
             lc_to: 0.0,
             lc_elapsed: f64::INFINITY,
@@ -497,6 +547,7 @@ impl Simulation {
             rng,
             rec_first: 0,
             rec: Vec::new(),
+            counted: false,
         };
         let slot = match self.free.pop() {
             Some(f) => {
