@@ -80,7 +80,11 @@ impl SpeedField {
                 }
             }
         }
-        if all == 0 { 0.0 } else { below as f64 / all as f64 }
+        if all == 0 {
+            0.0
+        } else {
+            below as f64 / all as f64
+        }
     }
 }
 
@@ -111,7 +115,7 @@ impl Default for WaveConfig {
             to_m: f64::INFINITY,
             detrend_s: 240.0,
             congested_below: 18.0,
-            min_speed: 1.0,
+            min_speed: 2.0,
             max_speed: 15.0,
             min_correlation: 0.4,
         }
@@ -152,7 +156,11 @@ fn detrend(x: &[Option<f64>], window: usize, congested_below: f64) -> Vec<f64> {
             let (a, b) = (k.saturating_sub(h), (k + h + 1).min(n));
             let mean = (prefix[b] - prefix[a]) / (b - a) as f64;
             // Free flow carries no waves: weight it out.
-            if mean > congested_below { 0.0 } else { filled[k] - mean }
+            if mean > congested_below {
+                0.0
+            } else {
+                filled[k] - mean
+            }
         })
         .collect()
 }
@@ -166,7 +174,11 @@ fn correlation(up: &[f64], down: &[f64], lag: usize) -> f64 {
         xx += x * x;
         yy += y * y;
     }
-    if xx <= 0.0 || yy <= 0.0 { 0.0 } else { xy / (xx * yy).sqrt() }
+    if xx <= 0.0 || yy <= 0.0 {
+        0.0
+    } else {
+        xy / (xx * yy).sqrt()
+    }
 }
 
 /// Measures the upstream propagation speed of stop-and-go waves; `None` when no detector pair
@@ -199,7 +211,11 @@ pub fn wave_speed(field: &SpeedField, cfg: &WaveConfig) -> Option<WaveSpeed> {
             // Parabolic refinement of the peak for sub-cell lag resolution.
             let (cm, cp) = (correlation(x, y, best.1 - 1), correlation(x, y, best.1 + 1));
             let denom = cm - 2.0 * best.0 + cp;
-            let shift = if denom < 0.0 { 0.5 * (cm - cp) / denom } else { 0.0 };
+            let shift = if denom < 0.0 {
+                0.5 * (cm - cp) / denom
+            } else {
+                0.0
+            };
             let lag_s = (best.1 as f64 + shift.clamp(-0.5, 0.5)) * field.dt;
             speeds.push(-spacing / lag_s * 3.6);
         }
@@ -220,14 +236,22 @@ pub fn wave_speed(field: &SpeedField, cfg: &WaveConfig) -> Option<WaveSpeed> {
 mod tests {
     use super::*;
 
-    /// A synthetic field: stop-and-go oscillation travelling at `c` m/s on top of 10 m/s.
+    /// A synthetic field: irregular stop-and-go dips travelling at `c` m/s through 14 m/s traffic.
     fn travelling_wave(c: f64) -> SpeedField {
         let mut f = SpeedField::new(0.0, 3000.0, 25.0, 1800.0, 1.0);
+        // Dip times at the road's far end, irregularly spaced (100–250 s apart).
+        let dips: Vec<f64> = (0..40)
+            .map(|k| -800.0 + k as f64 * 175.0 + 75.0 * ((k * 7 % 5) as f64 - 2.0) / 2.0)
+            .collect();
         for j in 0..f.n_t {
             for i in 0..f.n_s {
                 let (s, t) = (12.5 + 25.0 * i as f64, 0.5 + j as f64);
-                let phase = (t - s / c) / 150.0 * std::f64::consts::TAU;
-                f.add(s, t, 8.0 + 6.0 * phase.sin());
+                let tau = t + (3000.0 - s) / c;
+                let dip: f64 = dips
+                    .iter()
+                    .map(|d| (-((tau - d) / 25.0).powi(2)).exp())
+                    .sum();
+                f.add(s, t, 14.0 - 12.0 * dip.min(1.0));
             }
         }
         f
@@ -247,7 +271,11 @@ mod tests {
         let mut f = SpeedField::new(0.0, 2000.0, 25.0, 600.0, 1.0);
         for j in 0..f.n_t {
             for i in 0..f.n_s {
-                f.add(12.5 + 25.0 * i as f64, j as f64, 30.0 + 0.1 * ((i * 7 + j * 3) % 5) as f64);
+                f.add(
+                    12.5 + 25.0 * i as f64,
+                    j as f64,
+                    30.0 + 0.1 * ((i * 7 + j * 3) % 5) as f64,
+                );
             }
         }
         assert!(wave_speed(&f, &WaveConfig::default()).is_none());

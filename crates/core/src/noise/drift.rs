@@ -70,7 +70,10 @@ fn sample_line(line: &[DVec3], spacing: f64) -> Vec<DVec2> {
         run += l;
     }
     if let Some(last) = line.last() {
-        if out.last().is_some_and(|p| p.distance(last.truncate()) > spacing * 0.25) {
+        if out
+            .last()
+            .is_some_and(|p| p.distance(last.truncate()) > spacing * 0.25)
+        {
             out.push(last.truncate());
         }
     }

@@ -10,9 +10,9 @@ fn points_mut(kind: &mut MapFeatureKind) -> Vec<&mut DVec3> {
         MapFeatureKind::Lane(l) => l.polyline.iter_mut().collect(),
         MapFeatureKind::RoadLine(l) => l.polyline.iter_mut().collect(),
         MapFeatureKind::RoadEdge(e) => e.polyline.iter_mut().collect(),
-        MapFeatureKind::Crosswalk(p) | MapFeatureKind::SpeedBump(p) | MapFeatureKind::Driveway(p) => {
-            p.iter_mut().collect()
-        }
+        MapFeatureKind::Crosswalk(p)
+        | MapFeatureKind::SpeedBump(p)
+        | MapFeatureKind::Driveway(p) => p.iter_mut().collect(),
         MapFeatureKind::StopSign(s) => s.position.iter_mut().collect(),
         MapFeatureKind::Unset => Vec::new(),
     }

@@ -334,7 +334,11 @@ impl NoiseConfig {
     /// Sets a component's intensity. Map misalignment scales its rotation along with the offset
     /// (0.05° per 0.3 m, as in `i24-like`).
     pub fn set_intensity(&mut self, component: Component, value: f64) {
-        let v = if value.is_finite() { value.max(0.0) } else { 0.0 };
+        let v = if value.is_finite() {
+            value.max(0.0)
+        } else {
+            0.0
+        };
         match component {
             Component::SizeNoise => self.size_noise.rel_sigma = v,
             Component::HeadingNoise => self.heading_noise.sigma_rad = v,
@@ -360,11 +364,26 @@ impl NoiseConfig {
     /// Checks the shape parameters (intensities are clamped, shapes must be positive).
     pub fn validate(&self) -> Result<()> {
         let checks = [
-            ("position_jitter.correlation_s", self.position_jitter.correlation_s),
-            ("heading_noise.correlation_s", self.heading_noise.correlation_s),
-            ("calibration_drift.correlation_s", self.calibration_drift.correlation_s),
-            ("calibration_drift.pole_spacing_m", self.calibration_drift.pole_spacing_m),
-            ("calibration_drift.pole_height_m", self.calibration_drift.pole_height_m),
+            (
+                "position_jitter.correlation_s",
+                self.position_jitter.correlation_s,
+            ),
+            (
+                "heading_noise.correlation_s",
+                self.heading_noise.correlation_s,
+            ),
+            (
+                "calibration_drift.correlation_s",
+                self.calibration_drift.correlation_s,
+            ),
+            (
+                "calibration_drift.pole_spacing_m",
+                self.calibration_drift.pole_spacing_m,
+            ),
+            (
+                "calibration_drift.pole_height_m",
+                self.calibration_drift.pole_height_m,
+            ),
             ("occlusion.mean_duration_s", self.occlusion.mean_duration_s),
             ("ghosts.mean_duration_s", self.ghosts.mean_duration_s),
         ];
@@ -377,10 +396,16 @@ impl NoiseConfig {
             }
         }
         let nonneg = [
-            ("position_jitter.lateral_ratio", self.position_jitter.lateral_ratio),
+            (
+                "position_jitter.lateral_ratio",
+                self.position_jitter.lateral_ratio,
+            ),
             ("fragmentation.max_gap_s", self.fragmentation.max_gap_s),
             ("ghosts.offset_m", self.ghosts.offset_m),
-            ("map_misalignment.rotation_deg", self.map_misalignment.rotation_deg),
+            (
+                "map_misalignment.rotation_deg",
+                self.map_misalignment.rotation_deg,
+            ),
         ];
         for (name, v) in nonneg {
             if !(v.is_finite() && v >= 0.0) {

@@ -12,7 +12,9 @@ fn clean_set() -> TrajectorySet {
             id: i as i64 + 1,
             kind: MapFeatureKind::Lane(Lane::new(
                 LaneType::Freeway,
-                (0..=40).map(|k| DVec3::new(k as f64 * 50.0, y, 0.0)).collect(),
+                (0..=40)
+                    .map(|k| DVec3::new(k as f64 * 50.0, y, 0.0))
+                    .collect(),
             )),
         })
         .collect();
@@ -32,7 +34,11 @@ fn clean_set() -> TrajectorySet {
                 .collect();
             RawTrack {
                 id: 10 + i as i32,
-                object_type: if i == 3 { ObjectType::Other } else { ObjectType::Vehicle },
+                object_type: if i == 3 {
+                    ObjectType::Other
+                } else {
+                    ObjectType::Vehicle
+                },
                 first_step: first,
                 states,
             }
@@ -86,7 +92,10 @@ fn state_pairs<'a>(
 ) -> impl Iterator<Item = (&'a ObjectState, &'a ObjectState)> {
     assert_eq!(a.tracks.len(), b.tracks.len());
     a.tracks.iter().zip(&b.tracks).flat_map(|(x, y)| {
-        assert_eq!((x.id, x.first_step, x.states.len()), (y.id, y.first_step, y.states.len()));
+        assert_eq!(
+            (x.id, x.first_step, x.states.len()),
+            (y.id, y.first_step, y.states.len())
+        );
         assert_eq!(x.object_type, y.object_type);
         x.states.iter().zip(&y.states)
     })
@@ -110,11 +119,17 @@ fn clean_is_the_identity() {
 #[test]
 fn presets_parse_and_grow() {
     for c in Component::ALL {
-        let (a, b) = (NoiseConfig::i24_like().intensity(c), NoiseConfig::heavy().intensity(c));
+        let (a, b) = (
+            NoiseConfig::i24_like().intensity(c),
+            NoiseConfig::heavy().intensity(c),
+        );
         assert!(a > 0.0 && b > a, "{}: {a} vs {b}", c.name());
         assert!(c.max_intensity() > b);
     }
-    assert_eq!(NoiseConfig::preset("i24-like").unwrap(), NoiseConfig::default());
+    assert_eq!(
+        NoiseConfig::preset("i24-like").unwrap(),
+        NoiseConfig::default()
+    );
     assert!(NoiseConfig::preset("loud").is_err());
     let json = r#"{"dropped_frames": {"rate": 0.2}}"#;
     let c: NoiseConfig = serde_json::from_str(json).unwrap();
@@ -134,7 +149,10 @@ fn position_components_move_only_centres() {
         assert_eq!(out.map_features, set.map_features);
         let (mut moved, mut sq, mut n) = (0, 0.0, 0);
         for (a, b) in state_pairs(&set, &out) {
-            assert_eq!((a.size, a.heading, a.velocity, a.valid), (b.size, b.heading, b.velocity, b.valid));
+            assert_eq!(
+                (a.size, a.heading, a.velocity, a.valid),
+                (b.size, b.heading, b.velocity, b.valid)
+            );
             assert_eq!(a.center.z, b.center.z);
             if a.valid {
                 let d = (a.center - b.center).length();
@@ -147,10 +165,18 @@ fn position_components_move_only_centres() {
         }
         let rms = (sq / n as f64).sqrt();
         // (A point exactly at a pole's foot has no drift direction.)
-        assert!(moved * 100 >= n * 99, "{}: {moved} of {n} centres move", c.name());
+        assert!(
+            moved * 100 >= n * 99,
+            "{}: {moved} of {n} centres move",
+            c.name()
+        );
         // Heavy jitter: σ 1.0 m along, 0.4 m across → rms ≈ 1.08 m; drift 0.004 rad × (h²+d²)/h
         // over ≤ 50 m from a 15 m pole → a few decimetres to a metre.
-        let (lo, hi) = if c == Component::PositionJitter { (0.6, 1.6) } else { (0.02, 2.0) };
+        let (lo, hi) = if c == Component::PositionJitter {
+            (0.6, 1.6)
+        } else {
+            (0.02, 2.0)
+        };
         assert!((lo..hi).contains(&rms), "{}: rms {rms}", c.name());
     }
 }
@@ -160,7 +186,12 @@ fn jitter_is_temporally_correlated() {
     let set = clean_set();
     let out = apply_to_set(&set, &heavy(Component::PositionJitter), 5).unwrap();
     let t = (&set.tracks[0], &out.tracks[0]);
-    let e: Vec<f64> = t.0.states.iter().zip(&t.1.states).map(|(a, b)| b.center.x - a.center.x).collect();
+    let e: Vec<f64> =
+        t.0.states
+            .iter()
+            .zip(&t.1.states)
+            .map(|(a, b)| b.center.x - a.center.x)
+            .collect();
     let mean = e.iter().sum::<f64>() / e.len() as f64;
     let var: f64 = e.iter().map(|x| (x - mean).powi(2)).sum();
     let lag1: f64 = e.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum();
@@ -174,7 +205,10 @@ fn heading_noise_changes_only_headings() {
     let out = apply_to_set(&set, &heavy(Component::HeadingNoise), 3).unwrap();
     let mut changed = 0;
     for (a, b) in state_pairs(&set, &out) {
-        assert_eq!((a.center, a.size, a.velocity, a.valid), (b.center, b.size, b.velocity, b.valid));
+        assert_eq!(
+            (a.center, a.size, a.velocity, a.valid),
+            (b.center, b.size, b.velocity, b.valid)
+        );
         changed += usize::from(a.heading != b.heading);
         assert!((a.heading - b.heading).abs() < 0.5);
     }
@@ -188,7 +222,10 @@ fn size_noise_changes_only_sizes() {
     let out = apply_to_set(&set, &heavy(Component::SizeNoise), 3).unwrap();
     let mut changed = 0;
     for (a, b) in state_pairs(&set, &out) {
-        assert_eq!((a.center, a.heading, a.velocity, a.valid), (b.center, b.heading, b.velocity, b.valid));
+        assert_eq!(
+            (a.center, a.heading, a.velocity, a.valid),
+            (b.center, b.heading, b.velocity, b.valid)
+        );
         changed += usize::from(a.size != b.size);
         assert!(b.size.min_element() > 0.0);
     }
@@ -198,19 +235,30 @@ fn size_noise_changes_only_sizes() {
 #[test]
 fn dropped_frames_and_occlusion_only_flip_validity() {
     let set = clean_set();
-    for (c, lo, hi) in [(Component::DroppedFrames, 0.03, 0.07), (Component::Occlusion, 0.005, 0.2)] {
+    for (c, lo, hi) in [
+        (Component::DroppedFrames, 0.03, 0.07),
+        (Component::Occlusion, 0.005, 0.2),
+    ] {
         let out = apply_to_set(&set, &heavy(c), 11).unwrap();
         let (mut flipped, mut valid) = (0usize, 0usize);
         for (a, b) in state_pairs(&set, &out) {
             let mut a2 = *a;
             a2.valid = b.valid;
             assert_eq!(&a2, b, "{}: only validity may change", c.name());
-            assert!(!b.valid || a.valid, "{}: never makes a state valid", c.name());
+            assert!(
+                !b.valid || a.valid,
+                "{}: never makes a state valid",
+                c.name()
+            );
             valid += usize::from(a.valid);
             flipped += usize::from(a.valid && !b.valid);
         }
         let frac = flipped as f64 / valid as f64;
-        assert!((lo..hi).contains(&frac), "{}: dropped fraction {frac}", c.name());
+        assert!(
+            (lo..hi).contains(&frac),
+            "{}: dropped fraction {frac}",
+            c.name()
+        );
         assert_eq!(out.map_features, set.map_features);
     }
 }
@@ -219,7 +267,11 @@ fn dropped_frames_and_occlusion_only_flip_validity() {
 fn fragmentation_splits_tracks_without_changing_states() {
     let set = clean_set();
     let out = apply_to_set(&set, &heavy(Component::Fragmentation), 2).unwrap();
-    assert!(out.tracks.len() > set.tracks.len(), "{} pieces", out.tracks.len());
+    assert!(
+        out.tracks.len() > set.tracks.len(),
+        "{} pieces",
+        out.tracks.len()
+    );
     let mut ids: Vec<i32> = out.tracks.iter().map(|t| t.id).collect();
     ids.sort_unstable();
     ids.dedup();
@@ -234,7 +286,8 @@ fn fragmentation_splits_tracks_without_changing_states() {
                 o.object_type == piece.object_type
                     && piece.first_step >= o.first_step
                     && piece.end_step() <= o.end_step()
-                    && o.states[piece.first_step - o.first_step..][..piece.states.len()] == piece.states[..]
+                    && o.states[piece.first_step - o.first_step..][..piece.states.len()]
+                        == piece.states[..]
             })
             .collect();
         assert_eq!(owners.len(), 1, "piece {} has one source", piece.id);
@@ -244,7 +297,11 @@ fn fragmentation_splits_tracks_without_changing_states() {
     assert!(covered <= total && covered > total * 9 / 10);
     // The first piece keeps its id, so scenario indices stay meaningful.
     for t in &set.tracks {
-        assert!(out.tracks.iter().any(|p| p.id == t.id && p.first_step == t.first_step));
+        assert!(
+            out.tracks
+                .iter()
+                .any(|p| p.id == t.id && p.first_step == t.first_step)
+        );
     }
 }
 
@@ -271,14 +328,21 @@ fn map_misalignment_moves_only_the_map() {
     assert_ne!(out.map_features, set.map_features);
     // Rigid motion: distances between map points are preserved.
     let pts = |s: &TrajectorySet| -> Vec<DVec3> {
-        s.map_features.iter().flat_map(|f| f.kind.points().to_vec()).collect()
+        s.map_features
+            .iter()
+            .flat_map(|f| f.kind.points().to_vec())
+            .collect()
     };
     let (a, b) = (pts(&set), pts(&out));
     for i in [0, 5, 40, 81] {
         let (da, db) = (a[i].distance(a[0]), b[i].distance(b[0]));
         assert!((da - db).abs() < 1e-6);
     }
-    let shift = a.iter().zip(&b).map(|(p, q)| p.distance(*q)).fold(0.0, f64::max);
+    let shift = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| p.distance(*q))
+        .fold(0.0, f64::max);
     assert!(shift > 0.01 && shift < 10.0, "{shift}");
 }
 

@@ -11,7 +11,11 @@ use glam::DVec3;
 use rand::Rng;
 
 fn next_free_id(tracks: &[RawTrack]) -> i32 {
-    tracks.iter().map(|t| t.id).max().map_or(0, |m| m.saturating_add(1))
+    tracks
+        .iter()
+        .map(|t| t.id)
+        .max()
+        .map_or(0, |m| m.saturating_add(1))
 }
 
 /// Splits tracks at random steps; the first piece keeps the id, later pieces get new ones.

@@ -59,7 +59,11 @@ impl Demand {
         };
         for &(x, y) in &self.shape[1..] {
             if m <= x {
-                let f = if x > prev.0 { (m - prev.0) / (x - prev.0) } else { 1.0 };
+                let f = if x > prev.0 {
+                    (m - prev.0) / (x - prev.0)
+                } else {
+                    1.0
+                };
                 return (prev.1 + (y - prev.1) * f).clamp(0.0, 1.0);
             }
             prev = (x, y);
@@ -82,9 +86,14 @@ impl Demand {
         let ok = self.cycle_min > 0.0
             && self.shape.len() >= 2
             && self.shape.windows(2).all(|w| w[1].0 >= w[0].0)
-            && [self.main_free_vph, self.main_peak_vph, self.ramp_free_vph, self.ramp_peak_vph]
-                .iter()
-                .all(|v| v.is_finite() && *v >= 0.0 && *v <= 36_000.0);
+            && [
+                self.main_free_vph,
+                self.main_peak_vph,
+                self.ramp_free_vph,
+                self.ramp_peak_vph,
+            ]
+            .iter()
+            .all(|v| v.is_finite() && *v >= 0.0 && *v <= 36_000.0);
         if ok {
             Ok(())
         } else {
@@ -108,7 +117,10 @@ mod tests {
         assert!((d.level(11.0 * 60.0) - 0.5).abs() < 1e-9);
         assert_eq!(d.ramp_vph(80.0 * 60.0), d.ramp_vph(20.0 * 60.0));
         assert!(d.validate().is_ok());
-        let bad = Demand { cycle_min: 0.0, ..Demand::default() };
+        let bad = Demand {
+            cycle_min: 0.0,
+            ..Demand::default()
+        };
         assert!(bad.validate().is_err());
     }
 }

@@ -71,15 +71,18 @@ pub struct DriverMix {
 
 impl Default for DriverMix {
     /// Freeway drivers in the ranges of Treiber & Kesting (v0 29–36 m/s free flow on I-24).
-    /// The mean jam spacing (length + s0 ≈ 8 m) over the congested headway (≈ 1.5 s) sets
-    /// the stop-and-go wave speed near −(l + s0)/T ≈ −5 m/s ≈ −18 km/h.
+    /// The wave speed is about −(jam spacing)/(departure interval out of a jam): with a mean
+    /// jam spacing l + s0 ≈ 8 m (12 % trucks), vehicles must leave a jam every ≈ 1.6 s for
+    /// −18 km/h. The departure interval grows with the perception delay and shrinks with the
+    /// acceleration, so those two were set (delay 0.1–0.4 s, car a ≈ 1.8 m/s²) until the
+    /// measured speed sat inside the empirical 15–20 km/h (−17.8 km/h on the 1 h default).
     fn default() -> Self {
         DriverMix {
             car: ClassParams {
                 desired_speed: Clipped::new(32.5, 1.8, 29.0, 36.5),
                 time_headway: Clipped::new(1.4, 0.25, 0.9, 2.2),
                 min_gap: Clipped::new(2.2, 0.5, 1.2, 3.5),
-                accel: Clipped::new(1.1, 0.25, 0.6, 1.8),
+                accel: Clipped::new(1.8, 0.3, 1.0, 2.6),
                 decel: Clipped::new(1.8, 0.35, 1.2, 3.0),
                 length: Clipped::new(4.7, 0.4, 3.8, 5.8),
                 width: Clipped::new(1.85, 0.1, 1.6, 2.1),
@@ -89,14 +92,14 @@ impl Default for DriverMix {
                 desired_speed: Clipped::new(28.0, 1.2, 25.0, 31.0),
                 time_headway: Clipped::new(1.7, 0.25, 1.2, 2.4),
                 min_gap: Clipped::new(3.0, 0.5, 2.0, 4.5),
-                accel: Clipped::new(0.6, 0.12, 0.35, 0.9),
+                accel: Clipped::new(0.8, 0.15, 0.5, 1.1),
                 decel: Clipped::new(1.5, 0.2, 1.0, 2.0),
                 length: Clipped::new(15.5, 2.5, 9.0, 19.0),
                 width: Clipped::new(2.55, 0.05, 2.4, 2.6),
                 height: Clipped::new(3.8, 0.3, 3.0, 4.2),
             },
             truck_share: 0.12,
-            reaction_delay_s: (0.4, 1.0),
+            reaction_delay_s: (0.1, 0.4),
             accel_noise: (0.08, 0.25),
             accel_noise_correlation_s: 1.5,
             politeness: (0.0, 0.6),
@@ -128,7 +131,11 @@ pub struct Driver {
 }
 
 fn uniform(rng: &mut impl Rng, (lo, hi): (f64, f64)) -> f64 {
-    if hi > lo { rng.random_range(lo..hi) } else { lo }
+    if hi > lo {
+        rng.random_range(lo..hi)
+    } else {
+        lo
+    }
 }
 
 impl DriverMix {
@@ -178,8 +185,8 @@ impl Driver {
         let acc = match vl {
             None => self.a * free,
             Some(vl) => {
-                let s_star =
-                    self.s0 + (v * self.t + v * (v - vl) / (2.0 * (self.a * self.b).sqrt())).max(0.0);
+                let s_star = self.s0
+                    + (v * self.t + v * (v - vl) / (2.0 * (self.a * self.b).sqrt())).max(0.0);
                 let inter = 1.0 - (s_star / gap.max(0.1)).powi(2);
                 self.a * free.min(inter)
             }

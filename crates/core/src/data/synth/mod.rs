@@ -4,6 +4,7 @@
 //! free flow. The run is handed out in time chunks of clean [`TrajectorySet`]s (memory stays
 //! bounded however long the run), plus a [`SpeedField`] of the whole run.
 
+pub mod dataset;
 pub mod demand;
 pub mod driver;
 pub mod sim;
@@ -91,7 +92,10 @@ impl SynthConfig {
             ));
         }
         if !(pos(self.road.length) && self.road.lanes >= 1 && self.road.lanes <= 8) {
-            return Err(Error::invalid("synthetic road", "needs 1–8 lanes and a positive length"));
+            return Err(Error::invalid(
+                "synthetic road",
+                "needs 1–8 lanes and a positive length",
+            ));
         }
         if let Some(r) = self.road.on_ramp {
             if r.position - self.road.ramp_approach < 0.0
@@ -190,7 +194,13 @@ pub fn run(
     let total = warm + (cfg.duration_s / dt).round() as u64;
     let chunk = ((cfg.chunk_s / dt).round() as u64).max(1);
     let layout = cfg.layout();
-    let mut field = SpeedField::new(0.0, layout.length, cfg.field_ds, cfg.duration_s, cfg.field_dt);
+    let mut field = SpeedField::new(
+        0.0,
+        layout.length,
+        cfg.field_ds,
+        cfg.duration_s,
+        cfg.field_dt,
+    );
     let (mut n_samples, mut speed_sum, mut slow) = (0u64, 0.0f64, 0u64);
     let mut chunks = 0usize;
     let mut chunk_start = warm + 1;
@@ -213,7 +223,10 @@ pub fn run(
             if (k - warm) % chunk == 0 || k == total {
                 let name = format!("synth-seed{}-chunk{chunks:04}", cfg.seed);
                 let set = to_set(&freeway, sim.take_records(), name, chunk_start);
-                on_chunk(SynthChunk { index: chunks, clean: set })?;
+                on_chunk(SynthChunk {
+                    index: chunks,
+                    clean: set,
+                })?;
                 chunks += 1;
                 chunk_start = k + 1;
             }
@@ -229,9 +242,166 @@ pub fn run(
     progress(1.0);
     Ok(SynthOutcome {
         vehicles,
-        mean_speed: if n_samples > 0 { speed_sum / n_samples as f64 } else { 0.0 },
-        share_below_3: if n_samples > 0 { slow as f64 / n_samples as f64 } else { 0.0 },
+        mean_speed: if n_samples > 0 {
+            speed_sum / n_samples as f64
+        } else {
+            0.0
+        },
+        share_below_3: if n_samples > 0 {
+            slow as f64 / n_samples as f64
+        } else {
+            0.0
+        },
         field,
         chunks,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::waves::{WaveConfig, wave_speed};
+
+    /// A shortened I-24 road (3.2 km, merge at 2.4 km) under constant rush-hour demand.
+    fn short_congested(seed: u64, minutes: f64) -> SynthConfig {
+        let mut c = SynthConfig::i24(seed, minutes / 60.0);
+        c.road.length = 3200.0;
+        c.road.on_ramp = Some(RampSpec {
+            position: 2400.0,
+            length: 250.0,
+            taper: 80.0,
+        });
+        c.warmup_s = 120.0;
+        c.demand = Demand::constant_peak(1750.0, 900.0);
+        c
+    }
+
+    fn collect(cfg: &SynthConfig) -> (Vec<TrajectorySet>, SynthOutcome) {
+        let mut sets = Vec::new();
+        let out = run(
+            cfg,
+            |c| {
+                sets.push(c.clean);
+                Ok(())
+            },
+            |_| {},
+        )
+        .unwrap();
+        (sets, out)
+    }
+
+    #[test]
+    fn stop_and_go_waves_travel_upstream_at_empirical_speed() {
+        let cfg = short_congested(3, 25.0);
+        let (_, out) = collect(&cfg);
+        // Congestion with slow wave troughs upstream of the merge, free flow downstream of it.
+        let (slow, free) = (
+            out.field.share_below(8.0),
+            1.0 - out.field.share_below(25.0),
+        );
+        assert!(slow > 0.03 && free > 0.1, "slow {slow}, free {free}");
+        let w = wave_speed(
+            &out.field,
+            &WaveConfig {
+                to_m: 2300.0,
+                ..WaveConfig::default()
+            },
+        )
+        .expect("waves are measurable");
+        // data.md §3: stop-and-go waves travel upstream at about 15–20 km/h.
+        assert!((-20.5..=-14.5).contains(&w.kmh), "wave speed {w:?}");
+        assert!(w.pairs >= 10, "{w:?}");
+    }
+
+    #[test]
+    fn runs_are_seeded_and_physical() {
+        let cfg = short_congested(5, 6.0);
+        let (a, out) = collect(&cfg);
+        let (b, _) = collect(&cfg);
+        assert_eq!(a, b, "same seed, same trajectories");
+        let (c, _) = collect(&short_congested(6, 6.0));
+        assert_ne!(a, c, "seeds differ");
+        assert_eq!(out.chunks, 2);
+        assert!(out.vehicles > 300, "{}", out.vehicles);
+        let fw = Freeway::build(cfg.road.clone());
+        let (mut trucks, mut cars, mut lane_changes) = (0, 0, 0);
+        for set in &a {
+            for t in &set.tracks {
+                assert!(t.states.iter().all(|s| s.valid));
+                let len = t.states[0].size.x;
+                if len > 8.0 {
+                    trucks += 1
+                } else {
+                    cars += 1
+                }
+                let mut last_lane = None;
+                for w in t.states.windows(2) {
+                    let v = w[1].velocity.length();
+                    assert!((0.0..40.0).contains(&v), "speed {v}");
+                    // 10 Hz, moving forward along the road.
+                    let (s0, _) = fw.to_road(w[0].center.truncate());
+                    let (s1, d1) = fw.to_road(w[1].center.truncate());
+                    assert!(s1 - s0 > -1e-6 && s1 - s0 < 4.0, "step {}", s1 - s0);
+                    let lane = (-d1 / fw.spec.lane_width).floor() as i64;
+                    if last_lane.is_some_and(|l| l != lane) {
+                        lane_changes += 1;
+                    }
+                    last_lane = Some(lane);
+                }
+            }
+        }
+        let share = trucks as f64 / (trucks + cars) as f64;
+        assert!((0.06..0.16).contains(&share), "truck share {share}");
+        assert!(lane_changes > 50, "{lane_changes} lane changes");
+    }
+
+    #[test]
+    fn no_two_vehicles_overlap_in_a_lane() {
+        let cfg = short_congested(8, 8.0);
+        let mut sim = Simulation::new(&cfg);
+        let mut min_gap = f64::INFINITY;
+        for _ in 0..((cfg.total_s() / sim::DT) as usize) {
+            sim.advance();
+            let mut by_lane: Vec<Vec<(f64, f64)>> = vec![Vec::new(); cfg.road.lanes + 1];
+            sim.for_each_vehicle(|s, len, lane, _| by_lane[lane].push((s, len)));
+            for lane in &by_lane {
+                for w in lane.windows(2) {
+                    min_gap = min_gap.min((w[1].0 - w[1].1) - w[0].0);
+                }
+            }
+        }
+        assert!(min_gap > 0.0, "bumper-to-bumper gap {min_gap}");
+    }
+
+    #[test]
+    fn drivers_are_heterogeneous() {
+        let mix = DriverMix::default();
+        let mut rng = crate::noise::rng::stream(1, 2, 3);
+        let d: Vec<_> = (0..2000).map(|_| mix.sample(&mut rng, 0.1, 15)).collect();
+        let sd = |f: &dyn Fn(&driver::Driver) -> f64| {
+            let m = d.iter().map(f).sum::<f64>() / d.len() as f64;
+            (d.iter().map(|x| (f(x) - m).powi(2)).sum::<f64>() / d.len() as f64).sqrt()
+        };
+        assert!(sd(&|x| x.v0) > 1.5);
+        assert!(sd(&|x| x.t) > 0.15);
+        assert!(sd(&|x| x.a) > 0.2);
+        let cars: Vec<_> = d.iter().filter(|x| !x.truck).collect();
+        assert!(cars.iter().all(|x| (29.0..=36.5).contains(&x.v0)));
+        assert!(d.iter().any(|x| x.delay_steps != d[0].delay_steps));
+    }
+
+    #[test]
+    fn bad_configs_are_rejected() {
+        let mut c = SynthConfig::i24(1, 0.1);
+        c.duration_s = -1.0;
+        assert!(c.validate().is_err());
+        let mut c = SynthConfig::i24(1, 0.1);
+        c.road.on_ramp = Some(RampSpec {
+            position: 6400.0,
+            length: 250.0,
+            taper: 80.0,
+        });
+        assert!(c.validate().is_err());
+        assert!(run(&c, |_| Ok(()), |_| {}).is_err());
+    }
 }

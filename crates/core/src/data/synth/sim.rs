@@ -2,9 +2,9 @@
 //! Lanes are kept sorted by position, so leaders are neighbours in a lane list and adjacent-lane
 //! gaps are binary searches: a step costs O(n) plus O(n log n) for the lane-change checks.
 
+use super::SynthConfig;
 use super::demand::Demand;
 use super::driver::{Driver, DriverMix, MAX_BRAKE};
-use super::SynthConfig;
 use crate::noise::rng::{normal, stream};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -191,7 +191,10 @@ impl Simulation {
 
     /// Vehicles per lane (the auxiliary lane last) and vehicles waiting at each entry.
     pub fn occupancy(&self) -> (Vec<usize>, Vec<f64>) {
-        (self.lanes.iter().map(Vec::len).collect(), self.pending.clone())
+        (
+            self.lanes.iter().map(Vec::len).collect(),
+            self.pending.clone(),
+        )
     }
 
     /// Distinct vehicles recorded so far.
@@ -205,7 +208,9 @@ impl Simulation {
     }
 
     fn veh(&self, slot: usize) -> &Vehicle {
-        self.slots[slot].as_ref().expect("lane lists hold live slots")
+        self.slots[slot]
+            .as_ref()
+            .expect("lane lists hold live slots")
     }
 
     /// Calls `f(front s, length, lane, v)` for every vehicle.
@@ -352,7 +357,12 @@ impl Simulation {
             return None;
         }
         let mandatory = self.layout.is_aux(lane);
-        if mandatory && self.layout.ramp.is_some_and(|r| me.s - me.drv.length < r.gore) {
+        if mandatory
+            && self
+                .layout
+                .ramp
+                .is_some_and(|r| me.s - me.drv.length < r.gore)
+        {
             return None;
         }
         let a_new = Self::accel_with(&me.drv, me.v, front);
@@ -365,7 +375,11 @@ impl Simulation {
                     return None;
                 }
                 let after = Self::accel_with(&fv.drv, fv.v, Some((gap_back, me.v)));
-                let limit = if mandatory { SAFE_DECEL + 1.0 } else { SAFE_DECEL };
+                let limit = if mandatory {
+                    SAFE_DECEL + 1.0
+                } else {
+                    SAFE_DECEL
+                };
                 if after < -limit {
                     return None;
                 }
@@ -518,7 +532,12 @@ impl Simulation {
         if follower.is_some_and(|f| self.veh(f).s > s_entry - 2.0) {
             return false;
         }
-        let base = drv.v0 * if lane == self.layout.lanes { 0.75 } else { 0.95 };
+        let base = drv.v0
+            * if lane == self.layout.lanes {
+                0.75
+            } else {
+                0.95
+            };
         let mut v = base;
         if let Some((gap, vl)) = self.ahead_of(s, lane, leader) {
             // Enter about as fast as the traffic ahead, with at least 70 % of the desired gap.

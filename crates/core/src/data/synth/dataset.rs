@@ -1,0 +1,245 @@
+//! The built-in dataset end to end: simulate, split in time, corrupt train/val with ψ, keep test
+//! clean, cut scenarios with the I24-MSD pipeline and write TFRecord shards plus `summary.json`.
+//! Shards are written chunk by chunk, so memory stays bounded for long runs.
+
+use super::{SynthConfig, SynthOutcome, run};
+use crate::data::pipeline::{
+    FilterSummary, PipelineConfig, Split, SplitConfig, build_scenarios_with, split_by_time,
+};
+use crate::data::waves::{WaveConfig, WaveSpeed, wave_speed};
+use crate::error::{Error, Result};
+use crate::io::tfrecord::RecordWriter;
+use crate::noise::{NoiseConfig, apply_to_set};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Options of [`generate`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetConfig {
+    pub synth: SynthConfig,
+    /// ψ for train and val (test stays clean).
+    pub noise: NoiseConfig,
+    pub pipeline: PipelineConfig,
+    pub split: SplitConfig,
+    /// Scenarios per shard file.
+    pub per_shard: usize,
+}
+
+impl DatasetConfig {
+    /// The I-24-like default for `hours` of recorded traffic.
+    pub fn i24(seed: u64, hours: f64, noise: NoiseConfig) -> Self {
+        let synth = SynthConfig::i24(seed, hours);
+        DatasetConfig {
+            pipeline: PipelineConfig {
+                lane_width: synth.road.lane_width,
+                ..PipelineConfig::default()
+            },
+            split: SplitConfig {
+                block_seconds: synth.chunk_s,
+                ..SplitConfig::default()
+            },
+            synth,
+            noise,
+            per_shard: 500,
+        }
+    }
+}
+
+/// Counts per split.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SplitCounts {
+    pub scenarios: usize,
+    pub shards: usize,
+    /// Seconds of recorded time assigned to the split.
+    pub seconds: f64,
+    pub noisy: bool,
+}
+
+/// What `summary.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetSummary {
+    pub seed: u64,
+    pub hours: f64,
+    pub splits: BTreeMap<String, SplitCounts>,
+    /// Distinct simulated vehicles.
+    pub vehicles: usize,
+    /// Mean speed over all simulated samples, m/s.
+    pub mean_speed_mps: f64,
+    /// Share of simulated samples below 3 m/s.
+    pub share_below_3mps: f64,
+    /// Measured upstream speed of stop-and-go waves (None when no waves were found).
+    pub wave_speed: Option<WaveSpeed>,
+    /// Pipeline filter counts, all splits together.
+    pub filters: FilterSummary,
+    pub noise: NoiseConfig,
+    /// Wall-clock seconds the generation took.
+    pub generation_seconds: f64,
+}
+
+/// A shard writer that rolls over every `per_shard` scenarios; files get their final
+/// `{split}.tfrecord-{i:05}-of-{n:05}` names once the total is known.
+struct ShardSink {
+    dir: PathBuf,
+    split: Split,
+    per_shard: usize,
+    current: Option<(RecordWriter<BufWriter<File>>, PathBuf)>,
+    done: Vec<PathBuf>,
+    count: usize,
+}
+
+impl ShardSink {
+    fn new(dir: &Path, split: Split, per_shard: usize) -> Self {
+        ShardSink {
+            dir: dir.to_path_buf(),
+            split,
+            per_shard: per_shard.max(1),
+            current: None,
+            done: Vec::new(),
+            count: 0,
+        }
+    }
+
+    fn push(&mut self, payload: &[u8]) -> Result<()> {
+        if self.current.is_none() {
+            let path = self
+                .dir
+                .join(format!(".{}.part{:05}", self.split.name(), self.done.len()));
+            let f = File::create(&path).map_err(|e| Error::io(&path, e))?;
+            self.current = Some((RecordWriter::new(BufWriter::new(f)), path));
+        }
+        let (w, path) = self.current.as_mut().expect("opened above");
+        w.write_record(payload)
+            .map_err(|e| Error::io(path.as_path(), e))?;
+        self.count += 1;
+        if w.records() >= self.per_shard {
+            self.close()?;
+        }
+        Ok(())
+    }
+
+    fn close(&mut self) -> Result<()> {
+        if let Some((w, path)) = self.current.take() {
+            let mut f = w.finish().map_err(|e| Error::io(&path, e))?;
+            f.flush().map_err(|e| Error::io(&path, e))?;
+            self.done.push(path);
+        }
+        Ok(())
+    }
+
+    /// Renames the parts to their final names; returns the shard count.
+    fn finish(mut self) -> Result<usize> {
+        self.close()?;
+        let n = self.done.len();
+        for (i, part) in self.done.iter().enumerate() {
+            let name = format!("{}.tfrecord-{i:05}-of-{n:05}", self.split.name());
+            let dst = self.dir.join(name);
+            std::fs::rename(part, &dst).map_err(|e| Error::io(&dst, e))?;
+        }
+        Ok(n)
+    }
+}
+
+/// Simulates, corrupts and writes the dataset into `dir`; `progress` gets 0..1.
+/// Returns the summary (also written as `dir/summary.json`) and the run's speed field.
+pub fn generate(
+    cfg: &DatasetConfig,
+    dir: &Path,
+    progress: impl FnMut(f64),
+) -> Result<(DatasetSummary, SynthOutcome)> {
+    let started = std::time::Instant::now();
+    cfg.noise.validate()?;
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut sinks: Vec<ShardSink> = Split::ALL
+        .iter()
+        .map(|&s| ShardSink::new(dir, s, cfg.per_shard))
+        .collect();
+    let mut seconds = [0.0f64; 3];
+    let mut filters = FilterSummary::default();
+    let outcome = run(
+        &cfg.synth,
+        |chunk| {
+            let clean = chunk.clean;
+            let ranges = split_by_time(&clean, &cfg.split);
+            let needs_noise = ranges.iter().any(|(s, _)| *s != Split::Test);
+            let noisy = if needs_noise {
+                Some(apply_to_set(
+                    &clean,
+                    &cfg.noise,
+                    cfg.synth.seed ^ chunk.index as u64,
+                )?)
+            } else {
+                None
+            };
+            for (split, range) in ranges {
+                let k = split as usize;
+                seconds[k] += range.len() as f64 * crate::scenario::STEP_SECONDS;
+                let source = match (split, &noisy) {
+                    (Split::Test, _) | (_, None) => &clean,
+                    (_, Some(n)) => n,
+                };
+                let pc = PipelineConfig {
+                    step_range: Some(range),
+                    ..cfg.pipeline.clone()
+                };
+                let mut failure = None;
+                let sum = build_scenarios_with(source, &pc, &mut |scn| {
+                    if failure.is_none() {
+                        failure = sinks[k].push(&scn.encode()).err();
+                    }
+                });
+                if let Some(e) = failure {
+                    return Err(e);
+                }
+                filters.merge(&sum);
+            }
+            Ok(())
+        },
+        progress,
+    )?;
+    let mut splits = BTreeMap::new();
+    for (k, sink) in sinks.into_iter().enumerate() {
+        let split = sink.split;
+        let scenarios = sink.count;
+        let shards = sink.finish()?;
+        splits.insert(
+            split.name().to_string(),
+            SplitCounts {
+                scenarios,
+                shards,
+                seconds: seconds[k],
+                noisy: split != Split::Test && !cfg.noise.is_clean(),
+            },
+        );
+    }
+    let summary = DatasetSummary {
+        seed: cfg.synth.seed,
+        hours: cfg.synth.duration_s / 3600.0,
+        splits,
+        vehicles: outcome.vehicles,
+        mean_speed_mps: outcome.mean_speed,
+        share_below_3mps: outcome.share_below_3,
+        wave_speed: measure_waves(&cfg.synth, &outcome),
+        filters,
+        noise: cfg.noise,
+        generation_seconds: started.elapsed().as_secs_f64(),
+    };
+    let json = serde_json::to_vec_pretty(&summary)
+        .map_err(|e| Error::invalid("summary", e.to_string()))?;
+    crate::io::write_atomic(&dir.join("summary.json"), &json)?;
+    Ok((summary, outcome))
+}
+
+/// Wave speed upstream of the merge (the stretch where the queue and its waves live).
+pub fn measure_waves(cfg: &SynthConfig, outcome: &SynthOutcome) -> Option<WaveSpeed> {
+    let to = cfg.road.on_ramp.map_or(cfg.road.length, |r| r.position) - 100.0;
+    wave_speed(
+        &outcome.field,
+        &WaveConfig {
+            to_m: to,
+            ..WaveConfig::default()
+        },
+    )
+}
