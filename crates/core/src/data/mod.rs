@@ -59,3 +59,6 @@ impl TrajectorySet {
             .unwrap_or(0)
     }
 }
+
+pub mod synth;
+pub mod waves;
