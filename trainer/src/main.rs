@@ -3,6 +3,7 @@
 
 mod inspect;
 mod progress;
+mod vocab;
 
 use clap::{Parser, Subcommand};
 
@@ -19,6 +20,8 @@ struct Cli {
 enum Command {
     /// Summarise scenario TFRecord files: counts, ids, steps, tracks and map features by type.
     Inspect(inspect::Args),
+    /// Build the k-disks motion vocabulary (SMART tokens) and report its reconstruction error.
+    Vocab(vocab::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -32,6 +35,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect(a) => inspect::run(a),
+        Command::Vocab(a) => vocab::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -302,3 +302,180 @@ pub fn detokenize(vocab: &MotionVocab, start: TokenPose, tokens: &[u32]) -> Vec<
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tokenizer::synthetic::freeway_scenario;
+    use crate::tokenizer::vocab::{MotionToken, VocabConfig};
+    use crate::tokenizer::{VEHICLE_BOX, contour_distance};
+
+    /// Straight tokens at 0, 1, …, 40 m/s.
+    fn straight_vocab() -> MotionVocab {
+        let tokens = (0..=40)
+            .map(|v| MotionToken {
+                poses: std::array::from_fn(|f| {
+                    TokenPose::new(v as f32 * 0.1 * (f + 1) as f32, 0.0, 0.0)
+                }),
+            })
+            .collect();
+        MotionVocab::from_tokens(tokens, VocabConfig::default()).unwrap()
+    }
+
+    /// One vehicle at `speed` m/s along heading `heading`.
+    fn straight_scenario(speed: f64, heading: f32) -> Scenario {
+        let mut sc = freeway_scenario(1, 1, (30.0, 30.0));
+        let (s, c) = (heading as f64).sin_cos();
+        for (i, st) in sc.tracks[0].states.iter_mut().enumerate() {
+            let d = speed * 0.1 * i as f64;
+            st.center.x = 10.0 + c * d;
+            st.center.y = -5.0 + s * d;
+            st.heading = heading;
+            st.velocity = glam::Vec2::new((c * speed) as f32, (s * speed) as f32);
+        }
+        sc
+    }
+
+    fn truth(sc: &Scenario, a: usize, step: usize) -> TokenPose {
+        let s = &sc.tracks[a].states[step];
+        TokenPose::new(s.center.x as f32, s.center.y as f32, s.heading)
+    }
+
+    #[test]
+    fn closed_loop_matching_does_not_drift_unlike_open_loop() {
+        // 30.3 m/s: 15.15 m per token, between the 15.0 and 15.5 m tokens.
+        let sc = straight_scenario(30.3, 0.3);
+        let vocab = straight_vocab();
+        let toks = tokenize_agents(&sc, &vocab, &[0]);
+        assert_eq!(toks.num_tokens(), 18);
+        assert!(toks.valid[0].iter().all(|v| *v));
+        let mut closed_max = 0f32;
+        for k in 0..=18 {
+            closed_max = closed_max.max(toks.poses[0][k].distance(truth(&sc, 0, 5 * k)));
+        }
+        // Closed loop alternates 15.0 / 15.5 m tokens: never more than half a step (0.25 m) off.
+        assert!(closed_max <= 0.25 + 1e-3, "closed-loop error {closed_max}");
+        let used: std::collections::BTreeSet<u32> = toks.tokens[0].iter().copied().collect();
+        assert_eq!(used, [30u32, 31].into_iter().collect());
+
+        // Open loop: match every token from the raw pose, then chain the tokens.
+        let open: Vec<u32> = (0..18)
+            .map(|k| vocab.nearest_end(truth(&sc, 0, 5 * k), truth(&sc, 0, 5 * k + 5)) as u32)
+            .collect();
+        let poses = detokenize(&vocab, truth(&sc, 0, 0), &open);
+        let open_end = poses[89].distance(truth(&sc, 0, 90));
+        assert!(
+            (open_end - 18.0 * 0.15).abs() < 0.01,
+            "open-loop drift {open_end}"
+        );
+        assert!(open_end > 10.0 * closed_max);
+    }
+
+    #[test]
+    fn closed_loop_error_stays_bounded_on_freeway_manoeuvres() {
+        let train: Vec<Scenario> = (0..6)
+            .map(|i| freeway_scenario(100 + i, 30, (25.0, 36.0)))
+            .collect();
+        let vocab = MotionVocab::build(
+            &train,
+            &VocabConfig {
+                size: 256,
+                max_samples: 20_000,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let test = freeway_scenario(999, 40, (25.0, 36.0));
+        let agents = vehicle_agents(&test);
+        let toks = tokenize_agents(&test, &vocab, &agents);
+        let [l, w] = VEHICLE_BOX;
+        let mut worst = 0f32;
+        let (mut early, mut late) = (0f32, 0f32);
+        for a in 0..toks.len() {
+            for k in 0..=18 {
+                let t = truth(&test, toks.track_indices[a], 5 * k);
+                let d = contour_distance(&toks.poses[a][k].contour(l, w), &t.contour(l, w)) / 4.0;
+                worst = worst.max(d);
+                if k <= 6 {
+                    early = early.max(d);
+                } else if k >= 12 {
+                    late = late.max(d);
+                }
+            }
+        }
+        let bound = 2.0 * vocab.disk_radius_used + 0.05;
+        assert!(worst <= bound, "worst mean corner error {worst} > {bound}");
+        assert!(late <= early + bound, "late {late} vs early {early}: drift");
+    }
+
+    #[test]
+    fn gaps_restart_from_the_next_observed_pose() {
+        let mut sc = straight_scenario(30.3, 0.0);
+        // Long gap 30..=49 (20 steps), short gap 61..=63, track first seen at step 3.
+        for t in (0..3).chain(30..50).chain(61..64) {
+            sc.tracks[0].states[t].valid = false;
+        }
+        let vocab = straight_vocab();
+        let toks = tokenize_agents(&sc, &vocab, &[0]);
+        let v = &toks.valid[0];
+        // Boundary 0 is extrapolated back from step 3; boundaries 6..=9 (steps 30..45) are missing.
+        assert!(toks.pose_valid[0][0]);
+        assert!(
+            (toks.poses[0][0].x - 10.0).abs() < 1e-3,
+            "{:?}",
+            toks.poses[0][0]
+        );
+        let expect: Vec<bool> = (0..18).map(|k| !(5..=9).contains(&k)).collect();
+        assert_eq!(v, &expect);
+        assert_eq!(
+            toks.pose_valid[0][5..=10],
+            [true, false, false, false, false, true]
+        );
+        // The restart pose is the observed pose at step 50, exactly.
+        assert_eq!(toks.poses[0][10], truth(&sc, 0, 50));
+        // The short gap was filled: tokens 12 (60→65) valid and closed loop continues.
+        assert!(v[12]);
+        assert!(toks.poses[0][13].distance(truth(&sc, 0, 65)) <= 0.26);
+    }
+
+    #[test]
+    fn track_first_seen_at_current_step_gets_a_history_token() {
+        let mut sc = straight_scenario(20.0, 0.0);
+        for t in 0..10 {
+            sc.tracks[0].states[t].valid = false;
+        }
+        let toks = tokenize_agents(&sc, &straight_vocab(), &[0]);
+        assert_eq!(toks.valid[0][..3], [false, true, true]);
+        assert_eq!(toks.tokens[0][1], 20, "extrapolated at the observed 20 m/s");
+        assert!(!toks.pose_valid[0][0] && toks.pose_valid[0][1]);
+    }
+
+    #[test]
+    fn detokenize_chains_tokens_and_stops_at_bad_ids() {
+        let vocab = straight_vocab();
+        let p = detokenize(&vocab, TokenPose::new(0.0, 0.0, 0.0), &[10, 20, 99, 5]);
+        assert_eq!(p.len(), 10);
+        assert!((p[4].x - 5.0).abs() < 1e-5 && (p[9].x - 15.0).abs() < 1e-5);
+        assert!((p[5].x - 7.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn heading_flips_are_cleaned_and_sizes_averaged() {
+        let mut sc = straight_scenario(20.0, 0.0);
+        sc.tracks[0].states[20].heading = std::f32::consts::PI; // a 180° tracker flip
+        let prep = prepare_track(&sc.tracks[0], 91, 10, &TokenizeOptions::default());
+        assert_eq!(prep.poses[20].heading, 0.0);
+        let toks = tokenize_agents(&sc, &straight_vocab(), &[0, 7]);
+        assert_eq!(toks.len(), 1, "index 7 does not exist and is skipped");
+        assert!((toks.size[0][0] - 4.6).abs() < 1e-5);
+        assert_eq!(toks.object_type[0], ObjectType::Vehicle);
+    }
+
+    #[test]
+    fn vehicle_agents_are_vehicles_valid_now() {
+        let mut sc = freeway_scenario(3, 4, (30.0, 30.0));
+        sc.tracks[1].states[10].valid = false;
+        sc.tracks[2].object_type = ObjectType::Pedestrian;
+        assert_eq!(vehicle_agents(&sc), vec![0, 3]);
+    }
+}

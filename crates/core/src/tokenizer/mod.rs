@@ -118,9 +118,28 @@ mod tests {
         assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-6);
         assert!((wrap_angle(-3.0 * PI / 2.0) - PI / 2.0).abs() < 1e-6);
         let c = TokenPose::new(1.0, 1.0, 0.0).contour(4.8, 2.0);
-        assert_eq!(c[0], [3.4, 2.0]);
-        assert_eq!(c[2], [-1.4, 0.0]);
+        let near =
+            |p: [f32; 2], q: [f32; 2]| (p[0] - q[0]).abs() < 1e-5 && (p[1] - q[1]).abs() < 1e-5;
+        assert!(near(c[0], [3.4, 2.0]) && near(c[1], [3.4, 0.0]), "{c:?}");
+        assert!(near(c[2], [-1.4, 0.0]) && near(c[3], [-1.4, 2.0]), "{c:?}");
         let d = contour_distance(&c, &TokenPose::new(1.5, 1.0, 0.0).contour(4.8, 2.0));
         assert!((d - 2.0).abs() < 1e-5);
     }
+}
+
+/// The WOMD fixture for tests: `None` (with a notice) when missing outside CI.
+#[cfg(test)]
+pub(crate) fn womd_fixture() -> Option<Vec<crate::Scenario>> {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/womd/motion_data_one_scenario.tfrecord");
+    if !p.exists() {
+        assert!(
+            std::env::var("CI").map_or(true, |v| v != "true"),
+            "fixture {} is missing (CI=true makes this a failure)",
+            p.display()
+        );
+        eprintln!("notice: fixture {} missing, skipping", p.display());
+        return None;
+    }
+    Some(crate::io::read_scenarios(&p).expect("fixture decodes"))
 }

@@ -100,3 +100,68 @@ pub fn reconstruction_error(scenarios: &[Scenario], vocab: &MotionVocab) -> Reco
     }
     ReconstructionReport::from_errors(errors, &fast)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tokenizer::synthetic::freeway_scenario;
+    use crate::tokenizer::vocab::VocabConfig;
+
+    #[test]
+    fn summary_statistics() {
+        let errors: Vec<f64> = (1..=100).map(|i| i as f64 / 100.0).collect();
+        let fast: Vec<bool> = (1..=100).map(|i| i > 50).collect();
+        let r = ReconstructionReport::from_errors(errors, &fast);
+        assert_eq!(r.samples, 100);
+        assert!((r.mean_error_m - 0.505).abs() < 1e-12);
+        assert!((r.p95_error_m - 0.95).abs() < 1e-12);
+        assert!((r.max_error_m - 1.0).abs() < 1e-12);
+        assert_eq!(r.fast_samples, 50);
+        assert!((r.fast_mean_error_m - 0.755).abs() < 1e-12);
+        assert!(r.to_string().contains("p95 0.950 m"));
+        assert_eq!(ReconstructionReport::from_errors(vec![], &[]).samples, 0);
+    }
+
+    #[test]
+    fn womd_fixture_vehicles_reconstruct() {
+        let Some(scenarios) = crate::tokenizer::womd_fixture() else {
+            return;
+        };
+        let vocab = MotionVocab::build(&scenarios, &VocabConfig::default()).unwrap();
+        let r = reconstruction_error(&scenarios, &vocab);
+        eprintln!(
+            "WOMD fixture: vocab {} tokens, radius {:.3} m, {} samples, max speed {:.1} m/s; {r}",
+            vocab.len(),
+            vocab.disk_radius_used,
+            vocab.samples,
+            vocab.max_speed()
+        );
+        assert!(r.samples > 3000, "{r}");
+        assert!(r.mean_error_m < 0.05, "{r}");
+        assert!(r.p95_error_m < 0.15, "{r}");
+    }
+
+    #[test]
+    fn synthetic_freeway_reconstructs_on_held_out_scenarios() {
+        let train: Vec<Scenario> = (0..12)
+            .map(|i| freeway_scenario(i, 40, (25.0, 36.0)))
+            .collect();
+        let test: Vec<Scenario> = (100..104)
+            .map(|i| freeway_scenario(i, 40, (25.0, 36.0)))
+            .collect();
+        let vocab = MotionVocab::build(&train, &VocabConfig::default()).unwrap();
+        let r = reconstruction_error(&test, &vocab);
+        eprintln!(
+            "synthetic freeway: vocab {} tokens, radius {:.3} m, max speed {:.1} m/s; {r}",
+            vocab.len(),
+            vocab.disk_radius_used,
+            vocab.max_speed()
+        );
+        assert_eq!(r.samples, 4 * 40 * 90);
+        assert!(r.fast_samples > r.samples / 2);
+        assert!(r.mean_error_m < 0.08, "{r}");
+        assert!(r.p95_error_m < 0.15, "{r}");
+        assert!(r.max_error_m < 0.5, "{r}");
+        assert!(vocab.max_speed() >= 36.0);
+    }
+}

@@ -6,7 +6,11 @@
 //! within the tolerance) becomes one token, the element-wise mean of the disk's motions. The
 //! tolerance starts at [`VocabConfig::disk_radius`] and grows until the tokens cover
 //! [`VocabConfig::coverage`] of the samples, so rare fast motions (36 m/s freeway traffic) get
-//! tokens too. A grid over the end positions keeps each disk query local: a build is
+//! tokens too. Each sampled motion is also added once from a slightly perturbed start pose,
+//! steering back to the observed end ([`jitter`]): closed-loop matching always starts from such
+//! an offset pose, and clean data (synthetic, smoothed tracks) otherwise lacks the small
+//! correction motions, so accumulated poses drift (held-out synthetic freeway: p95 0.35 m
+//! without, 0.07 m with). A grid over the end positions keeps each disk query local: a build is
 //! O(samples + tokens · disk) per radius tried, not O(samples · tokens).
 
 use super::agent::{TokenizeOptions, prepare_track};
@@ -15,6 +19,7 @@ use crate::error::{Error, Result};
 use crate::scenario::{ObjectType, Scenario};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -60,6 +65,11 @@ pub struct VocabConfig {
     pub box_size: [f32; 2],
     /// Vehicles with fewer valid steps are not sampled (CAT-K: 30).
     pub min_valid_steps: usize,
+    /// Extra copies of every sampled motion that start from a perturbed pose and steer back to
+    /// the observed end pose: the corrections closed-loop matching needs (see [`jitter`]).
+    pub jitter_copies: usize,
+    /// Standard deviation of the start perturbation: forward (m), lateral (m), heading (rad).
+    pub start_jitter: [f32; 3],
 }
 
 impl Default for VocabConfig {
@@ -73,6 +83,8 @@ impl Default for VocabConfig {
             max_sample_speed: 50.0,
             box_size: VEHICLE_BOX,
             min_valid_steps: 10,
+            jitter_copies: 1,
+            start_jitter: [0.1, 0.05, 0.01],
         }
     }
 }
@@ -109,8 +121,29 @@ impl VocabConfig {
                 format!("{:?} is not two positive lengths", self.box_size),
             );
         }
+        if !self.start_jitter.iter().all(|v| v.is_finite() && *v >= 0.0) {
+            return bad(
+                "start_jitter",
+                format!("{:?} is not three sigmas ≥ 0", self.start_jitter),
+            );
+        }
         Ok(())
     }
+}
+
+/// A motion as seen from a start pose perturbed by `delta` (in the start frame): it begins at
+/// the identity, ends at the observed end pose, and removes the offset linearly over the steps.
+/// Closed-loop matching starts every token from such an offset pose (the accumulated tokens are
+/// never exactly on the data), so these motions are the ones it looks for.
+pub fn jitter(
+    motion: &[TokenPose; STEPS_PER_TOKEN],
+    delta: TokenPose,
+) -> [TokenPose; STEPS_PER_TOKEN] {
+    std::array::from_fn(|f| {
+        let w = 1.0 - (f + 1) as f32 / STEPS_PER_TOKEN as f32;
+        let residual = TokenPose::new(w * delta.x, w * delta.y, w * delta.heading);
+        delta.to_local(motion[f].compose(residual))
+    })
 }
 
 /// What a built vocabulary is: its tokens and how they were made.
@@ -357,14 +390,26 @@ fn collect_samples(scenarios: &[Scenario], cfg: &VocabConfig) -> Vec<[TokenPose;
                 if !seen_keys.insert(sample_key(&seg)) {
                     continue;
                 }
-                seen += 1;
-                if reservoir.len() < cfg.max_samples {
-                    reservoir.push(seg);
-                } else {
-                    let j = rng.random_range(0..seen);
-                    if j < cfg.max_samples {
-                        reservoir[j] = seg;
+                let mut push = |m: [TokenPose; STEPS_PER_TOKEN], rng: &mut ChaCha8Rng| {
+                    seen += 1;
+                    if reservoir.len() < cfg.max_samples {
+                        reservoir.push(m);
+                    } else {
+                        let j = rng.random_range(0..seen);
+                        if j < cfg.max_samples {
+                            reservoir[j] = m;
+                        }
                     }
+                };
+                push(seg, &mut rng);
+                for _ in 0..cfg.jitter_copies {
+                    let [sx, sy, sh] = cfg.start_jitter;
+                    let delta = TokenPose::new(
+                        sx * rng.sample::<f32, _>(StandardNormal),
+                        sy * rng.sample::<f32, _>(StandardNormal),
+                        sh * rng.sample::<f32, _>(StandardNormal),
+                    );
+                    push(jitter(&seg, delta), &mut rng);
                 }
             }
         }
@@ -494,5 +539,183 @@ impl SamplePool {
                 )
             }),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tokenizer::synthetic::freeway_scenario;
+    use crate::tokenizer::{reconstruction_error, tokenize_agents};
+    use std::f32::consts::PI;
+
+    /// Straight tokens at 0, 1, …, 40 m/s.
+    pub(crate) fn straight_vocab() -> MotionVocab {
+        let tokens = (0..=40)
+            .map(|v| MotionToken {
+                poses: std::array::from_fn(|f| {
+                    TokenPose::new(v as f32 * 0.1 * (f + 1) as f32, 0.0, 0.0)
+                }),
+            })
+            .collect();
+        MotionVocab::from_tokens(tokens, VocabConfig::default()).unwrap()
+    }
+
+    #[test]
+    fn straight_token_from_heading_north_moves_plus_y() {
+        let v = straight_vocab();
+        let steps = v.apply(20, TokenPose::new(1.0, 2.0, PI / 2.0));
+        for (f, p) in steps.iter().enumerate() {
+            assert!((p.x - 1.0).abs() < 1e-5, "{p:?}");
+            assert!((p.y - (2.0 + 2.0 * (f + 1) as f32)).abs() < 1e-5, "{p:?}");
+            assert!((p.heading - PI / 2.0).abs() < 1e-6);
+        }
+        assert!((steps[4].y - 12.0).abs() < 1e-5);
+        assert!((v.max_speed() - 40.0).abs() < 1e-4);
+        // Matching: a 10.3 m forward target from heading π/2 is the 20 m/s token (10 m) not 21.
+        let target = TokenPose::new(1.0, 12.3, PI / 2.0);
+        assert_eq!(
+            v.nearest_end(TokenPose::new(1.0, 2.0, PI / 2.0), target),
+            21
+        );
+        let target = TokenPose::new(1.0, 12.2, PI / 2.0);
+        assert_eq!(
+            v.nearest_end(TokenPose::new(1.0, 2.0, PI / 2.0), target),
+            20
+        );
+        let near = v.nearest_k(TokenPose::new(1.0, 2.0, PI / 2.0), target, 3);
+        assert_eq!(
+            near.iter().map(|n| n.0).collect::<Vec<_>>(),
+            vec![20, 21, 19]
+        );
+        assert!((near[0].1 - 0.8).abs() < 1e-4, "4 corners × 0.2 m");
+    }
+
+    fn freeway_data(seed: u64, n: usize) -> Vec<Scenario> {
+        (0..n)
+            .map(|i| freeway_scenario(seed * 1000 + i as u64, 30, (25.0, 36.0)))
+            .collect()
+    }
+
+    #[test]
+    fn build_is_deterministic_covers_36_mps_and_round_trips() {
+        let data = freeway_data(1, 6);
+        let cfg = VocabConfig {
+            size: 256,
+            max_samples: 20_000,
+            ..Default::default()
+        };
+        let a = MotionVocab::build(&data, &cfg).unwrap();
+        let b = MotionVocab::build(&data, &cfg).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.len(), 256);
+        assert_eq!(a.tokens[0], MotionToken::stationary());
+        assert!(a.coverage_reached >= cfg.coverage, "{}", a.coverage_reached);
+        assert!(a.max_speed() >= 36.0, "max speed {}", a.max_speed());
+        assert!(a.max_speed() < 37.5, "max speed {}", a.max_speed());
+        let c = MotionVocab::build(
+            &data,
+            &VocabConfig {
+                seed: 9,
+                ..cfg.clone()
+            },
+        )
+        .unwrap();
+        assert_ne!(a.tokens, c.tokens);
+
+        let back = MotionVocab::from_json(&a.to_json()).unwrap();
+        assert_eq!(back, a);
+        let from = TokenPose::new(5.0, 1.0, 0.1);
+        let end = TokenPose::new(20.0, 2.0, 0.12);
+        assert_eq!(back.nearest_end(from, end), a.nearest_end(from, end));
+
+        let dir = std::env::temp_dir().join(format!("stopgo-vocab-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("vocab.json");
+        a.save(&path).unwrap();
+        assert_eq!(MotionVocab::load(&path).unwrap(), a);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_36_mps_vehicle_reconstructs_with_small_error() {
+        let mut data = freeway_data(2, 6);
+        let fast = freeway_scenario(77, 1, (36.0, 36.0));
+        // Make the test vehicle cruise (its manoeuvre may be a brake): overwrite with 36 m/s.
+        let mut fast = fast;
+        for (i, s) in fast.tracks[0].states.iter_mut().enumerate() {
+            s.center.x = 36.0 * 0.1 * i as f64;
+            s.center.y = 0.0;
+            s.heading = 0.0;
+            s.velocity = glam::Vec2::new(36.0, 0.0);
+        }
+        data.push(fast.clone());
+        let vocab = MotionVocab::build(
+            &data,
+            &VocabConfig {
+                size: 256,
+                max_samples: 20_000,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!(vocab.max_speed() >= 36.0, "{}", vocab.max_speed());
+        let r = reconstruction_error(std::slice::from_ref(&fast), &vocab);
+        assert_eq!(r.samples, 90);
+        assert_eq!(r.fast_samples, 90);
+        assert!(r.max_error_m < 0.3, "{r}");
+        assert!(r.mean_error_m < 0.15, "{r}");
+        let toks = tokenize_agents(&fast, &vocab, &[0]);
+        assert!(toks.valid[0].iter().all(|v| *v));
+    }
+
+    #[test]
+    fn jittered_motion_starts_offset_and_ends_on_the_data() {
+        let motion: [TokenPose; 5] =
+            std::array::from_fn(|f| TokenPose::new(3.0 * (f + 1) as f32, 0.0, 0.0));
+        let delta = TokenPose::new(0.2, -0.1, 0.02);
+        let j = jitter(&motion, delta);
+        // Last pose: the observed end seen from the perturbed start.
+        let end = delta.to_local(motion[4]);
+        assert!((j[4].x - end.x).abs() < 1e-5 && (j[4].y - end.y).abs() < 1e-5);
+        assert!((j[4].y - (0.1 - 14.8 * 0.02)).abs() < 0.01, "{:?}", j[4]);
+        // First pose: 80 % of the offset still there, so close to the raw first step.
+        let first = delta.to_local(motion[0].compose(TokenPose::new(0.16, -0.08, 0.016)));
+        assert!((j[0].x - first.x).abs() < 1e-5 && (j[0].y - first.y).abs() < 1e-5);
+        assert!((j[0].x - 3.0).abs() < 0.05);
+    }
+
+    #[test]
+    fn bad_input_gives_errors_not_panics() {
+        assert!(MotionVocab::from_json("{").is_err());
+        assert!(MotionVocab::from_json(r#"{"tokens": [], "config": {}}"#).is_err());
+        assert!(MotionVocab::load("/nonexistent/stopgo/vocab.json").is_err());
+        let cfg = VocabConfig {
+            disk_radius: -1.0,
+            ..Default::default()
+        };
+        assert!(MotionVocab::build(&freeway_data(3, 1), &cfg).is_err());
+        let mut empty = freeway_scenario(1, 0, (30.0, 30.0));
+        empty.tracks.clear();
+        let err = MotionVocab::build(&[empty], &VocabConfig::default()).unwrap_err();
+        assert!(err.to_string().contains("no vehicle"), "{err}");
+    }
+
+    #[test]
+    fn pool_exhausted_early_gives_fewer_tokens() {
+        // One constant-speed vehicle: a handful of distinct motions only.
+        let mut sc = freeway_scenario(5, 1, (30.0, 30.0));
+        for (i, s) in sc.tracks[0].states.iter_mut().enumerate() {
+            s.center.x = 3.0 * i as f64;
+            s.center.y = 0.0;
+            s.heading = 0.0;
+        }
+        let cfg = VocabConfig {
+            jitter_copies: 0,
+            ..Default::default()
+        };
+        let v = MotionVocab::build(&[sc], &cfg).unwrap();
+        assert_eq!(v.len(), 2, "stationary + the 30 m/s motion");
+        assert!((v.max_speed() - 30.0).abs() < 1e-3);
     }
 }
