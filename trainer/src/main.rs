@@ -6,6 +6,7 @@ mod calibrate;
 mod inspect;
 mod progress;
 mod rollout;
+mod vocab;
 
 use clap::{Parser, Subcommand};
 
@@ -28,6 +29,8 @@ enum Command {
     Rollout(rollout::Args),
     /// Calibrate a baseline (IDM) to logged car following.
     Calibrate(calibrate::Args),
+    /// Build the k-disks motion vocabulary (SMART tokens) and report its reconstruction error.
+    Vocab(vocab::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -44,6 +47,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(a) => eval::run(a),
         Command::Rollout(a) => rollout::run(a),
         Command::Calibrate(a) => calibrate::run(a),
+        Command::Vocab(a) => vocab::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
