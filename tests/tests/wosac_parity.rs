@@ -12,10 +12,7 @@ fn load() -> Option<(stopgo_core::Scenario, stopgo_core::ScenarioRollouts)> {
     let sub = fixture("womd/test_submission.binproto")?;
     let mut scenarios = stopgo_core::io::read_scenarios(&scen).expect("scenario decodes");
     let mut submission = Submission::read_binproto(&sub).expect("submission decodes");
-    Some((
-        scenarios.remove(0),
-        submission.scenario_rollouts.remove(0),
-    ))
+    Some((scenarios.remove(0), submission.scenario_rollouts.remove(0)))
 }
 
 fn assert_fields(got: &ScenarioMetrics, want: &[(&str, f32)], what: &str) {
@@ -152,7 +149,12 @@ fn official_submission_passes_strict_validation_and_broken_ones_fail() {
     let err = metrics::validate_rollouts(&scenario, &bad).unwrap_err();
     let text = err.to_string();
     assert_eq!(err.problems.len(), 4, "{text}");
-    for needle in ["31 joint scenes", "is missing", "center_x has 79 steps", "heading[5] is NaN"] {
+    for needle in [
+        "31 joint scenes",
+        "is missing",
+        "center_x has 79 steps",
+        "heading[5] is NaN",
+    ] {
         assert!(text.contains(needle), "{needle:?} not in {text}");
     }
     // score_scenario refuses malformed rollouts with the same listing.
@@ -172,6 +174,9 @@ fn fewer_rollouts_still_score() {
     let m = metrics::score_scenario(&scenario, &rollouts, &MetricsConfig::challenge_2025())
         .expect("one rollout scores");
     // Rollout 0 has the official minADE row? Its ADE equals its own minADE.
-    assert_eq!(m.average_displacement_error, m.min_average_displacement_error);
+    assert_eq!(
+        m.average_displacement_error,
+        m.min_average_displacement_error
+    );
     assert!(m.metametric > 0.0 && m.metametric < 1.0, "{m:?}");
 }

@@ -1,8 +1,8 @@
 //! `stopgo`: generative microscopic traffic simulation on noisy infrastructure-camera data.
 //! One file per subcommand; each parses its arguments and calls into the libraries.
 
-mod eval;
 mod calibrate;
+mod eval;
 mod inspect;
 mod progress;
 mod rollout;
