@@ -3,6 +3,7 @@
 
 pub mod render;
 pub mod scene;
+pub mod sim;
 pub mod timespace;
 pub mod view;
 
@@ -277,6 +278,62 @@ impl Explorer {
         .to_string()
     }
 
+    /// The selected scenario, encoded (what a worker needs to simulate it).
+    pub fn scenario_bytes(&self) -> Vec<u8> {
+        self.scenarios
+            .get(self.selected)
+            .map(Scenario::encode)
+            .unwrap_or_default()
+    }
+
+    /// Shows rollout `k` of an encoded `ScenarioRollouts` against the log.
+    pub fn show_rollout(&mut self, rollouts: &[u8], k: usize) -> Result<(), JsError> {
+        use prost::Message;
+        let s = self
+            .scenarios
+            .get(self.selected)
+            .ok_or_else(|| JsError::new("no scenario selected"))?;
+        let r = stopgo_core::proto::ScenarioRollouts::decode(rollouts)
+            .map_err(|e| JsError::new(&format!("rollouts: {e}")))?;
+        let r = stopgo_core::ScenarioRollouts::from(r);
+        if r.scenario_id != s.id {
+            return Err(JsError::new(&format!(
+                "rollouts are for scenario {}, not the selected {}",
+                r.scenario_id, s.id
+            )));
+        }
+        self.simulated = Some(
+            Scene::from_rollout(s, &r, k)
+                .ok_or_else(|| JsError::new(&format!("no rollout {k}")))?,
+        );
+        Ok(())
+    }
+
+    /// Goes back to showing the log.
+    pub fn clear_simulation(&mut self) {
+        self.simulated = None;
+    }
+
+    /// Shows the selected scenario as ψ would observe it (`config_json` a NoiseConfig, or a
+    /// preset name `clean` / `i24-like` / `heavy`); `clean` shows the truth again.
+    pub fn observe(&mut self, config_json: &str, seed: u64) -> Result<(), JsError> {
+        use stopgo_core::noise::{NoiseConfig, apply_to_scenario};
+        let cfg = match NoiseConfig::preset(config_json.trim()) {
+            Ok(c) => c,
+            Err(_) => serde_json::from_str(config_json)
+                .map_err(|e| JsError::new(&format!("noise config: {e}")))?,
+        };
+        let s = self
+            .scenarios
+            .get(self.selected)
+            .ok_or_else(|| JsError::new("no scenario selected"))?;
+        let observed =
+            apply_to_scenario(s, &cfg, seed).map_err(|e| JsError::new(&e.to_string()))?;
+        self.log = Some(Scene::from_log(&observed));
+        self.simulated = None;
+        Ok(())
+    }
+
     /// Draws the time-space diagrams of the log and (if any) the simulation side by side
     /// into the canvases `log_id` and `sim_id`.
     pub fn draw_timespace(&self, log_id: &str, sim_id: &str) -> Result<(), JsValue> {
@@ -300,6 +357,79 @@ impl Explorer {
             }
         }
     }
+}
+
+/// One batch of in-page rollouts (run from a Web Worker; see `web/worker.js`).
+#[wasm_bindgen]
+pub struct SimRun(sim::Simulation);
+
+#[wasm_bindgen]
+impl SimRun {
+    /// `scenario` is one encoded Scenario (from `Explorer::scenario_bytes`); `method` is
+    /// `log`, `cv` or `idm`; `idm_json` IDM parameters (empty: defaults); `brake_json` an
+    /// optional what-if `{"object_id":..,"from_step":..,"decel":..,"hold_steps":..}`.
+    #[wasm_bindgen(constructor)]
+    pub fn new(
+        scenario: &[u8],
+        method: &str,
+        rollouts: usize,
+        seed: u64,
+        idm_json: &str,
+        brake_json: &str,
+    ) -> Result<SimRun, JsError> {
+        let scenario = Scenario::decode(scenario).map_err(|e| JsError::new(&e.to_string()))?;
+        let brake = if brake_json.trim().is_empty() {
+            None
+        } else {
+            Some(
+                serde_json::from_str(brake_json)
+                    .map_err(|e| JsError::new(&format!("what-if: {e}")))?,
+            )
+        };
+        let policy = sim::make_policy(method, idm_json, brake).map_err(|e| JsError::new(&e))?;
+        sim::Simulation::new(scenario, policy, rollouts, seed)
+            .map(SimRun)
+            .map_err(|e| JsError::new(&e))
+    }
+
+    /// Runs one more rollout; false when all are done.
+    pub fn advance(&mut self) -> Result<bool, JsError> {
+        self.0.advance().map_err(|e| JsError::new(&e))
+    }
+
+    pub fn progress(&self) -> f64 {
+        self.0.progress()
+    }
+
+    /// Encoded `ScenarioRollouts` of the finished rollouts.
+    pub fn rollouts(&self) -> Vec<u8> {
+        use prost::Message;
+        stopgo_core::proto::ScenarioRollouts::from(&self.0.rollouts()).encode_to_vec()
+    }
+
+    /// WOSAC scores of the finished rollouts as JSON.
+    pub fn scores(&self) -> Result<String, JsError> {
+        self.0.scores_json().map_err(|e| JsError::new(&e))
+    }
+}
+
+/// The ψ components with their units and slider ranges, as JSON.
+#[wasm_bindgen(js_name = noiseComponents)]
+pub fn noise_components() -> String {
+    use stopgo_core::noise::{Component, NoiseConfig};
+    let preset = NoiseConfig::i24_like();
+    let rows: Vec<_> = Component::ALL
+        .iter()
+        .map(|c| {
+            serde_json::json!({
+                "name": c.name(),
+                "unit": c.unit(),
+                "max": c.max_intensity(),
+                "i24_like": preset.intensity(*c),
+            })
+        })
+        .collect();
+    serde_json::Value::Array(rows).to_string()
 }
 
 /// Bumper gap (m) from object `id` to the nearest object ahead within half a lane sideways.

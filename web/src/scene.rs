@@ -95,6 +95,29 @@ impl Scene {
         }
     }
 
+    /// The scene of rollout `k`: logged history up to the current step, then the simulated
+    /// future of every sim agent (objects not simulated disappear after the current step).
+    pub fn from_rollout(s: &Scenario, r: &stopgo_core::ScenarioRollouts, k: usize) -> Option<Self> {
+        let scene = r.joint_scenes.get(k)?;
+        let mut out = Scene::from_log(s);
+        out.id = format!("{} (rollout {k})", s.id);
+        for tr in &mut out.tracks {
+            let sim = scene.trajectories.iter().find(|t| t.object_id == tr.id);
+            for (step, pose) in tr.poses.iter_mut().enumerate().skip(s.current_index + 1) {
+                let f = step - s.current_index - 1;
+                *pose = sim
+                    .filter(|t| f < t.x.len() && f < t.y.len() && f < t.heading.len())
+                    .map(|t| {
+                        (
+                            DVec2::new(f64::from(t.x[f]), f64::from(t.y[f])),
+                            f64::from(t.heading[f]),
+                        )
+                    });
+            }
+        }
+        Some(out)
+    }
+
     /// Number of steps.
     pub fn num_steps(&self) -> usize {
         self.tracks.iter().map(|t| t.poses.len()).max().unwrap_or(0)

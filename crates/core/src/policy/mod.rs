@@ -8,9 +8,11 @@
 pub mod calibrate;
 pub mod constant_speed;
 pub mod idm;
+pub mod log_replay;
 
 pub use constant_speed::ConstantSpeed;
 pub use idm::{IdmParams, IdmPolicy, PositionUpdate};
+pub use log_replay::LogReplay;
 
 use crate::error::Error;
 use crate::scenario::Scenario;
@@ -95,6 +97,21 @@ pub trait Policy: Sync {
         agents: &[usize],
         seed: u64,
     ) -> Result<Box<dyn Controller + 'a>, Error>;
+}
+
+impl<P: Policy + ?Sized> Policy for Box<P> {
+    fn name(&self) -> String {
+        (**self).name()
+    }
+
+    fn begin<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        seed: u64,
+    ) -> Result<Box<dyn Controller + 'a>, Error> {
+        (**self).begin(scenario, agents, seed)
+    }
 }
 
 /// Per-rollout driver handed out by a [`Policy`].

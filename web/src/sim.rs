@@ -1,0 +1,237 @@
+//! In-page simulation: one rollout at a time (so a Web Worker can report progress between
+//! them), then WOSAC scores of the finished rollouts.
+
+use stopgo_core::metrics::{self, MetricsConfig};
+use stopgo_core::policy::whatif::{Braking, HardBrake};
+use stopgo_core::policy::{ConstantSpeed, IdmParams, IdmPolicy, LogReplay, Policy, Pose};
+use stopgo_core::rollout::{Rollouts, rollout_once, rollout_seed};
+use stopgo_core::{Scenario, ScenarioRollouts};
+
+/// A policy the page can run by name.
+pub fn make_policy(
+    method: &str,
+    idm_json: &str,
+    brake: Option<HardBrake>,
+) -> Result<Box<dyn Policy>, String> {
+    let base: Box<dyn Policy> = match method {
+        "log" => Box::new(LogReplay),
+        "cv" | "constant_speed" => Box::new(ConstantSpeed),
+        "idm" => {
+            let params = if idm_json.trim().is_empty() {
+                IdmParams::default()
+            } else {
+                serde_json::from_str(idm_json).map_err(|e| format!("IDM parameters: {e}"))?
+            };
+            Box::new(IdmPolicy::new(params).map_err(|e| e.to_string())?)
+        }
+        other => return Err(format!("unknown method {other:?} (log, cv, idm)")),
+    };
+    Ok(match brake {
+        Some(b) => Box::new(Braking {
+            inner: base,
+            brake: b,
+        }),
+        None => base,
+    })
+}
+
+/// N rollouts of one policy on one scenario, advanced one rollout per call.
+pub struct Simulation {
+    pub scenario: Scenario,
+    policy: Box<dyn Policy>,
+    agents: Vec<usize>,
+    seed: u64,
+    steps: usize,
+    total: usize,
+    done: Vec<Vec<Vec<Pose>>>,
+}
+
+impl Simulation {
+    pub fn new(
+        scenario: Scenario,
+        policy: Box<dyn Policy>,
+        rollouts: usize,
+        seed: u64,
+    ) -> Result<Self, String> {
+        if rollouts == 0 {
+            return Err("at least one rollout".into());
+        }
+        let steps = scenario
+            .num_steps()
+            .checked_sub(scenario.current_index + 1)
+            .filter(|&n| n > 0)
+            .ok_or_else(|| format!("scenario {} has no future steps to simulate", scenario.id))?;
+        let agents = scenario.sim_agent_indices();
+        if agents.is_empty() {
+            return Err(format!(
+                "scenario {}: no object is valid at the current step",
+                scenario.id
+            ));
+        }
+        Ok(Simulation {
+            scenario,
+            policy,
+            agents,
+            seed,
+            steps,
+            total: rollouts,
+            done: Vec::new(),
+        })
+    }
+
+    /// Runs the next rollout; `Ok(false)` once all are done.
+    pub fn advance(&mut self) -> Result<bool, String> {
+        if self.done.len() >= self.total {
+            return Ok(false);
+        }
+        let k = self.done.len();
+        let poses = rollout_once(
+            &self.policy,
+            &self.scenario,
+            &self.agents,
+            rollout_seed(self.seed, k),
+            self.steps,
+        )
+        .map_err(|e| e.to_string())?;
+        self.done.push(poses);
+        Ok(self.done.len() < self.total)
+    }
+
+    pub fn progress(&self) -> f64 {
+        self.done.len() as f64 / self.total as f64
+    }
+
+    /// The finished rollouts as WOSAC's per-scenario message.
+    pub fn rollouts(&self) -> ScenarioRollouts {
+        Rollouts {
+            scenario_id: self.scenario.id.clone(),
+            agents: self.agents.clone(),
+            object_ids: self
+                .agents
+                .iter()
+                .map(|&a| self.scenario.tracks[a].id)
+                .collect(),
+            poses: self.done.clone(),
+        }
+        .to_scenario_rollouts()
+    }
+
+    /// WOSAC scores (2025 config and the freeway variant) of the finished rollouts, as JSON.
+    pub fn scores_json(&self) -> Result<String, String> {
+        let r = self.rollouts();
+        let score = |c: &MetricsConfig| {
+            metrics::score_scenario_single_threaded(&self.scenario, &r, c)
+                .map_err(|e| e.to_string())
+        };
+        let standard = score(&MetricsConfig::challenge_2025())?;
+        let freeway = score(&MetricsConfig::freeway())?;
+        let bucket = |m: &metrics::ScenarioMetrics, c: &MetricsConfig| {
+            metrics::aggregate(std::slice::from_ref(m), c).bucketed_metrics
+        };
+        serde_json::to_string(&serde_json::json!({
+            "method": self.policy.name(),
+            "rollouts": self.done.len(),
+            "challenge_2025": standard,
+            "buckets": bucket(&standard, &MetricsConfig::challenge_2025()),
+            "freeway": freeway,
+        }))
+        .map_err(|e| e.to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn platoon() -> Scenario {
+        use glam::{DVec3, Vec2, Vec3};
+        use stopgo_core::scenario::{Lane, LaneType, MapFeature, MapFeatureKind, RoadEdge};
+        use stopgo_core::{ObjectState, ObjectType, Track};
+        let track = |id: i32, x0: f64, v: f64| Track {
+            id,
+            object_type: ObjectType::Vehicle,
+            states: (0..91)
+                .map(|t| ObjectState {
+                    center: DVec3::new(x0 + v * 0.1 * t as f64, 0.0, 0.0),
+                    size: Vec3::new(4.5, 1.8, 1.5),
+                    velocity: Vec2::new(v as f32, 0.0),
+                    valid: true,
+                    ..Default::default()
+                })
+                .collect(),
+        };
+        let line = |y: f64| {
+            (0..=40)
+                .map(|i| DVec3::new(i as f64 * 25.0 - 100.0, y, 0.0))
+                .collect::<Vec<_>>()
+        };
+        let right = line(-1.83);
+        let mut left = line(1.83);
+        left.reverse();
+        Scenario {
+            id: "platoon".into(),
+            timestamps: (0..91).map(|t| t as f64 * 0.1).collect(),
+            current_index: 10,
+            tracks: vec![
+                track(1, 0.0, 25.0),
+                track(2, 40.0, 25.0),
+                track(3, 80.0, 25.0),
+            ],
+            dynamic_map_states: vec![],
+            map_features: vec![
+                MapFeature {
+                    id: 1,
+                    kind: MapFeatureKind::Lane(Lane::new(LaneType::Freeway, line(0.0))),
+                },
+                MapFeature {
+                    id: 2,
+                    kind: MapFeatureKind::RoadEdge(RoadEdge {
+                        edge_type: None,
+                        polyline: right,
+                    }),
+                },
+                MapFeature {
+                    id: 3,
+                    kind: MapFeatureKind::RoadEdge(RoadEdge {
+                        edge_type: None,
+                        polyline: left,
+                    }),
+                },
+            ],
+            sdc_track_index: Some(0),
+            objects_of_interest: vec![],
+            tracks_to_predict: vec![],
+            sensors: Default::default(),
+        }
+    }
+
+    #[test]
+    fn log_replay_scores_near_perfect_and_idm_runs() {
+        let s = platoon();
+        let mut sim =
+            Simulation::new(s.clone(), make_policy("log", "", None).unwrap(), 4, 1).unwrap();
+        while sim.advance().unwrap() {}
+        assert_eq!(sim.progress(), 1.0);
+        let r = sim.rollouts();
+        assert_eq!(r.joint_scenes.len(), 4);
+        assert_eq!(r.joint_scenes[0].trajectories.len(), 3);
+        let v: serde_json::Value = serde_json::from_str(&sim.scores_json().unwrap()).unwrap();
+        let ade = v["challenge_2025"]["min_average_displacement_error"]
+            .as_f64()
+            .unwrap();
+        assert!(ade < 1e-4, "log replay ADE {ade}");
+
+        let mut idm = Simulation::new(s, make_policy("idm", "", None).unwrap(), 2, 1).unwrap();
+        while idm.advance().unwrap() {}
+        let v: serde_json::Value = serde_json::from_str(&idm.scores_json().unwrap()).unwrap();
+        assert!(v["challenge_2025"]["metametric"].as_f64().unwrap() > 0.0);
+    }
+
+    #[test]
+    fn bad_inputs_are_messages() {
+        assert!(make_policy("smart?", "", None).is_err());
+        assert!(make_policy("idm", "{not json", None).is_err());
+        let s = platoon();
+        assert!(Simulation::new(s, make_policy("cv", "", None).unwrap(), 0, 1).is_err());
+    }
+}
