@@ -14,6 +14,7 @@
 
 pub mod ade;
 pub mod config;
+pub mod demo;
 pub mod estimators;
 pub mod features;
 pub mod scene;
@@ -386,5 +387,131 @@ pub fn aggregate(scenarios: &[ScenarioMetrics], config: &MetricsConfig) -> Datas
         num_scenarios: n,
         metrics: mean,
         bucketed_metrics,
+    }
+}
+
+/// Scores of [`demo::scenario`] with 1 and 32 [`demo::rollouts`] under the 2025 config, as
+/// computed natively (x86-64); the browser test in `web/tests/metrics.rs` checks the same values.
+pub const DEMO_EXPECTED: [(usize, [f32; 16]); 2] = [
+    (
+        1,
+        [
+            0.81191856, 3.975436, 3.975436, 0.20555109, 0.94944257, 0.96300864, 0.9383477,
+            0.2757736, 0.99900204, 0.38025767, 0.88093585, 0.99900204, 0.99900204, 0.6666667,
+            0.33333334, 0.33333334,
+        ],
+    ),
+    (
+        32,
+        [
+            0.80438024, 2.6005988, 0.18899499, 0.635269, 0.9644637, 0.9746203, 0.94963104,
+            0.3098954, 0.99996877, 0.38255125, 0.8639676, 0.99996877, 0.31507212, 0.6666667,
+            0.33333334, 0.65625,
+        ],
+    ),
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn demo_scenario_scores_are_the_recorded_constants() {
+        let s = demo::scenario();
+        for (n, want) in DEMO_EXPECTED {
+            let r = demo::rollouts(n);
+            let m = score_scenario_single_threaded(&s, &r, &MetricsConfig::challenge_2025()).unwrap();
+            let got: Vec<f32> = m.fields().iter().map(|(_, v)| *v).collect();
+            assert_eq!(got, want, "{n} rollouts");
+            assert_eq!(score_scenario(&s, &r, &MetricsConfig::challenge_2025()).unwrap(), m);
+        }
+    }
+
+    #[test]
+    fn aggregate_means_and_buckets() {
+        let c = MetricsConfig::challenge_2025();
+        let mut a = ScenarioMetrics {
+            metametric: 0.5,
+            linear_speed_likelihood: 0.2,
+            linear_acceleration_likelihood: 0.4,
+            angular_speed_likelihood: 0.6,
+            angular_acceleration_likelihood: 0.8,
+            min_average_displacement_error: 1.0,
+            ..Default::default()
+        };
+        let b = ScenarioMetrics {
+            metametric: 0.7,
+            min_average_displacement_error: 3.0,
+            ..a.clone()
+        };
+        a.distance_to_nearest_object_likelihood = 1.0;
+        let d = aggregate(&[a, b], &c);
+        assert_eq!(d.num_scenarios, 2);
+        assert!((d.metrics.metametric - 0.6).abs() < 1e-6);
+        assert!((d.bucketed_metrics.min_ade - 2.0).abs() < 1e-6);
+        assert!((d.bucketed_metrics.kinematic_metrics - 0.5).abs() < 1e-6);
+        // interactive = 0.10·0.5 / 0.45 (only distance_to_nearest_object is non-zero).
+        assert!((d.bucketed_metrics.interactive_metrics - 0.05 / 0.45).abs() < 1e-6);
+        let json = serde_json::to_value(&d).unwrap();
+        assert!(json["metrics"]["min_average_displacement_error"].is_number());
+        assert!(json["bucketed_metrics"]["realism_meta_metric"].is_number());
+        assert!(aggregate(&[], &c).metrics.metametric.is_nan());
+    }
+
+    #[test]
+    fn malformed_rollouts_are_listed() {
+        let s = demo::scenario();
+        let mut r = demo::rollouts(2);
+        r.scenario_id.clear();
+        r.joint_scenes[0].trajectories.remove(1);
+        r.joint_scenes[0].trajectories[0].object_id = 99;
+        r.joint_scenes[1].trajectories[2].z.truncate(10);
+        r.joint_scenes[1].trajectories[0].y[3] = f32::INFINITY;
+        let dup = r.joint_scenes[1].trajectories[1].clone();
+        r.joint_scenes[1].trajectories.push(dup);
+        let e = validate_rollouts_with(&s, &r, ValidationMode::Lenient).unwrap_err();
+        use SubmissionProblem::*;
+        assert_eq!(e.problems[0], MissingScenarioId);
+        assert!(e.problems.contains(&NotASimAgent { scene: 0, object_id: 99 }));
+        assert!(e.problems.contains(&MissingAgent { scene: 0, object_id: 10 }));
+        assert!(e.problems.contains(&MissingAgent { scene: 0, object_id: 11 }));
+        assert!(e.problems.contains(&WrongStepCount {
+            scene: 1,
+            object_id: 12,
+            field: "center_z",
+            expected: 80,
+            found: 10
+        }));
+        assert!(e.problems.contains(&NonFinite {
+            scene: 1,
+            object_id: 10,
+            field: "center_y",
+            step: 3,
+            value: f32::INFINITY
+        }));
+        assert!(e.problems.contains(&DuplicateAgent { scene: 1, object_id: 11 }));
+        assert_eq!(e.problems.len(), 7, "{e}");
+        // Strict mode adds the rollout count; an empty rollout set fails even leniently.
+        let strict = validate_rollouts(&s, &r).unwrap_err();
+        assert_eq!(strict.problems.len(), 8);
+        let mut none = demo::rollouts(1);
+        none.joint_scenes.clear();
+        assert!(validate_rollouts_with(&s, &none, ValidationMode::Lenient).is_err());
+        let mut wrong = demo::rollouts(1);
+        wrong.scenario_id = "other".into();
+        let msg = score_scenario(&s, &wrong, &MetricsConfig::challenge_2025())
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("\"other\""), "{msg}");
+    }
+
+    #[test]
+    fn scenario_without_road_edges_is_a_clear_error() {
+        let mut s = demo::scenario();
+        s.map_features.retain(|f| !matches!(f.kind, crate::scenario::MapFeatureKind::RoadEdge(_)));
+        let e = score_scenario(&s, &demo::rollouts(1), &MetricsConfig::challenge_2025())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no road edges"), "{e}");
     }
 }
