@@ -1,7 +1,9 @@
 //! `stopgo`: generative microscopic traffic simulation on noisy infrastructure-camera data.
 //! One file per subcommand; each parses its arguments and calls into the libraries.
 
+mod data;
 mod inspect;
+mod plots;
 mod progress;
 
 use clap::{Parser, Subcommand};
@@ -19,6 +21,8 @@ struct Cli {
 enum Command {
     /// Summarise scenario TFRecord files: counts, ids, steps, tracks and map features by type.
     Inspect(inspect::Args),
+    /// Build datasets: import I-24 MOTION JSON into scenario shards, dataset statistics.
+    Data(data::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -32,6 +36,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect(a) => inspect::run(a),
+        Command::Data(a) => data::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -4,10 +4,12 @@
 //! built-in simulator, each after the noise model) and the I24-MSD scenario pipeline.
 
 pub mod pipeline;
+pub mod stats;
 
 pub use pipeline::{
     FilterSummary, PipelineConfig, Split, SplitConfig, build_scenarios, split_by_time, write_shards,
 };
+pub use stats::{DatasetStats, shifted_trajectory};
 
 use crate::scenario::{MapFeature, ObjectState, ObjectType};
 use serde::{Deserialize, Serialize};

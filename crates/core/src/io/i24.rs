@@ -709,6 +709,108 @@ fn convert(
     ))
 }
 
+/// Rewrites the non-JSON tokens `NaN`, `Infinity` and `-Infinity` (which Python's `json`
+/// writes) outside strings as `null`, so such samples count as missing values instead of
+/// failing the whole file. Error columns after a rewrite on the same line shift slightly.
+pub struct NonFiniteAsNull<R> {
+    inner: R,
+    pending: Vec<u8>,
+    out: Vec<u8>,
+    out_pos: usize,
+    in_string: bool,
+    escape: bool,
+    eof: bool,
+}
+
+const NON_FINITE: [&[u8]; 3] = [b"NaN", b"Infinity", b"-Infinity"];
+
+impl<R: Read> NonFiniteAsNull<R> {
+    pub fn new(inner: R) -> Self {
+        NonFiniteAsNull {
+            inner,
+            pending: Vec::new(),
+            out: Vec::new(),
+            out_pos: 0,
+            in_string: false,
+            escape: false,
+            eof: false,
+        }
+    }
+
+    fn refill(&mut self) -> std::io::Result<()> {
+        self.out.clear();
+        self.out_pos = 0;
+        while self.out.is_empty() && !(self.eof && self.pending.is_empty()) {
+            if !self.eof {
+                let mut chunk = [0u8; 1 << 16];
+                let n = loop {
+                    match self.inner.read(&mut chunk) {
+                        Ok(n) => break n,
+                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                        Err(e) => return Err(e),
+                    }
+                };
+                self.eof = n == 0;
+                self.pending.extend_from_slice(&chunk[..n]);
+            }
+            let buf = &self.pending;
+            let mut i = 0;
+            while i < buf.len() {
+                let b = buf[i];
+                if self.in_string {
+                    if self.escape {
+                        self.escape = false;
+                    } else if b == b'\\' {
+                        self.escape = true;
+                    } else if b == b'"' {
+                        self.in_string = false;
+                    }
+                    self.out.push(b);
+                    i += 1;
+                    continue;
+                }
+                match b {
+                    b'"' => {
+                        self.in_string = true;
+                        self.out.push(b);
+                        i += 1;
+                    }
+                    b'N' | b'I' | b'-' => {
+                        let rest = &buf[i..];
+                        if let Some(t) = NON_FINITE.iter().find(|t| rest.starts_with(t)) {
+                            self.out.extend_from_slice(b"null");
+                            i += t.len();
+                        } else if !self.eof && NON_FINITE.iter().any(|t| t.starts_with(rest)) {
+                            break; // the token may continue in the next chunk
+                        } else {
+                            self.out.push(b);
+                            i += 1;
+                        }
+                    }
+                    _ => {
+                        self.out.push(b);
+                        i += 1;
+                    }
+                }
+            }
+            self.pending.drain(..i);
+        }
+        Ok(())
+    }
+}
+
+impl<R: Read> Read for NonFiniteAsNull<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        if self.out_pos >= self.out.len() {
+            self.refill()?;
+        }
+        let n = (self.out.len() - self.out_pos).min(buf.len());
+        buf[..n].copy_from_slice(&self.out[self.out_pos..self.out_pos + n]);
+        self.out_pos += n;
+        Ok(n)
+    }
+}
+
 /// Streams I-24 MOTION trajectories from `reader`, calling `progress` after each element.
 /// Returns the trajectory sets (one per direction present, westbound first) and the summary.
 pub fn read_i24(
@@ -749,7 +851,7 @@ pub fn read_i24(
         }
         progress(i);
     };
-    let mut de = serde_json::Deserializer::from_reader(reader);
+    let mut de = serde_json::Deserializer::from_reader(NonFiniteAsNull::new(reader));
     let parsed = de
         .deserialize_seq(TopLevel {
             each: &mut each,
@@ -1056,7 +1158,8 @@ mod tests {
     fn malformed_json_is_a_typed_error_with_position() {
         for (json, what) in [
             (r#"{"timestamp": [1]}"#, "invalid type"),
-            ("[{\"timestamp\": [NaN, 1]}]", "NaN"),
+            ("[{\"timestamp\": [1, 2],, }]", "expected"),
+            ("[{\"timestamp\": [1, Nope]}]", "expected"),
             ("[{\"timestamp\": [1, 2]", "EOF"),
             ("[] trailing", "trailing"),
         ] {
@@ -1068,6 +1171,33 @@ mod tests {
                 other => panic!("{json}: expected a JSON error, got {other:?}"),
             }
         }
+    }
+
+    #[test]
+    fn python_nan_and_infinity_become_missing_samples() {
+        let json = r#"[{"_id": "NaN-in-a-string", "timestamp": [1000.0, 1000.04, 1000.08, 1000.12],
+            "x_position": [500, NaN, 496, -Infinity], "y_position": [30, 30, Infinity, 30],
+            "length": 15, "width": 6, "height": 5, "direction": -1}]"#;
+        let (sets, sum) = read(json).unwrap();
+        assert_eq!(sum.samples_non_finite, 3);
+        assert_eq!(sets[0].tracks.len(), 1);
+        // Byte-at-a-time reads split every token across reads.
+        struct OneByte<'a>(&'a [u8]);
+        impl Read for OneByte<'_> {
+            fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+                if self.0.is_empty() || buf.is_empty() {
+                    return Ok(0);
+                }
+                buf[0] = self.0[0];
+                self.0 = &self.0[1..];
+                Ok(1)
+            }
+        }
+        let mut out = String::new();
+        NonFiniteAsNull::new(OneByte(br#"[NaN, -1.5, -Infinity, "a\"NaN", Infinity]"#))
+            .read_to_string(&mut out)
+            .unwrap();
+        assert_eq!(out, r#"[null, -1.5, null, "a\"NaN", null]"#);
     }
 
     #[test]

@@ -1,0 +1,415 @@
+//! `stopgo data ...`: import real data, build scenario datasets, dataset statistics.
+
+use crate::plots::{self, Labels, Scatter};
+use crate::progress;
+use anyhow::{Context, Result, bail};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use stopgo_core::data::pipeline::{SplitScenarios, build_split_scenarios};
+use stopgo_core::data::{
+    DatasetStats, FilterSummary, PipelineConfig, Split, SplitConfig, shifted_trajectory,
+    write_shards,
+};
+use stopgo_core::io;
+use stopgo_core::io::i24::{ImportConfig, ImportSummary, import_i24_file};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    pub command: DataCommand,
+}
+
+#[derive(clap::Subcommand)]
+pub enum DataCommand {
+    /// Import I-24 MOTION trajectory JSON (plain or .gz) and write I24-MSD-style scenario
+    /// shards (train/val/test split by time) that `stopgo inspect` reads.
+    #[command(name = "import-i24")]
+    ImportI24(ImportArgs),
+    /// Print and plot dataset statistics (the paper's Figure 2): vehicles per scenario,
+    /// speed distribution, trajectories shifted to the origin coloured by speed.
+    Stats(StatsArgs),
+}
+
+/// Scenario-pipeline options shared by the dataset builders.
+#[derive(clap::Args, Clone, Debug)]
+pub struct PipelineArgs {
+    /// Steps per scenario (10 Hz).
+    #[arg(long, default_value_t = 91)]
+    pub steps: usize,
+    /// Index of the current step (history = this many steps).
+    #[arg(long, default_value_t = 10)]
+    pub current_index: usize,
+    /// Most vehicles per scenario.
+    #[arg(long, default_value_t = 32)]
+    pub max_agents: usize,
+    /// Steps between window starts (91: windows do not overlap).
+    #[arg(long, default_value_t = 91)]
+    pub stride: usize,
+    /// Tracks with fewer valid 10 Hz steps are removed.
+    #[arg(long, default_value_t = 10)]
+    pub min_valid_steps: usize,
+    /// Lateral-jump filter: this many lane widths ...
+    #[arg(long, default_value_t = 2.0)]
+    pub jump_lanes: f64,
+    /// ... within this many metres of travel removes a track.
+    #[arg(long, default_value_t = 15.0)]
+    pub jump_distance: f64,
+    /// Shares of train, val and test, comma-separated.
+    #[arg(long, default_value = "0.8,0.1,0.1", value_parser = parse_fractions)]
+    pub split: [f64; 3],
+    /// Seconds of absolute time per split block (a block goes to one split as a whole).
+    #[arg(long, default_value_t = 300.0)]
+    pub block_seconds: f64,
+    /// Scenarios per shard file.
+    #[arg(long, default_value_t = 1000)]
+    pub per_shard: usize,
+}
+
+fn parse_fractions(s: &str) -> std::result::Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<std::result::Result<_, _>>()?;
+    match v.as_slice() {
+        [a, b, c] if v.iter().all(|x| *x >= 0.0) && a + b + c > 0.0 => Ok([*a, *b, *c]),
+        _ => Err("expected three non-negative shares like 0.8,0.1,0.1".into()),
+    }
+}
+
+impl PipelineArgs {
+    pub fn pipeline(&self) -> PipelineConfig {
+        PipelineConfig {
+            steps: self.steps,
+            current_index: self.current_index,
+            max_agents: self.max_agents,
+            window_stride: self.stride,
+            min_valid_steps: self.min_valid_steps,
+            lateral_jump_lanes: self.jump_lanes,
+            lateral_jump_distance: self.jump_distance,
+            ..Default::default()
+        }
+    }
+
+    pub fn split_config(&self) -> SplitConfig {
+        SplitConfig {
+            fractions: self.split,
+            block_seconds: self.block_seconds,
+            ..Default::default()
+        }
+    }
+
+    fn check(&self) -> Result<()> {
+        if self.current_index >= self.steps {
+            bail!(
+                "--current-index {} must be below --steps {}",
+                self.current_index,
+                self.steps
+            );
+        }
+        if self.max_agents == 0 || self.stride == 0 || self.per_shard == 0 {
+            bail!("--max-agents, --stride and --per-shard must be positive");
+        }
+        Ok(())
+    }
+}
+
+#[derive(clap::Args)]
+pub struct ImportArgs {
+    /// I-24 MOTION trajectory files (JSON arrays, plain or gzip).
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Output directory for the shards and summary.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Seconds: longer gaps between samples stay invalid instead of being interpolated.
+    #[arg(long, default_value_t = 0.5)]
+    pub max_gap: f64,
+    /// Which direction to import.
+    #[arg(long, value_enum, default_value_t = Direction::Both)]
+    pub direction: Direction,
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Direction {
+    Both,
+    /// Westbound (direction −1), as in I24-MSD.
+    Wb,
+    /// Eastbound (direction +1).
+    Eb,
+}
+
+#[derive(clap::Args)]
+pub struct StatsArgs {
+    /// Scenario TFRecord files or directories of them.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Directory for the PNG plots (default: `stats/` inside the first input directory, or
+    /// beside the first file).
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+    /// Tracks drawn in the trajectory plot at most.
+    #[arg(long, default_value_t = 4000)]
+    pub max_tracks: usize,
+    /// Print the statistics as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    match args.command {
+        DataCommand::ImportI24(a) => import_i24(a),
+        DataCommand::Stats(a) => stats(a),
+    }
+}
+
+#[derive(Serialize)]
+struct ImportReport {
+    import: ImportSummary,
+    filters: FilterSummary,
+    scenarios: std::collections::BTreeMap<String, usize>,
+    shards: Vec<String>,
+    pipeline: PipelineConfig,
+    split: SplitConfig,
+}
+
+/// Writes the splits as shards; returns the paths.
+pub fn write_splits(out: &Path, scen: &SplitScenarios, per_shard: usize) -> Result<Vec<PathBuf>> {
+    let mut paths = Vec::new();
+    for s in Split::ALL {
+        paths.extend(write_shards(out, s, scen.get(s), per_shard)?);
+    }
+    Ok(paths)
+}
+
+fn import_i24(a: ImportArgs) -> Result<()> {
+    a.pipeline.check()?;
+    if !(a.max_gap > 0.0) {
+        bail!("--max-gap must be positive");
+    }
+    let cfg = ImportConfig {
+        max_gap_s: a.max_gap,
+        direction: match a.direction {
+            Direction::Both => None,
+            Direction::Wb => Some(-1),
+            Direction::Eb => Some(1),
+        },
+        ..Default::default()
+    };
+    let pcfg = a.pipeline.pipeline();
+    let scfg = a.pipeline.split_config();
+    let mut total_import = ImportSummary::default();
+    let mut filters = FilterSummary::default();
+    let mut all = SplitScenarios::default();
+    for f in &a.files {
+        let size = std::fs::metadata(f).map(|m| m.len()).unwrap_or(0);
+        let pb = progress::bytes(size, "importing");
+        let (sets, sum) = import_i24_file(f, &cfg, &mut |read, _| pb.set_position(read))
+            .with_context(|| format!("importing {}", f.display()))?;
+        pb.finish_and_clear();
+        eprintln!(
+            "{}: {} trajectories, {} skipped",
+            f.display(),
+            sum.trajectories_read,
+            sum.skipped_total()
+        );
+        total_import.merge(&sum);
+        for set in &sets {
+            let (scen, fs) = build_split_scenarios(set, &pcfg, &scfg);
+            filters.merge(&fs);
+            for s in Split::ALL {
+                all.get_mut(s).extend(scen.get(s).iter().cloned());
+            }
+        }
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let paths = write_splits(&a.out, &all, a.pipeline.per_shard)?;
+    println!("import\n{total_import}");
+    if !total_import.skip_examples.is_empty() {
+        println!("  first skips:");
+        for e in &total_import.skip_examples {
+            println!("    {e}");
+        }
+    }
+    println!("scenario pipeline\n{filters}");
+    let scenarios = Split::ALL
+        .iter()
+        .map(|s| (s.name().to_string(), all.get(*s).len()))
+        .collect();
+    for s in Split::ALL {
+        println!(
+            "  {:<26}{:>10}",
+            format!("{} scenarios", s.name()),
+            all.get(s).len()
+        );
+    }
+    let report = ImportReport {
+        import: total_import,
+        filters,
+        scenarios,
+        shards: paths.iter().map(|p| p.display().to_string()).collect(),
+        pipeline: pcfg,
+        split: scfg,
+    };
+    let summary = a.out.join("summary.json");
+    io::write_atomic(&summary, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    println!(
+        "wrote {} shard files and {} to {}",
+        paths.len(),
+        summary.display(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct StatsReport {
+    files: usize,
+    scenarios: usize,
+    mean_vehicles: f64,
+    max_vehicles: usize,
+    valid_states: usize,
+    mean_speed: f64,
+    max_speed: f64,
+    speed_p10: f64,
+    speed_p50: f64,
+    speed_p90: f64,
+    fraction_below_3_mps: f64,
+    dt_min: f64,
+    dt_max: f64,
+    plots: Vec<String>,
+}
+
+fn stats(a: StatsArgs) -> Result<()> {
+    let files = io::scenario_files(&a.inputs)?;
+    let mut st = DatasetStats::default();
+    let mut points: Vec<(f64, f64, f64)> = Vec::new();
+    let mut drawn = 0usize;
+    for f in &files {
+        let (reader, _) = io::open_scenarios(f)?;
+        for s in reader {
+            let s = s?;
+            st.add(&s);
+            for t in &s.tracks {
+                if drawn >= a.max_tracks {
+                    break;
+                }
+                drawn += 1;
+                points.extend(shifted_trajectory(t).into_iter().step_by(2));
+            }
+        }
+    }
+    if st.scenarios == 0 {
+        bail!("no scenarios in {:?}", a.inputs);
+    }
+    let dir = a.plots.clone().unwrap_or_else(|| {
+        let first = &a.inputs[0];
+        if first.is_dir() {
+            first.join("stats")
+        } else {
+            first.parent().unwrap_or(Path::new(".")).join("stats")
+        }
+    });
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let veh: Vec<(f64, f64, f64)> = st
+        .vehicles_per_scenario
+        .iter()
+        .enumerate()
+        .filter(|(n, _)| *n > 0)
+        .map(|(n, &c)| (n as f64 - 0.4, n as f64 + 0.4, c as f64))
+        .collect();
+    let p_veh = dir.join("vehicles_per_scenario.png");
+    plots::bar_chart(
+        &p_veh,
+        (800, 500),
+        &Labels {
+            title: "Vehicles per scenario",
+            x: "vehicles",
+            y: "scenarios",
+        },
+        &veh,
+    )?;
+    let total = st.valid_states.max(1) as f64;
+    let bw = stopgo_core::data::stats::SPEED_BIN;
+    let speeds: Vec<(f64, f64, f64)> = st
+        .speed_bins
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| (i as f64 * bw, (i + 1) as f64 * bw, c as f64 / total / bw))
+        .collect();
+    let p_speed = dir.join("speed_distribution.png");
+    plots::bar_chart(
+        &p_speed,
+        (800, 500),
+        &Labels {
+            title: "Speed distribution",
+            x: "speed (m/s)",
+            y: "density (1/(m/s))",
+        },
+        &speeds,
+    )?;
+    let p_traj = dir.join("trajectories.png");
+    plots::speed_scatter(
+        &p_traj,
+        (1000, 600),
+        &Labels {
+            title: "Trajectories from the origin",
+            x: "along the direction of travel (m)",
+            y: "to the left (m)",
+        },
+        &points,
+        &Scatter {
+            vmax: 35.0,
+            ..Default::default()
+        },
+    )?;
+    let report = StatsReport {
+        files: files.len(),
+        scenarios: st.scenarios,
+        mean_vehicles: st.mean_vehicles(),
+        max_vehicles: st.vehicles_per_scenario.len().saturating_sub(1),
+        valid_states: st.valid_states,
+        mean_speed: st.mean_speed(),
+        max_speed: st.speed_max,
+        speed_p10: st.speed_quantile(0.1),
+        speed_p50: st.speed_quantile(0.5),
+        speed_p90: st.speed_quantile(0.9),
+        fraction_below_3_mps: st.fraction_below(3.0),
+        dt_min: st.dt_min,
+        dt_max: st.dt_max,
+        plots: [p_veh, p_speed, p_traj]
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect(),
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("{} scenarios in {} files", report.scenarios, report.files);
+        println!(
+            "  vehicles per scenario  mean {:.1}, max {}",
+            report.mean_vehicles, report.max_vehicles
+        );
+        println!(
+            "  speed                  mean {:.2} m/s, p10 {:.1}, p50 {:.1}, p90 {:.1}, max {:.1}",
+            report.mean_speed,
+            report.speed_p10,
+            report.speed_p50,
+            report.speed_p90,
+            report.max_speed
+        );
+        println!(
+            "  below 3 m/s            {:.1} %",
+            100.0 * report.fraction_below_3_mps
+        );
+        println!(
+            "  step                   {:.3}–{:.3} s",
+            report.dt_min, report.dt_max
+        );
+        for p in &report.plots {
+            println!("  wrote {p}");
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,108 @@
+//! `stopgo data import-i24` → `stopgo inspect` → `stopgo data stats` on a real I-24 fixture.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn fixture(rel: &str) -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data")
+        .join(rel);
+    if p.exists() {
+        return Some(p);
+    }
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!(
+            "fixture {} is missing (CI=true makes this a failure)",
+            p.display()
+        );
+    }
+    eprintln!("notice: fixture {} missing, skipping", p.display());
+    None
+}
+
+fn stopgo(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_stopgo"))
+        .args(args)
+        .output()
+        .expect("stopgo runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn import_inspect_and_stats() {
+    let Some(json) = fixture("i24/REC_i_RT_LINEAR_ST30.json") else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("stopgo-data-cli-{}", std::process::id()));
+    let out = dir.join("shards");
+    let (ok, stdout, stderr) = stopgo(&[
+        "data",
+        "import-i24",
+        json.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--stride",
+        "30",
+    ]);
+    assert!(ok, "{stdout}\n{stderr}");
+    assert!(stdout.contains("removed: lateral jump"), "{stdout}");
+    assert!(stdout.contains("trajectories read       49"), "{stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let n = summary["filters"]["scenarios"].as_u64().unwrap();
+    assert!(n >= 20, "{n} scenarios");
+    let shard = out.join("train.tfrecord-00000-of-00001");
+    assert!(shard.exists());
+
+    let (ok, stdout, stderr) = stopgo(&["inspect", "--json", out.to_str().unwrap()]);
+    assert!(ok, "{stderr}");
+    let rep: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(rep[0]["scenarios"].as_u64(), Some(n));
+    assert_eq!(rep[0]["steps"]["91"].as_u64(), Some(n));
+
+    let plots = dir.join("plots");
+    let (ok, stdout, stderr) = stopgo(&[
+        "data",
+        "stats",
+        out.to_str().unwrap(),
+        "--plots",
+        plots.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(ok, "{stderr}");
+    let st: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let slow = st["fraction_below_3_mps"].as_f64().unwrap();
+    assert!(slow > 0.15 && slow < 0.5, "{slow}");
+    assert!((st["dt_min"].as_f64().unwrap() - 0.1).abs() < 1e-9);
+    for f in [
+        "vehicles_per_scenario.png",
+        "speed_distribution.png",
+        "trajectories.png",
+    ] {
+        let bytes = std::fs::read(plots.join(f)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG", "{f}");
+        assert!(bytes.len() > 2000, "{f}: {} bytes", bytes.len());
+    }
+
+    // Bad input: a clear error, no panic.
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, "{\"not\": \"an array\"}").unwrap();
+    let (ok, _, stderr) = stopgo(&[
+        "data",
+        "import-i24",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("bad.json") && stderr.contains("line 1"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
