@@ -3,7 +3,9 @@
 
 mod calibrate;
 mod eval;
+mod data;
 mod inspect;
+mod plots;
 mod progress;
 mod rollout;
 mod vocab;
@@ -31,6 +33,8 @@ enum Command {
     Calibrate(calibrate::Args),
     /// Build the k-disks motion vocabulary (SMART tokens) and report its reconstruction error.
     Vocab(vocab::Args),
+    /// Build datasets: import I-24 MOTION JSON into scenario shards, dataset statistics.
+    Data(data::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -48,6 +52,7 @@ fn main() -> std::process::ExitCode {
         Command::Rollout(a) => rollout::run(a),
         Command::Calibrate(a) => calibrate::run(a),
         Command::Vocab(a) => vocab::run(a),
+        Command::Data(a) => data::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
