@@ -243,3 +243,92 @@ pub fn measure_waves(cfg: &SynthConfig, outcome: &SynthOutcome) -> Option<WaveSp
         },
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::freeway::RampSpec;
+
+    fn small(noise: NoiseConfig) -> DatasetConfig {
+        let mut c = DatasetConfig::i24(11, 7.0 / 60.0, noise);
+        c.synth.road.length = 2000.0;
+        c.synth.road.on_ramp = Some(RampSpec {
+            position: 1400.0,
+            length: 200.0,
+            taper: 60.0,
+        });
+        c.synth.warmup_s = 120.0;
+        c.synth.chunk_s = 60.0;
+        c.split.block_seconds = 60.0;
+        c.per_shard = 40;
+        c
+    }
+
+    fn scenarios(dir: &Path, split: &str) -> Vec<crate::Scenario> {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| {
+                p.file_name()
+                    .unwrap()
+                    .to_string_lossy()
+                    .starts_with(&format!("{split}.tfrecord-"))
+            })
+            .collect();
+        files.sort();
+        files
+            .iter()
+            .flat_map(|f| crate::io::read_scenarios(f).unwrap())
+            .collect()
+    }
+
+    /// Whether every track keeps one box size (no size noise).
+    fn sizes_constant(s: &crate::Scenario) -> bool {
+        s.tracks.iter().all(|t| {
+            let mut v = t.states.iter().filter(|x| x.valid).map(|x| x.size);
+            v.next().is_none_or(|first| v.all(|x| x == first))
+        })
+    }
+
+    #[test]
+    fn writes_noisy_train_val_and_clean_test_with_summary() {
+        let dir = std::env::temp_dir().join(format!("stopgo-synth-ds-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let (summary, _) = generate(&small(NoiseConfig::heavy()), &dir, |_| {}).unwrap();
+        let read: DatasetSummary =
+            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(read.splits, summary.splits);
+        for split in ["train", "val", "test"] {
+            let scn = scenarios(&dir, split);
+            let counts = &summary.splits[split];
+            assert!(!scn.is_empty(), "{split} has scenarios");
+            assert_eq!(scn.len(), counts.scenarios, "{split}");
+            assert!(
+                scn.iter()
+                    .all(|s| s.num_steps() == 91 && s.tracks.len() <= 32)
+            );
+            let clean = scn.iter().filter(|s| sizes_constant(s)).count();
+            if split == "test" {
+                assert!(!counts.noisy);
+                assert_eq!(clean, scn.len(), "test is the clean truth");
+            } else {
+                assert!(counts.noisy);
+                assert!(
+                    clean < scn.len() / 2,
+                    "{split}: {clean} of {} look clean",
+                    scn.len()
+                );
+            }
+        }
+        assert!(summary.vehicles > 100);
+        assert!(summary.filters.scenarios >= summary.splits.values().map(|c| c.scenarios).sum());
+        assert!(
+            !dir.read_dir().unwrap().any(|e| e
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with('.'))
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -232,9 +232,6 @@ pub fn run(
             }
         }
         if k % 600 == 0 {
-            if std::env::var_os("STOPGO_SYNTH_DEBUG").is_some() {
-                eprintln!("t={:.0} {:?}", k as f64 * dt, sim.occupancy());
-            }
             progress(k as f64 / total as f64);
         }
     }
