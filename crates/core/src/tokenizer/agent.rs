@@ -154,7 +154,7 @@ fn extrapolate_back(
 ) {
     let n = poses.len();
     for s in 1..n {
-        if !(valid[s] && !valid[s - 1]) {
+        if !valid[s] || valid[s - 1] {
             continue;
         }
         let mut back = s % STEPS_PER_TOKEN;

@@ -198,7 +198,7 @@ fn push_piece(
     feature: usize,
     cfg: &MapTokenConfig,
 ) {
-    if piece.len() < 2 || !(cfg.segment_length > 0.0) {
+    if piece.len() < 2 || cfg.segment_length.is_nan() || cfg.segment_length <= 0.0 {
         return;
     }
     let mut arc = Vec::with_capacity(piece.len());

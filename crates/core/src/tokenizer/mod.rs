@@ -95,6 +95,23 @@ pub fn contour_distance(a: &[[f32; 2]; 4], b: &[[f32; 2]; 4]) -> f32 {
         .sum()
 }
 
+/// The WOMD fixture for tests: `None` (with a notice) when missing outside CI.
+#[cfg(test)]
+pub(crate) fn womd_fixture() -> Option<Vec<crate::Scenario>> {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/womd/motion_data_one_scenario.tfrecord");
+    if !p.exists() {
+        assert!(
+            std::env::var("CI").map_or(true, |v| v != "true"),
+            "fixture {} is missing (CI=true makes this a failure)",
+            p.display()
+        );
+        eprintln!("notice: fixture {} missing, skipping", p.display());
+        return None;
+    }
+    Some(crate::io::read_scenarios(&p).expect("fixture decodes"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -125,21 +142,4 @@ mod tests {
         let d = contour_distance(&c, &TokenPose::new(1.5, 1.0, 0.0).contour(4.8, 2.0));
         assert!((d - 2.0).abs() < 1e-5);
     }
-}
-
-/// The WOMD fixture for tests: `None` (with a notice) when missing outside CI.
-#[cfg(test)]
-pub(crate) fn womd_fixture() -> Option<Vec<crate::Scenario>> {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/womd/motion_data_one_scenario.tfrecord");
-    if !p.exists() {
-        assert!(
-            std::env::var("CI").map_or(true, |v| v != "true"),
-            "fixture {} is missing (CI=true makes this a failure)",
-            p.display()
-        );
-        eprintln!("notice: fixture {} missing, skipping", p.display());
-        return None;
-    }
-    Some(crate::io::read_scenarios(&p).expect("fixture decodes"))
 }
