@@ -182,16 +182,20 @@ fn print_report(
     let t = Instant::now();
     let report = reconstruction_error(scenarios, vocab);
     let report_s = t.elapsed().as_secs_f64();
-    // Tokenization throughput alone (agents × tokens per second) and map tokens.
+    // Throughput of agent tokenization (agents × tokens per second) and of map tokenization.
     let t = Instant::now();
     let mut agent_tokens = 0usize;
-    let mut map_tokens = 0usize;
     for sc in scenarios {
         let toks = tokenize_agents(sc, vocab, &vehicle_agents(sc));
         agent_tokens += toks.len() * toks.num_tokens();
-        map_tokens += tokenize_map(sc, &MapTokenConfig::default()).len();
     }
     let tok_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let map_tokens: usize = scenarios
+        .iter()
+        .map(|sc| tokenize_map(sc, &MapTokenConfig::default()).len())
+        .sum();
+    let map_s = t.elapsed().as_secs_f64();
     if json {
         let doc = serde_json::json!({
             "report": report,
@@ -200,7 +204,8 @@ fn print_report(
             "vocab_tolerance_m": vocab.disk_radius_used,
             "scenarios": scenarios.len(),
             "build_seconds": build_s,
-            "tokenize_seconds": tok_s,
+            "agent_tokenize_seconds": tok_s,
+            "map_tokenize_seconds": map_s,
             "agent_tokens": agent_tokens,
             "map_tokens": map_tokens,
         });
@@ -208,9 +213,10 @@ fn print_report(
     } else {
         println!("{report}");
         println!(
-            "{} scenarios: {agent_tokens} agent tokens and {map_tokens} map tokens in {tok_s:.2} s ({:.0} agent tokens/s); report {report_s:.2} s",
+            "{} scenarios: {agent_tokens} agent tokens in {tok_s:.2} s ({:.0}/s), {map_tokens} map tokens in {map_s:.2} s ({:.0}/s); report {report_s:.2} s",
             scenarios.len(),
-            agent_tokens as f64 / tok_s.max(1e-9)
+            agent_tokens as f64 / tok_s.max(1e-9),
+            map_tokens as f64 / map_s.max(1e-9)
         );
     }
     Ok(())

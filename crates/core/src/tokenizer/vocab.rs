@@ -309,12 +309,30 @@ impl MotionVocab {
     /// [`MotionVocab::nearest`] given only the target end pose.
     pub fn nearest_end(&self, from: TokenPose, end: TokenPose) -> usize {
         let [l, w] = self.config.box_size;
-        let target = from.to_local(end).contour(l, w);
+        let local = from.to_local(end);
+        let target = local.contour(l, w);
         let contours = self.end_contours();
-        let mut best = (0, f32::INFINITY);
-        for (i, c) in contours.iter().enumerate() {
+        // The box centre is the mean of the corners, so the summed corner distance is at least
+        // 4 × the centre distance: start from the nearest centre and skip tokens whose bound
+        // already exceeds the best distance (same result as the full scan, ties to lower ids).
+        let centre_d2 = |t: &MotionToken| {
+            let e = t.end();
+            (e.x - local.x).powi(2) + (e.y - local.y).powi(2)
+        };
+        let mut seed = (0, f32::INFINITY);
+        for (i, t) in self.tokens.iter().enumerate() {
+            let b = centre_d2(t);
+            if b < seed.1 {
+                seed = (i, b);
+            }
+        }
+        let mut best = (seed.0, super::contour_distance(&contours[seed.0], &target));
+        for (i, (t, c)) in self.tokens.iter().zip(contours).enumerate() {
+            if 16.0 * centre_d2(t) > best.1 * best.1 {
+                continue;
+            }
             let d = super::contour_distance(c, &target);
-            if d < best.1 {
+            if d < best.1 || (d == best.1 && i < best.0) {
                 best = (i, d);
             }
         }
@@ -683,6 +701,43 @@ mod tests {
         let first = delta.to_local(motion[0].compose(TokenPose::new(0.16, -0.08, 0.016)));
         assert!((j[0].x - first.x).abs() < 1e-5 && (j[0].y - first.y).abs() < 1e-5);
         assert!((j[0].x - 3.0).abs() < 0.05);
+    }
+
+    #[test]
+    fn pruned_nearest_equals_full_scan() {
+        let vocab = MotionVocab::build(
+            &freeway_data(4, 3),
+            &VocabConfig {
+                size: 128,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..2000 {
+            let from = TokenPose::new(
+                rng.random_range(-50.0..50.0),
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-3.0..3.0),
+            );
+            let local = TokenPose::new(
+                rng.random_range(-2.0..20.0),
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-0.3..0.3),
+            );
+            let end = from.compose(local);
+            let full = vocab.nearest_k(from, end, 1)[0];
+            let got = vocab.nearest_end(from, end);
+            let [l, w] = vocab.config.box_size;
+            let d = crate::tokenizer::contour_distance(
+                &vocab.end_contours()[got],
+                &from.to_local(end).contour(l, w),
+            );
+            assert!(
+                got == full.0 || (d - full.1).abs() < 1e-6,
+                "{got} vs {full:?}"
+            );
+        }
     }
 
     #[test]
