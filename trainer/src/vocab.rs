@@ -2,6 +2,7 @@
 
 use crate::progress;
 use anyhow::{Context, Result, bail};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use stopgo_core::Scenario;
@@ -196,6 +197,8 @@ fn print_report(
         .map(|sc| tokenize_map(sc, &MapTokenConfig::default()).len())
         .sum();
     let map_s = t.elapsed().as_secs_f64();
+    // Written through a handle so a closed pipe (`| head`) is an error, not a panic.
+    let mut out = std::io::stdout().lock();
     if json {
         let doc = serde_json::json!({
             "report": report,
@@ -209,15 +212,16 @@ fn print_report(
             "agent_tokens": agent_tokens,
             "map_tokens": map_tokens,
         });
-        println!("{}", serde_json::to_string_pretty(&doc)?);
+        writeln!(out, "{}", serde_json::to_string_pretty(&doc)?)?;
     } else {
-        println!("{report}");
-        println!(
+        writeln!(out, "{report}")?;
+        writeln!(
+            out,
             "{} scenarios: {agent_tokens} agent tokens in {tok_s:.2} s ({:.0}/s), {map_tokens} map tokens in {map_s:.2} s ({:.0}/s); report {report_s:.2} s",
             scenarios.len(),
             agent_tokens as f64 / tok_s.max(1e-9),
             map_tokens as f64 / map_s.max(1e-9)
-        );
+        )?;
     }
     Ok(())
 }
