@@ -2,8 +2,9 @@
 //! One file per subcommand; each parses its arguments and calls into the libraries.
 
 mod calibrate;
-mod eval;
 mod data;
+mod demo;
+mod eval;
 mod inspect;
 mod plots;
 mod progress;
@@ -35,6 +36,9 @@ enum Command {
     Vocab(vocab::Args),
     /// Build datasets: import I-24 MOTION JSON into scenario shards, dataset statistics.
     Data(data::Args),
+    /// The whole experiment: data → vocabulary → IDM calibration → SMART ×4 losses →
+    /// rollouts → WOSAC scores → Table 2, report and web assets.
+    Demo(demo::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -46,19 +50,31 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
-    let result = match cli.command {
+    match dispatch(cli.command) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs a subcommand given as command-line words (without the program name), in process:
+/// how `stopgo demo` drives the other stages with their own defaults and checks.
+pub fn run_words<S: AsRef<str>>(words: &[S]) -> anyhow::Result<()> {
+    let argv = std::iter::once("stopgo").chain(words.iter().map(AsRef::as_ref));
+    let cli = Cli::try_parse_from(argv).map_err(|e| anyhow::anyhow!("{e}"))?;
+    dispatch(cli.command)
+}
+
+fn dispatch(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Inspect(a) => inspect::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Rollout(a) => rollout::run(a),
         Command::Calibrate(a) => calibrate::run(a),
         Command::Vocab(a) => vocab::run(a),
         Command::Data(a) => data::run(a),
-    };
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
+        Command::Demo(a) => demo::run(a),
     }
 }

@@ -491,10 +491,14 @@ mod tests {
         let s = demo::scenario();
         for (n, want) in DEMO_EXPECTED {
             let r = demo::rollouts(n);
-            let m = score_scenario_single_threaded(&s, &r, &MetricsConfig::challenge_2025()).unwrap();
+            let m =
+                score_scenario_single_threaded(&s, &r, &MetricsConfig::challenge_2025()).unwrap();
             let got: Vec<f32> = m.fields().iter().map(|(_, v)| *v).collect();
             assert_eq!(got, want, "{n} rollouts");
-            assert_eq!(score_scenario(&s, &r, &MetricsConfig::challenge_2025()).unwrap(), m);
+            assert_eq!(
+                score_scenario(&s, &r, &MetricsConfig::challenge_2025()).unwrap(),
+                m
+            );
         }
     }
 
@@ -543,9 +547,18 @@ mod tests {
         let e = validate_rollouts_with(&s, &r, ValidationMode::Lenient).unwrap_err();
         use SubmissionProblem::*;
         assert_eq!(e.problems[0], MissingScenarioId);
-        assert!(e.problems.contains(&NotASimAgent { scene: 0, object_id: 99 }));
-        assert!(e.problems.contains(&MissingAgent { scene: 0, object_id: 10 }));
-        assert!(e.problems.contains(&MissingAgent { scene: 0, object_id: 11 }));
+        assert!(e.problems.contains(&NotASimAgent {
+            scene: 0,
+            object_id: 99
+        }));
+        assert!(e.problems.contains(&MissingAgent {
+            scene: 0,
+            object_id: 10
+        }));
+        assert!(e.problems.contains(&MissingAgent {
+            scene: 0,
+            object_id: 11
+        }));
         assert!(e.problems.contains(&WrongStepCount {
             scene: 1,
             object_id: 12,
@@ -560,7 +573,10 @@ mod tests {
             step: 3,
             value: f32::INFINITY
         }));
-        assert!(e.problems.contains(&DuplicateAgent { scene: 1, object_id: 11 }));
+        assert!(e.problems.contains(&DuplicateAgent {
+            scene: 1,
+            object_id: 11
+        }));
         assert_eq!(e.problems.len(), 7, "{e}");
         // Strict mode adds the rollout count; an empty rollout set fails even leniently.
         let strict = validate_rollouts(&s, &r).unwrap_err();
@@ -579,7 +595,8 @@ mod tests {
     #[test]
     fn scenario_without_road_edges_is_a_clear_error() {
         let mut s = demo::scenario();
-        s.map_features.retain(|f| !matches!(f.kind, crate::scenario::MapFeatureKind::RoadEdge(_)));
+        s.map_features
+            .retain(|f| !matches!(f.kind, crate::scenario::MapFeatureKind::RoadEdge(_)));
         let e = score_scenario(&s, &demo::rollouts(1), &MetricsConfig::challenge_2025())
             .unwrap_err()
             .to_string();

@@ -1,0 +1,873 @@
+//! `stopgo demo`: the paper's experiment end to end, on the built-in data or on user data.
+//!
+//! Stages: data → IDM calibration → SMART with each loss → 32 × 80 rollouts of every method on
+//! the clean test split → WOSAC scores → Table 2 (markdown, JSON, PNG) and a report → web
+//! assets (exported `nano` model, sample scenarios, IDM parameters). Each stage runs the same
+//! code as its own subcommand, in process.
+
+use crate::{plots, progress, run_words};
+use anyhow::{Context, Result, bail};
+use glam::DVec2;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use stopgo_core::Scenario;
+use stopgo_core::io;
+use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics};
+use stopgo_core::rollout::{self, RolloutConfig, SubmissionWriter};
+use stopgo_core::submission::SubmissionMeta;
+
+/// Run the whole experiment into one output folder and print how to open the explorer.
+///
+/// The default budget fits about an hour on 2 cores; `--budget` scales data, training and
+/// evaluation; `--full` uses the paper's settings (paper-size model, all test scenarios).
+#[derive(clap::Args, Debug, Clone)]
+pub struct Args {
+    /// Output folder (created; stages already finished there are redone).
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// User data instead of the built-in set: a directory or files of I24-MSD / WOMD scenario
+    /// TFRecords (split by file name train*/val*/test*, else 80/10/10 in order) or I-24 MOTION
+    /// JSON trajectory files.
+    #[arg(long, num_args = 1..)]
+    pub data: Vec<PathBuf>,
+    /// Scale of data size, training steps and evaluated scenarios (1.0 ≈ one hour on 2 cores).
+    #[arg(long, default_value_t = 1.0)]
+    pub budget: f64,
+    /// The paper's settings: `paper` model (≈ 8 M parameters), full epochs, every test scenario.
+    #[arg(long)]
+    pub full: bool,
+    /// Losses to train, comma separated.
+    #[arg(long, default_value = "ce,ls,focal,sce", value_delimiter = ',')]
+    pub losses: Vec<String>,
+    /// SMART size for the table (default: nano, or paper with --full).
+    #[arg(long)]
+    pub config: Option<String>,
+    /// Noise preset of the built-in train/val splits (test stays clean).
+    #[arg(long, default_value = "i24-like")]
+    pub noise: String,
+    /// Rollouts per scenario.
+    #[arg(long, default_value_t = 32)]
+    pub rollouts: usize,
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Where the browser assets go.
+    #[arg(long, default_value = "web/assets")]
+    pub web_assets: PathBuf,
+    /// Skip the SMART stages (baselines only).
+    #[arg(long)]
+    pub no_smart: bool,
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Sizes derived from the budget.
+#[derive(Debug, Clone, Serialize)]
+struct Plan {
+    synth_hours: f64,
+    train_steps: Option<u64>,
+    train_scenarios: Option<usize>,
+    epochs: usize,
+    eval_scenarios: Option<usize>,
+    config: String,
+}
+
+impl Plan {
+    fn new(a: &Args) -> Result<Self> {
+        if !(a.budget.is_finite() && a.budget > 0.0) {
+            bail!("--budget must be a positive number, got {}", a.budget);
+        }
+        let b = a.budget;
+        Ok(if a.full {
+            Plan {
+                synth_hours: 10.0 * b,
+                train_steps: None,
+                train_scenarios: None,
+                epochs: 32,
+                eval_scenarios: None,
+                config: a.config.clone().unwrap_or_else(|| "paper".into()),
+            }
+        } else {
+            Plan {
+                synth_hours: (0.5 * b).clamp(0.05, 100.0),
+                train_steps: Some(((400.0 * b).round() as u64).max(4)),
+                train_scenarios: Some(((3000.0 * b).round() as usize).max(8)),
+                epochs: 32,
+                eval_scenarios: Some(((12.0 * b).round() as usize).max(2)),
+                config: a.config.clone().unwrap_or_else(|| "nano".into()),
+            }
+        })
+    }
+}
+
+#[derive(Debug, Default, Serialize)]
+struct Stages(Vec<(String, f64)>);
+
+impl Stages {
+    fn time<T>(&mut self, name: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
+        eprintln!("== {name}");
+        let t = Instant::now();
+        let r = f().with_context(|| format!("stage `{name}`"))?;
+        let s = t.elapsed().as_secs_f64();
+        eprintln!("   {name}: {s:.1} s");
+        self.0.push((name.to_string(), s));
+        Ok(r)
+    }
+}
+
+/// One method's scores on the test split.
+#[derive(Debug, Clone, Serialize)]
+pub struct MethodScores {
+    pub method: String,
+    pub challenge_2025: DatasetMetrics,
+    /// Freeway variant (speed histogram to 40 m/s), reported beside the standard numbers.
+    pub freeway: DatasetMetrics,
+}
+
+fn path_str(p: &Path) -> String {
+    p.display().to_string()
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let plan = Plan::new(&a)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut stages = Stages::default();
+    let data_dir = a.out.join("data");
+
+    // 1. data
+    stages.time("data", || prepare_data(&a, &plan, &data_dir))?;
+    let splits = split_files(&data_dir)?;
+    let test = read_limited(&splits.test, plan.eval_scenarios)?;
+    if test.is_empty() {
+        bail!("the test split of {} has no scenarios", data_dir.display());
+    }
+
+    // 2. IDM calibration on the training split
+    let idm_params = a.out.join("idm_params.json");
+    stages.time("calibrate IDM", || {
+        let mut words = vec!["calibrate".to_string(), "idm".into()];
+        words.extend(splits.train.iter().map(|p| path_str(p)));
+        words.extend([
+            "--out".into(),
+            path_str(&idm_params),
+            "--max-scenarios".into(),
+            "400".into(),
+        ]);
+        if let Some(ngsim) = ngsim_fixture() {
+            words.extend(["--ngsim".into(), path_str(&ngsim)]);
+        }
+        run_words(&words)
+    })?;
+
+    // 3. SMART, one model per loss
+    let mut methods: Vec<(String, String)> = vec![
+        ("constant speed".into(), "cv".into()),
+        ("IDM".into(), format!("idm:{}", idm_params.display())),
+    ];
+    if !a.no_smart {
+        for loss in &a.losses {
+            let dir = a.out.join("models").join(format!("{loss}-{}", plan.config));
+            stages.time(&format!("train SMART ({loss})"), || {
+                train(&a, &plan, &data_dir, loss, &plan.config, &dir)
+            })?;
+            methods.push((
+                smart_label(loss),
+                format!("smart:{}", dir.join("model").display()),
+            ));
+        }
+    }
+
+    // 4. rollouts + 5. scores
+    let mut scores = Vec::new();
+    let sub_dir = a.out.join("submissions");
+    std::fs::create_dir_all(&sub_dir)?;
+    for (label, spec) in &methods {
+        let s = stages.time(&format!("rollouts + WOSAC ({label})"), || {
+            evaluate(label, spec, &test, a.rollouts, a.seed, &sub_dir, a.quiet)
+        })?;
+        scores.push(s);
+    }
+
+    // 6. table, chart, report (the report lists the stage times so far)
+    eprintln!("== table + report");
+    let started = Instant::now();
+    write_table(&a.out, &scores)?;
+    write_report(&a, &plan, &data_dir, &test, &methods, &scores, &stages)?;
+    stages
+        .0
+        .push(("table + report".into(), started.elapsed().as_secs_f64()));
+
+    // 7. browser assets
+    if !a.no_smart {
+        stages.time("export nano + web assets", || {
+            export_web(&a, &plan, &data_dir, &test, &idm_params)
+        })?;
+    } else {
+        stages.time("web assets", || write_web_samples(&a, &test, &idm_params))?;
+    }
+
+    std::fs::write(
+        a.out.join("stages.json"),
+        serde_json::to_string_pretty(&serde_json::json!({ "plan": plan, "stages": stages }))?,
+    )?;
+    print_summary(&a, &scores, &stages);
+    Ok(())
+}
+
+fn smart_label(loss: &str) -> String {
+    match loss {
+        "ce" => "SMART (CE)".into(),
+        "ls" => "SMART (CE + label smoothing)".into(),
+        "focal" => "SMART (focal)".into(),
+        "sce" => "SMART (SCE)".into(),
+        other => format!("SMART ({other})"),
+    }
+}
+
+fn ngsim_fixture() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data/ngsim/ngsim_platoons_speed_acc_spacing.csv");
+    p.exists().then_some(p)
+}
+
+/// Files of each split.
+#[derive(Debug, Default)]
+pub struct SplitFiles {
+    pub train: Vec<PathBuf>,
+    pub val: Vec<PathBuf>,
+    pub test: Vec<PathBuf>,
+}
+
+/// Shards of `dir` by name prefix `train*`, `val*`, `test*`.
+pub fn split_files(dir: &Path) -> Result<SplitFiles> {
+    let mut s = SplitFiles::default();
+    for f in io::scenario_files(&[dir.to_path_buf()])? {
+        let name = f.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        if name.starts_with("train") {
+            s.train.push(f);
+        } else if name.starts_with("val") {
+            s.val.push(f);
+        } else if name.starts_with("test") {
+            s.test.push(f);
+        }
+    }
+    if s.train.is_empty() || s.test.is_empty() {
+        bail!(
+            "{} needs train* and test* shards (found {} train, {} val, {} test)",
+            dir.display(),
+            s.train.len(),
+            s.val.len(),
+            s.test.len()
+        );
+    }
+    Ok(s)
+}
+
+fn read_limited(files: &[PathBuf], limit: Option<usize>) -> Result<Vec<Scenario>> {
+    let mut out = Vec::new();
+    for f in files {
+        for s in io::open_scenarios(f)?.0 {
+            if limit.is_some_and(|l| out.len() >= l) {
+                return Ok(out);
+            }
+            out.push(s?);
+        }
+    }
+    Ok(out)
+}
+
+fn prepare_data(a: &Args, plan: &Plan, dir: &Path) -> Result<()> {
+    if a.data.is_empty() {
+        return run_words(&[
+            "data".to_string(),
+            "synth".into(),
+            "--out".into(),
+            path_str(dir),
+            "--hours".into(),
+            format!("{}", plan.synth_hours),
+            "--seed".into(),
+            a.seed.to_string(),
+            "--noise".into(),
+            a.noise.clone(),
+            "--quiet".into(),
+        ]);
+    }
+    let mut json = Vec::new();
+    let mut tfrecords = Vec::new();
+    for p in &a.data {
+        let entries: Vec<PathBuf> = if p.is_dir() {
+            let mut v: Vec<PathBuf> = std::fs::read_dir(p)
+                .with_context(|| format!("reading {}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .collect();
+            v.sort();
+            v
+        } else {
+            vec![p.clone()]
+        };
+        for e in entries {
+            let name = e
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or("")
+                .to_string();
+            if name.ends_with(".json") || name.ends_with(".json.gz") {
+                json.push(e);
+            } else if name.contains(".tfrecord") {
+                tfrecords.push(e);
+            }
+        }
+    }
+    if !json.is_empty() {
+        let mut words = vec!["data".to_string(), "import-i24".into()];
+        words.extend(json.iter().map(|p| path_str(p)));
+        words.extend(["--out".into(), path_str(dir)]);
+        return run_words(&words);
+    }
+    if tfrecords.is_empty() {
+        bail!("--data names no I-24 JSON or scenario TFRecord files");
+    }
+    std::fs::create_dir_all(dir)?;
+    let named = |prefix: &str| {
+        tfrecords.iter().any(|f| {
+            f.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(prefix))
+        })
+    };
+    if named("train") && named("test") {
+        for f in &tfrecords {
+            let target = dir.join(f.file_name().context("file name")?);
+            std::fs::copy(f, &target).with_context(|| format!("copying {}", f.display()))?;
+        }
+        return Ok(());
+    }
+    // No split names: 80 / 10 / 10 in file order.
+    let mut all = Vec::new();
+    for f in &tfrecords {
+        all.extend(io::read_scenarios(f)?);
+    }
+    if all.len() < 3 {
+        bail!(
+            "--data holds {} scenarios; at least 3 are needed for train/val/test",
+            all.len()
+        );
+    }
+    let n = all.len();
+    let (a_end, b_end) = ((n * 8 / 10).max(1), (n * 9 / 10).max(2));
+    io::write_scenarios(&dir.join("train.tfrecord"), &all[..a_end])?;
+    io::write_scenarios(&dir.join("val.tfrecord"), &all[a_end..b_end])?;
+    io::write_scenarios(&dir.join("test.tfrecord"), &all[b_end..])?;
+    Ok(())
+}
+
+fn train(a: &Args, plan: &Plan, data: &Path, loss: &str, config: &str, out: &Path) -> Result<()> {
+    let mut words = vec![
+        "train".to_string(),
+        "--data".into(),
+        path_str(data),
+        "--loss".into(),
+        loss.into(),
+        "--config".into(),
+        config.into(),
+        "--out".into(),
+        path_str(out),
+        "--epochs".into(),
+        plan.epochs.to_string(),
+        "--seed".into(),
+        a.seed.to_string(),
+    ];
+    if let Some(s) = plan.train_steps {
+        words.extend(["--max-steps".into(), s.to_string()]);
+    }
+    if let Some(n) = plan.train_scenarios {
+        words.extend(["--max-scenarios".into(), n.to_string()]);
+    }
+    if a.quiet {
+        words.push("--quiet".into());
+    }
+    run_words(&words)
+}
+
+fn evaluate(
+    label: &str,
+    spec: &str,
+    test: &[Scenario],
+    rollouts: usize,
+    seed: u64,
+    sub_dir: &Path,
+    quiet: bool,
+) -> Result<MethodScores> {
+    let policy = crate::rollout::policy_from_spec(spec)?;
+    let file = sub_dir.join(format!("{}.binproto", slug(label)));
+    let mut writer = SubmissionWriter::create(&file, &SubmissionMeta::for_method(label, 0))?;
+    let cfg = RolloutConfig {
+        rollouts,
+        seed,
+        ..RolloutConfig::default()
+    };
+    let bar = progress::items(test.len() as u64, "scenarios");
+    if quiet {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let (std_cfg, fw_cfg) = (MetricsConfig::challenge_2025(), MetricsConfig::freeway());
+    let mut standard: Vec<ScenarioMetrics> = Vec::new();
+    let mut freeway: Vec<ScenarioMetrics> = Vec::new();
+    for s in test {
+        let r = rollout::run(policy.as_ref(), s, &cfg)?.to_scenario_rollouts();
+        writer.push(&r)?;
+        let features = metrics::scenario_features(s, &r, true)?;
+        standard.push(metrics::score_features(&s.id, &features, &std_cfg));
+        freeway.push(metrics::score_features(&s.id, &features, &fw_cfg));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    writer.finish()?;
+    Ok(MethodScores {
+        method: label.to_string(),
+        challenge_2025: metrics::aggregate(&standard, &std_cfg),
+        freeway: metrics::aggregate(&freeway, &fw_cfg),
+    })
+}
+
+fn slug(label: &str) -> String {
+    let s: String = label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    s.split('-')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("-")
+}
+
+/// Table 2 as markdown (`table2.md`), JSON (`table2.json`) and a bar chart (`table2.png`).
+pub fn write_table(out: &Path, scores: &[MethodScores]) -> Result<()> {
+    let mut md = String::from(
+        "| method | realism | kinematic | interactive | map-based | minADE | realism (freeway variant) |\n|---|---|---|---|---|---|---|\n",
+    );
+    for s in scores {
+        let b = &s.challenge_2025.bucketed_metrics;
+        md.push_str(&format!(
+            "| {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} |\n",
+            s.method,
+            b.realism_meta_metric,
+            b.kinematic_metrics,
+            b.interactive_metrics,
+            b.map_based_metrics,
+            b.min_ade,
+            s.freeway.bucketed_metrics.realism_meta_metric
+        ));
+    }
+    std::fs::write(out.join("table2.md"), &md)?;
+    let json: BTreeMap<&str, &MethodScores> =
+        scores.iter().map(|s| (s.method.as_str(), s)).collect();
+    std::fs::write(
+        out.join("table2.json"),
+        serde_json::to_string_pretty(&json)?,
+    )?;
+    table_chart(&out.join("table2.png"), scores)
+}
+
+fn table_chart(path: &Path, scores: &[MethodScores]) -> Result<()> {
+    use plotters::prelude::*;
+    let text = plots::text_available();
+    let root = BitMapBackend::new(path, (1100, 520)).into_drawing_area();
+    let e = |e: &dyn std::fmt::Display| anyhow::anyhow!("plotting {}: {e}", path.display());
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let n = scores.len().max(1) as f64;
+    let mut b = ChartBuilder::on(&root);
+    b.margin(14);
+    if text {
+        b.caption(
+            "WOSAC scores on the clean test split (2025 config)",
+            ("sans-serif", 22),
+        )
+        .x_label_area_size(60)
+        .y_label_area_size(50);
+    }
+    let mut chart = b.build_cartesian_2d(0.0..n, 0.0..1.0).map_err(|x| e(&x))?;
+    let mut mesh = chart.configure_mesh();
+    mesh.disable_x_mesh().x_labels(0);
+    if !text {
+        mesh.y_labels(0);
+    }
+    mesh.draw().map_err(|x| e(&x))?;
+    let colors = [
+        RGBColor(33, 102, 172),
+        RGBColor(103, 169, 207),
+        RGBColor(239, 138, 98),
+        RGBColor(178, 24, 43),
+    ];
+    let names = ["realism", "kinematic", "interactive", "map-based"];
+    for (k, (name, color)) in names.iter().zip(colors).enumerate() {
+        let series = scores.iter().enumerate().map(|(i, s)| {
+            let b = &s.challenge_2025.bucketed_metrics;
+            let v = [
+                b.realism_meta_metric,
+                b.kinematic_metrics,
+                b.interactive_metrics,
+                b.map_based_metrics,
+            ][k] as f64;
+            let x0 = i as f64 + 0.1 + 0.2 * k as f64;
+            Rectangle::new([(x0, 0.0), (x0 + 0.18, v.clamp(0.0, 1.0))], color.filled())
+        });
+        let drawn = chart.draw_series(series).map_err(|x| e(&x))?;
+        if text {
+            drawn.label(*name).legend(move |(x, y)| {
+                Rectangle::new([(x, y - 5), (x + 12, y + 5)], color.filled())
+            });
+        }
+    }
+    if text {
+        for (i, s) in scores.iter().enumerate() {
+            let short = s
+                .method
+                .replace("SMART ", "")
+                .replace("CE + label smoothing", "LS");
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    short,
+                    (i as f64 + 0.1, -0.04),
+                    ("sans-serif", 14),
+                )))
+                .map_err(|x| e(&x))?;
+        }
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.9))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(|x| e(&x))?;
+    }
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}
+
+/// `(t seconds, s metres along the travel axis, speed)` of every valid state.
+fn timespace_points(tracks: &[(Vec<Option<DVec2>>, bool)], axis: DVec2) -> Vec<(f64, f64, f64)> {
+    let mut out = Vec::new();
+    for (poses, _) in tracks {
+        for k in 1..poses.len() {
+            if let (Some(a), Some(b)) = (poses[k - 1], poses[k]) {
+                out.push((k as f64 * 0.1, b.dot(axis), (b - a).length() / 0.1));
+            }
+        }
+    }
+    out
+}
+
+fn travel_axis(s: &Scenario) -> DVec2 {
+    let mut sum = DVec2::ZERO;
+    for t in &s.tracks {
+        let v: Vec<DVec2> = t
+            .states
+            .iter()
+            .filter(|x| x.valid)
+            .map(|x| x.center.truncate())
+            .collect();
+        if let (Some(a), Some(b)) = (v.first(), v.last()) {
+            let d = *b - *a;
+            sum += if d.dot(sum) < 0.0 { -d } else { d };
+        }
+    }
+    sum.try_normalize().unwrap_or(DVec2::X)
+}
+
+/// Time-space PNGs of one test scenario: the log and rollout 0 of each method (same axes).
+fn timespace_pngs(
+    out: &Path,
+    s: &Scenario,
+    methods: &[(String, String)],
+    seed: u64,
+) -> Result<Vec<(String, PathBuf)>> {
+    let axis = travel_axis(s);
+    let log: Vec<(Vec<Option<DVec2>>, bool)> = s
+        .tracks
+        .iter()
+        .map(|t| {
+            (
+                t.states
+                    .iter()
+                    .map(|x| x.valid.then(|| x.center.truncate()))
+                    .collect(),
+                true,
+            )
+        })
+        .collect();
+    let log_pts = timespace_points(&log, axis);
+    let lo = log_pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min) - 20.0;
+    let hi = log_pts
+        .iter()
+        .map(|p| p.1)
+        .fold(f64::NEG_INFINITY, f64::max)
+        + 20.0;
+    let opts = plots::Scatter {
+        point_size: 2,
+        x_range: Some((0.0, 9.0)),
+        y_range: Some((lo, hi)),
+        ..Default::default()
+    };
+    let mut files = Vec::new();
+    let mut draw = |name: &str, pts: &[(f64, f64, f64)]| -> Result<()> {
+        let p = out.join(format!("timespace-{}.png", slug(name)));
+        plots::speed_scatter(
+            &p,
+            (640, 420),
+            &plots::Labels {
+                title: &format!("{name}: scenario {}", s.id),
+                x: "time (s)",
+                y: "position along the road (m)",
+            },
+            pts,
+            &opts,
+        )?;
+        files.push((name.to_string(), p));
+        Ok(())
+    };
+    draw("logged", &log_pts)?;
+    let agents = s.sim_agent_indices();
+    for (label, spec) in methods {
+        let policy = crate::rollout::policy_from_spec(spec)?;
+        let future = rollout::rollout_once(
+            policy.as_ref(),
+            s,
+            &agents,
+            rollout::rollout_seed(seed, 0),
+            80,
+        )?;
+        let sim: Vec<(Vec<Option<DVec2>>, bool)> = agents
+            .iter()
+            .zip(&future)
+            .map(|(&a, fut)| {
+                let hist = s.tracks[a].states[..=s.current_index]
+                    .iter()
+                    .map(|x| x.valid.then(|| x.center.truncate()));
+                (
+                    hist.chain(fut.iter().map(|p| Some(p.position.truncate())))
+                        .collect(),
+                    true,
+                )
+            })
+            .collect();
+        draw(&format!("simulated {label}"), &timespace_points(&sim, axis))?;
+    }
+    Ok(files)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_report(
+    a: &Args,
+    plan: &Plan,
+    data_dir: &Path,
+    test: &[Scenario],
+    methods: &[(String, String)],
+    scores: &[MethodScores],
+    stages: &Stages,
+) -> Result<()> {
+    let mut r = String::from("# stopgo demo report\n\n");
+    r.push_str(&format!(
+        "Budget {} ({}), SMART config `{}`, {} rollouts × 80 steps on {} clean test scenarios, seed {}.\n\n",
+        a.budget,
+        if a.full { "full paper settings" } else { "scaled" },
+        plan.config,
+        a.rollouts,
+        test.len(),
+        a.seed
+    ));
+    r.push_str("## Table 2 (WOSAC 2025 config; last column: freeway variant)\n\n");
+    r.push_str(&std::fs::read_to_string(a.out.join("table2.md"))?);
+    r.push_str("\n![Table 2](table2.png)\n\n");
+    r.push_str(&ordering_verdict(scores));
+    r.push_str("\n## Dataset\n\n");
+    match std::fs::read_to_string(data_dir.join("summary.json")) {
+        Ok(s) => {
+            let v: serde_json::Value = serde_json::from_str(&s).unwrap_or_default();
+            for key in [
+                "hours",
+                "vehicles",
+                "mean_speed_mps",
+                "share_below_3mps",
+                "wave_speed",
+                "splits",
+            ] {
+                if let Some(x) = v.get(key) {
+                    r.push_str(&format!("- {key}: `{x}`\n"));
+                }
+            }
+            if data_dir.join("timespace.png").exists() {
+                r.push_str("\n![time-space diagram of the synthetic run](data/timespace.png)\n");
+            }
+        }
+        Err(_) => r.push_str("(no summary.json: user data)\n"),
+    }
+    r.push_str("\n## Training curves\n\n");
+    for loss in &a.losses {
+        let png = PathBuf::from("models")
+            .join(format!("{loss}-{}", plan.config))
+            .join("loss.png");
+        if a.out.join(&png).exists() {
+            r.push_str(&format!(
+                "- {}: ![]({})\n",
+                smart_label(loss),
+                png.display()
+            ));
+        }
+    }
+    r.push_str("\n## Logged vs simulated (time-space, one test scenario)\n\n");
+    let busiest = test
+        .iter()
+        .max_by_key(|s| s.sim_agent_indices().len())
+        .context("no test scenario")?;
+    for (name, p) in timespace_pngs(&a.out, busiest, methods, a.seed)? {
+        let rel = p.strip_prefix(&a.out).unwrap_or(&p);
+        r.push_str(&format!("- {name}: ![]({})\n", rel.display()));
+    }
+    r.push_str("\n## Stage wall times\n\n| stage | seconds |\n|---|---|\n");
+    for (name, s) in &stages.0 {
+        r.push_str(&format!("| {name} | {s:.1} |\n"));
+    }
+    std::fs::write(a.out.join("report.md"), r)?;
+    Ok(())
+}
+
+/// Whether the paper's ordering holds, in words with the numbers.
+fn ordering_verdict(scores: &[MethodScores]) -> String {
+    let realism = |m: &str| {
+        scores
+            .iter()
+            .find(|s| s.method == m)
+            .map(|s| s.challenge_2025.bucketed_metrics.realism_meta_metric)
+    };
+    let baseline = ["constant speed", "IDM"]
+        .iter()
+        .filter_map(|m| realism(m))
+        .fold(f32::NEG_INFINITY, f32::max);
+    let smart: Vec<&MethodScores> = scores
+        .iter()
+        .filter(|s| s.method.starts_with("SMART"))
+        .collect();
+    if smart.is_empty() {
+        return "SMART was not trained in this run; only the baselines are compared.\n".into();
+    }
+    let mut out = String::new();
+    let above = smart
+        .iter()
+        .filter(|s| s.challenge_2025.bucketed_metrics.realism_meta_metric > baseline)
+        .count();
+    out.push_str(&format!(
+        "- SMART above both baselines on realism: {above} of {} variants (best baseline {baseline:.4}).\n",
+        smart.len()
+    ));
+    if let Some(ce) = realism("SMART (CE)") {
+        for s in &smart {
+            if s.method != "SMART (CE)" {
+                let v = s.challenge_2025.bucketed_metrics.realism_meta_metric;
+                out.push_str(&format!(
+                    "- {} vs plain CE: {v:.4} vs {ce:.4} ({}).\n",
+                    s.method,
+                    if v >= ce { "at or above" } else { "below" }
+                ));
+            }
+        }
+    }
+    out
+}
+
+fn write_web_samples(a: &Args, test: &[Scenario], idm_params: &Path) -> Result<()> {
+    std::fs::create_dir_all(&a.web_assets)?;
+    let n = test.len().min(16);
+    io::write_scenarios(&a.web_assets.join("sample.tfrecord"), &test[..n])?;
+    std::fs::copy(idm_params, a.web_assets.join("idm_params.json"))?;
+    Ok(())
+}
+
+fn export_web(
+    a: &Args,
+    plan: &Plan,
+    data: &Path,
+    test: &[Scenario],
+    idm_params: &Path,
+) -> Result<()> {
+    write_web_samples(a, test, idm_params)?;
+    // The browser model is always `nano`, trained with label smoothing.
+    let nano = a.out.join("models").join("ls-nano");
+    if plan.config != "nano" || !a.losses.iter().any(|l| l == "ls") {
+        train(a, plan, data, "ls", "nano", &nano)?;
+    }
+    run_words(&[
+        "export".to_string(),
+        "--checkpoint".into(),
+        path_str(&nano.join("model")),
+        "--out".into(),
+        path_str(&a.web_assets),
+    ])
+}
+
+fn print_summary(a: &Args, scores: &[MethodScores], stages: &Stages) {
+    println!("\nTable 2 (clean test split, WOSAC 2025 config):\n");
+    if let Ok(md) = std::fs::read_to_string(a.out.join("table2.md")) {
+        println!("{md}");
+    }
+    print!("{}", ordering_verdict(scores));
+    println!("\nstage wall times:");
+    for (name, s) in &stages.0 {
+        println!("  {name:<40} {s:>8.1} s");
+    }
+    println!(
+        "\nartefacts in {}: table2.md/json/png, report.md, submissions/, models/, data/",
+        a.out.display()
+    );
+    println!(
+        "open the explorer: scripts/build-web.sh && python3 -m http.server 8000 -d web/dist  →  http://127.0.0.1:8000/\n(or, with trunk installed by scripts/tools.sh --trunk: cd web && trunk serve)"
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slugs_are_file_names() {
+        assert_eq!(
+            slug("SMART (CE + label smoothing)"),
+            "smart-ce-label-smoothing"
+        );
+        assert_eq!(slug("constant speed"), "constant-speed");
+    }
+
+    #[test]
+    fn budget_scales_the_plan() {
+        let mut a = Args {
+            out: "x".into(),
+            data: vec![],
+            budget: 1.0,
+            full: false,
+            losses: vec!["ce".into()],
+            config: None,
+            noise: "i24-like".into(),
+            rollouts: 32,
+            seed: 1,
+            web_assets: "w".into(),
+            no_smart: false,
+            quiet: true,
+        };
+        let p1 = Plan::new(&a).unwrap();
+        a.budget = 0.1;
+        let p2 = Plan::new(&a).unwrap();
+        assert!(p2.train_steps < p1.train_steps && p2.synth_hours < p1.synth_hours);
+        a.budget = f64::NAN;
+        assert!(Plan::new(&a).is_err());
+        a.budget = 1.0;
+        a.full = true;
+        assert_eq!(Plan::new(&a).unwrap().config, "paper");
+    }
+}
