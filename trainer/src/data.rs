@@ -28,6 +28,9 @@ pub enum DataCommand {
     /// Print and plot dataset statistics (the paper's Figure 2): vehicles per scenario,
     /// speed distribution, trajectories shifted to the origin coloured by speed.
     Stats(StatsArgs),
+    /// Generate the built-in I-24-like synthetic dataset (simulated freeway with stop-and-go
+    /// waves; train/val noisy through ψ, test clean), with summary.json and timespace.png.
+    Synth(crate::data_synth::Args),
 }
 
 /// Scenario-pipeline options shared by the dataset builders.
@@ -161,6 +164,7 @@ pub fn run(args: Args) -> Result<()> {
     match args.command {
         DataCommand::ImportI24(a) => import_i24(a),
         DataCommand::Stats(a) => stats(a),
+        DataCommand::Synth(a) => crate::data_synth::run(a),
     }
 }
 

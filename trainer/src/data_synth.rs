@@ -60,8 +60,7 @@ pub fn run(args: Args) -> Result<()> {
     if args.quiet {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
-    let (summary, outcome) =
-        generate(&cfg, &args.out, |f| bar.set_position((f * 1000.0) as u64))?;
+    let (summary, outcome) = generate(&cfg, &args.out, |f| bar.set_position((f * 1000.0) as u64))?;
     bar.finish_and_clear();
 
     let png = args.out.join("timespace.png");

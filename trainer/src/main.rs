@@ -2,9 +2,11 @@
 //! One file per subcommand; each parses its arguments and calls into the libraries.
 
 mod data;
+mod data_synth;
 mod inspect;
 mod plots;
 mod progress;
+mod timespace;
 
 use clap::{Parser, Subcommand};
 

@@ -11,7 +11,12 @@ const VMAX: f64 = 33.0;
 
 /// Draws `field` (time on x in minutes, position on y in km, downstream up) into `path`.
 /// `title` goes above the plot; `marks` are labelled positions (e.g. the on-ramp), metres.
-pub fn write_png(path: &Path, field: &SpeedField, title: &str, marks: &[(f64, &str)]) -> Result<()> {
+pub fn write_png(
+    path: &Path,
+    field: &SpeedField,
+    title: &str,
+    marks: &[(f64, &str)],
+) -> Result<()> {
     let err = |e: &dyn std::fmt::Display| anyhow!("plotting {}: {e}", path.display());
     let (w, h) = (1400u32, 700u32);
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
@@ -21,7 +26,9 @@ pub fn write_png(path: &Path, field: &SpeedField, title: &str, marks: &[(f64, &s
     let s1 = field.s0 + field.n_s as f64 * field.ds;
     let text = text_available();
     let mut builder = ChartBuilder::on(&plot_area);
-    builder.margin(15).x_label_area_size(if text { 45 } else { 5 });
+    builder
+        .margin(15)
+        .x_label_area_size(if text { 45 } else { 5 });
     builder.y_label_area_size(if text { 60 } else { 5 });
     if text {
         builder.caption(title, ("sans-serif", 22));
@@ -70,11 +77,18 @@ pub fn write_png(path: &Path, field: &SpeedField, title: &str, marks: &[(f64, &s
     for &(s, label) in marks {
         let y = s / 1000.0;
         chart
-            .draw_series(LineSeries::new([(0.0, y), (minutes, y)], BLACK.stroke_width(1)))
+            .draw_series(LineSeries::new(
+                [(0.0, y), (minutes, y)],
+                BLACK.stroke_width(1),
+            ))
             .map_err(|e| err(&e))?;
         if text {
             chart
-                .draw_series([Text::new(label.to_string(), (minutes * 0.005, y), ("sans-serif", 14))])
+                .draw_series([Text::new(
+                    label.to_string(),
+                    (minutes * 0.005, y),
+                    ("sans-serif", 14),
+                )])
                 .map_err(|e| err(&e))?;
         }
     }
@@ -86,12 +100,19 @@ pub fn write_png(path: &Path, field: &SpeedField, title: &str, marks: &[(f64, &s
         let v = VMAX * f64::from(k) / f64::from(steps - 1);
         let y = bottom - (k + 1) * cell;
         legend
-            .draw(&Rectangle::new([(20, y), (40, y + cell)], speed_color(v, VMAX).filled()))
+            .draw(&Rectangle::new(
+                [(20, y), (40, y + cell)],
+                speed_color(v, VMAX).filled(),
+            ))
             .map_err(|e| err(&e))?;
     }
     if text {
         let style = ("sans-serif", 14).into_font();
-        for (label, y) in [("0", bottom - 8), (&format!("{VMAX:.0}") as &str, top - 20), ("m/s", top - 40)] {
+        for (label, y) in [
+            ("0", bottom - 8),
+            (&format!("{VMAX:.0}") as &str, top - 20),
+            ("m/s", top - 40),
+        ] {
             legend
                 .draw(&Text::new(label.to_string(), (44, y), style.clone()))
                 .map_err(|e| err(&e))?;

@@ -54,6 +54,9 @@ impl SynthConfig {
                     length: 250.0,
                     taper: 80.0,
                 }),
+                // The road is straight: sparse map points (the pipeline densifies ×11) keep
+                // scenarios small.
+                spacing: 30.0,
                 ..FreewaySpec::default()
             },
             drivers: DriverMix::default(),
