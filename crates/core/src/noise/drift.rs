@@ -69,13 +69,12 @@ fn sample_line(line: &[DVec3], spacing: f64) -> Vec<DVec2> {
         }
         run += l;
     }
-    if let Some(last) = line.last() {
-        if out
+    if let Some(last) = line.last()
+        && out
             .last()
             .is_some_and(|p| p.distance(last.truncate()) > spacing * 0.25)
-        {
-            out.push(last.truncate());
-        }
+    {
+        out.push(last.truncate());
     }
     out
 }

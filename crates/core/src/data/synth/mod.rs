@@ -100,15 +100,14 @@ impl SynthConfig {
                 "needs 1–8 lanes and a positive length",
             ));
         }
-        if let Some(r) = self.road.on_ramp {
-            if r.position - self.road.ramp_approach < 0.0
-                || r.position + r.length + r.taper > self.road.length
-            {
-                return Err(Error::invalid(
-                    "synthetic road",
-                    "the on-ramp (with its approach and taper) must lie on the road",
-                ));
-            }
+        if let Some(r) = self.road.on_ramp
+            && (r.position - self.road.ramp_approach < 0.0
+                || r.position + r.length + r.taper > self.road.length)
+        {
+            return Err(Error::invalid(
+                "synthetic road",
+                "the on-ramp (with its approach and taper) must lie on the road",
+            ));
         }
         if !(pos(self.field_ds) && pos(self.field_dt)) {
             return Err(Error::invalid("speed field", "cell sizes must be positive"));
@@ -223,7 +222,7 @@ pub fn run(
                 speed_sum += v;
                 slow += u64::from(v < 3.0);
             });
-            if (k - warm) % chunk == 0 || k == total {
+            if (k - warm).is_multiple_of(chunk) || k == total {
                 let name = format!("synth-seed{}-chunk{chunks:04}", cfg.seed);
                 let set = to_set(&freeway, sim.take_records(), name, chunk_start);
                 on_chunk(SynthChunk {
@@ -234,7 +233,7 @@ pub fn run(
                 chunk_start = k + 1;
             }
         }
-        if k % 600 == 0 {
+        if k.is_multiple_of(600) {
             progress(k as f64 / total as f64);
         }
     }

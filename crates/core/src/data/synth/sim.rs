@@ -421,7 +421,7 @@ impl Simulation {
             for &i in list {
                 let v = self.veh(i);
                 let moving = v.v > 1.0 || v.lane == self.layout.lanes;
-                if (step + v.phase) % DECISION_EVERY == 0 && !v.changing() && moving {
+                if (step + v.phase).is_multiple_of(DECISION_EVERY) && !v.changing() && moving {
                     candidates.push(i);
                 }
             }
@@ -433,10 +433,10 @@ impl Simulation {
             };
             let mut best: Option<(f64, usize)> = None;
             let mut consider = |t: usize, sim: &Self| {
-                if let Some(g) = sim.mobil(i, t, draw) {
-                    if best.is_none_or(|(b, _)| g > b) {
-                        best = Some((g, t));
-                    }
+                if let Some(g) = sim.mobil(i, t, draw)
+                    && best.is_none_or(|(b, _)| g > b)
+                {
+                    best = Some((g, t));
                 }
             };
             if lane > 0 {
