@@ -3,12 +3,14 @@
 
 mod calibrate;
 mod data;
+mod data_synth;
 mod demo;
 mod eval;
 mod inspect;
 mod plots;
 mod progress;
 mod rollout;
+mod timespace;
 mod vocab;
 
 use clap::{Parser, Subcommand};
