@@ -90,7 +90,8 @@ impl Plan {
             }
         } else {
             Plan {
-                synth_hours: (0.5 * b).clamp(0.05, 100.0),
+                // at least half an hour: 180 s blocks go to train/val/test, test needs ≥ 9 blocks
+                synth_hours: b.clamp(0.5, 100.0),
                 train_steps: Some(((400.0 * b).round() as u64).max(4)),
                 train_scenarios: Some(((3000.0 * b).round() as usize).max(8)),
                 epochs: 32,
