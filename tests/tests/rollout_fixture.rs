@@ -20,8 +20,8 @@ fn write_and_read(policy: &dyn Policy, sc: &Scenario, tag: &str) -> Submission {
     let dir = std::env::temp_dir().join(format!("stopgo-rollout-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("submission.binproto");
-    let mut w = SubmissionWriter::create(&path, &SubmissionMeta::for_method(&policy.name(), 0))
-        .unwrap();
+    let mut w =
+        SubmissionWriter::create(&path, &SubmissionMeta::for_method(&policy.name(), 0)).unwrap();
     w.push(&r.to_scenario_rollouts()).unwrap();
     assert_eq!(w.finish().unwrap(), vec![path.clone()]);
     let sub = Submission::read_binproto(&path).unwrap();
@@ -30,7 +30,11 @@ fn write_and_read(policy: &dyn Policy, sc: &Scenario, tag: &str) -> Submission {
 }
 
 fn check_wosac_shape(sc: &Scenario, sub: &Submission) {
-    let sim_ids: Vec<i32> = sc.sim_agent_indices().iter().map(|&i| sc.tracks[i].id).collect();
+    let sim_ids: Vec<i32> = sc
+        .sim_agent_indices()
+        .iter()
+        .map(|&i| sc.tracks[i].id)
+        .collect();
     assert_eq!(sim_ids.len(), 50);
     assert_eq!(sub.meta.submission_type, Some(1));
     assert_eq!(sub.scenario_rollouts.len(), 1);
@@ -93,7 +97,10 @@ fn idm_submission_decodes_with_required_agents_and_moves_vehicles_along_lanes() 
         .zip(&b.trajectories)
         .filter(|(x, y)| (x.center(79) - y.center(79)).length() > 1.0)
         .count();
-    assert!(differing >= 5, "only {differing} agents differ from constant speed");
+    assert!(
+        differing >= 5,
+        "only {differing} agents differ from constant speed"
+    );
     // Deterministic given the seed.
     let again = rollout::run(&idm, &sc, &RolloutConfig::default()).unwrap();
     assert_eq!(

@@ -311,8 +311,8 @@ pub fn pairs_from_ngsim_csv(path: &Path, vehicle_length: f64) -> Result<Vec<Foll
         col("Space_Headway_m")?,
     );
     // (lane, order) → (vehicle id, [(step, speed, spacing)])
-    let mut series: std::collections::BTreeMap<(i64, i64), (String, Vec<(i64, f64, f64)>)> =
-        Default::default();
+    type Series = (String, Vec<(i64, f64, f64)>);
+    let mut series: std::collections::BTreeMap<(i64, i64), Series> = Default::default();
     for (ln, line) in lines {
         if line.trim().is_empty() {
             continue;

@@ -92,7 +92,7 @@ impl LaneSim {
                     "vehicle arrays differ in length",
                 ));
             }
-            if l.periodic && !(l.length > 0.0) {
+            if l.periodic && (l.length.is_nan() || l.length <= 0.0) {
                 return Err(Error::invalid(
                     format!("lane {i}"),
                     "a ring needs a positive length",
@@ -152,9 +152,9 @@ fn step_lane(p: &IdmParams, dt: f64, lane: &mut SimLane, next: &mut Vec<f64>) {
         ));
     }
     let mut sorted = true;
-    for i in 0..n {
-        lane.pos[i] += p.advance(lane.speed[i], next[i], dt);
-        lane.speed[i] = next[i];
+    for (i, &v) in next.iter().enumerate() {
+        lane.pos[i] += p.advance(lane.speed[i], v, dt);
+        lane.speed[i] = v;
         if i > 0 && lane.pos[i] > lane.pos[i - 1] {
             sorted = false;
         }
