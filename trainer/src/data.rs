@@ -185,7 +185,7 @@ pub fn write_splits(out: &Path, scen: &SplitScenarios, per_shard: usize) -> Resu
 
 fn import_i24(a: ImportArgs) -> Result<()> {
     a.pipeline.check()?;
-    if !(a.max_gap > 0.0) {
+    if a.max_gap.is_nan() || a.max_gap <= 0.0 {
         bail!("--max-gap must be positive");
     }
     let cfg = ImportConfig {

@@ -624,10 +624,7 @@ fn convert(
         }
         let u = ((g - tk[a]) / (tk[b] - tk[a])).clamp(0.0, 1.0);
         let p = DVec2::new(cx[a] + u * (cx[b] - cx[a]), cy[a] + u * (cy[b] - cy[a]));
-        let mut sz = [0.0; 3];
-        for k in 0..3 {
-            sz[k] = size[a][k] + u * (size[b][k] - size[a][k]);
-        }
+        let sz: [f64; 3] = std::array::from_fn(|k| size[a][k] + u * (size[b][k] - size[a][k]));
         Some((p, sz))
     };
     // Grid: k/10 seconds, k integer.
@@ -1158,7 +1155,7 @@ mod tests {
     fn malformed_json_is_a_typed_error_with_position() {
         for (json, what) in [
             (r#"{"timestamp": [1]}"#, "invalid type"),
-            ("[{\"timestamp\": [1, 2],, }]", "expected"),
+            ("[{\"timestamp\": [1, 2],, }]", "key must be a string"),
             ("[{\"timestamp\": [1, Nope]}]", "expected"),
             ("[{\"timestamp\": [1, 2]", "EOF"),
             ("[] trailing", "trailing"),
