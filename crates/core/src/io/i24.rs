@@ -1204,7 +1204,7 @@ mod tests {
         for c in [78.0, 90.0, 102.0, 114.0] {
             for k in -6..=6 {
                 *h.entry(((c + k as f64 * 0.5) * 2.0) as i64).or_insert(0) +=
-                    100 - 10 * (k as i64).abs() as u64;
+                    100 - 10 * (k as i64).unsigned_abs();
             }
         }
         let (yellow, lanes) = fit_lanes(&h, &ImportConfig::default());
