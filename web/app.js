@@ -120,4 +120,89 @@ function frame(ts) {
 }
 requestAnimationFrame(frame);
 $("status").textContent = "ready: open a file or load the bundled sample";
-window.stopgo = { ex, wasm, loadFile };
+// --- simulate (Web Worker), what-if, scores
+let worker = null;
+try { worker = new Worker("worker.js", { type: "module" }); } catch (e) { worker = null; }
+let job = 0, lastRollouts = null, idmParams = "";
+fetch("assets/idm_params.json").then((r) => (r.ok ? r.text() : "")).then((t) => { idmParams = t; });
+const pending = new Map();
+if (worker) worker.onmessage = (ev) => { const cb = pending.get(ev.data.job); if (cb) cb(ev.data); };
+
+function simulate(method, rollouts, seed, brake) {
+  return new Promise((resolve, reject) => {
+    const id = ++job;
+    const msg = { job: id, scenario: ex.scenario_bytes(), method, rollouts, seed, idm: method === "idm" ? idmParams : "", brake: brake ? JSON.stringify(brake) : "" };
+    if (!worker) {
+      // No module workers: run in the page (blocks while it runs).
+      try {
+        const run = new wasm.SimRun(msg.scenario, method, rollouts, BigInt(seed), msg.idm, msg.brake);
+        const t0 = performance.now();
+        while (run.advance()) {}
+        resolve({ done: true, ms: performance.now() - t0, rollouts: run.rollouts(), scores: run.scores() });
+      } catch (e) { reject(e); }
+      return;
+    }
+    pending.set(id, (d) => {
+      if (d.progress !== undefined && !d.done) { $("simprog").value = d.progress; return; }
+      pending.delete(id);
+      if (d.error) reject(new Error(d.error)); else resolve(d);
+    });
+    worker.postMessage(msg);
+  });
+}
+
+function addScores(label, d) {
+  const s = JSON.parse(d.scores);
+  const b = s.buckets;
+  const tr = document.createElement("tr");
+  tr.dataset.method = label;
+  for (const v of [label, s.rollouts, b.realism_meta_metric.toFixed(4), b.kinematic_metrics.toFixed(4),
+    b.interactive_metrics.toFixed(4), b.map_based_metrics.toFixed(4), b.min_ade.toFixed(3), d.ms.toFixed(0)]) {
+    const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
+  }
+  $("scores").querySelector("tbody").appendChild(tr);
+}
+
+async function runAndShow(method, brake) {
+  const rollouts = Number($("nroll").value), seed = Number($("seed").value);
+  $("run").disabled = true; $("simprog").value = 0;
+  try {
+    const d = await simulate(method, rollouts, seed, brake);
+    lastRollouts = d.rollouts;
+    ex.show_rollout(lastRollouts, Math.min(Number($("rollout").value), rollouts - 1));
+    addScores(brake ? `${method} + brake #${brake.object_id}` : method, d);
+    $("simprog").value = 1; showError(""); sync();
+  } catch (e) { showError(String(e.message ?? e)); }
+  $("run").disabled = false;
+}
+
+$("run").onclick = () => runAndShow($("method").value, null);
+$("rollout").onchange = () => { if (lastRollouts) { try { ex.show_rollout(lastRollouts, Number($("rollout").value)); sync(); } catch (e) { showError(String(e.message ?? e)); } } };
+$("showlog").onclick = () => { ex.clear_simulation(); sync(); };
+canvas.onclick = (e) => { const info = ex.hover(e.offsetX, e.offsetY); if (info) $("brake-id").value = JSON.parse(info).id; };
+$("brake-run").onclick = () => {
+  const id = Number($("brake-id").value);
+  if (!Number.isFinite(id) || $("brake-id").value === "") return showError("click a vehicle first (its id goes into the what-if box)");
+  const brake = { object_id: id, from_step: Math.round(Number($("brake-t").value) * 10), decel: Number($("brake-d").value), hold_steps: 0 };
+  runAndShow($("method").value === "log" ? "idm" : $("method").value, brake);
+};
+
+// --- noise panel: one slider per ψ component
+const comps = JSON.parse(wasm.noiseComponents());
+for (const c of comps) {
+  const l = document.createElement("label");
+  l.innerHTML = `${c.name.replaceAll("_", " ")} <input type="range" min="0" max="${c.max}" step="${c.max / 100}" value="${c.i24_like}" data-name="${c.name}" /> <span></span> ${c.unit}`;
+  const input = l.querySelector("input"), out = l.querySelector("span");
+  out.textContent = Number(input.value).toPrecision(2);
+  input.oninput = () => { out.textContent = Number(input.value).toPrecision(2); };
+  $("noise-sliders").appendChild(l);
+}
+$("noise-apply").onclick = () => {
+  const cfg = {};
+  for (const i of $("noise-sliders").querySelectorAll("input")) cfg[i.dataset.name] = Number(i.value);
+  try { ex.observe(JSON.stringify({ intensities: cfg }), BigInt($("seed").value)); showError(""); sync(); }
+  catch (e) { showError(String(e.message ?? e)); }
+};
+$("noise-truth").onclick = () => { try { ex.observe("clean", 0n); sync(); } catch (e) { showError(String(e.message ?? e)); } };
+
+window.stopgo = { ex, wasm, loadFile, simulate };

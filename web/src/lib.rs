@@ -320,8 +320,7 @@ impl Explorer {
         use stopgo_core::noise::{NoiseConfig, apply_to_scenario};
         let cfg = match NoiseConfig::preset(config_json.trim()) {
             Ok(c) => c,
-            Err(_) => serde_json::from_str(config_json)
-                .map_err(|e| JsError::new(&format!("noise config: {e}")))?,
+            Err(_) => noise_from_json(config_json).map_err(|e| JsError::new(&e))?,
         };
         let s = self
             .scenarios
@@ -411,6 +410,30 @@ impl SimRun {
     pub fn scores(&self) -> Result<String, JsError> {
         self.0.scores_json().map_err(|e| JsError::new(&e))
     }
+}
+
+/// A NoiseConfig from JSON: either a full config or `{"intensities": {component: value}}`
+/// (one value per slider, components left out are off).
+pub fn noise_from_json(json: &str) -> Result<stopgo_core::noise::NoiseConfig, String> {
+    use stopgo_core::noise::{Component, NoiseConfig};
+    let v: serde_json::Value =
+        serde_json::from_str(json).map_err(|e| format!("noise config: {e}"))?;
+    let Some(map) = v.get("intensities").and_then(|m| m.as_object()) else {
+        return serde_json::from_value(v).map_err(|e| format!("noise config: {e}"));
+    };
+    let mut cfg = NoiseConfig::clean();
+    for (name, value) in map {
+        let c = Component::ALL
+            .iter()
+            .find(|c| c.name() == name)
+            .ok_or_else(|| format!("unknown noise component {name:?}"))?;
+        let x = value
+            .as_f64()
+            .filter(|x| x.is_finite() && *x >= 0.0)
+            .ok_or_else(|| format!("{name}: intensity must be a number ≥ 0, got {value}"))?;
+        cfg.set_intensity(*c, x);
+    }
+    Ok(cfg)
 }
 
 /// The ψ components with their units and slider ranges, as JSON.

@@ -235,3 +235,22 @@ mod tests {
         assert!(Simulation::new(s, make_policy("cv", "", None).unwrap(), 0, 1).is_err());
     }
 }
+
+#[cfg(test)]
+mod noise_tests {
+    #[test]
+    fn slider_json_sets_only_named_components() {
+        use stopgo_core::noise::{Component, NoiseConfig};
+        let cfg = crate::noise_from_json(r#"{"intensities": {"heading_noise": 0.05}}"#).unwrap();
+        assert_eq!(cfg.intensity(Component::HeadingNoise), 0.05);
+        let clean = NoiseConfig::clean();
+        for c in Component::ALL
+            .iter()
+            .filter(|c| **c != Component::HeadingNoise)
+        {
+            assert_eq!(cfg.intensity(*c), clean.intensity(*c), "{}", c.name());
+        }
+        assert!(crate::noise_from_json(r#"{"intensities": {"nope": 1}}"#).is_err());
+        assert!(crate::noise_from_json(r#"{"intensities": {"ghosts": -1}}"#).is_err());
+    }
+}
