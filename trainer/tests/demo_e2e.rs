@@ -1,0 +1,94 @@
+//! The main job end to end at a tiny budget: every artefact exists and parses.
+
+use std::path::Path;
+use std::process::Command;
+
+fn stopgo() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_stopgo"))
+}
+
+fn parse_json(p: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn png(p: &Path) {
+    let b = std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    assert!(
+        b.len() > 1000 && b.starts_with(b"\x89PNG"),
+        "{} is not a PNG",
+        p.display()
+    );
+}
+
+#[test]
+fn demo_at_a_tiny_budget_writes_every_artefact() {
+    let out = std::env::temp_dir().join(format!("stopgo-demo-e2e-{}", std::process::id()));
+    let web = out.join("web-assets");
+    let status = stopgo()
+        .args([
+            "demo",
+            "--budget",
+            "0.02",
+            "--rollouts",
+            "4",
+            "--quiet",
+            "--seed",
+            "3",
+            "--no-smart",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .arg("--web-assets")
+        .arg(&web)
+        .args(
+            std::env::var("STOPGO_DEMO_TEST_ARGS")
+                .unwrap_or_default()
+                .split_whitespace(),
+        )
+        .status()
+        .expect("runs stopgo");
+    assert!(status.success());
+
+    // Table 2 in all three forms, with every method and sane numbers.
+    let table = parse_json(&out.join("table2.json"));
+    let methods: Vec<&String> = table.as_object().unwrap().keys().collect();
+    assert!(methods.iter().any(|m| *m == "IDM") && methods.iter().any(|m| *m == "constant speed"));
+    for (m, v) in table.as_object().unwrap() {
+        let r = v["challenge_2025"]["bucketed_metrics"]["realism_meta_metric"]
+            .as_f64()
+            .unwrap();
+        assert!(r > 0.0 && r <= 1.0, "{m}: realism {r}");
+        assert!(
+            v["freeway"]["bucketed_metrics"]["min_ade"]
+                .as_f64()
+                .unwrap()
+                >= 0.0
+        );
+    }
+    let md = std::fs::read_to_string(out.join("table2.md")).unwrap();
+    assert_eq!(md.lines().count(), 2 + methods.len(), "{md}");
+    png(&out.join("table2.png"));
+
+    // Report, stage times, data summary, time-space diagrams, submissions.
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("## Table 2") && report.contains("timespace-logged.png"));
+    png(&out.join("timespace-logged.png"));
+    png(&out.join("timespace-simulated-idm.png"));
+    let stages = parse_json(&out.join("stages.json"));
+    assert!(stages["stages"].as_array().unwrap().len() >= 5);
+    let summary = parse_json(&out.join("data/summary.json"));
+    assert!(summary["splits"]["test"]["scenarios"].as_u64().unwrap() > 0);
+    let sub =
+        stopgo_core::Submission::read_binproto(&out.join("submissions/idm.binproto")).unwrap();
+    assert!(!sub.scenario_rollouts.is_empty());
+    assert_eq!(sub.scenario_rollouts[0].joint_scenes.len(), 4);
+    let params = parse_json(&out.join("idm_params.json"));
+    assert!(params["v0"].as_f64().unwrap() > 0.0, "{params}");
+
+    // Web assets: sample scenarios that decode, IDM parameters.
+    let sample = stopgo_core::io::read_scenarios(&web.join("sample.tfrecord")).unwrap();
+    assert!(!sample.is_empty());
+    parse_json(&web.join("idm_params.json"));
+    std::fs::remove_dir_all(&out).ok();
+}
