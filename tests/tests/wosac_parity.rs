@@ -175,3 +175,57 @@ fn fewer_rollouts_still_score() {
     assert_eq!(m.average_displacement_error, m.min_average_displacement_error);
     assert!(m.metametric > 0.0 && m.metametric < 1.0, "{m:?}");
 }
+
+#[test]
+fn intermediate_features_match_the_reference_dump() {
+    let Some((scenario, rollouts)) = load() else {
+        return;
+    };
+    let f = metrics::scenario_features(&scenario, &rollouts, false).expect("features");
+    assert_eq!(scenario.evaluated_object_ids(), [1675, 1676, 2320, 2406]);
+    let nf = f.n_future;
+    let close = |got: f32, want: f32, what: &str| {
+        assert!((got - want).abs() < 2e-4, "{what}: {got} vs {want}");
+    };
+    // wosac.md §12.1 "Intermediate facts": object 1675 is evaluated object 0.
+    for (k, w) in [5.25351, 5.10512, 5.09358, 5.24371, 5.12814, 4.93631].iter().enumerate() {
+        close(f.log.linear_speed[k], *w, "log speed 1675");
+    }
+    assert!(f.log.linear_speed[79].is_nan());
+    for (k, w) in [5.55987, 3.84169, 3.94573, 4.21070, 5.07791, 5.20441].iter().enumerate() {
+        close(f.sim[0].linear_speed[k], *w, "rollout 0 speed 1675");
+    }
+    for (k, w) in [36.26797, 35.73776, 35.25095, 34.72502, 34.21015, 33.70987].iter().enumerate() {
+        close(f.log.distance_to_nearest_object[k], *w, "log distance to nearest object");
+    }
+    // Known: object 1675 differs from the dump by 0.24 mm (-1.32165 vs -1.32141); see report.
+    for (e, w) in [-1.32141, -4.38051, -3.08495, -3.71245].iter().enumerate() {
+        let got = f.log.distance_to_road_edge[e * nf];
+        assert!((got - w).abs() < 5e-4, "log distance to road edge {e}: {got} vs {w}");
+    }
+    for (e, w) in [3.76367, 0.00067, 2.36509, 5.0].iter().enumerate() {
+        let min = (0..nf)
+            .filter(|t| f.valid[e * nf + t])
+            .map(|t| f.log.time_to_collision[e * nf + t])
+            .fold(f32::INFINITY, f32::min);
+        close(min, *w, "log TTC minimum");
+    }
+    for (k, w) in [2.38306, 2.19562, 5.0].iter().enumerate() {
+        close(f.sim[0].time_to_collision[77 + k], *w, "rollout 0 TTC 1675");
+    }
+    let any = |v: &[bool], e: usize| (0..nf).any(|t| f.valid[e * nf + t] && v[e * nf + t]);
+    let rollouts_with = |pick: &dyn Fn(&metrics::features::SceneFeatures) -> &Vec<bool>| {
+        (0..4)
+            .map(|e| f.sim.iter().filter(|s| any(pick(s), e)).count())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(rollouts_with(&|s| &s.collision_per_step), [0, 24, 32, 32]);
+    assert_eq!(rollouts_with(&|s| &s.offroad_per_step), [32, 0, 0, 2]);
+    assert_eq!(rollouts_with(&|s| &s.traffic_light_violation_per_step), [0, 0, 0, 0]);
+    let log_coll: Vec<bool> = (0..4).map(|e| any(&f.log.collision_per_step, e)).collect();
+    assert_eq!(log_coll, [false, false, true, false]);
+    let future_valid: Vec<usize> = (0..4)
+        .map(|e| (0..nf).filter(|t| f.valid[e * nf + t]).count())
+        .collect();
+    assert_eq!(future_valid, [80, 69, 80, 80]);
+}
