@@ -12,10 +12,7 @@ fn load() -> Option<(stopgo_core::Scenario, stopgo_core::ScenarioRollouts)> {
     let sub = fixture("womd/test_submission.binproto")?;
     let mut scenarios = stopgo_core::io::read_scenarios(&scen).expect("scenario decodes");
     let mut submission = Submission::read_binproto(&sub).expect("submission decodes");
-    Some((
-        scenarios.remove(0),
-        submission.scenario_rollouts.remove(0),
-    ))
+    Some((scenarios.remove(0), submission.scenario_rollouts.remove(0)))
 }
 
 fn assert_fields(got: &ScenarioMetrics, want: &[(&str, f32)], what: &str) {
@@ -152,7 +149,12 @@ fn official_submission_passes_strict_validation_and_broken_ones_fail() {
     let err = metrics::validate_rollouts(&scenario, &bad).unwrap_err();
     let text = err.to_string();
     assert_eq!(err.problems.len(), 4, "{text}");
-    for needle in ["31 joint scenes", "is missing", "center_x has 79 steps", "heading[5] is NaN"] {
+    for needle in [
+        "31 joint scenes",
+        "is missing",
+        "center_x has 79 steps",
+        "heading[5] is NaN",
+    ] {
         assert!(text.contains(needle), "{needle:?} not in {text}");
     }
     // score_scenario refuses malformed rollouts with the same listing.
@@ -172,7 +174,10 @@ fn fewer_rollouts_still_score() {
     let m = metrics::score_scenario(&scenario, &rollouts, &MetricsConfig::challenge_2025())
         .expect("one rollout scores");
     // Rollout 0 has the official minADE row? Its ADE equals its own minADE.
-    assert_eq!(m.average_displacement_error, m.min_average_displacement_error);
+    assert_eq!(
+        m.average_displacement_error,
+        m.min_average_displacement_error
+    );
     assert!(m.metametric > 0.0 && m.metametric < 1.0, "{m:?}");
 }
 
@@ -188,20 +193,36 @@ fn intermediate_features_match_the_reference_dump() {
         assert!((got - want).abs() < 2e-4, "{what}: {got} vs {want}");
     };
     // wosac.md §12.1 "Intermediate facts": object 1675 is evaluated object 0.
-    for (k, w) in [5.25351, 5.10512, 5.09358, 5.24371, 5.12814, 4.93631].iter().enumerate() {
+    for (k, w) in [5.25351, 5.10512, 5.09358, 5.24371, 5.12814, 4.93631]
+        .iter()
+        .enumerate()
+    {
         close(f.log.linear_speed[k], *w, "log speed 1675");
     }
     assert!(f.log.linear_speed[79].is_nan());
-    for (k, w) in [5.55987, 3.84169, 3.94573, 4.21070, 5.07791, 5.20441].iter().enumerate() {
+    for (k, w) in [5.55987, 3.84169, 3.94573, 4.21070, 5.07791, 5.20441]
+        .iter()
+        .enumerate()
+    {
         close(f.sim[0].linear_speed[k], *w, "rollout 0 speed 1675");
     }
-    for (k, w) in [36.26797, 35.73776, 35.25095, 34.72502, 34.21015, 33.70987].iter().enumerate() {
-        close(f.log.distance_to_nearest_object[k], *w, "log distance to nearest object");
+    for (k, w) in [36.26797, 35.73776, 35.25095, 34.72502, 34.21015, 33.70987]
+        .iter()
+        .enumerate()
+    {
+        close(
+            f.log.distance_to_nearest_object[k],
+            *w,
+            "log distance to nearest object",
+        );
     }
     // Known: object 1675 differs from the dump by 0.24 mm (-1.32165 vs -1.32141); see report.
     for (e, w) in [-1.32141, -4.38051, -3.08495, -3.71245].iter().enumerate() {
         let got = f.log.distance_to_road_edge[e * nf];
-        assert!((got - w).abs() < 5e-4, "log distance to road edge {e}: {got} vs {w}");
+        assert!(
+            (got - w).abs() < 5e-4,
+            "log distance to road edge {e}: {got} vs {w}"
+        );
     }
     for (e, w) in [3.76367, 0.00067, 2.36509, 5.0].iter().enumerate() {
         let min = (0..nf)
@@ -221,7 +242,10 @@ fn intermediate_features_match_the_reference_dump() {
     };
     assert_eq!(rollouts_with(&|s| &s.collision_per_step), [0, 24, 32, 32]);
     assert_eq!(rollouts_with(&|s| &s.offroad_per_step), [32, 0, 0, 2]);
-    assert_eq!(rollouts_with(&|s| &s.traffic_light_violation_per_step), [0, 0, 0, 0]);
+    assert_eq!(
+        rollouts_with(&|s| &s.traffic_light_violation_per_step),
+        [0, 0, 0, 0]
+    );
     let log_coll: Vec<bool> = (0..4).map(|e| any(&f.log.collision_per_step, e)).collect();
     assert_eq!(log_coll, [false, false, true, false]);
     let future_valid: Vec<usize> = (0..4)

@@ -5,9 +5,7 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::path::PathBuf;
-use stopgo_core::metrics::{
-    self, DatasetMetrics, MetricsConfig, ScenarioMetrics, ValidationMode,
-};
+use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics, ValidationMode};
 use stopgo_core::{ScenarioRollouts, Submission, io};
 
 /// Score simulated rollouts against logged scenarios with the Waymo Sim Agents metrics.
@@ -86,7 +84,10 @@ fn load_rollouts(files: &[PathBuf]) -> Result<HashMap<String, ScenarioRollouts>>
             }
             let id = r.scenario_id.clone();
             if by_id.insert(id.clone(), r).is_some() {
-                bail!("{}: scenario {id} has rollouts twice in the submission", f.display());
+                bail!(
+                    "{}: scenario {id} has rollouts twice in the submission",
+                    f.display()
+                );
             }
         }
     }
@@ -152,7 +153,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     let report = Report {
         main: metrics::aggregate(&scores, &config),
-        freeway: freeway.as_ref().map(|fw| metrics::aggregate(&scores_fw, fw)),
+        freeway: freeway
+            .as_ref()
+            .map(|fw| metrics::aggregate(&scores_fw, fw)),
         unmatched_scenarios,
         unmatched_rollouts,
         failed,
@@ -168,10 +171,15 @@ pub fn run(args: Args) -> Result<()> {
         eprintln!("error: scenario {}: {}", f.scenario_id, f.error);
     }
     if report.main.num_scenarios == 0 {
-        bail!("no scenario was scored (no scenario_id of the submission was found among the scenarios)");
+        bail!(
+            "no scenario was scored (no scenario_id of the submission was found among the scenarios)"
+        );
     }
     if !report.failed.is_empty() {
-        bail!("{} scenario(s) could not be scored (see above)", report.failed.len());
+        bail!(
+            "{} scenario(s) could not be scored (see above)",
+            report.failed.len()
+        );
     }
     Ok(())
 }

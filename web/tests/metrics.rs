@@ -28,7 +28,10 @@ fn textproto_configs_parse_in_the_browser() {
     let text = "linear_speed: { histogram: { min_val: 0 max_val: 25 num_bins: 10 } }";
     let err = MetricsConfig::from_textproto(text).unwrap_err().to_string();
     assert!(err.contains("missing"), "{err}");
-    let round = MetricsConfig::from_proto(&MetricsConfig::challenge_2025().to_proto(), "challenge_2025")
-        .expect("round trip");
+    let round = MetricsConfig::from_proto(
+        &MetricsConfig::challenge_2025().to_proto(),
+        "challenge_2025",
+    )
+    .expect("round trip");
     assert_eq!(round, MetricsConfig::challenge_2025());
 }

@@ -36,10 +36,15 @@ fn main() {
     let scen = data.join("motion_data_one_scenario.tfrecord");
     let sub = data.join("test_submission.binproto");
     if !scen.exists() || !sub.exists() {
-        eprintln!("notice: WOSAC fixtures missing under {}, nothing to bench", data.display());
+        eprintln!(
+            "notice: WOSAC fixtures missing under {}, nothing to bench",
+            data.display()
+        );
         return;
     }
-    let scenario = stopgo_core::io::read_scenarios(&scen).expect("scenario").remove(0);
+    let scenario = stopgo_core::io::read_scenarios(&scen)
+        .expect("scenario")
+        .remove(0);
     let rollouts = stopgo_core::Submission::read_binproto(&sub)
         .expect("submission")
         .scenario_rollouts

@@ -15,7 +15,11 @@ pub fn average_displacement_errors(sim: &Scene, log: &Scene) -> Vec<f32> {
                 if !log.valid[i] {
                     continue;
                 }
-                let (dx, dy, dz) = (sim.x[i] - log.x[i], sim.y[i] - log.y[i], sim.z[i] - log.z[i]);
+                let (dx, dy, dz) = (
+                    sim.x[i] - log.x[i],
+                    sim.y[i] - log.y[i],
+                    sim.z[i] - log.z[i],
+                );
                 sum += (dx * dx + dy * dy + dz * dz).sqrt();
                 n += 1;
             }

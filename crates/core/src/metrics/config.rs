@@ -260,7 +260,12 @@ impl MetricsConfig {
     pub fn validate(&self) -> Result<()> {
         for f in Feature::ALL {
             let c = self.feature(f);
-            let bad = |reason: String| Err(Error::invalid(format!("metrics config {}", f.name()), reason));
+            let bad = |reason: String| {
+                Err(Error::invalid(
+                    format!("metrics config {}", f.name()),
+                    reason,
+                ))
+            };
             match c.estimator {
                 Estimator::Histogram {
                     min_val,
@@ -282,7 +287,9 @@ impl MetricsConfig {
                 }
                 Estimator::KernelDensity { bandwidth } => {
                     if !(bandwidth.is_finite() && bandwidth > 0.0) {
-                        return bad(format!("kernel_density bandwidth must be > 0, got {bandwidth}"));
+                        return bad(format!(
+                            "kernel_density bandwidth must be > 0, got {bandwidth}"
+                        ));
                     }
                 }
                 Estimator::Bernoulli { pseudocount } => {
@@ -292,7 +299,10 @@ impl MetricsConfig {
                 }
             }
             if !c.metametric_weight.is_finite() {
-                return bad(format!("metametric_weight must be finite, got {}", c.metametric_weight));
+                return bad(format!(
+                    "metametric_weight must be finite, got {}",
+                    c.metametric_weight
+                ));
             }
         }
         Ok(())
@@ -470,7 +480,10 @@ mod tests {
                 "challenge_2025_sim_agents_config.textproto",
                 MetricsConfig::challenge_2025(),
             ),
-            ("challenge_2024_config.textproto", MetricsConfig::challenge_2024()),
+            (
+                "challenge_2024_config.textproto",
+                MetricsConfig::challenge_2024(),
+            ),
         ] {
             let Some(text) = fixture(file) else { return };
             let parsed = MetricsConfig::from_textproto(&text).expect(file);
@@ -478,8 +491,18 @@ mod tests {
                 let (a, b) = (parsed.feature(f), builtin.feature(f));
                 // Bernoulli's independent_timesteps is unset (false) in the files.
                 assert_eq!(a.estimator, b.estimator, "{file} {}", f.name());
-                assert_eq!(a.metametric_weight, b.metametric_weight, "{file} {}", f.name());
-                assert_eq!(a.aggregate_objects, b.aggregate_objects, "{file} {}", f.name());
+                assert_eq!(
+                    a.metametric_weight,
+                    b.metametric_weight,
+                    "{file} {}",
+                    f.name()
+                );
+                assert_eq!(
+                    a.aggregate_objects,
+                    b.aggregate_objects,
+                    "{file} {}",
+                    f.name()
+                );
                 assert_eq!(
                     a.independent_timesteps,
                     b.independent_timesteps,
@@ -492,7 +515,9 @@ mod tests {
 
     #[test]
     fn bernoulli_default_pseudocount_is_proto_default() {
-        let Some(text) = fixture("test_config.textproto") else { return };
+        let Some(text) = fixture("test_config.textproto") else {
+            return;
+        };
         let c = MetricsConfig::from_textproto(&text).unwrap();
         assert_eq!(
             c.collision_indication.estimator,
@@ -524,7 +549,10 @@ mod tests {
         assert!((c.bucket_weight(Bucket::Kinematic) - 0.20).abs() < 1e-6);
         assert!((c.bucket_weight(Bucket::Interactive) - 0.45).abs() < 1e-6);
         assert!((c.bucket_weight(Bucket::MapBased) - 0.35).abs() < 1e-6);
-        let total: f32 = Feature::ALL.iter().map(|f| c.feature(*f).metametric_weight).sum();
+        let total: f32 = Feature::ALL
+            .iter()
+            .map(|f| c.feature(*f).metametric_weight)
+            .sum();
         assert!((total - 1.0).abs() < 1e-6);
     }
 
@@ -544,7 +572,9 @@ mod tests {
     #[test]
     fn bad_configs_are_rejected_with_the_feature_named() {
         let missing_tl = "linear_speed: { histogram: { min_val: 0 max_val: 1 num_bins: 2 } }";
-        let e = MetricsConfig::from_textproto(missing_tl).unwrap_err().to_string();
+        let e = MetricsConfig::from_textproto(missing_tl)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("missing"), "{e}");
         let mut p = MetricsConfig::challenge_2025().to_proto();
         p.traffic_light_violation = None;

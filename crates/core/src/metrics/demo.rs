@@ -8,7 +8,7 @@
 
 use crate::scenario::{
     Lane, LaneType, MapFeature, MapFeatureKind, ObjectState, ObjectType, RoadEdge, RoadEdgeType,
-    Scenario, SignalState, TrafficSignal, Track,
+    Scenario, SignalState, Track, TrafficSignal,
 };
 use crate::submission::{JointScene, ScenarioRollouts, SimulatedTrajectory};
 use glam::{DVec3, Vec3};
@@ -18,10 +18,42 @@ const CT: usize = 10;
 
 /// (id, type, x0, y0, heading, speed, size) of the four objects.
 const OBJECTS: [(i32, ObjectType, f64, f64, f32, f64, [f32; 3]); 4] = [
-    (10, ObjectType::Vehicle, 0.0, -2.0, 0.0, 9.0, [4.5, 2.0, 1.6]),
-    (11, ObjectType::Vehicle, 18.0, -2.0, 0.0, 7.0, [4.5, 2.0, 1.6]),
-    (12, ObjectType::Vehicle, 90.0, 2.0, std::f32::consts::PI, 8.0, [4.8, 2.1, 1.7]),
-    (13, ObjectType::Pedestrian, 30.0, 5.0, 1.2, 0.8, [0.6, 0.6, 1.8]),
+    (
+        10,
+        ObjectType::Vehicle,
+        0.0,
+        -2.0,
+        0.0,
+        9.0,
+        [4.5, 2.0, 1.6],
+    ),
+    (
+        11,
+        ObjectType::Vehicle,
+        18.0,
+        -2.0,
+        0.0,
+        7.0,
+        [4.5, 2.0, 1.6],
+    ),
+    (
+        12,
+        ObjectType::Vehicle,
+        90.0,
+        2.0,
+        std::f32::consts::PI,
+        8.0,
+        [4.8, 2.1, 1.7],
+    ),
+    (
+        13,
+        ObjectType::Pedestrian,
+        30.0,
+        5.0,
+        1.2,
+        0.8,
+        [0.6, 0.6, 1.8],
+    ),
 ];
 
 fn pose(k: usize, t: usize, speed_scale: f64, lateral: f64) -> (DVec3, f32) {
@@ -81,7 +113,10 @@ pub fn scenario() -> Scenario {
         },
         MapFeature {
             id: 3,
-            kind: MapFeatureKind::Lane(Lane::new(LaneType::SurfaceStreet, line(-2.0, -50.0, 150.0))),
+            kind: MapFeatureKind::Lane(Lane::new(
+                LaneType::SurfaceStreet,
+                line(-2.0, -50.0, 150.0),
+            )),
         },
         MapFeature {
             id: 4,
@@ -97,7 +132,11 @@ pub fn scenario() -> Scenario {
             .map(|t| {
                 vec![TrafficSignal {
                     lane: 3,
-                    state: if t < 30 { SignalState::Go } else { SignalState::Stop },
+                    state: if t < 30 {
+                        SignalState::Go
+                    } else {
+                        SignalState::Stop
+                    },
                     stop_point: Some(DVec3::new(45.0, -2.0, 0.0)),
                 }]
             })
@@ -130,7 +169,11 @@ pub fn rollouts(n: usize) -> ScenarioRollouts {
                     .iter()
                     .enumerate()
                     .map(|(k, o)| {
-                        let lateral = if k == 0 { 0.8 * ((r % 3) as f64 - 1.0) } else { 0.0 };
+                        let lateral = if k == 0 {
+                            0.8 * ((r % 3) as f64 - 1.0)
+                        } else {
+                            0.0
+                        };
                         let (centers, heading): (Vec<Vec3>, Vec<f32>) = (CT + 1..N_STEPS)
                             .map(|t| {
                                 // Continue from the logged current pose.

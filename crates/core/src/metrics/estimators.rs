@@ -80,7 +80,13 @@ pub fn log_likelihoods(est: &Estimator, log: &[f32], sim: &[f32], layout: Layout
             max_val,
             num_bins,
             pseudocount,
-        } => histogram_ll(&bin_edges(min_val, max_val, num_bins), pseudocount, log, sim, layout),
+        } => histogram_ll(
+            &bin_edges(min_val, max_val, num_bins),
+            pseudocount,
+            log,
+            sim,
+            layout,
+        ),
         Estimator::Bernoulli { pseudocount } => {
             histogram_ll(&bin_edges(-0.5, 1.5, 2), pseudocount, log, sim, layout)
         }
@@ -99,7 +105,11 @@ pub fn log_likelihoods(est: &Estimator, log: &[f32], sim: &[f32], layout: Layout
             let mut out = Vec::with_capacity(o_n * t_n);
             for o in 0..o_n {
                 for t in 0..t_n {
-                    out.push(kde_ll(&groups[layout.group(o, t)], log[o * t_n + t], bandwidth));
+                    out.push(kde_ll(
+                        &groups[layout.group(o, t)],
+                        log[o * t_n + t],
+                        bandwidth,
+                    ));
                 }
             }
             out
@@ -177,7 +187,10 @@ mod tests {
         let e = bin_edges(-3.14, 3.14, 11);
         assert_eq!(e[6], 0.28545451164245605);
         assert_eq!(bin_edges(0.0, 5.0, 10)[3], 1.5);
-        assert_eq!(bin_edges(-20.0, 40.0, 10), [-20., -14., -8., -2., 4., 10., 16., 22., 28., 34., 40.]);
+        assert_eq!(
+            bin_edges(-20.0, 40.0, 10),
+            [-20., -14., -8., -2., 4., 10., 16., 22., 28., 34., 40.]
+        );
     }
 
     #[test]

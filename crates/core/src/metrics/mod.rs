@@ -78,21 +78,54 @@ impl ScenarioMetrics {
     pub fn fields(&self) -> [(&'static str, f32); 16] {
         [
             ("metametric", self.metametric),
-            ("average_displacement_error", self.average_displacement_error),
-            ("min_average_displacement_error", self.min_average_displacement_error),
+            (
+                "average_displacement_error",
+                self.average_displacement_error,
+            ),
+            (
+                "min_average_displacement_error",
+                self.min_average_displacement_error,
+            ),
             ("linear_speed_likelihood", self.linear_speed_likelihood),
-            ("linear_acceleration_likelihood", self.linear_acceleration_likelihood),
+            (
+                "linear_acceleration_likelihood",
+                self.linear_acceleration_likelihood,
+            ),
             ("angular_speed_likelihood", self.angular_speed_likelihood),
-            ("angular_acceleration_likelihood", self.angular_acceleration_likelihood),
-            ("distance_to_nearest_object_likelihood", self.distance_to_nearest_object_likelihood),
-            ("collision_indication_likelihood", self.collision_indication_likelihood),
-            ("time_to_collision_likelihood", self.time_to_collision_likelihood),
-            ("distance_to_road_edge_likelihood", self.distance_to_road_edge_likelihood),
-            ("offroad_indication_likelihood", self.offroad_indication_likelihood),
-            ("traffic_light_violation_likelihood", self.traffic_light_violation_likelihood),
+            (
+                "angular_acceleration_likelihood",
+                self.angular_acceleration_likelihood,
+            ),
+            (
+                "distance_to_nearest_object_likelihood",
+                self.distance_to_nearest_object_likelihood,
+            ),
+            (
+                "collision_indication_likelihood",
+                self.collision_indication_likelihood,
+            ),
+            (
+                "time_to_collision_likelihood",
+                self.time_to_collision_likelihood,
+            ),
+            (
+                "distance_to_road_edge_likelihood",
+                self.distance_to_road_edge_likelihood,
+            ),
+            (
+                "offroad_indication_likelihood",
+                self.offroad_indication_likelihood,
+            ),
+            (
+                "traffic_light_violation_likelihood",
+                self.traffic_light_violation_likelihood,
+            ),
             ("simulated_collision_rate", self.simulated_collision_rate),
             ("simulated_offroad_rate", self.simulated_offroad_rate),
-            ("simulated_traffic_light_violation_rate", self.simulated_traffic_light_violation_rate),
+            (
+                "simulated_traffic_light_violation_rate",
+                self.simulated_traffic_light_violation_rate,
+            ),
         ]
     }
 
@@ -200,14 +233,26 @@ pub fn scenario_features(
         #[cfg(feature = "parallel")]
         {
             use rayon::prelude::*;
-            rollouts.joint_scenes.par_iter().map(one).collect::<Result<_>>()?
+            rollouts
+                .joint_scenes
+                .par_iter()
+                .map(one)
+                .collect::<Result<_>>()?
         }
         #[cfg(not(feature = "parallel"))]
         {
-            rollouts.joint_scenes.iter().map(one).collect::<Result<_>>()?
+            rollouts
+                .joint_scenes
+                .iter()
+                .map(one)
+                .collect::<Result<_>>()?
         }
     } else {
-        rollouts.joint_scenes.iter().map(one).collect::<Result<_>>()?
+        rollouts
+            .joint_scenes
+            .iter()
+            .map(one)
+            .collect::<Result<_>>()?
     };
     let (sim, ade): (Vec<_>, Vec<_>) = per_rollout.into_iter().unzip();
     let (start, nf) = (log.future_start(), log.n_future());
@@ -250,7 +295,11 @@ pub fn score_scenario_single_threaded(
 
 /// Scores already-computed features under a config (several configs can share one feature
 /// pass, e.g. the standard and the freeway numbers).
-pub fn score_features(scenario_id: &str, f: &ScenarioFeatures, config: &MetricsConfig) -> ScenarioMetrics {
+pub fn score_features(
+    scenario_id: &str,
+    f: &ScenarioFeatures,
+    config: &MetricsConfig,
+) -> ScenarioMetrics {
     let (n_eval, nf, n_r) = (f.n_eval, f.n_future, f.sim.len());
     let mut m = ScenarioMetrics {
         scenario_id: scenario_id.to_string(),
@@ -277,23 +326,38 @@ pub fn score_features(scenario_id: &str, f: &ScenarioFeatures, config: &MetricsC
             independent_timesteps: c.independent_timesteps,
             aggregate_objects: c.aggregate_objects,
         };
-        masked_mean_exp(&log_likelihoods(&c.estimator, pick(&f.log), &sim, layout), mask)
+        masked_mean_exp(
+            &log_likelihoods(&c.estimator, pick(&f.log), &sim, layout),
+            mask,
+        )
     };
     m.linear_speed_likelihood = series(Feature::LinearSpeed, &|s| &s.linear_speed, &sv);
-    m.linear_acceleration_likelihood =
-        series(Feature::LinearAcceleration, &|s| &s.linear_acceleration, &av);
+    m.linear_acceleration_likelihood = series(
+        Feature::LinearAcceleration,
+        &|s| &s.linear_acceleration,
+        &av,
+    );
     m.angular_speed_likelihood = series(Feature::AngularSpeed, &|s| &s.angular_speed, &sv);
-    m.angular_acceleration_likelihood =
-        series(Feature::AngularAcceleration, &|s| &s.angular_acceleration, &av);
+    m.angular_acceleration_likelihood = series(
+        Feature::AngularAcceleration,
+        &|s| &s.angular_acceleration,
+        &av,
+    );
     m.distance_to_nearest_object_likelihood = series(
         Feature::DistanceToNearestObject,
         &|s| &s.distance_to_nearest_object,
         &f.valid,
     );
-    m.time_to_collision_likelihood =
-        series(Feature::TimeToCollision, &|s| &s.time_to_collision, &ttc_mask);
-    m.distance_to_road_edge_likelihood =
-        series(Feature::DistanceToRoadEdge, &|s| &s.distance_to_road_edge, &f.valid);
+    m.time_to_collision_likelihood = series(
+        Feature::TimeToCollision,
+        &|s| &s.time_to_collision,
+        &ttc_mask,
+    );
+    m.distance_to_road_edge_likelihood = series(
+        Feature::DistanceToRoadEdge,
+        &|s| &s.distance_to_road_edge,
+        &f.valid,
+    );
 
     // Scenario-level indications: any masked step per object.
     let indication = |per_step: &[bool], vehicles_only: bool| -> Vec<f32> {
@@ -305,26 +369,30 @@ pub fn score_features(scenario_id: &str, f: &ScenarioFeatures, config: &MetricsC
             })
             .collect()
     };
-    let boolean = |feat: Feature, pick: &dyn Fn(&SceneFeatures) -> &Vec<bool>, vehicles_only: bool| {
-        let c = config.feature(feat);
-        let log = indication(pick(&f.log), vehicles_only);
-        let sim: Vec<f32> = f
-            .sim
-            .iter()
-            .flat_map(|s| indication(pick(s), vehicles_only))
-            .collect();
-        let layout = Layout {
-            n_rollouts: n_r,
-            n_objects: n_eval,
-            n_steps: 1,
-            independent_timesteps: c.independent_timesteps,
-            aggregate_objects: c.aggregate_objects,
+    let boolean =
+        |feat: Feature, pick: &dyn Fn(&SceneFeatures) -> &Vec<bool>, vehicles_only: bool| {
+            let c = config.feature(feat);
+            let log = indication(pick(&f.log), vehicles_only);
+            let sim: Vec<f32> = f
+                .sim
+                .iter()
+                .flat_map(|s| indication(pick(s), vehicles_only))
+                .collect();
+            let layout = Layout {
+                n_rollouts: n_r,
+                n_objects: n_eval,
+                n_steps: 1,
+                independent_timesteps: c.independent_timesteps,
+                aggregate_objects: c.aggregate_objects,
+            };
+            let ll = log_likelihoods(&c.estimator, &log, &sim, layout);
+            masked_mean_exp(&ll, &vec![true; n_eval])
         };
-        let ll = log_likelihoods(&c.estimator, &log, &sim, layout);
-        masked_mean_exp(&ll, &vec![true; n_eval])
-    };
-    m.collision_indication_likelihood =
-        boolean(Feature::CollisionIndication, &|s| &s.collision_per_step, false);
+    m.collision_indication_likelihood = boolean(
+        Feature::CollisionIndication,
+        &|s| &s.collision_per_step,
+        false,
+    );
     m.offroad_indication_likelihood =
         boolean(Feature::OffroadIndication, &|s| &s.offroad_per_step, false);
     m.traffic_light_violation_likelihood = boolean(
@@ -340,7 +408,10 @@ pub fn score_features(scenario_id: &str, f: &ScenarioFeatures, config: &MetricsC
     m.simulated_offroad_rate = rate(&|s| &s.offroad_per_step);
     m.simulated_traffic_light_violation_rate = rate(&|s| &s.traffic_light_violation_per_step);
 
-    (m.average_displacement_error, m.min_average_displacement_error) = ade::ade_and_min_ade(&f.ade);
+    (
+        m.average_displacement_error,
+        m.min_average_displacement_error,
+    ) = ade::ade_and_min_ade(&f.ade);
     m.metametric = Feature::ALL
         .iter()
         .map(|feat| config.feature(*feat).metametric_weight * m.likelihood(*feat))
@@ -420,10 +491,14 @@ mod tests {
         let s = demo::scenario();
         for (n, want) in DEMO_EXPECTED {
             let r = demo::rollouts(n);
-            let m = score_scenario_single_threaded(&s, &r, &MetricsConfig::challenge_2025()).unwrap();
+            let m =
+                score_scenario_single_threaded(&s, &r, &MetricsConfig::challenge_2025()).unwrap();
             let got: Vec<f32> = m.fields().iter().map(|(_, v)| *v).collect();
             assert_eq!(got, want, "{n} rollouts");
-            assert_eq!(score_scenario(&s, &r, &MetricsConfig::challenge_2025()).unwrap(), m);
+            assert_eq!(
+                score_scenario(&s, &r, &MetricsConfig::challenge_2025()).unwrap(),
+                m
+            );
         }
     }
 
@@ -472,9 +547,18 @@ mod tests {
         let e = validate_rollouts_with(&s, &r, ValidationMode::Lenient).unwrap_err();
         use SubmissionProblem::*;
         assert_eq!(e.problems[0], MissingScenarioId);
-        assert!(e.problems.contains(&NotASimAgent { scene: 0, object_id: 99 }));
-        assert!(e.problems.contains(&MissingAgent { scene: 0, object_id: 10 }));
-        assert!(e.problems.contains(&MissingAgent { scene: 0, object_id: 11 }));
+        assert!(e.problems.contains(&NotASimAgent {
+            scene: 0,
+            object_id: 99
+        }));
+        assert!(e.problems.contains(&MissingAgent {
+            scene: 0,
+            object_id: 10
+        }));
+        assert!(e.problems.contains(&MissingAgent {
+            scene: 0,
+            object_id: 11
+        }));
         assert!(e.problems.contains(&WrongStepCount {
             scene: 1,
             object_id: 12,
@@ -489,7 +573,10 @@ mod tests {
             step: 3,
             value: f32::INFINITY
         }));
-        assert!(e.problems.contains(&DuplicateAgent { scene: 1, object_id: 11 }));
+        assert!(e.problems.contains(&DuplicateAgent {
+            scene: 1,
+            object_id: 11
+        }));
         assert_eq!(e.problems.len(), 7, "{e}");
         // Strict mode adds the rollout count; an empty rollout set fails even leniently.
         let strict = validate_rollouts(&s, &r).unwrap_err();
@@ -508,7 +595,8 @@ mod tests {
     #[test]
     fn scenario_without_road_edges_is_a_clear_error() {
         let mut s = demo::scenario();
-        s.map_features.retain(|f| !matches!(f.kind, crate::scenario::MapFeatureKind::RoadEdge(_)));
+        s.map_features
+            .retain(|f| !matches!(f.kind, crate::scenario::MapFeatureKind::RoadEdge(_)));
         let e = score_scenario(&s, &demo::rollouts(1), &MetricsConfig::challenge_2025())
             .unwrap_err()
             .to_string();

@@ -152,7 +152,10 @@ impl Scene {
                 .iter()
                 .position(|id| *id == traj.object_id)
                 .ok_or_else(|| {
-                    Error::invalid("joint scene", format!("object {} is not a sim agent", traj.object_id))
+                    Error::invalid(
+                        "joint scene",
+                        format!("object {} is not a sim agent", traj.object_id),
+                    )
                 })?;
             if traj.num_steps() != Some(nf) {
                 return Err(Error::invalid(

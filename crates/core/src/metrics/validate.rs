@@ -22,13 +22,40 @@ pub enum ValidationMode {
 #[derive(Debug, Clone, PartialEq)]
 pub enum SubmissionProblem {
     MissingScenarioId,
-    ScenarioIdMismatch { expected: String, found: String },
-    WrongRolloutCount { expected: String, found: usize },
-    WrongStepCount { scene: usize, object_id: i32, field: &'static str, expected: usize, found: usize },
-    NotASimAgent { scene: usize, object_id: i32 },
-    MissingAgent { scene: usize, object_id: i32 },
-    DuplicateAgent { scene: usize, object_id: i32 },
-    NonFinite { scene: usize, object_id: i32, field: &'static str, step: usize, value: f32 },
+    ScenarioIdMismatch {
+        expected: String,
+        found: String,
+    },
+    WrongRolloutCount {
+        expected: String,
+        found: usize,
+    },
+    WrongStepCount {
+        scene: usize,
+        object_id: i32,
+        field: &'static str,
+        expected: usize,
+        found: usize,
+    },
+    NotASimAgent {
+        scene: usize,
+        object_id: i32,
+    },
+    MissingAgent {
+        scene: usize,
+        object_id: i32,
+    },
+    DuplicateAgent {
+        scene: usize,
+        object_id: i32,
+    },
+    NonFinite {
+        scene: usize,
+        object_id: i32,
+        field: &'static str,
+        step: usize,
+        value: f32,
+    },
 }
 
 impl fmt::Display for SubmissionProblem {
@@ -42,7 +69,13 @@ impl fmt::Display for SubmissionProblem {
             WrongRolloutCount { expected, found } => {
                 write!(f, "{found} joint scenes, expected {expected}")
             }
-            WrongStepCount { scene, object_id, field, expected, found } => write!(
+            WrongStepCount {
+                scene,
+                object_id,
+                field,
+                expected,
+                found,
+            } => write!(
                 f,
                 "joint scene {scene}, object {object_id}: {field} has {found} steps, expected {expected}"
             ),
@@ -54,9 +87,18 @@ impl fmt::Display for SubmissionProblem {
                 write!(f, "joint scene {scene}: sim agent {object_id} is missing")
             }
             DuplicateAgent { scene, object_id } => {
-                write!(f, "joint scene {scene}: object {object_id} appears more than once")
+                write!(
+                    f,
+                    "joint scene {scene}: object {object_id} appears more than once"
+                )
             }
-            NonFinite { scene, object_id, field, step, value } => write!(
+            NonFinite {
+                scene,
+                object_id,
+                field,
+                step,
+                value,
+            } => write!(
                 f,
                 "joint scene {scene}, object {object_id}: {field}[{step}] is {value}"
             ),
@@ -166,8 +208,7 @@ pub fn validate_rollouts_with(
                         found: values.len(),
                     });
                 }
-                if let Some((step, value)) =
-                    values.iter().enumerate().find(|(_, v)| !v.is_finite())
+                if let Some((step, value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite())
                 {
                     problems.push(NonFinite {
                         scene,

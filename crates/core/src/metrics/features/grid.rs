@@ -124,12 +124,18 @@ impl Grid {
                 while i <= (ci + r).min(nx - 1) {
                     if on_edge_row || i == ci - r || i == ci + r {
                         let c = (j * nx + i) as usize;
-                        for &item in &self.items[self.offsets[c] as usize..self.offsets[c + 1] as usize] {
+                        for &item in
+                            &self.items[self.offsets[c] as usize..self.offsets[c + 1] as usize]
+                        {
                             best = visit(item);
                         }
                     }
                     // Inside a middle row only the two ring cells matter.
-                    i = if on_edge_row || i == ci + r { i + 1 } else { ci + r };
+                    i = if on_edge_row || i == ci + r {
+                        i + 1
+                    } else {
+                        ci + r
+                    };
                 }
             }
         }

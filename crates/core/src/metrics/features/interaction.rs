@@ -366,7 +366,10 @@ mod tests {
     fn follower_closing_at_known_speed() {
         // Follower 20 m behind (bumper gap 15.5 m), closing at 5 m/s → 3.1 s; opposite heading
         // and an invalid leader are not followed.
-        let boxes = [(0.0, 0.0, 4.5, 2.0, 0.3), (20.0 * 0.3f32.cos(), 20.0 * 0.3f32.sin(), 4.5, 2.0, 0.3)];
+        let boxes = [
+            (0.0, 0.0, 4.5, 2.0, 0.3),
+            (20.0 * 0.3f32.cos(), 20.0 * 0.3f32.sin(), 4.5, 2.0, 0.3),
+        ];
         let s = scene(&boxes, &[15.0, 10.0], 1);
         let ttc = time_to_collision(&s);
         assert!((ttc[0] - 15.5 / 5.0).abs() < 1e-3, "{}", ttc[0]);
@@ -384,7 +387,11 @@ mod tests {
 
     #[test]
     fn nearest_object_and_collision() {
-        let boxes = [(0.0, 0.0, 4.0, 2.0, 0.0), (0.0, 1.5, 4.0, 2.0, 0.0), (30.0, 0.0, 4.0, 2.0, 0.0)];
+        let boxes = [
+            (0.0, 0.0, 4.0, 2.0, 0.0),
+            (0.0, 1.5, 4.0, 2.0, 0.0),
+            (30.0, 0.0, 4.0, 2.0, 0.0),
+        ];
         let s = scene(&boxes, &[0.0, 0.0, 0.0], 3);
         let d = distance_to_nearest_object(&s);
         assert!(d[0] < 0.0 && d[2] < 0.0, "{d:?}");
@@ -399,8 +406,14 @@ mod tests {
             &bx(0.0, 1.5, 4.0, 2.0, 0.0),
             CORNER_ROUNDING_FACTOR,
         ));
-        assert!((far - want).abs() < 1e-4 && (far - 26.0).abs() < 0.1, "{far}");
-        assert_eq!(collision_per_step(&d), [true, true, true, true, false, false]);
+        assert!(
+            (far - want).abs() < 1e-4 && (far - 26.0).abs() < 0.1,
+            "{far}"
+        );
+        assert_eq!(
+            collision_per_step(&d),
+            [true, true, true, true, false, false]
+        );
         let mut inv = s.clone();
         let i = inv.at(0, 1);
         inv.valid[i] = false;

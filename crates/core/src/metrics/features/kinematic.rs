@@ -152,7 +152,11 @@ mod tests {
         assert!((k.linear_acceleration[5] - 2.0).abs() < 1e-2);
         assert!(k.linear_acceleration[1].is_nan() && k.linear_acceleration[n - 2].is_nan());
         for i in 1..n - 1 {
-            assert!((k.angular_speed[i] - 0.3).abs() < 1e-3, "{i}: {}", k.angular_speed[i]);
+            assert!(
+                (k.angular_speed[i] - 0.3).abs() < 1e-3,
+                "{i}: {}",
+                k.angular_speed[i]
+            );
         }
         assert!(k.angular_acceleration[5].abs() < 0.1);
         assert!(k.angular_acceleration[n - 2].is_nan());
@@ -162,9 +166,15 @@ mod tests {
     fn validity_masks_pad_the_window() {
         let v = [true; 6];
         assert_eq!(speed_validity(&v), [false, true, true, true, true, false]);
-        assert_eq!(acceleration_validity(&v), [false, false, true, true, false, false]);
+        assert_eq!(
+            acceleration_validity(&v),
+            [false, false, true, true, false, false]
+        );
         let gap = [true, true, false, true, true, true];
         // Speed at f needs f−1 and f+1 only (not f itself).
-        assert_eq!(speed_validity(&gap), [false, false, true, false, true, false]);
+        assert_eq!(
+            speed_validity(&gap),
+            [false, false, true, false, true, false]
+        );
     }
 }

@@ -75,7 +75,8 @@ impl RoadEdges {
             let d: [f32; 3] = std::array::from_fn(|k| pl[0][k] - pl[n - 1][k]);
             // The reference pads polylines to the longest one; its cyclic wrap-around lookup
             // only reaches a real segment for polylines of that maximum length.
-            let cyclic = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < CYCLIC_THRESHOLD_SQ && n == longest;
+            let cyclic =
+                d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < CYCLIC_THRESHOLD_SQ && n == longest;
             for k in 0..n - 1 {
                 let idx = first + k as u32;
                 start.push(pl[k]);
@@ -99,7 +100,14 @@ impl RoadEdges {
         let boxes: Vec<[f32; 4]> = start
             .iter()
             .zip(&end)
-            .map(|(s, e)| [s[0].min(e[0]), s[1].min(e[1]), s[0].max(e[0]), s[1].max(e[1])])
+            .map(|(s, e)| {
+                [
+                    s[0].min(e[0]),
+                    s[1].min(e[1]),
+                    s[0].max(e[0]),
+                    s[1].max(e[1]),
+                ]
+            })
             .collect();
         let grid = Grid::new(&boxes, 4.0);
         Some(RoadEdges {
@@ -112,7 +120,10 @@ impl RoadEdges {
     }
 
     fn dir(&self, k: usize) -> [f32; 2] {
-        [self.end[k][0] - self.start[k][0], self.end[k][1] - self.start[k][1]]
+        [
+            self.end[k][0] - self.start[k][0],
+            self.end[k][1] - self.start[k][1],
+        ]
     }
 
     fn side(&self, k: usize, p: [f32; 3]) -> f32 {
@@ -234,7 +245,13 @@ mod tests {
         // Inside the turn: on the road.
         assert!(l.signed_distance([9.0, 1.0, 0.0]) < 0.0);
         // A closed square (cyclic, counter-clockwise): inside is road, outside is not.
-        let sq = edges(&[&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0], [0.0, 0.0]]]);
+        let sq = edges(&[&[
+            [0.0, 0.0],
+            [10.0, 0.0],
+            [10.0, 10.0],
+            [0.0, 10.0],
+            [0.0, 0.0],
+        ]]);
         assert!(sq.signed_distance([-1.0, -1.0, 0.0]) > 0.0);
         assert!((sq.signed_distance([5.0, 4.0, 0.0]) + 4.0).abs() < 1e-6);
     }
@@ -282,6 +299,9 @@ mod tests {
         assert!((d[0] + 2.0).abs() < 1e-6);
         assert_eq!(offroad_per_step(&d), [false, false]);
         on.valid[2] = false;
-        assert_eq!(distance_to_road_edge(&on, &e)[1], INVALID_ROAD_EDGE_DISTANCE);
+        assert_eq!(
+            distance_to_road_edge(&on, &e)[1],
+            INVALID_ROAD_EDGE_DISTANCE
+        );
     }
 }

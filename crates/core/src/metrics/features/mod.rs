@@ -60,7 +60,12 @@ impl SceneFeatures {
                 dst.extend_from_slice(&src[start..start + nf]);
             }
         }
-        let [linear_speed, linear_acceleration, angular_speed, angular_acceleration] = k;
+        let [
+            linear_speed,
+            linear_acceleration,
+            angular_speed,
+            angular_acceleration,
+        ] = k;
         let distance_to_nearest_object = interaction::distance_to_nearest_object(s);
         let distance_to_road_edge = map::distance_to_road_edge(s, &map.road_edges);
         SceneFeatures {

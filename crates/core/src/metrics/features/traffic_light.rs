@@ -168,10 +168,11 @@ impl TrafficLights {
             let mut red = vec![false; n_steps];
             let mut fence = Vec::with_capacity(n_steps);
             for (t, r) in red.iter_mut().enumerate() {
-                let sig = states.get(t).and_then(|st| st.iter().find(|s| s.lane == id));
-                *r = sig.is_some_and(|s| {
-                    matches!(s.state, SignalState::Stop | SignalState::ArrowStop)
-                });
+                let sig = states
+                    .get(t)
+                    .and_then(|st| st.iter().find(|s| s.lane == id));
+                *r = sig
+                    .is_some_and(|s| matches!(s.state, SignalState::Stop | SignalState::ArrowStop));
                 // An absent signal has stop point (0, 0), as in the reference's dense tensors.
                 let stop = sig
                     .and_then(|s| s.stop_point)
@@ -182,7 +183,10 @@ impl TrafficLights {
             }
             signals.push(Signal { lane, red, fence });
         }
-        TrafficLights { lanes: Some(lanes), signals }
+        TrafficLights {
+            lanes: Some(lanes),
+            signals,
+        }
     }
 
     /// Violation per evaluated object and future step `[e · n_future + f]`.
@@ -223,9 +227,7 @@ impl TrafficLights {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::{
-        Lane, MapFeature, ObjectState, ObjectType, TrafficSignal, Track,
-    };
+    use crate::scenario::{Lane, MapFeature, ObjectState, ObjectType, Track, TrafficSignal};
     use glam::{DVec3, Vec3};
 
     /// A straight eastbound lane with a stop line at x = 50 and one vehicle driving through.
@@ -235,7 +237,9 @@ mod tests {
             id: 7,
             kind: MapFeatureKind::Lane(Lane::new(
                 LaneType::SurfaceStreet,
-                (0..=10).map(|i| DVec3::new(i as f64 * 10.0, 0.0, 0.0)).collect(),
+                (0..=10)
+                    .map(|i| DVec3::new(i as f64 * 10.0, 0.0, 0.0))
+                    .collect(),
             )),
         };
         let other = MapFeature {
@@ -285,7 +289,12 @@ mod tests {
         let scene = Scene::logged(&sc).unwrap();
         let v = TrafficLights::new(&sc).violations(&scene);
         // x = 40.5 + t: crosses x = 50 between global steps 9 and 10 → future index 7.
-        let hits: Vec<usize> = v.iter().enumerate().filter(|(_, b)| **b).map(|(i, _)| i).collect();
+        let hits: Vec<usize> = v
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| **b)
+            .map(|(i, _)| i)
+            .collect();
         assert_eq!(hits, [7]);
     }
 
@@ -300,13 +309,21 @@ mod tests {
             let sc = scenario(state, speed);
             let scene = Scene::logged(&sc).unwrap();
             assert!(
-                !TrafficLights::new(&sc).violations(&scene).iter().any(|b| *b),
+                !TrafficLights::new(&sc)
+                    .violations(&scene)
+                    .iter()
+                    .any(|b| *b),
                 "{state:?}"
             );
         }
         let sc = scenario(SignalState::ArrowStop, 10.0);
         let scene = Scene::logged(&sc).unwrap();
-        assert!(TrafficLights::new(&sc).violations(&scene).iter().any(|b| *b));
+        assert!(
+            TrafficLights::new(&sc)
+                .violations(&scene)
+                .iter()
+                .any(|b| *b)
+        );
     }
 
     #[test]
