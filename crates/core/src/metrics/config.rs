@@ -168,6 +168,7 @@ impl Default for MetricsConfig {
 
 impl MetricsConfig {
     /// `challenge_2025_sim_agents_config.textproto`, the config of the current challenge.
+    #[allow(clippy::approx_constant)] // 3.14 is the official bound, not π
     pub fn challenge_2025() -> Self {
         MetricsConfig {
             name: "challenge_2025".into(),

@@ -17,7 +17,9 @@ const N_STEPS: usize = 91;
 const CT: usize = 10;
 
 /// (id, type, x0, y0, heading, speed, size) of the four objects.
-const OBJECTS: [(i32, ObjectType, f64, f64, f32, f64, [f32; 3]); 4] = [
+type ObjectSpec = (i32, ObjectType, f64, f64, f32, f64, [f32; 3]);
+
+const OBJECTS: [ObjectSpec; 4] = [
     (
         10,
         ObjectType::Vehicle,

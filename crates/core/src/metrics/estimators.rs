@@ -172,6 +172,7 @@ pub fn masked_mean_exp(ll: &[f32], mask: &[bool]) -> f32 {
 }
 
 #[cfg(test)]
+#[allow(clippy::approx_constant, clippy::excessive_precision)] // reference's printed values
 mod tests {
     use super::*;
 

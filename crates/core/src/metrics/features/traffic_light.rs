@@ -64,9 +64,9 @@ impl Lanes {
                 p.push([0.0, 0.0]);
             }
             // Valid segments start at a real point: n of them if padded, n − 1 otherwise.
-            for k in 0..n.min(stride) {
+            for (k, q) in p.iter().enumerate().take(n.min(stride)) {
                 segments.push((li * stride + k) as u32);
-                boxes.push([p[k][0], p[k][1], p[k][0], p[k][1]]);
+                boxes.push([q[0], q[1], q[0], q[1]]);
             }
         }
         let grid = Grid::new(&boxes, 4.0);
