@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# The main job, end to end, on the built-in data. Installs what is missing first.
+# The main job, end to end, on the built-in data: `stopgo demo` (extra arguments are passed on,
+# e.g. --budget 0.2 or --full), then the explorer bundle. Installs what is missing first.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/tools.sh
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/stopgo-target}"
 cargo build --release -p stopgo --locked
-"$CARGO_TARGET_DIR/release/stopgo" inspect ../shared/data/womd/motion_data_one_scenario.tfrecord "$@"
+"$CARGO_TARGET_DIR/release/stopgo" demo "$@"
+scripts/build-web.sh
