@@ -235,15 +235,14 @@ impl Explorer {
             }
         };
         let t = self.step.floor() as usize;
-        if let Some(id) = self.follow {
-            if let Some(Some((p, _))) = scene
+        if let Some(Some((p, _))) = self.follow.and_then(|id| {
+            scene
                 .tracks
                 .iter()
                 .find(|tr| tr.id == id)
                 .and_then(|tr| tr.poses.get(t).copied())
-            {
-                view.center = p;
-            }
+        }) {
+            view.center = p;
         }
         render::draw_scene(&ctx, &view, scene, self.step, self.follow)?;
         self.view = Some(view);

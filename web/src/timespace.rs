@@ -19,6 +19,7 @@ pub fn samples(scene: &Scene, axis: DVec2) -> Vec<(f64, f64, f64)> {
     out
 }
 
+#[allow(clippy::too_many_arguments)]
 /// Draws the diagram of `scene` into a `width × height` canvas with shared axis ranges.
 pub fn draw(
     ctx: &Ctx,

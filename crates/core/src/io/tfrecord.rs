@@ -215,6 +215,8 @@ mod tests {
     fn crc32c_check_value_and_mask() {
         assert_eq!(crc32c::crc32c(b"123456789"), 0xE306_9283);
         let crc = 0xE306_9283u32;
+        // the mask as the spec writes it, to check the rotate_right form
+        #[allow(clippy::manual_rotate)]
         let expected = ((crc >> 15) | (crc << 17)).wrapping_add(0xA282_EAD8);
         assert_eq!(masked_crc32c(b"123456789"), expected);
     }
