@@ -17,3 +17,7 @@ cargo build -p stopgo-core --target wasm32-unknown-unknown --no-default-features
 
 echo "== browser tests (wasm-bindgen-test in headless Chromium)"
 CHROMEDRIVER="$(command -v chromedriver)" cargo test -p stopgo-web --target wasm32-unknown-unknown --locked
+
+echo "== explorer end to end (built page on localhost, Debian chromium via playwright-core)"
+scripts/build-web.sh
+( cd tests/e2e && npm ci --no-audit --no-fund --silent && node explorer.test.mjs ../../web/dist )

@@ -1,0 +1,86 @@
+// End-to-end: the trunk/wasm-bindgen-built page on localhost, driven in Debian's Chromium.
+// Open → load the bundled sample → run 32 IDM rollouts in the worker → read the scores from the
+// DOM → screenshot a non-empty canvas → load a corrupt file: error shown, previous scene kept.
+// Usage: node explorer.test.mjs [DIST_DIR] (default ../../web/dist); prints "N passed, N failed".
+import { chromium } from "playwright-core";
+import { createServer } from "node:http";
+import { readFile, writeFile, mkdtemp } from "node:fs/promises";
+import { join, extname, resolve } from "node:path";
+import { tmpdir } from "node:os";
+
+const dist = resolve(process.argv[2] ?? new URL("../../web/dist", import.meta.url).pathname);
+const types = { ".html": "text/html", ".js": "text/javascript", ".wasm": "application/wasm", ".css": "text/css", ".json": "application/json" };
+const server = createServer(async (req, res) => {
+  const path = join(dist, decodeURIComponent(new URL(req.url, "http://x").pathname).replace(/\/$/, "/index.html"));
+  try {
+    const body = await readFile(path);
+    res.writeHead(200, { "content-type": types[extname(path)] ?? "application/octet-stream" });
+    res.end(body);
+  } catch { res.writeHead(404); res.end(); }
+});
+await new Promise((r) => server.listen(0, "127.0.0.1", r));
+const url = `http://127.0.0.1:${server.address().port}/`;
+
+let passed = 0, failed = 0;
+function check(name, ok, detail = "") {
+  if (ok) { passed++; console.log(`ok   ${name} ${detail}`); } else { failed++; console.log(`FAIL ${name} ${detail}`); }
+}
+
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
+  args: ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"],
+});
+try {
+  const page = await browser.newPage({ viewport: { width: 1400, height: 1100 } });
+  const errors = [];
+  page.on("pageerror", (e) => errors.push(String(e)));
+  await page.goto(url);
+  await page.waitForFunction(() => document.getElementById("status").textContent.startsWith("ready"), null, { timeout: 60000 });
+  check("page loads the wasm module", true);
+
+  await page.click("#sample");
+  await page.waitForFunction(() => document.querySelectorAll("#list tbody tr").length > 0, null, { timeout: 60000 });
+  const rows = await page.locator("#list tbody tr").count();
+  check("bundled sample lists scenarios", rows > 0, `(${rows})`);
+
+  await page.selectOption("#method", "idm");
+  await page.selectOption("#nroll", "32");
+  const t0 = Date.now();
+  await page.click("#run");
+  await page.waitForFunction(() => document.querySelectorAll("#scores tbody tr").length > 0, null, { timeout: 300000 });
+  const ms = Date.now() - t0;
+  const cells = await page.locator("#scores tbody tr").first().locator("td").allTextContents();
+  const realism = Number(cells[2]);
+  check("IDM scores appear in the DOM", cells[0] === "idm" && cells[1] === "32" && realism > 0 && realism <= 1, `(realism ${cells[2]}, minADE ${cells[6]}, ${ms} ms)`);
+
+  const distinct = await page.evaluate(() => {
+    const c = document.getElementById("scene");
+    const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+    const seen = new Set();
+    for (let i = 0; i < d.length; i += 4 * 97) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
+    return seen.size;
+  });
+  const shots = await mkdtemp(join(tmpdir(), "stopgo-e2e-"));
+  await page.locator("#scene").screenshot({ path: join(shots, "scene.png") });
+  check("canvas is not empty", distinct > 3, `(${distinct} colours; ${join(shots, "scene.png")})`);
+
+  const before = await page.locator("#list tbody tr").count();
+  const bad = join(shots, "corrupt.tfrecord");
+  const sample = await readFile(join(dist, "assets/sample.tfrecord"));
+  sample[Math.floor(sample.length / 2)] ^= 0xff;
+  await writeFile(bad, sample);
+  await page.setInputFiles("#file", bad);
+  await page.waitForFunction(() => !document.getElementById("error").hidden, null, { timeout: 30000 });
+  const msg = await page.locator("#error").textContent();
+  const after = await page.locator("#list tbody tr").count();
+  check("corrupt file shows an error", /corrupt\.tfrecord: record #\d+/.test(msg) && msg.includes("checksum"), `(${msg.slice(0, 120)})`);
+  check("previous scene stays loaded", after === before, `(${before} → ${after})`);
+  check("no uncaught page errors", errors.length === 0, errors.join("; "));
+  const timing = JSON.stringify({ idm_32_rollouts_ms: ms });
+  console.log(`timing ${timing}`);
+} finally {
+  await browser.close();
+  server.close();
+}
+console.log(`${passed} passed, ${failed} failed`);
+process.exit(failed === 0 ? 0 : 1);
