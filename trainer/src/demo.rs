@@ -64,17 +64,17 @@ pub struct Args {
 
 /// Sizes derived from the budget.
 #[derive(Debug, Clone, Serialize)]
-struct Plan {
-    synth_hours: f64,
-    train_steps: Option<u64>,
-    train_scenarios: Option<usize>,
-    epochs: usize,
-    eval_scenarios: Option<usize>,
-    config: String,
+pub(crate) struct Plan {
+    pub(crate) synth_hours: f64,
+    pub(crate) train_steps: Option<u64>,
+    pub(crate) train_scenarios: Option<usize>,
+    pub(crate) epochs: usize,
+    pub(crate) eval_scenarios: Option<usize>,
+    pub(crate) config: String,
 }
 
 impl Plan {
-    fn new(a: &Args) -> Result<Self> {
+    pub(crate) fn new(a: &Args) -> Result<Self> {
         if !(a.budget.is_finite() && a.budget > 0.0) {
             bail!("--budget must be a positive number, got {}", a.budget);
         }
@@ -216,7 +216,7 @@ pub fn run(a: Args) -> Result<()> {
     Ok(())
 }
 
-fn smart_label(loss: &str) -> String {
+pub(crate) fn smart_label(loss: &str) -> String {
     match loss {
         "ce" => "SMART (CE)".into(),
         "ls" => "SMART (CE + label smoothing)".into(),
@@ -265,7 +265,7 @@ pub fn split_files(dir: &Path) -> Result<SplitFiles> {
     Ok(s)
 }
 
-fn read_limited(files: &[PathBuf], limit: Option<usize>) -> Result<Vec<Scenario>> {
+pub(crate) fn read_limited(files: &[PathBuf], limit: Option<usize>) -> Result<Vec<Scenario>> {
     let mut out = Vec::new();
     for f in files {
         for s in io::open_scenarios(f)?.0 {
@@ -278,7 +278,7 @@ fn read_limited(files: &[PathBuf], limit: Option<usize>) -> Result<Vec<Scenario>
     Ok(out)
 }
 
-fn prepare_data(a: &Args, plan: &Plan, dir: &Path) -> Result<()> {
+pub(crate) fn prepare_data(a: &Args, plan: &Plan, dir: &Path) -> Result<()> {
     if a.data.is_empty() {
         return run_words(&[
             "data".to_string(),
@@ -363,7 +363,14 @@ fn prepare_data(a: &Args, plan: &Plan, dir: &Path) -> Result<()> {
     Ok(())
 }
 
-fn train(a: &Args, plan: &Plan, data: &Path, loss: &str, config: &str, out: &Path) -> Result<()> {
+pub(crate) fn train(
+    a: &Args,
+    plan: &Plan,
+    data: &Path,
+    loss: &str,
+    config: &str,
+    out: &Path,
+) -> Result<()> {
     let mut words = vec![
         "train".to_string(),
         "--data".into(),
@@ -391,7 +398,7 @@ fn train(a: &Args, plan: &Plan, data: &Path, loss: &str, config: &str, out: &Pat
     run_words(&words)
 }
 
-fn evaluate(
+pub(crate) fn evaluate(
     label: &str,
     spec: &str,
     test: &[Scenario],
@@ -432,7 +439,7 @@ fn evaluate(
     })
 }
 
-fn slug(label: &str) -> String {
+pub(crate) fn slug(label: &str) -> String {
     let s: String = label
         .chars()
         .map(|c| {

@@ -10,6 +10,7 @@ mod inspect;
 mod plots;
 mod progress;
 mod rollout;
+mod sweep;
 mod timespace;
 mod vocab;
 
@@ -41,6 +42,9 @@ enum Command {
     /// The whole experiment: data → vocabulary → IDM calibration → SMART ×4 losses →
     /// rollouts → WOSAC scores → Table 2, report and web assets.
     Demo(demo::Args),
+    /// Noise-robustness sweep: train each loss on clean / i24-like / heavy observations and
+    /// plot realism on the clean test split against the noise level.
+    Sweep(sweep::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -78,5 +82,6 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Vocab(a) => vocab::run(a),
         Command::Data(a) => data::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Sweep(a) => sweep::run(a),
     }
 }

@@ -1,0 +1,206 @@
+//! `stopgo sweep`: the noise-robustness sweep. For each ψ intensity (clean, i24-like, heavy)
+//! the built-in dataset is generated with the same seed (so the traffic and the clean test split
+//! are identical and only the train/val observations differ), SMART is trained with each loss,
+//! and every model is scored on the clean test split. Writes `sweep.json`, `sweep.md` and
+//! `sweep.png` (realism against noise level, one line per loss).
+
+use crate::demo::{self, MethodScores, Plan};
+use crate::plots;
+use anyhow::{Context, Result};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// Train each loss on clean / i24-like / heavy observations and score on the clean test split.
+#[derive(clap::Args, Debug, Clone)]
+pub struct Args {
+    #[arg(long, default_value = "out/sweep")]
+    pub out: PathBuf,
+    /// Noise presets, in increasing intensity.
+    #[arg(long, default_value = "clean,i24-like,heavy", value_delimiter = ',')]
+    pub noise: Vec<String>,
+    #[arg(long, default_value = "ce,ls,focal,sce", value_delimiter = ',')]
+    pub losses: Vec<String>,
+    /// Same meaning as for `stopgo demo`.
+    #[arg(long, default_value_t = 1.0)]
+    pub budget: f64,
+    #[arg(long)]
+    pub config: Option<String>,
+    #[arg(long, default_value_t = 32)]
+    pub rollouts: usize,
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct Cell {
+    noise: String,
+    loss: String,
+    scores: MethodScores,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    std::fs::create_dir_all(&a.out)?;
+    let mut cells = Vec::new();
+    for noise in &a.noise {
+        let demo_args = demo::Args {
+            out: a.out.join(noise),
+            data: vec![],
+            budget: a.budget,
+            full: false,
+            losses: a.losses.clone(),
+            config: a.config.clone(),
+            noise: noise.clone(),
+            rollouts: a.rollouts,
+            seed: a.seed,
+            web_assets: a.out.join(noise).join("web"),
+            no_smart: false,
+            quiet: a.quiet,
+        };
+        let plan = Plan::new(&demo_args)?;
+        let data = demo_args.out.join("data");
+        eprintln!("== noise {noise}: data");
+        demo::prepare_data(&demo_args, &plan, &data)?;
+        let splits = demo::split_files(&data)?;
+        let test = demo::read_limited(&splits.test, plan.eval_scenarios)?;
+        for loss in &a.losses {
+            eprintln!("== noise {noise}: train {loss}");
+            let dir = demo_args
+                .out
+                .join("models")
+                .join(format!("{loss}-{}", plan.config));
+            demo::train(&demo_args, &plan, &data, loss, &plan.config, &dir)?;
+            let spec = format!("smart:{}", dir.join("model").display());
+            let subs = demo_args.out.join("submissions");
+            std::fs::create_dir_all(&subs)?;
+            let scores = demo::evaluate(
+                &demo::smart_label(loss),
+                &spec,
+                &test,
+                a.rollouts,
+                a.seed,
+                &subs,
+                a.quiet,
+            )
+            .with_context(|| format!("scoring {loss} trained on {noise}"))?;
+            cells.push(Cell {
+                noise: noise.clone(),
+                loss: loss.clone(),
+                scores,
+            });
+        }
+    }
+    std::fs::write(
+        a.out.join("sweep.json"),
+        serde_json::to_string_pretty(&cells)?,
+    )?;
+    let mut md = format!(
+        "| loss | {} |\n|---|{}\n",
+        a.noise.join(" | "),
+        "---|".repeat(a.noise.len())
+    );
+    for loss in &a.losses {
+        md.push_str(&format!("| {} |", demo::smart_label(loss)));
+        for noise in &a.noise {
+            let r = realism(&cells, noise, loss);
+            md.push_str(&format!(
+                " {} |",
+                r.map_or("-".into(), |r| format!("{r:.4}"))
+            ));
+        }
+        md.push('\n');
+    }
+    std::fs::write(a.out.join("sweep.md"), &md)?;
+    plot(&a.out.join("sweep.png"), &a, &cells)?;
+    println!("realism on the clean test split by training noise:\n\n{md}");
+    Ok(())
+}
+
+fn realism(cells: &[Cell], noise: &str, loss: &str) -> Option<f32> {
+    cells
+        .iter()
+        .find(|c| c.noise == noise && c.loss == loss)
+        .map(|c| c.scores.challenge_2025.bucketed_metrics.realism_meta_metric)
+}
+
+fn plot(path: &Path, a: &Args, cells: &[Cell]) -> Result<()> {
+    use plotters::prelude::*;
+    let text = plots::text_available();
+    let e = |x: &dyn std::fmt::Display| anyhow::anyhow!("plotting {}: {x}", path.display());
+    let root = BitMapBackend::new(path, (800, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let values: Vec<f32> = cells
+        .iter()
+        .map(|c| c.scores.challenge_2025.bucketed_metrics.realism_meta_metric)
+        .collect();
+    let lo = values.iter().copied().fold(1.0f32, f32::min) as f64 - 0.02;
+    let hi = values.iter().copied().fold(0.0f32, f32::max) as f64 + 0.02;
+    let n = a.noise.len().max(2) as f64 - 1.0;
+    let mut b = ChartBuilder::on(&root);
+    b.margin(14);
+    if text {
+        b.caption(
+            "realism vs training noise (clean test split)",
+            ("sans-serif", 20),
+        )
+        .x_label_area_size(40)
+        .y_label_area_size(56);
+    }
+    let mut chart = b
+        .build_cartesian_2d(-0.1..n + 0.1, lo..hi)
+        .map_err(|x| e(&x))?;
+    let noise_names = a.noise.clone();
+    let label = |x: &f64| {
+        noise_names
+            .get(x.round() as usize)
+            .filter(|_| (x - x.round()).abs() < 1e-6)
+            .cloned()
+            .unwrap_or_default()
+    };
+    let mut mesh = chart.configure_mesh();
+    if text {
+        mesh.x_labels(noise_names.len())
+            .x_label_formatter(&label)
+            .y_desc("realism (meta-metric)");
+    } else {
+        mesh.x_labels(0).y_labels(0);
+    }
+    mesh.draw().map_err(|x| e(&x))?;
+    let colors = [
+        RGBColor(33, 102, 172),
+        RGBColor(27, 158, 119),
+        RGBColor(217, 95, 2),
+        RGBColor(178, 24, 43),
+    ];
+    for (k, loss) in a.losses.iter().enumerate() {
+        let color = colors[k % colors.len()];
+        let pts: Vec<(f64, f64)> = a
+            .noise
+            .iter()
+            .enumerate()
+            .filter_map(|(i, nz)| realism(cells, nz, loss).map(|r| (i as f64, r as f64)))
+            .collect();
+        chart
+            .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
+            .map_err(|x| e(&x))?;
+        let s = chart
+            .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+            .map_err(|x| e(&x))?;
+        if text {
+            s.label(demo::smart_label(loss)).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2))
+            });
+        }
+    }
+    if text {
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.9))
+            .draw()
+            .map_err(|x| e(&x))?;
+    }
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}
