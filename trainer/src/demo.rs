@@ -55,9 +55,10 @@ pub struct Args {
     /// Where the browser assets go.
     #[arg(long, default_value = "web/assets")]
     pub web_assets: PathBuf,
-    /// Skip the SMART stages (baselines only).
+    /// Also train and score SMART with each loss (needs the SMART trainer, `stopgo train`;
+    /// without it the demo compares the baselines only).
     #[arg(long)]
-    pub no_smart: bool,
+    pub smart: bool,
     #[arg(long)]
     pub quiet: bool,
 }
@@ -132,6 +133,12 @@ fn path_str(p: &Path) -> String {
 
 pub fn run(a: Args) -> Result<()> {
     let plan = Plan::new(&a)?;
+    if a.smart && !crate::has_subcommand("train") {
+        bail!(
+            "--smart needs the SMART trainer (`stopgo train`), which this build does not have yet \
+             (crates/model is not in the workspace build; see crates/model/pending-trainer/README.md)"
+        );
+    }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut stages = Stages::default();
     let data_dir = a.out.join("data");
@@ -166,7 +173,7 @@ pub fn run(a: Args) -> Result<()> {
         ("constant speed".into(), "cv".into()),
         ("IDM".into(), format!("idm:{}", idm_params.display())),
     ];
-    if !a.no_smart {
+    if a.smart {
         for loss in &a.losses {
             let dir = a.out.join("models").join(format!("{loss}-{}", plan.config));
             stages.time(&format!("train SMART ({loss})"), || {
@@ -200,7 +207,7 @@ pub fn run(a: Args) -> Result<()> {
         .push(("table + report".into(), started.elapsed().as_secs_f64()));
 
     // 7. browser assets
-    if !a.no_smart {
+    if a.smart {
         stages.time("export nano + web assets", || {
             export_web(&a, &plan, &data_dir, &test, &idm_params)
         })?;
@@ -865,7 +872,7 @@ mod tests {
             rollouts: 32,
             seed: 1,
             web_assets: "w".into(),
-            no_smart: false,
+            smart: true,
             quiet: true,
         };
         let p1 = Plan::new(&a).unwrap();

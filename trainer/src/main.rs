@@ -73,6 +73,12 @@ pub fn run_words<S: AsRef<str>>(words: &[S]) -> anyhow::Result<()> {
     dispatch(cli.command)
 }
 
+/// Whether this build has the subcommand `name` (e.g. `train`).
+pub fn has_subcommand(name: &str) -> bool {
+    use clap::CommandFactory;
+    Cli::command().find_subcommand(name).is_some()
+}
+
 fn dispatch(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Inspect(a) => inspect::run(a),

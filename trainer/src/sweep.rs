@@ -41,6 +41,12 @@ struct Cell {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if !crate::has_subcommand("train") {
+        anyhow::bail!(
+            "the sweep trains SMART, and this build has no `stopgo train` yet (crates/model is \
+             not in the workspace build; see crates/model/pending-trainer/README.md)"
+        );
+    }
     std::fs::create_dir_all(&a.out)?;
     let mut cells = Vec::new();
     for noise in &a.noise {
@@ -55,7 +61,7 @@ pub fn run(a: Args) -> Result<()> {
             rollouts: a.rollouts,
             seed: a.seed,
             web_assets: a.out.join(noise).join("web"),
-            no_smart: false,
+            smart: true,
             quiet: a.quiet,
         };
         let plan = Plan::new(&demo_args)?;

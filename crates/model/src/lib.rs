@@ -1,1 +1,24 @@
-//! SMART in Burn (see issue "SMART in Burn"); the model arrives with that work.
+//! SMART in Burn: the next-token motion model of stopgo (smart.md), its noise-aware losses,
+//! batching of tokenized scenarios, training, rollout policy and export.
+//!
+//! One model type for every backend: the backend is chosen at run time through burn's
+//! [`Device`](burn::tensor::Device) ([`backend::device`]).
+
+pub mod backend;
+pub mod config;
+pub mod graph;
+pub mod loss;
+pub mod smart;
+
+pub use burn;
+pub use config::SmartConfig;
+pub use smart::Smart;
+pub mod batch;
+pub mod bench;
+pub mod bundle;
+pub mod flops;
+pub mod policy;
+pub mod precision;
+pub mod testdata;
+#[cfg(feature = "train")]
+pub mod train;

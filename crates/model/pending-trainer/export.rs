@@ -1,0 +1,42 @@
+//! `stopgo export`: a trained model for the browser (burnpack record, vocabulary, config).
+
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+use stopgo_model::backend::default_device;
+use stopgo_model::bundle::{Bundle, CONFIG_FILE, MODEL_FILE, VOCAB_FILE};
+
+/// Export a checkpoint (or a `model/` bundle) for the web explorer: writes `model.bpk`
+/// (burnpack, f32 or with `--half` f16), `vocab.json` and `config.json` into `--out`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Checkpoint directory (OUT/checkpoint or OUT/model of `stopgo train`).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Output directory.
+    #[arg(long, default_value = "web/assets")]
+    pub out: PathBuf,
+    /// Store parameters in half precision (half the size; logits change by ~1e-3).
+    #[arg(long)]
+    pub half: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let device = default_device().context("this build has no CPU backend")?;
+    let bundle = Bundle::load(&args.checkpoint, &device)
+        .with_context(|| format!("loading {}", args.checkpoint.display()))?;
+    bundle
+        .save(&args.out, args.half)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let size = |f: &str| std::fs::metadata(args.out.join(f)).map_or(0, |m| m.len());
+    eprintln!(
+        "exported {} ({} tokens, {}) to {}: {MODEL_FILE} {} B, {VOCAB_FILE} {} B, {CONFIG_FILE} {} B",
+        bundle.meta.model.name,
+        bundle.vocab.len(),
+        if args.half { "f16" } else { "f32" },
+        args.out.display(),
+        size(MODEL_FILE),
+        size(VOCAB_FILE),
+        size(CONFIG_FILE)
+    );
+    Ok(())
+}

@@ -1,0 +1,459 @@
+//! `stopgo train`: teacher-forced training of SMART on a directory of scenario shards.
+
+use crate::progress;
+use anyhow::{Context, Result, bail};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+use stopgo_core::Scenario;
+use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
+use stopgo_model::SmartConfig;
+use stopgo_model::backend::{Backend, device};
+use stopgo_model::batch::SceneSample;
+use stopgo_model::loss::Loss;
+use stopgo_model::train::{StepStats, TrainConfig, Trainer};
+
+/// Train the SMART next-token model (AdamW, cosine schedule, gradient clipping 0.5).
+///
+/// Reads `train*` shards for training and `val*` shards for validation from `--data`; builds
+/// the motion vocabulary from the training scenarios (saved with the model); writes
+/// `metrics.csv` (per step), `val.csv` (per epoch), `loss.png`, checkpoints in
+/// `OUT/checkpoint/` every `--checkpoint-every` steps, on Ctrl-C and at the end, and the final
+/// inference bundle in `OUT/model/`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Directory of scenario TFRecord shards (train*, val*).
+    #[arg(long, required_unless_present = "bench")]
+    pub data: Option<PathBuf>,
+    /// Loss: ce, ls (label smoothing 0.1), focal (γ 2) or sce (symmetric CE).
+    #[arg(long, default_value = "ls", value_parser = ["ce", "ls", "focal", "sce"])]
+    pub loss: String,
+    /// Model size: paper (≈ 8 M parameters), tiny or nano (≈ 1 M).
+    #[arg(long, default_value = "tiny", value_parser = ["paper", "tiny", "nano"])]
+    pub config: String,
+    /// Output directory.
+    #[arg(long, default_value = "runs/smart")]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 32)]
+    pub epochs: usize,
+    /// Scenes per optimizer step.
+    #[arg(long, default_value_t = 8)]
+    pub batch_size: usize,
+    /// Peak learning rate.
+    #[arg(long, default_value_t = 5e-4)]
+    pub lr: f64,
+    #[arg(long, default_value_t = 817)]
+    pub seed: u64,
+    /// Motion vocabulary size (built from the training data).
+    #[arg(long, default_value_t = 512)]
+    pub vocab_size: usize,
+    /// Steps between checkpoints.
+    #[arg(long, default_value_t = 500)]
+    pub checkpoint_every: u64,
+    /// Continue from OUT/checkpoint (bit-identical to an uninterrupted run).
+    #[arg(long)]
+    pub resume: bool,
+    /// Backend: ndarray (default) or flex.
+    #[arg(long, default_value = "ndarray", value_parser = ["ndarray", "flex", "wgpu"])]
+    pub backend: String,
+    /// Use at most this many training scenarios.
+    #[arg(long)]
+    pub max_scenarios: Option<usize>,
+    /// Stop after this many optimizer steps (for smoke runs).
+    #[arg(long)]
+    pub max_steps: Option<u64>,
+    /// Disable dropout (and history dropout), e.g. to overfit.
+    #[arg(long)]
+    pub no_dropout: bool,
+    #[arg(long)]
+    pub quiet: bool,
+    /// Measure instead of training (synthetic 32-vehicle scenes, every compiled CPU backend):
+    /// training scenes/s, rollout ms per token step, 32 rollouts' wall time, GFLOP/s.
+    #[arg(long)]
+    pub bench: bool,
+    /// Optimizer steps timed by --bench.
+    #[arg(long, default_value_t = 5)]
+    pub bench_steps: usize,
+}
+
+fn bench(args: &Args) -> Result<()> {
+    let mut cfg = SmartConfig::preset(&args.config).context("unknown config")?;
+    cfg.vocab_size = args.vocab_size;
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    eprintln!(
+        "bench: config {}, {threads} hardware threads, release={}",
+        cfg.name,
+        !cfg!(debug_assertions)
+    );
+    for b in Backend::available() {
+        if b == Backend::Wgpu {
+            continue;
+        }
+        let Some(dev) = device(b) else { continue };
+        let r = stopgo_model::bench::run(&cfg, &dev, b.name(), args.bench_steps, 32);
+        println!(
+            "{:8} {:6} params {:>9} | train {} scenes/s ({} GFLOP/s) | rollout step ({} agents) {:.2} ms ({:.2} GFLOP/s) | {} rollouts {:.2} s",
+            r.backend,
+            r.config,
+            r.params,
+            r.train_scenes_per_s
+                .map_or("-".into(), |v| format!("{v:.2}")),
+            r.train_gflops.map_or("-".into(), |v| format!("{v:.2}")),
+            r.agents,
+            r.step_ms,
+            r.step_gflops,
+            r.rollouts,
+            r.rollouts_s
+        );
+    }
+    Ok(())
+}
+
+fn load_split(files: &[PathBuf], what: &str, limit: Option<usize>) -> Result<Vec<Scenario>> {
+    let mut out = Vec::new();
+    for f in files {
+        let s = stopgo_core::io::read_scenarios(f)
+            .with_context(|| format!("reading {what} shard {}", f.display()))?;
+        out.extend(s);
+        if limit.is_some_and(|l| out.len() >= l) {
+            break;
+        }
+    }
+    if let Some(l) = limit {
+        out.truncate(l);
+    }
+    Ok(out)
+}
+
+/// Splits shard files by name: `train*` and `val*` (anything else counts as training).
+pub fn split_files(data: &Path) -> Result<(Vec<PathBuf>, Vec<PathBuf>)> {
+    let files = stopgo_core::io::scenario_files(&[data.to_path_buf()])
+        .with_context(|| format!("listing shards in {}", data.display()))?;
+    if files.is_empty() {
+        bail!("no scenario shards found in {}", data.display());
+    }
+    let (val, train): (Vec<_>, Vec<_>) = files.into_iter().partition(|f| {
+        f.file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| n.starts_with("val"))
+    });
+    Ok((train, val))
+}
+
+fn tokenize_all(
+    scenarios: &[Scenario],
+    vocab: &MotionVocab,
+    map_cfg: &MapTokenConfig,
+    label: &str,
+    quiet: bool,
+) -> Vec<SceneSample> {
+    let pb = progress::items(scenarios.len() as u64, label);
+    if quiet {
+        pb.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let out = scenarios
+        .iter()
+        .map(|s| {
+            pb.inc(1);
+            SceneSample::from_scenario(s, vocab, map_cfg)
+        })
+        .filter(|s| !s.agents.is_empty())
+        .collect();
+    pb.finish_and_clear();
+    out
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if args.bench {
+        return bench(&args);
+    }
+    let data = args.data.clone().context("--data is required")?;
+    let backend = Backend::parse(&args.backend).context("unknown backend")?;
+    let dev =
+        device(backend).with_context(|| format!("this build has no {} backend", backend.name()))?;
+    let loss = Loss::parse(&args.loss).context("unknown loss")?;
+    let (train_files, val_files) = split_files(&data)?;
+    let train_sc = load_split(&train_files, "training", args.max_scenarios)?;
+    let val_sc = load_split(&val_files, "validation", None)?;
+    if train_sc.is_empty() {
+        bail!("no training scenarios in {}", data.display());
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let ckpt = args.out.join("checkpoint");
+    let mut trainer = if args.resume {
+        Trainer::load_checkpoint(&ckpt, &dev)
+            .with_context(|| format!("resuming from {}", ckpt.display()))?
+    } else {
+        let vocab = MotionVocab::build(
+            &train_sc,
+            &VocabConfig {
+                size: args.vocab_size,
+                ..VocabConfig::default()
+            },
+        )
+        .context("building the motion vocabulary")?;
+        let mut model_cfg = SmartConfig::preset(&args.config).context("unknown config")?;
+        model_cfg.vocab_size = vocab.len();
+        if args.no_dropout {
+            model_cfg.dropout = 0.0;
+            model_cfg.hist_drop_prob = 0.0;
+        }
+        let cfg = TrainConfig {
+            loss,
+            lr: args.lr,
+            batch_size: args.batch_size,
+            epochs: args.epochs,
+            seed: args.seed,
+            ..TrainConfig::default()
+        };
+        Trainer::new(model_cfg, cfg, vocab, MapTokenConfig::default(), &dev)
+    };
+    eprintln!(
+        "model {} ({} parameters), vocabulary {} tokens (max {:.1} m/s), backend {}",
+        trainer.model_cfg.name,
+        burn_params(&trainer),
+        trainer.vocab.len(),
+        trainer.vocab.max_speed(),
+        backend.name()
+    );
+    let map_cfg = trainer.map_tokens.clone();
+    let train = tokenize_all(&train_sc, &trainer.vocab, &map_cfg, "tokenize", args.quiet);
+    let val = tokenize_all(
+        &val_sc,
+        &trainer.vocab,
+        &map_cfg,
+        "tokenize val",
+        args.quiet,
+    );
+    drop(train_sc);
+    drop(val_sc);
+    if trainer.state.steps_per_epoch == 0 {
+        trainer.state.steps_per_epoch = trainer.steps_for(train.len());
+    }
+    let total = trainer.total_steps();
+    let stop_at = args.max_steps.map_or(total, |m| m.min(total));
+
+    let interrupted = Arc::new(AtomicBool::new(false));
+    {
+        let flag = interrupted.clone();
+        ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+            .context("installing the Ctrl-C handler")?;
+    }
+    let metrics_path = args.out.join("metrics.csv");
+    let val_path = args.out.join("val.csv");
+    let mut metrics = csv_appender(
+        &metrics_path,
+        "step,epoch,loss,accuracy,lr,samples_per_s",
+        trainer.state.step,
+    )?;
+    let mut val_csv = csv_appender(
+        &val_path,
+        "epoch,step,val_loss,val_accuracy,train_loss,train_accuracy",
+        trainer.state.step,
+    )?;
+
+    let pb = progress::items(stop_at, "train");
+    if args.quiet {
+        pb.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    pb.set_position(trainer.state.step);
+    let mut epoch_stats = StepStats::default();
+    let mut epoch_loss_sum = 0.0;
+    let mut curve: Vec<(f64, f64)> = read_curve(&metrics_path);
+    let mut val_curve: Vec<(f64, f64)> = read_val_curve(&val_path);
+    let spe = trainer.state.steps_per_epoch;
+    while trainer.state.step < stop_at {
+        let lr = trainer.lr_at(trainer.state.step, total);
+        let t0 = Instant::now();
+        let s = trainer.train_step(&train);
+        let dt = t0.elapsed().as_secs_f64();
+        let step = trainer.state.step;
+        let epoch = (step - 1) / spe;
+        let sps = s.scenes as f64 / dt.max(1e-9);
+        writeln!(
+            metrics,
+            "{step},{epoch},{:.6},{:.6},{lr:.3e},{sps:.2}",
+            s.loss,
+            s.accuracy()
+        )?;
+        curve.push((step as f64, s.loss));
+        epoch_loss_sum += s.loss * s.counted;
+        epoch_stats.correct += s.correct;
+        epoch_stats.counted += s.counted;
+        pb.set_position(step);
+        pb.set_message(format!(
+            "loss {:.3} acc {:.1}% {sps:.1} scenes/s",
+            s.loss,
+            100.0 * s.accuracy()
+        ));
+        if !s.loss.is_finite() {
+            trainer.save_checkpoint(&ckpt)?;
+            bail!("loss became {} at step {step}; checkpoint saved", s.loss);
+        }
+        let epoch_done = step % spe == 0;
+        if epoch_done {
+            let v = if val.is_empty() {
+                StepStats::default()
+            } else {
+                trainer.evaluate(&val)
+            };
+            let tl = epoch_loss_sum / epoch_stats.counted.max(1.0);
+            writeln!(
+                val_csv,
+                "{},{step},{:.6},{:.6},{tl:.6},{:.6}",
+                epoch + 1,
+                v.loss,
+                v.accuracy(),
+                epoch_stats.accuracy()
+            )?;
+            val_csv.flush()?;
+            if !val.is_empty() {
+                val_curve.push((step as f64, v.loss));
+                pb.println(format!(
+                    "epoch {}: train loss {tl:.4} acc {:.1}% | val loss {:.4} acc {:.1}%",
+                    epoch + 1,
+                    100.0 * epoch_stats.accuracy(),
+                    v.loss,
+                    100.0 * v.accuracy()
+                ));
+            }
+            epoch_stats = StepStats::default();
+            epoch_loss_sum = 0.0;
+            metrics.flush()?;
+            plot_curve(&args.out.join("loss.png"), &curve, &val_curve)?;
+        }
+        if step % args.checkpoint_every.max(1) == 0 {
+            metrics.flush()?;
+            trainer.save_checkpoint(&ckpt)?;
+        }
+        if interrupted.load(Ordering::SeqCst) {
+            metrics.flush()?;
+            trainer.save_checkpoint(&ckpt)?;
+            pb.abandon();
+            eprintln!(
+                "interrupted at step {step}: checkpoint saved to {} (continue with --resume)",
+                ckpt.display()
+            );
+            return Ok(());
+        }
+    }
+    pb.finish();
+    metrics.flush()?;
+    trainer.save_checkpoint(&ckpt)?;
+    plot_curve(&args.out.join("loss.png"), &curve, &val_curve)?;
+    let model_dir = args.out.join("model");
+    trainer.bundle().save(&model_dir, false)?;
+    eprintln!(
+        "done: {} steps; model in {}, metrics in {}",
+        trainer.state.step,
+        model_dir.display(),
+        metrics_path.display()
+    );
+    Ok(())
+}
+
+fn burn_params(t: &Trainer) -> usize {
+    use stopgo_model::burn::module::Module;
+    t.model.num_params()
+}
+
+/// Opens a CSV for appending, keeping only rows of steps before `from_step` (so a resumed run
+/// does not duplicate rows written after its checkpoint).
+fn csv_appender(
+    path: &Path,
+    header: &str,
+    from_step: u64,
+) -> Result<std::io::BufWriter<std::fs::File>> {
+    let step_col = header.split(',').position(|c| c == "step").unwrap_or(0);
+    let mut kept = vec![header.to_string()];
+    if from_step > 0
+        && let Ok(text) = std::fs::read_to_string(path)
+    {
+        for line in text.lines().skip(1) {
+            let step: u64 = line
+                .split(',')
+                .nth(step_col)
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(u64::MAX);
+            if step <= from_step {
+                kept.push(line.to_string());
+            }
+        }
+    }
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+    );
+    for l in kept {
+        writeln!(f, "{l}")?;
+    }
+    Ok(f)
+}
+
+fn read_curve(path: &Path) -> Vec<(f64, f64)> {
+    read_cols(path, 0, 2)
+}
+
+fn read_val_curve(path: &Path) -> Vec<(f64, f64)> {
+    read_cols(path, 1, 2)
+}
+
+fn read_cols(path: &Path, x: usize, y: usize) -> Vec<(f64, f64)> {
+    std::fs::read_to_string(path)
+        .map(|t| {
+            t.lines()
+                .skip(1)
+                .filter_map(|l| {
+                    let c: Vec<&str> = l.split(',').collect();
+                    Some((c.get(x)?.parse().ok()?, c.get(y)?.parse().ok()?))
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Loss curve as a PNG (training loss per step in blue, validation loss per epoch in red);
+/// drawn without text so no font is needed.
+pub fn plot_curve(path: &Path, train: &[(f64, f64)], val: &[(f64, f64)]) -> Result<()> {
+    use plotters::prelude::*;
+    if train.is_empty() {
+        return Ok(());
+    }
+    let pts = train.iter().chain(val).filter(|p| p.1.is_finite());
+    let (mut x1, mut y0, mut y1) = (1.0f64, f64::INFINITY, f64::NEG_INFINITY);
+    for &(x, y) in pts {
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if !y0.is_finite() {
+        return Ok(());
+    }
+    if y1 - y0 < 1e-9 {
+        y1 = y0 + 1.0;
+    }
+    // BitMapBackend picks the format from the extension: draw to `NAME.tmp.png`, then rename.
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (800, 500)).into_drawing_area();
+        root.fill(&WHITE)
+            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        let mut chart = ChartBuilder::on(&root)
+            .margin(20)
+            .build_cartesian_2d(0.0..x1, y0..y1)
+            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        chart
+            .draw_series(LineSeries::new(train.iter().copied(), &BLUE))
+            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        chart
+            .draw_series(val.iter().map(|&p| Circle::new(p, 4, RED.filled())))
+            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        root.draw(&Rectangle::new([(0, 0), (799, 499)], BLACK.stroke_width(1)))
+            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        root.present().map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+    }
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

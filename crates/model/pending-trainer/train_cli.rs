@@ -1,0 +1,105 @@
+//! `stopgo train` → `--resume` → `stopgo export` on synthetic freeway shards.
+
+use std::path::Path;
+use std::process::Command;
+
+fn stopgo(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_stopgo"))
+        .args(args)
+        .output()
+        .expect("run stopgo")
+}
+
+fn write_shards(dir: &Path) {
+    let train: Vec<_> = (0..4)
+        .map(|s| stopgo_model::testdata::freeway(s, 2, 2))
+        .collect();
+    let val: Vec<_> = (10..12)
+        .map(|s| stopgo_model::testdata::freeway(s, 2, 2))
+        .collect();
+    stopgo_core::io::write_scenarios(&dir.join("train-00000.tfrecord"), &train).expect("train");
+    stopgo_core::io::write_scenarios(&dir.join("val-00000.tfrecord"), &val).expect("val");
+}
+
+#[test]
+fn train_resume_export() {
+    let root = std::env::temp_dir().join(format!("stopgo-train-cli-{}", std::process::id()));
+    let data = root.join("data");
+    let out = root.join("run");
+    let web = root.join("web");
+    std::fs::create_dir_all(&data).expect("mkdir");
+    write_shards(&data);
+    let (d, o) = (data.to_str().expect("utf8"), out.to_str().expect("utf8"));
+    let common = [
+        "train",
+        "--data",
+        d,
+        "--out",
+        o,
+        "--config",
+        "nano",
+        "--loss",
+        "sce",
+        "--epochs",
+        "2",
+        "--batch-size",
+        "2",
+        "--vocab-size",
+        "32",
+        "--checkpoint-every",
+        "1",
+        "--quiet",
+    ];
+    let mut first: Vec<&str> = common.to_vec();
+    first.extend(["--max-steps", "3"]);
+    let r = stopgo(&first);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(out.join("checkpoint/model.bpk").exists());
+    assert!(out.join("checkpoint/optim.bpk").exists());
+    let r = stopgo(&[common.as_slice(), &["--resume"]].concat());
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics");
+    let steps: Vec<u64> = metrics
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .next()
+                .and_then(|s| s.parse().ok())
+                .expect("step")
+        })
+        .collect();
+    assert_eq!(
+        steps,
+        vec![1, 2, 3, 4],
+        "2 epochs × 2 steps, no duplicates after resume"
+    );
+    let val = std::fs::read_to_string(out.join("val.csv")).expect("val");
+    assert_eq!(val.lines().count(), 3, "{val}");
+    assert!(std::fs::metadata(out.join("loss.png")).expect("png").len() > 100);
+    assert!(out.join("model/config.json").exists());
+
+    let w = web.to_str().expect("utf8");
+    let ck = out.join("model");
+    let r = stopgo(&[
+        "export",
+        "--checkpoint",
+        ck.to_str().expect("utf8"),
+        "--out",
+        w,
+        "--half",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let cfg = std::fs::read_to_string(web.join("config.json")).expect("config");
+    assert!(cfg.contains("\"f16\""), "{cfg}");
+    assert!(web.join("vocab.json").exists() && web.join("model.bpk").exists());
+
+    let bad = stopgo(&[
+        "train",
+        "--data",
+        root.join("missing").to_str().expect("utf8"),
+    ]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("missing"));
+    let _ = std::fs::remove_dir_all(&root);
+}

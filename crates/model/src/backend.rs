@@ -1,0 +1,75 @@
+//! Run-time backend choice.
+
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+
+/// CPU (or GPU) backend compiled into this build.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Backend {
+    /// burn-ndarray (feature `ndarray`, the default).
+    Ndarray,
+    /// burn-flex (feature `flex`).
+    Flex,
+    /// wgpu (feature `wgpu`).
+    Wgpu,
+}
+
+impl Backend {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "ndarray" => Some(Backend::Ndarray),
+            "flex" => Some(Backend::Flex),
+            "wgpu" => Some(Backend::Wgpu),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Ndarray => "ndarray",
+            Backend::Flex => "flex",
+            Backend::Wgpu => "wgpu",
+        }
+    }
+
+    /// Backends this build was compiled with, default first.
+    pub fn available() -> Vec<Backend> {
+        let mut v = Vec::new();
+        if cfg!(feature = "ndarray") {
+            v.push(Backend::Ndarray);
+        }
+        if cfg!(feature = "flex") {
+            v.push(Backend::Flex);
+        }
+        if cfg!(feature = "wgpu") {
+            v.push(Backend::Wgpu);
+        }
+        v
+    }
+
+    /// The default backend of this build.
+    pub fn default_available() -> Option<Backend> {
+        Self::available().into_iter().next()
+    }
+}
+
+/// The device of a backend, or `None` if this build lacks it.
+pub fn device(backend: Backend) -> Option<Device> {
+    match backend {
+        #[cfg(feature = "ndarray")]
+        #[allow(deprecated)]
+        // burn-ndarray is deprecated upstream but still our default (issue 6)
+        Backend::Ndarray => Some(Device::ndarray()),
+        #[cfg(feature = "flex")]
+        Backend::Flex => Some(Device::flex()),
+        #[cfg(feature = "wgpu")]
+        Backend::Wgpu => Some(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
+        #[allow(unreachable_patterns)]
+        _ => None,
+    }
+}
+
+/// The default device of this build (ndarray if compiled in, else flex, else wgpu).
+pub fn default_device() -> Option<Device> {
+    Backend::default_available().and_then(device)
+}

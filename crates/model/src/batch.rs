@@ -1,0 +1,440 @@
+//! Tokenized scenarios → model tensors. A [`SceneSample`] is one scenario on the CPU (map
+//! tokens, per-agent token sequences and boundary poses, origin-shifted); [`build_batch`] flattens
+//! several into one teacher-forced forward with targets and loss mask.
+
+use crate::config::{AGENT_TYPES, MAP_SHAPE_POINTS, SmartConfig};
+use crate::graph::{Pose2, SlotBuilder, relative};
+use crate::smart::{AgentInput, MapInput, TOKEN_FEATURES};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use rand::Rng;
+use stopgo_core::tokenizer::{
+    AgentTokens, MapTokenConfig, MapTokens, MotionVocab, tokenize_agents, tokenize_map,
+};
+use stopgo_core::{ObjectType, Scenario};
+
+/// Map tokens of one scene.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MapSample {
+    pub pose: Vec<Pose2>,
+    pub kind: Vec<usize>,
+    /// `MAP_SHAPE_POINTS` points (x, y) per token, in the token's frame.
+    pub shape: Vec<[f32; 2 * MAP_SHAPE_POINTS]>,
+}
+
+/// One agent's token sequence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentSample {
+    /// Row of the type embedding / token table (0 vehicle, 1 pedestrian, 2 cyclist).
+    pub type_row: usize,
+    pub size: [f32; 3],
+    /// `[k]` token moving boundary k → k+1.
+    pub tokens: Vec<u32>,
+    pub token_valid: Vec<bool>,
+    /// `[k]`, k ≤ K: pose at boundary k.
+    pub poses: Vec<Pose2>,
+    pub pose_valid: Vec<bool>,
+}
+
+/// One tokenized scenario, positions relative to `origin`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneSample {
+    pub origin: [f64; 2],
+    pub map: MapSample,
+    pub agents: Vec<AgentSample>,
+}
+
+/// Token steps whose target is trained: targets are tokens `FIRST_TARGET..K` (the 8 s future;
+/// the two history tokens are inputs only, as in CAT-K).
+pub const FIRST_TARGET: usize = 2;
+
+/// Row of the type embedding for an object type (unset / other count as vehicles).
+pub fn type_row(t: ObjectType) -> usize {
+    match t {
+        ObjectType::Pedestrian => 1,
+        ObjectType::Cyclist => 2,
+        _ => 0,
+    }
+}
+
+/// Resamples a polyline to `MAP_SHAPE_POINTS` points evenly spaced by arc length.
+pub fn resample_shape(points: &[[f32; 2]]) -> [f32; 2 * MAP_SHAPE_POINTS] {
+    let mut out = [0.0; 2 * MAP_SHAPE_POINTS];
+    if points.is_empty() {
+        return out;
+    }
+    let mut cum = vec![0.0f32];
+    for w in points.windows(2) {
+        let d = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
+        cum.push(cum.last().copied().unwrap_or(0.0) + d);
+    }
+    let total = cum.last().copied().unwrap_or(0.0);
+    let mut seg = 0;
+    for i in 0..MAP_SHAPE_POINTS {
+        let s = total * i as f32 / (MAP_SHAPE_POINTS - 1) as f32;
+        while seg + 2 < points.len() && cum[seg + 1] < s {
+            seg += 1;
+        }
+        let p = if points.len() == 1 || total <= 0.0 {
+            points[0]
+        } else {
+            let (a, b) = (points[seg], points[seg + 1]);
+            let len = cum[seg + 1] - cum[seg];
+            let u = if len > 0.0 {
+                ((s - cum[seg]) / len).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            [a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])]
+        };
+        out[2 * i] = p[0];
+        out[2 * i + 1] = p[1];
+    }
+    out
+}
+
+impl SceneSample {
+    /// From the tokenizer's output. The origin is the mean current (boundary 2) position of the
+    /// agents, so coordinates stay small in f32.
+    pub fn from_tokens(agents: &AgentTokens, map: &MapTokens) -> Self {
+        let cur = FIRST_TARGET;
+        let (mut sx, mut sy, mut n) = (0.0f64, 0.0f64, 0usize);
+        for (p, v) in agents.poses.iter().zip(&agents.pose_valid) {
+            if let (Some(p), Some(true)) = (p.get(cur), v.get(cur)) {
+                sx += f64::from(p.x);
+                sy += f64::from(p.y);
+                n += 1;
+            }
+        }
+        let origin = if n > 0 {
+            [sx / n as f64, sy / n as f64]
+        } else {
+            map.position
+                .first()
+                .map_or([0.0, 0.0], |p| [f64::from(p[0]), f64::from(p[1])])
+        };
+        let (ox, oy) = (origin[0] as f32, origin[1] as f32);
+        let shift = |x: f32, y: f32, h: f32| Pose2 {
+            x: x - ox,
+            y: y - oy,
+            heading: h,
+        };
+        let map = MapSample {
+            pose: map
+                .position
+                .iter()
+                .zip(&map.heading)
+                .map(|(p, h)| shift(p[0], p[1], *h))
+                .collect(),
+            kind: map.kind.iter().map(|k| usize::from(*k)).collect(),
+            shape: map.shape.iter().map(|s| resample_shape(s)).collect(),
+        };
+        let agents = (0..agents.len())
+            .map(|a| AgentSample {
+                type_row: type_row(agents.object_type[a]),
+                size: agents.size[a],
+                tokens: agents.tokens[a].clone(),
+                token_valid: agents.valid[a].clone(),
+                poses: agents.poses[a]
+                    .iter()
+                    .map(|p| shift(p.x, p.y, p.heading))
+                    .collect(),
+                pose_valid: agents.pose_valid[a].clone(),
+            })
+            .collect();
+        SceneSample {
+            origin,
+            map,
+            agents,
+        }
+    }
+
+    /// Tokenizes the agents valid at the current step (what a rollout simulates) and the map.
+    pub fn from_scenario(
+        scenario: &Scenario,
+        vocab: &MotionVocab,
+        map_cfg: &MapTokenConfig,
+    ) -> Self {
+        let agents = scenario.sim_agent_indices();
+        Self::from_tokens(
+            &tokenize_agents(scenario, vocab, &agents),
+            &tokenize_map(scenario, map_cfg),
+        )
+    }
+
+    /// Number of token steps K.
+    pub fn num_tokens(&self) -> usize {
+        self.agents.first().map_or(0, |a| a.tokens.len())
+    }
+}
+
+/// Per-token features `[V, 8]`: the last-frame box contour of every token (smart.md §4.3).
+pub fn token_features(vocab: &MotionVocab, device: &Device) -> Tensor<2> {
+    let mut f = Vec::with_capacity(vocab.len() * TOKEN_FEATURES);
+    for c in vocab.end_contours() {
+        for p in c {
+            f.extend_from_slice(p);
+        }
+    }
+    Tensor::from_data(TensorData::new(f, [vocab.len(), TOKEN_FEATURES]), device)
+}
+
+/// One agent node on the CPU.
+#[derive(Debug, Clone, Copy)]
+pub struct NodeCpu {
+    pub scene: usize,
+    pub pose: Pose2,
+    pub valid: bool,
+    /// Row of the stacked token table (`table · V + token`).
+    pub token_row: i64,
+    pub type_row: i64,
+    pub size: [f32; 3],
+    pub motion: [f32; 2],
+}
+
+/// Motion feature between consecutive boundary poses: |Δp| and bearing relative to `to`.
+pub fn motion_feature(from: Pose2, to: Pose2) -> [f32; 2] {
+    let r = relative(
+        Pose2 {
+            heading: to.heading,
+            ..from
+        },
+        to,
+    );
+    if r[0] < 1e-6 {
+        [0.0, 0.0]
+    } else {
+        [r[0], r[1]]
+    }
+}
+
+/// Map tokens of several scenes on the device, with their scene ranges.
+pub struct MapCpu<'a> {
+    pub scenes: Vec<&'a MapSample>,
+    pub offsets: Vec<usize>,
+}
+
+impl<'a> MapCpu<'a> {
+    pub fn new(scenes: Vec<&'a MapSample>) -> Self {
+        let mut offsets = vec![0];
+        for s in &scenes {
+            offsets.push(offsets.last().copied().unwrap_or(0) + s.pose.len());
+        }
+        MapCpu { scenes, offsets }
+    }
+
+    /// Total tokens; an empty map gets one dummy far-away token so shapes stay non-empty.
+    pub fn tensors(&self, cfg: &SmartConfig, device: &Device) -> MapInput {
+        let mut shape = Vec::new();
+        let mut kind = Vec::new();
+        let mut nbr = SlotBuilder::new(cfg.pl2pl_neighbours, 3);
+        for (si, s) in self.scenes.iter().enumerate() {
+            let off = self.offsets[si];
+            for i in 0..s.pose.len() {
+                shape.extend_from_slice(&s.shape[i]);
+                kind.push(s.kind[i].min(cfg.map_kinds - 1) as i64);
+                let dst = s.pose[i];
+                nbr.push_nearest(
+                    dst,
+                    (0..s.pose.len())
+                        .filter(|&j| j != i)
+                        .map(|j| (off + j, s.pose[j])),
+                    cfg.pl2pl_radius,
+                );
+            }
+        }
+        if kind.is_empty() {
+            shape.extend(std::iter::repeat_n(0.0, 2 * MAP_SHAPE_POINTS));
+            kind.push(0);
+            nbr.push_row(&[]);
+        }
+        let m = kind.len();
+        MapInput {
+            shape: Tensor::from_data(TensorData::new(shape, [m, 2 * MAP_SHAPE_POINTS]), device),
+            kind: Tensor::<1, Int>::from_data(TensorData::new(kind, [m]), device),
+            nbr: nbr.to_tensors(device),
+        }
+    }
+}
+
+/// Map→agent and agent↔agent slots plus the node tensors; `groups` lists node indices that
+/// share a scene and token step (agent↔agent candidates).
+pub fn agent_input(
+    nodes: &[NodeCpu],
+    temporal: &SlotBuilder,
+    groups: &[Vec<usize>],
+    map: &MapCpu,
+    cfg: &SmartConfig,
+    device: &Device,
+) -> AgentInput {
+    let n = nodes.len();
+    let mut pl2a = SlotBuilder::new(cfg.pl2a_neighbours, 3);
+    for nd in nodes {
+        if !nd.valid {
+            pl2a.push_row(&[]);
+            continue;
+        }
+        let s = map.scenes[nd.scene];
+        let off = map.offsets[nd.scene];
+        pl2a.push_nearest(
+            nd.pose,
+            s.pose.iter().enumerate().map(|(j, p)| (off + j, *p)),
+            cfg.pl2a_radius,
+        );
+    }
+    let mut a2a_rows: Vec<Option<Vec<(usize, [f32; 4])>>> = vec![None; n];
+    for g in groups {
+        for &i in g {
+            if !nodes[i].valid {
+                continue;
+            }
+            let mut near: Vec<(f32, usize, [f32; 4])> = g
+                .iter()
+                .filter(|&&j| j != i && nodes[j].valid)
+                .filter_map(|&j| {
+                    let r = relative(nodes[i].pose, nodes[j].pose);
+                    (r[0] < cfg.a2a_radius).then_some((r[0], j, [r[0], r[1], r[2], 0.0]))
+                })
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            near.truncate(cfg.a2a_neighbours);
+            a2a_rows[i] = Some(near.into_iter().map(|(_, j, f)| (j, f)).collect());
+        }
+    }
+    let mut a2a = SlotBuilder::new(cfg.a2a_neighbours, 3);
+    for r in &a2a_rows {
+        a2a.push_row(r.as_deref().unwrap_or(&[]));
+    }
+    let ints = |f: &dyn Fn(&NodeCpu) -> i64| -> Tensor<1, Int> {
+        Tensor::from_data(
+            TensorData::new(nodes.iter().map(f).collect::<Vec<_>>(), [n]),
+            device,
+        )
+    };
+    AgentInput {
+        token: ints(&|nd| nd.token_row),
+        agent_type: ints(&|nd| nd.type_row),
+        size: Tensor::from_data(
+            TensorData::new(
+                nodes.iter().flat_map(|nd| nd.size).collect::<Vec<_>>(),
+                [n, 3],
+            ),
+            device,
+        ),
+        motion: Tensor::from_data(
+            TensorData::new(
+                nodes.iter().flat_map(|nd| nd.motion).collect::<Vec<_>>(),
+                [n, 2],
+            ),
+            device,
+        ),
+        temporal: temporal.to_tensors(device),
+        map: pl2a.to_tensors(device),
+        agent: a2a.to_tensors(device),
+    }
+}
+
+/// A teacher-forced batch on the device.
+#[derive(Debug, Clone)]
+pub struct Batch {
+    pub map: MapInput,
+    pub agents: AgentInput,
+    /// `[N]` target token of every node (0 where masked).
+    pub targets: Tensor<1, Int>,
+    /// `[N]` 1 where the node's target is trained.
+    pub mask: Tensor<1>,
+    /// Trained targets in the batch.
+    pub targets_counted: usize,
+    pub scenes: usize,
+}
+
+/// Row of the stacked token tables for an agent type.
+pub fn token_row(cfg: &SmartConfig, type_row: usize, token: u32) -> i64 {
+    let table = if cfg.token_tables >= AGENT_TYPES {
+        type_row
+    } else {
+        0
+    };
+    (table * cfg.vocab_size + token as usize) as i64
+}
+
+/// Builds a teacher-forced batch: nodes are token steps `0..K−1` of every agent (node t holds
+/// token t and the pose at boundary t+1 and predicts token t+1). With `rng`, history nodes are
+/// dropped from the temporal graph with `cfg.hist_drop_prob`.
+pub fn build_batch<R: Rng>(
+    scenes: &[&SceneSample],
+    cfg: &SmartConfig,
+    mut rng: Option<&mut R>,
+    device: &Device,
+) -> Batch {
+    let map = MapCpu::new(scenes.iter().map(|s| &s.map).collect());
+    let mut nodes = Vec::new();
+    let mut targets = Vec::new();
+    let mut mask = Vec::new();
+    let mut groups = Vec::new();
+    let mut temporal = SlotBuilder::new(cfg.time_span, 4);
+    let mut dropped = Vec::new();
+    for (si, s) in scenes.iter().enumerate() {
+        let k = s.num_tokens();
+        let steps = k.saturating_sub(1);
+        let base = nodes.len();
+        let mut step_groups = vec![Vec::new(); steps];
+        for (ai, a) in s.agents.iter().enumerate() {
+            for t in 0..steps {
+                let valid = a.token_valid[t] && a.pose_valid[t + 1];
+                let pose = a.poses[t + 1];
+                let motion = if a.pose_valid[t] && valid {
+                    motion_feature(a.poses[t], pose)
+                } else {
+                    [0.0, 0.0]
+                };
+                let tok = a.tokens[t].min(cfg.vocab_size as u32 - 1);
+                nodes.push(NodeCpu {
+                    scene: si,
+                    pose,
+                    valid,
+                    token_row: token_row(cfg, a.type_row, tok),
+                    type_row: a.type_row as i64,
+                    size: a.size,
+                    motion,
+                });
+                let trained = valid && t + 1 >= FIRST_TARGET && a.token_valid[t + 1];
+                let target = a.tokens[t + 1].min(cfg.vocab_size as u32 - 1);
+                targets.push(if trained { i64::from(target) } else { 0 });
+                mask.push(if trained { 1.0f32 } else { 0.0 });
+                step_groups[t].push(base + ai * steps + t);
+                let drop = match rng.as_deref_mut() {
+                    Some(r) if cfg.hist_drop_prob > 0.0 => r.random_bool(cfg.hist_drop_prob),
+                    _ => false,
+                };
+                dropped.push(drop);
+            }
+        }
+        for (ai, _) in s.agents.iter().enumerate() {
+            for t in 0..steps {
+                let i = base + ai * steps + t;
+                let mut row = Vec::new();
+                if nodes[i].valid {
+                    for o in 1..=cfg.time_span.min(t) {
+                        let j = i - o;
+                        if nodes[j].valid && !dropped[j] {
+                            let r = relative(nodes[i].pose, nodes[j].pose);
+                            row.push((o - 1, j, [r[0], r[1], r[2], -(o as f32)]));
+                        }
+                    }
+                }
+                temporal.push_slots(&row);
+            }
+        }
+        groups.extend(step_groups);
+    }
+    let n = nodes.len();
+    let counted = mask.iter().filter(|m| **m > 0.0).count();
+    Batch {
+        map: map.tensors(cfg, device),
+        agents: agent_input(&nodes, &temporal, &groups, &map, cfg, device),
+        targets: Tensor::from_data(TensorData::new(targets, [n]), device),
+        mask: Tensor::from_data(TensorData::new(mask, [n]), device),
+        targets_counted: counted,
+        scenes: scenes.len(),
+    }
+}

@@ -1,0 +1,273 @@
+//! A trained model on disk: `config.json` (architecture + how it was trained), `vocab.json` (the
+//! motion vocabulary it predicts) and `model.bpk` (burnpack parameters, f32 or f16).
+
+use crate::config::SmartConfig;
+use crate::smart::Smart;
+use burn::module::Module;
+use burn::store::ModuleRecord;
+use burn::tensor::{Bytes, Device};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab};
+
+/// Errors reading or writing a model bundle.
+#[derive(Debug, thiserror::Error)]
+pub enum BundleError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {reason}")]
+    Format { path: String, reason: String },
+    #[error("{0}")]
+    Core(#[from] stopgo_core::Error),
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> BundleError + '_ {
+    move |source| BundleError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// What `config.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BundleMeta {
+    pub model: SmartConfig,
+    pub map_tokens: MapTokenConfig,
+    /// Loss the model was trained with (`ce`, `ls`, `focal`, `sce`).
+    pub loss: String,
+    /// Optimizer steps taken.
+    pub steps: u64,
+    /// `f32` or `f16` (the stored parameter precision).
+    pub precision: String,
+}
+
+/// Model + vocabulary + metadata.
+#[derive(Debug, Clone)]
+pub struct Bundle {
+    pub meta: BundleMeta,
+    pub vocab: MotionVocab,
+    pub model: Smart,
+}
+
+pub const CONFIG_FILE: &str = "config.json";
+pub const VOCAB_FILE: &str = "vocab.json";
+pub const MODEL_FILE: &str = "model.bpk";
+
+/// Writes `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), BundleError> {
+    stopgo_core::io::write_atomic(path, bytes).map_err(BundleError::from)
+}
+
+impl Bundle {
+    /// Saves into `dir` (created if missing); with `half`, parameters are stored as f16.
+    pub fn save(&self, dir: &Path, half: bool) -> Result<(), BundleError> {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let mut meta = self.meta.clone();
+        meta.precision = if half { "f16" } else { "f32" }.into();
+        let json = serde_json::to_string_pretty(&meta).map_err(|e| BundleError::Format {
+            path: dir.join(CONFIG_FILE).display().to_string(),
+            reason: e.to_string(),
+        })?;
+        write_atomic(&dir.join(CONFIG_FILE), json.as_bytes())?;
+        write_atomic(&dir.join(VOCAB_FILE), self.vocab.to_json().as_bytes())?;
+        write_atomic(&dir.join(MODEL_FILE), &model_bytes(&self.model, half, dir)?)?;
+        Ok(())
+    }
+
+    /// Loads a bundle saved by [`Bundle::save`] onto `device` (f16 records are widened to f32).
+    pub fn load(dir: &Path, device: &Device) -> Result<Self, BundleError> {
+        let cfg_path = dir.join(CONFIG_FILE);
+        let text = std::fs::read_to_string(&cfg_path).map_err(io_err(&cfg_path))?;
+        let meta: BundleMeta = serde_json::from_str(&text).map_err(|e| BundleError::Format {
+            path: cfg_path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        let vocab = MotionVocab::load(dir.join(VOCAB_FILE))?;
+        if vocab.len() != meta.model.vocab_size {
+            return Err(BundleError::Format {
+                path: dir.join(VOCAB_FILE).display().to_string(),
+                reason: format!(
+                    "vocabulary has {} tokens but the model predicts {}",
+                    vocab.len(),
+                    meta.model.vocab_size
+                ),
+            });
+        }
+        let model_path = dir.join(MODEL_FILE);
+        let bytes = std::fs::read(&model_path).map_err(io_err(&model_path))?;
+        let model = if meta.precision == "f16" {
+            // widen on a backend with f16 tensors, then move
+            let dev = crate::precision::half_device().ok_or_else(|| BundleError::Format {
+                path: model_path.display().to_string(),
+                reason: "f16 records need the `flex` backend in this build".into(),
+            })?;
+            load_model(&meta.model, bytes, &dev, &model_path)?.to_device(device)
+        } else {
+            load_model(&meta.model, bytes, device, &model_path)?
+        };
+        Ok(Bundle { meta, vocab, model })
+    }
+}
+
+/// Burnpack bytes of a model (optionally cast to f16 first).
+pub fn model_bytes(model: &Smart, half: bool, at: &Path) -> Result<Vec<u8>, BundleError> {
+    let m = model.valid();
+    let m = if half {
+        crate::precision::to_half(m)
+    } else {
+        m
+    };
+    let bytes = m
+        .into_record()
+        .into_bytes()
+        .map_err(|e| BundleError::Format {
+            path: at.display().to_string(),
+            reason: e.to_string(),
+        })?;
+    Ok(bytes.to_vec())
+}
+
+/// A model from burnpack bytes (any stored precision, cast to the fresh model's f32).
+pub fn load_model(
+    cfg: &SmartConfig,
+    bytes: Vec<u8>,
+    device: &Device,
+    at: &Path,
+) -> Result<Smart, BundleError> {
+    let fmt = |e: burn::store::RecordError| BundleError::Format {
+        path: at.display().to_string(),
+        reason: e.to_string(),
+    };
+    let rec = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes))
+        .map_err(fmt)?
+        .cast_to_module_dtype();
+    Smart::new(cfg, device).try_load_record(rec).map_err(fmt)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::default_device;
+    use crate::batch::{SceneSample, build_batch, token_features};
+    use crate::testdata::freeway;
+    use rand_chacha::ChaCha8Rng;
+    use stopgo_core::tokenizer::VocabConfig;
+
+    fn logits(b: &Bundle, s: &SceneSample, device: &Device) -> Vec<f32> {
+        let table = b.model.token_table(token_features(&b.vocab, device));
+        let batch = build_batch::<ChaCha8Rng>(&[s], &b.meta.model, None, device);
+        b.model
+            .forward(b.model.encode_map(&batch.map), &table, &batch.agents)
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec()
+            .expect("floats")
+    }
+
+    fn fixture() -> (Bundle, SceneSample) {
+        let device = default_device().expect("backend");
+        let sc = freeway(11, 2, 2);
+        let vocab = MotionVocab::build(
+            std::slice::from_ref(&sc),
+            &VocabConfig {
+                size: 32,
+                ..VocabConfig::default()
+            },
+        )
+        .expect("vocab");
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        let sample = SceneSample::from_scenario(&sc, &vocab, &MapTokenConfig::default());
+        let b = Bundle {
+            meta: BundleMeta {
+                model: cfg.clone(),
+                map_tokens: MapTokenConfig::default(),
+                loss: "ls".into(),
+                steps: 3,
+                precision: "f32".into(),
+            },
+            vocab,
+            model: Smart::new(&cfg, &device),
+        };
+        (b, sample)
+    }
+
+    /// Runs in a child process: loads the export named by the env var and compares logits.
+    const CHILD_DIR: &str = "STOPGO_TEST_EXPORT_DIR";
+
+    #[test]
+    fn export_reloads_with_identical_logits_in_a_fresh_process() {
+        let device = default_device().expect("backend");
+        if let Some(dir) = std::env::var_os(CHILD_DIR) {
+            let dir = std::path::PathBuf::from(dir);
+            let b = Bundle::load(&dir, &device).expect("load export");
+            let (_, sample) = fixture();
+            let want: Vec<f32> = serde_json::from_str(
+                &std::fs::read_to_string(dir.join("expected.json")).expect("expected"),
+            )
+            .expect("json");
+            assert_eq!(logits(&b, &sample, &device), want);
+            return;
+        }
+        let (b, sample) = fixture();
+        let want = logits(&b, &sample, &device);
+        let dir = std::env::temp_dir().join(format!("stopgo-export-{}", std::process::id()));
+        b.save(&dir, false).expect("save");
+        std::fs::write(
+            dir.join("expected.json"),
+            serde_json::to_string(&want).expect("json"),
+        )
+        .expect("write");
+        let status = std::process::Command::new(std::env::current_exe().expect("exe"))
+            .args([
+                "--exact",
+                "bundle::tests::export_reloads_with_identical_logits_in_a_fresh_process",
+                "--nocapture",
+            ])
+            .env(CHILD_DIR, &dir)
+            .status()
+            .expect("spawn child");
+        assert!(status.success(), "child process saw different logits");
+        // same process too, and the half-precision export stays close
+        let again = Bundle::load(&dir, &device).expect("load");
+        assert_eq!(logits(&again, &sample, &device), want);
+        let half_dir = dir.join("half");
+        b.save(&half_dir, true).expect("save f16");
+        let f32_size = std::fs::metadata(dir.join(MODEL_FILE)).expect("f32").len();
+        let f16_size = std::fs::metadata(half_dir.join(MODEL_FILE))
+            .expect("f16")
+            .len();
+        assert!(
+            f16_size * 10 < f32_size * 6,
+            "f16 {f16_size} vs f32 {f32_size}"
+        );
+        let half = Bundle::load(&half_dir, &device).expect("load f16");
+        assert_eq!(half.meta.precision, "f16");
+        let got = logits(&half, &sample, &device);
+        let max_err = got
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
+        assert!(max_err < 0.05, "f16 logits differ by {max_err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn load_reports_missing_files_and_vocab_mismatch() {
+        let device = default_device().expect("backend");
+        let dir = std::env::temp_dir().join(format!("stopgo-bad-bundle-{}", std::process::id()));
+        let err = Bundle::load(&dir, &device).expect_err("missing");
+        assert!(err.to_string().contains(CONFIG_FILE), "{err}");
+        let (mut b, _) = fixture();
+        b.meta.model.vocab_size += 1;
+        b.save(&dir, false).expect("save");
+        let err = Bundle::load(&dir, &device).expect_err("mismatch");
+        assert!(err.to_string().contains("vocabulary"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

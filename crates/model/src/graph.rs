@@ -1,0 +1,187 @@
+//! CPU-side neighbour slots for the dense attention of [`crate::smart`]: for every destination
+//! node the nearest-K sources within a radius, plus SMART's relative pose features
+//! `[distance, bearing of the source seen from the destination, relative heading]`.
+
+use crate::smart::Slots;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+
+/// A pose in the scene frame (metres, radians).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Pose2 {
+    pub x: f32,
+    pub y: f32,
+    pub heading: f32,
+}
+
+/// Wraps an angle to [−π, π).
+pub fn wrap(a: f32) -> f32 {
+    use std::f32::consts::PI;
+    (a + PI).rem_euclid(2.0 * PI) - PI
+}
+
+/// SMART's relative feature of source `s` seen from destination `d`.
+pub fn relative(d: Pose2, s: Pose2) -> [f32; 3] {
+    let (dx, dy) = (s.x - d.x, s.y - d.y);
+    let dist = (dx * dx + dy * dy).sqrt();
+    let (c, si) = (d.heading.cos(), d.heading.sin());
+    let bearing = (c * dy - si * dx).atan2(c * dx + si * dy);
+    [dist, bearing, wrap(s.heading - d.heading)]
+}
+
+/// Slots under construction on the CPU (`k` per destination node).
+#[derive(Debug, Clone)]
+pub struct SlotBuilder {
+    pub k: usize,
+    pub channels: usize,
+    pub idx: Vec<i64>,
+    pub mask: Vec<f32>,
+    pub rel: Vec<f32>,
+}
+
+impl SlotBuilder {
+    pub fn new(k: usize, channels: usize) -> Self {
+        SlotBuilder {
+            k,
+            channels,
+            idx: Vec::new(),
+            mask: Vec::new(),
+            rel: Vec::new(),
+        }
+    }
+
+    /// Number of destination rows so far.
+    pub fn rows(&self) -> usize {
+        self.mask.len() / self.k.max(1)
+    }
+
+    /// Appends one destination row from `(source index, features)` (at most `k`, rest padded).
+    pub fn push_row(&mut self, entries: &[(usize, [f32; 4])]) {
+        for j in 0..self.k {
+            match entries.get(j) {
+                Some((s, f)) => {
+                    self.idx.push(*s as i64);
+                    self.mask.push(1.0);
+                    self.rel.extend_from_slice(&f[..self.channels]);
+                }
+                None => {
+                    self.idx.push(0);
+                    self.mask.push(0.0);
+                    self.rel.extend(std::iter::repeat_n(0.0, self.channels));
+                }
+            }
+        }
+    }
+
+    /// Appends one destination row with entries at fixed slot positions `(slot, source,
+    /// features)`; other slots are masked.
+    pub fn push_slots(&mut self, entries: &[(usize, usize, [f32; 4])]) {
+        let start = self.idx.len();
+        self.push_row(&[]);
+        for (slot, s, f) in entries {
+            if *slot >= self.k {
+                continue;
+            }
+            self.idx[start + slot] = *s as i64;
+            self.mask[start + slot] = 1.0;
+            let r = (start + slot) * self.channels;
+            self.rel[r..r + self.channels].copy_from_slice(&f[..self.channels]);
+        }
+    }
+
+    /// Appends a row of the `k` nearest candidates `(source, source pose)` within `radius` of
+    /// `dst`.
+    pub fn push_nearest(
+        &mut self,
+        dst: Pose2,
+        candidates: impl Iterator<Item = (usize, Pose2)>,
+        radius: f32,
+    ) {
+        let mut near: Vec<(f32, usize, [f32; 4])> = candidates
+            .filter_map(|(s, p)| {
+                let r = relative(dst, p);
+                (r[0] < radius).then_some((r[0], s, [r[0], r[1], r[2], 0.0]))
+            })
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        near.truncate(self.k);
+        let e: Vec<(usize, [f32; 4])> = near.into_iter().map(|(_, s, f)| (s, f)).collect();
+        self.push_row(&e);
+    }
+
+    /// Moves the slots to the device.
+    pub fn to_tensors(&self, device: &Device) -> Slots {
+        let n = self.rows();
+        Slots {
+            idx: Tensor::<1, Int>::from_data(
+                TensorData::new(self.idx.clone(), [n * self.k]),
+                device,
+            ),
+            mask: Tensor::from_data(TensorData::new(self.mask.clone(), [n, self.k]), device),
+            rel: Tensor::from_data(
+                TensorData::new(self.rel.clone(), [n, self.k, self.channels]),
+                device,
+            ),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn relative_features_match_hand_values() {
+        // destination at origin facing +y; source 3 m ahead and 4 m to its right.
+        let d = Pose2 {
+            x: 0.0,
+            y: 0.0,
+            heading: std::f32::consts::FRAC_PI_2,
+        };
+        let s = Pose2 {
+            x: 4.0,
+            y: 3.0,
+            heading: 0.0,
+        };
+        let r = relative(d, s);
+        assert!((r[0] - 5.0).abs() < 1e-6);
+        assert!((r[1] - (-4.0f32).atan2(3.0)).abs() < 1e-6);
+        assert!((r[2] + std::f32::consts::FRAC_PI_2).abs() < 1e-6);
+    }
+
+    #[test]
+    fn nearest_keeps_k_closest_inside_radius() {
+        let mut b = SlotBuilder::new(2, 3);
+        let d = Pose2::default();
+        let cands = [(7, 5.0), (8, 1.0), (9, 3.0), (10, 50.0)].map(|(i, x)| {
+            (
+                i,
+                Pose2 {
+                    x,
+                    y: 0.0,
+                    heading: 0.0,
+                },
+            )
+        });
+        b.push_nearest(d, cands.into_iter(), 10.0);
+        assert_eq!(b.idx, vec![8, 9]);
+        assert_eq!(b.mask, vec![1.0, 1.0]);
+        let mut b = SlotBuilder::new(3, 3);
+        b.push_nearest(d, cands.into_iter(), 4.0);
+        assert_eq!(b.idx, vec![8, 9, 0]);
+        assert_eq!(b.mask, vec![1.0, 1.0, 0.0]);
+        assert_eq!(&b.rel[3..6], &[3.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn wrap_is_in_range() {
+        for a in [-10.0f32, -3.2, 0.0, 3.2, 7.0] {
+            let w = wrap(a);
+            assert!((-std::f32::consts::PI..std::f32::consts::PI).contains(&w));
+            assert!(
+                ((a - w) / (2.0 * std::f32::consts::PI)).round() * 2.0 * std::f32::consts::PI
+                    - (a - w)
+                    < 1e-4
+            );
+        }
+    }
+}

@@ -1,0 +1,486 @@
+//! SMART as a [`Policy`]: every 5 steps (one token) all agents sample their next motion token
+//! jointly; the 5 poses of the token are emitted one 0.1 s step at a time. Temporal keys and
+//! values are cached per block ([`StepCache`]), so each token step runs only the new nodes.
+
+use crate::batch::{
+    MapCpu, NodeCpu, SceneSample, agent_input, motion_feature, token_features, token_row,
+};
+use crate::bundle::Bundle;
+use crate::graph::{Pose2, SlotBuilder, relative};
+use crate::smart::StepCache;
+use burn::module::Module;
+use burn::tensor::{Device, Tensor};
+use glam::DVec3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::VecDeque;
+use stopgo_core::Scenario;
+use stopgo_core::error::Error;
+use stopgo_core::policy::{Controller, Policy, Pose, SimTrace};
+use stopgo_core::tokenizer::{STEPS_PER_TOKEN, TokenPose, tokenize_agents, tokenize_map};
+
+/// How next tokens are drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sampling {
+    /// Keep the `top_k` most likely tokens (smart.md §7: 5 by default; WOSAC runs used 48–64).
+    pub top_k: usize,
+    /// Softmax temperature (1 = the model's distribution).
+    pub temperature: f32,
+}
+
+impl Default for Sampling {
+    fn default() -> Self {
+        Sampling {
+            top_k: 5,
+            temperature: 1.0,
+        }
+    }
+}
+
+/// Draws one index from the top-k of `logits` at `temperature`.
+pub fn sample_top_k<R: Rng>(logits: &[f32], s: Sampling, rng: &mut R) -> usize {
+    let k = s.top_k.clamp(1, logits.len().max(1));
+    let mut idx: Vec<usize> = (0..logits.len()).collect();
+    idx.sort_by(|&a, &b| logits[b].total_cmp(&logits[a]).then(a.cmp(&b)));
+    idx.truncate(k);
+    let t = s.temperature.max(1e-6);
+    let top = logits[idx[0]];
+    let w: Vec<f64> = idx
+        .iter()
+        .map(|&i| f64::from((logits[i] - top) / t).exp())
+        .collect();
+    let total: f64 = w.iter().sum();
+    let mut u = rng.random::<f64>() * total;
+    for (j, wj) in w.iter().enumerate() {
+        if u < *wj {
+            return idx[j];
+        }
+        u -= wj;
+    }
+    idx[k - 1]
+}
+
+/// A trained SMART model driving every agent.
+pub struct SmartPolicy {
+    pub bundle: Bundle,
+    pub sampling: Sampling,
+    pub device: Device,
+    token_table: Tensor<2>,
+    name: String,
+}
+
+impl SmartPolicy {
+    pub fn new(bundle: Bundle, sampling: Sampling, device: Device) -> Self {
+        let model = bundle.model.valid();
+        let feats = token_features(&bundle.vocab, &device);
+        let token_table = model.token_table(feats);
+        let name = format!("smart-{}", bundle.meta.loss);
+        SmartPolicy {
+            bundle: Bundle { model, ..bundle },
+            sampling,
+            device,
+            token_table,
+            name,
+        }
+    }
+}
+
+struct AgentState {
+    /// Node poses of the last `time_span` token steps, newest last (`None` = invalid node).
+    history: VecDeque<Option<Pose2>>,
+    /// Pose at the newest boundary.
+    pose: Pose2,
+    type_row: usize,
+    size: [f32; 3],
+    z: f64,
+}
+
+struct SmartController<'a> {
+    policy: &'a SmartPolicy,
+    sample: SceneSample,
+    cache: StepCache,
+    agents: Vec<AgentState>,
+    /// Poses still to emit, per agent.
+    pending: Vec<VecDeque<Pose2>>,
+    /// Next token of every agent (input of the next node).
+    next_token: Vec<u32>,
+    started: bool,
+    rng: ChaCha8Rng,
+}
+
+impl Policy for SmartPolicy {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn begin<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        seed: u64,
+    ) -> Result<Box<dyn Controller + 'a>, Error> {
+        let cur = scenario.current_index;
+        if cur % STEPS_PER_TOKEN != 0 || cur < STEPS_PER_TOKEN {
+            return Err(Error::invalid(
+                format!("scenario {}", scenario.id),
+                format!("SMART needs the current index on a token boundary ≥ 5, got {cur}"),
+            ));
+        }
+        for &a in agents {
+            if scenario
+                .tracks
+                .get(a)
+                .and_then(|t| t.valid_state(cur))
+                .is_none()
+            {
+                return Err(Error::invalid(
+                    format!("scenario {}", scenario.id),
+                    format!("agent track {a} is not valid at the current step {cur}"),
+                ));
+            }
+        }
+        let tokens = tokenize_agents(scenario, &self.bundle.vocab, agents);
+        let map = tokenize_map(scenario, &self.bundle.meta.map_tokens);
+        let sample = SceneSample::from_tokens(&tokens, &map);
+        let cfg = &self.bundle.meta.model;
+        let map_cpu = MapCpu::new(vec![&sample.map]);
+        let map_in = map_cpu.tensors(cfg, &self.device);
+        let map_feat = self.bundle.model.encode_map(&map_in);
+        let cache = self.bundle.model.begin_steps(map_feat, cfg.time_span);
+        let agent_states = agents
+            .iter()
+            .zip(&sample.agents)
+            .map(|(&a, s)| {
+                let z = scenario.tracks[a]
+                    .valid_state(cur)
+                    .map_or(0.0, |st| st.center.z);
+                AgentState {
+                    history: VecDeque::new(),
+                    pose: s.poses[0],
+                    type_row: s.type_row,
+                    size: s.size,
+                    z,
+                }
+            })
+            .collect();
+        Ok(Box::new(SmartController {
+            policy: self,
+            pending: vec![VecDeque::new(); agents.len()],
+            next_token: vec![0; agents.len()],
+            cache,
+            agents: agent_states,
+            sample,
+            started: false,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }))
+    }
+}
+
+impl SmartController<'_> {
+    /// Runs one node per agent: `tokens` (moving to `poses`, valid flags) and returns logits.
+    fn run_node(&mut self, tokens: &[u32], poses: &[Pose2], valid: &[bool]) -> Vec<f32> {
+        let cfg = &self.policy.bundle.meta.model;
+        let map_cpu = MapCpu::new(vec![&self.sample.map]);
+        let mut temporal = SlotBuilder::new(cfg.time_span, 4);
+        let mut nodes = Vec::with_capacity(tokens.len());
+        for (i, st) in self.agents.iter().enumerate() {
+            let mut row = Vec::new();
+            if valid[i] {
+                for o in 1..=cfg.time_span {
+                    if let Some(Some(p)) = st.history.len().checked_sub(o).map(|j| st.history[j]) {
+                        let r = relative(poses[i], p);
+                        row.push((o - 1, 0, [r[0], r[1], r[2], -(o as f32)]));
+                    }
+                }
+            }
+            temporal.push_slots(&row);
+            nodes.push(NodeCpu {
+                scene: 0,
+                pose: poses[i],
+                valid: valid[i],
+                token_row: token_row(cfg, st.type_row, tokens[i].min(cfg.vocab_size as u32 - 1)),
+                type_row: st.type_row as i64,
+                size: st.size,
+                motion: motion_feature(st.pose, poses[i]),
+            });
+        }
+        let groups = vec![(0..nodes.len()).collect::<Vec<_>>()];
+        let input = agent_input(
+            &nodes,
+            &temporal,
+            &groups,
+            &map_cpu,
+            cfg,
+            &self.policy.device,
+        );
+        let logits =
+            self.policy
+                .bundle
+                .model
+                .step(&mut self.cache, &self.policy.token_table, &input);
+        for (i, st) in self.agents.iter_mut().enumerate() {
+            st.history.push_back(valid[i].then_some(poses[i]));
+            if st.history.len() > cfg.time_span {
+                st.history.pop_front();
+            }
+            st.pose = poses[i];
+        }
+        logits
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .unwrap_or_default()
+    }
+
+    /// Samples every agent's next token from `logits` `[A·V]` and queues its 5 poses.
+    fn sample_next(&mut self, logits: &[f32]) {
+        let v = self.policy.bundle.meta.model.vocab_size;
+        let vocab = &self.policy.bundle.vocab;
+        for i in 0..self.agents.len() {
+            let row = &logits[i * v..(i + 1) * v];
+            let tok = sample_top_k(row, self.policy.sampling, &mut self.rng).min(vocab.len() - 1);
+            self.next_token[i] = tok as u32;
+            let p = self.agents[i].pose;
+            let from = TokenPose::new(p.x, p.y, p.heading);
+            self.pending[i] = vocab
+                .apply(tok, from)
+                .iter()
+                .map(|q| Pose2 {
+                    x: q.x,
+                    y: q.y,
+                    heading: q.heading,
+                })
+                .collect();
+        }
+    }
+
+    /// History nodes 0 and 1 (tokens 0→1 and 1→2); the current node is forced valid.
+    fn start(&mut self) -> Vec<f32> {
+        let n = self.agents.len();
+        let cur = crate::batch::FIRST_TARGET;
+        let agents = self.sample.agents.clone();
+        let vocab = &self.policy.bundle.vocab;
+        for (st, a) in self.agents.iter_mut().zip(&agents) {
+            st.pose = a.poses[0];
+        }
+        let mut logits = Vec::new();
+        for t in 0..cur {
+            let mut tokens = Vec::with_capacity(n);
+            let mut poses = Vec::with_capacity(n);
+            let mut valid = Vec::with_capacity(n);
+            for a in &agents {
+                let end = a.poses[t + 1];
+                let mut ok = a.token_valid[t] && a.pose_valid[t + 1];
+                let mut tok = a.tokens[t];
+                if t + 1 == cur && !ok && a.pose_valid[cur] {
+                    // Seen at the current step only: guess the last token from the heading.
+                    let from = if a.pose_valid[t] { a.poses[t] } else { end };
+                    tok = vocab.nearest_end(
+                        TokenPose::new(from.x, from.y, from.heading),
+                        TokenPose::new(end.x, end.y, end.heading),
+                    ) as u32;
+                    ok = true;
+                }
+                tokens.push(tok);
+                poses.push(end);
+                valid.push(ok);
+            }
+            logits = self.run_node(&tokens, &poses, &valid);
+        }
+        logits
+    }
+}
+
+impl Controller for SmartController<'_> {
+    fn step(&mut self, _trace: &SimTrace) -> Vec<Pose> {
+        if !self.started {
+            self.started = true;
+            let logits = self.start();
+            self.sample_next(&logits);
+        } else if self.pending.iter().all(VecDeque::is_empty) {
+            let n = self.agents.len();
+            let poses: Vec<Pose2> = (0..n)
+                .map(|i| {
+                    let p = self.agents[i].pose;
+                    let tok = self.next_token[i] as usize;
+                    let e = self
+                        .policy
+                        .bundle
+                        .vocab
+                        .end_pose(tok, TokenPose::new(p.x, p.y, p.heading));
+                    Pose2 {
+                        x: e.x,
+                        y: e.y,
+                        heading: e.heading,
+                    }
+                })
+                .collect();
+            let tokens = self.next_token.clone();
+            let logits = self.run_node(&tokens, &poses, &vec![true; n]);
+            self.sample_next(&logits);
+        }
+        let [ox, oy] = self.sample.origin;
+        (0..self.agents.len())
+            .map(|i| {
+                let p = self.pending[i].pop_front().unwrap_or(self.agents[i].pose);
+                Pose {
+                    position: DVec3::new(
+                        f64::from(p.x) + ox,
+                        f64::from(p.y) + oy,
+                        self.agents[i].z,
+                    ),
+                    heading: f64::from(p.heading),
+                }
+            })
+            .collect()
+    }
+}
+
+impl SmartPolicy {
+    /// Loads a bundle directory (a `stopgo train` checkpoint/model or a `stopgo export`).
+    pub fn load(
+        dir: &std::path::Path,
+        sampling: Sampling,
+        device: Device,
+    ) -> Result<Self, crate::bundle::BundleError> {
+        Ok(Self::new(Bundle::load(dir, &device)?, sampling, device))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::default_device;
+    use crate::bundle::BundleMeta;
+    use crate::config::SmartConfig;
+    use crate::smart::Smart;
+    use crate::testdata::freeway;
+    use stopgo_core::tokenizer::{MapTokenConfig, VocabConfig};
+
+    #[test]
+    fn top_k_sampling_stays_in_top_k_and_follows_temperature() {
+        let logits = [0.0f32, 5.0, 4.0, -1.0, 3.0];
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let s = Sampling {
+            top_k: 2,
+            temperature: 1.0,
+        };
+        let mut counts = [0usize; 5];
+        for _ in 0..4000 {
+            counts[sample_top_k(&logits, s, &mut rng)] += 1;
+        }
+        assert_eq!(counts[0] + counts[3] + counts[4], 0);
+        // p(1) = e^5 / (e^5 + e^4) = 0.731
+        let p1 = counts[1] as f64 / 4000.0;
+        assert!((p1 - 0.731).abs() < 0.03, "{p1}");
+        let greedy = Sampling {
+            top_k: 5,
+            temperature: 1e-4,
+        };
+        assert!((0..50).all(|_| sample_top_k(&logits, greedy, &mut rng) == 1));
+    }
+
+    pub(crate) fn untrained_policy(scenarios: &[Scenario]) -> SmartPolicy {
+        let device = default_device().expect("backend");
+        let vocab = MotionVocab::build(
+            scenarios,
+            &VocabConfig {
+                size: 64,
+                ..VocabConfig::default()
+            },
+        )
+        .expect("vocab");
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        let bundle = Bundle {
+            meta: BundleMeta {
+                model: cfg.clone(),
+                map_tokens: MapTokenConfig::default(),
+                loss: "ce".into(),
+                steps: 0,
+                precision: "f32".into(),
+            },
+            vocab,
+            model: Smart::new(&cfg, &device),
+        };
+        SmartPolicy::new(bundle, Sampling::default(), device)
+    }
+
+    fn rollout(p: &SmartPolicy, sc: &Scenario, seed: u64) -> Vec<Vec<Pose>> {
+        let agents = sc.sim_agent_indices();
+        let mut trace = SimTrace::from_history(sc, &agents);
+        let mut ctl = p.begin(sc, &agents, seed).expect("begin");
+        let mut out = Vec::new();
+        for _ in sc.current_index + 1..sc.num_steps() {
+            let next = ctl.step(&trace);
+            assert_eq!(next.len(), agents.len());
+            trace.push(&next);
+            out.push(next);
+        }
+        out
+    }
+
+    use stopgo_core::tokenizer::MotionVocab;
+
+    #[test]
+    fn rollouts_are_seeded_continuous_and_follow_the_vocabulary() {
+        let sc = freeway(3, 2, 3);
+        let p = untrained_policy(std::slice::from_ref(&sc));
+        let a = rollout(&p, &sc, 7);
+        let b = rollout(&p, &sc, 7);
+        let c = rollout(&p, &sc, 8);
+        assert_eq!(a.len(), 80);
+        assert_eq!(a, b, "same seed, same rollout");
+        assert_ne!(a, c, "different seed, different rollout");
+        let max_step = p.bundle.vocab.max_speed() as f64 * 0.1 * 1.5 + 0.5;
+        let agents = sc.sim_agent_indices();
+        for (i, &ag) in agents.iter().enumerate() {
+            let mut prev = sc.tracks[ag].states[sc.current_index].center;
+            for step in &a {
+                let d = (step[i].position - prev).truncate().length();
+                assert!(
+                    d.is_finite() && d <= max_step,
+                    "jump {d} m in 0.1 s (max {max_step})"
+                );
+                assert_eq!(step[i].position.z, sc.tracks[ag].states[10].center.z);
+                prev = step[i].position;
+            }
+        }
+    }
+
+    #[test]
+    fn rejects_agents_invalid_now() {
+        let mut sc = freeway(4, 1, 2);
+        sc.tracks[1].states[10].valid = false;
+        let p = untrained_policy(std::slice::from_ref(&sc));
+        assert!(p.begin(&sc, &[0, 1], 0).is_err());
+        assert!(p.begin(&sc, &[0], 0).is_ok());
+    }
+
+    #[test]
+    fn runs_on_the_womd_fixture() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../../shared/data/womd/motion_data_one_scenario.tfrecord");
+        if !path.exists() {
+            assert!(
+                std::env::var("CI").map_or(true, |v| v != "true"),
+                "fixture missing in CI"
+            );
+            eprintln!("notice: {} missing, skipping", path.display());
+            return;
+        }
+        let sc = stopgo_core::io::read_scenarios(&path)
+            .expect("fixture reads")
+            .remove(0);
+        let p = untrained_policy(std::slice::from_ref(&sc));
+        let agents = sc.sim_agent_indices();
+        let out = rollout(&p, &sc, 1);
+        assert_eq!(out.len(), sc.num_steps() - sc.current_index - 1);
+        assert!(
+            out.iter()
+                .flatten()
+                .all(|q| q.position.is_finite() && q.heading.is_finite())
+        );
+        assert_eq!(out[0].len(), agents.len());
+    }
+}

@@ -1,0 +1,270 @@
+//! Building blocks of SMART (smart.md §4.1): MLP layers, learnable Fourier embeddings and the
+//! gated graph-attention layer, written for dense neighbour tensors `[N, K, ·]`.
+
+use burn::module::{Module, Param};
+use burn::nn::{
+    Dropout, DropoutConfig, Embedding, EmbeddingConfig, Initializer, LayerNorm, LayerNormConfig,
+    Linear, LinearConfig,
+};
+use burn::tensor::activation::{relu, sigmoid, softmax};
+use burn::tensor::{Device, Tensor};
+
+fn linear(d_in: usize, d_out: usize, bias: bool, device: &Device) -> Linear {
+    LinearConfig::new(d_in, d_out)
+        .with_bias(bias)
+        .with_initializer(Initializer::XavierUniform { gain: 1.0 })
+        .init(device)
+}
+
+fn layer_norm(d: usize, device: &Device) -> LayerNorm {
+    LayerNormConfig::new(d).init(device)
+}
+
+/// Embedding table initialised N(0, 0.02).
+pub fn embedding(rows: usize, d: usize, device: &Device) -> Embedding {
+    EmbeddingConfig::new(rows, d)
+        .with_initializer(Initializer::Normal {
+            mean: 0.0,
+            std: 0.02,
+        })
+        .init(device)
+}
+
+/// Linear → LayerNorm → ReLU → Linear.
+#[derive(Module, Debug)]
+pub struct MlpLayer {
+    l1: Linear,
+    ln: LayerNorm,
+    l2: Linear,
+}
+
+impl MlpLayer {
+    pub fn new(d_in: usize, d_hidden: usize, d_out: usize, device: &Device) -> Self {
+        MlpLayer {
+            l1: linear(d_in, d_hidden, true, device),
+            ln: layer_norm(d_hidden, device),
+            l2: linear(d_hidden, d_out, true, device),
+        }
+    }
+
+    pub fn forward<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
+        self.l2.forward(relu(self.ln.forward(self.l1.forward(x))))
+    }
+}
+
+/// Linear(in,128) → LN → ReLU → Linear(128,d) → LN → ReLU → Linear(d,d).
+#[derive(Module, Debug)]
+pub struct MlpEmbedding {
+    l1: Linear,
+    ln1: LayerNorm,
+    l2: Linear,
+    ln2: LayerNorm,
+    l3: Linear,
+}
+
+impl MlpEmbedding {
+    pub fn new(d_in: usize, d: usize, device: &Device) -> Self {
+        MlpEmbedding {
+            l1: linear(d_in, 128, true, device),
+            ln1: layer_norm(128, device),
+            l2: linear(128, d, true, device),
+            ln2: layer_norm(d, device),
+            l3: linear(d, d, true, device),
+        }
+    }
+
+    pub fn forward<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
+        let x = relu(self.ln1.forward(self.l1.forward(x)));
+        let x = relu(self.ln2.forward(self.l2.forward(x)));
+        self.l3.forward(x)
+    }
+}
+
+/// QCNet-style Fourier embedding of `n_in` continuous inputs with learnable frequencies.
+#[derive(Module, Debug)]
+pub struct FourierEmbedding {
+    freqs: Param<Tensor<2>>,
+    mlps: Vec<MlpLayer>,
+    out_ln: LayerNorm,
+    out: Linear,
+}
+
+impl FourierEmbedding {
+    pub fn new(n_in: usize, d: usize, bands: usize, device: &Device) -> Self {
+        let freqs = Initializer::Normal {
+            mean: 0.0,
+            std: 0.02,
+        }
+        .init([n_in, bands], device);
+        FourierEmbedding {
+            freqs,
+            mlps: (0..n_in)
+                .map(|_| MlpLayer::new(2 * bands + 1, d, d, device))
+                .collect(),
+            out_ln: layer_norm(d, device),
+            out: linear(d, d, true, device),
+        }
+    }
+
+    /// `x`: `[N, n_in]`; `categorical`: optional `[N, d]` added before the output block.
+    pub fn forward(&self, x: Tensor<2>, categorical: Option<Tensor<2>>) -> Tensor<2> {
+        let [n, n_in] = x.dims();
+        let bands = self.freqs.dims()[1];
+        let freqs = self.freqs.val();
+        let mut sum: Option<Tensor<2>> = categorical;
+        for (i, mlp) in self.mlps.iter().enumerate().take(n_in) {
+            let xi = x.clone().slice([0..n, i..i + 1]);
+            let f = freqs.clone().slice([i..i + 1, 0..bands]);
+            let phase = xi.clone().matmul(f) * (2.0 * std::f64::consts::PI);
+            let feat = Tensor::cat(vec![phase.clone().cos(), phase.sin(), xi], 1);
+            let e = mlp.forward(feat);
+            sum = Some(match sum {
+                Some(s) => s + e,
+                None => e,
+            });
+        }
+        let s = sum.expect("at least one input");
+        self.out.forward(relu(self.out_ln.forward(s)))
+    }
+
+    /// `x`: `[N, K, n_in]` → `[N, K, d]`.
+    pub fn forward3(&self, x: Tensor<3>) -> Tensor<3> {
+        let [n, k, c] = x.dims();
+        let y = self.forward(x.reshape([n * k, c]), None);
+        let d = y.dims()[1];
+        y.reshape([n, k, d])
+    }
+}
+
+/// Keys and values projected from source nodes, before gathering: `[N_src, H·h]` each.
+#[derive(Clone, Debug)]
+pub struct SourceKv {
+    pub k: Tensor<2>,
+    pub v: Tensor<2>,
+}
+
+impl SourceKv {
+    /// Gathers `k` rows for every (dst, slot): `idx` has `N·K` entries → `[N, K, H·h]`.
+    pub fn gather(
+        &self,
+        idx: &Tensor<1, burn::tensor::Int>,
+        n: usize,
+        k: usize,
+    ) -> (Tensor<3>, Tensor<3>) {
+        let w = self.k.dims()[1];
+        (
+            self.k.clone().select(0, idx.clone()).reshape([n, k, w]),
+            self.v.clone().select(0, idx.clone()).reshape([n, k, w]),
+        )
+    }
+}
+
+/// SMART's AttentionLayer over dense neighbour slots: every destination node has `K` source
+/// slots with a 0/1 mask, gated update, post-norm residuals and a 4d feed-forward block.
+#[derive(Module, Debug)]
+pub struct AttentionLayer {
+    ln_src: LayerNorm,
+    ln_dst: Option<LayerNorm>,
+    ln_r: LayerNorm,
+    to_q: Linear,
+    to_k: Linear,
+    to_v: Linear,
+    to_k_r: Linear,
+    to_v_r: Linear,
+    to_s: Linear,
+    to_g: Linear,
+    to_out: Linear,
+    attn_drop: Dropout,
+    ln_post: LayerNorm,
+    ff_pre: LayerNorm,
+    ff1: Linear,
+    ff_drop: Dropout,
+    ff2: Linear,
+    ff_post: LayerNorm,
+    num_heads: usize,
+    head_dim: usize,
+}
+
+impl AttentionLayer {
+    pub fn new(
+        d: usize,
+        num_heads: usize,
+        head_dim: usize,
+        dropout: f64,
+        bipartite: bool,
+        device: &Device,
+    ) -> Self {
+        let w = num_heads * head_dim;
+        AttentionLayer {
+            ln_src: layer_norm(d, device),
+            ln_dst: bipartite.then(|| layer_norm(d, device)),
+            ln_r: layer_norm(d, device),
+            to_q: linear(d, w, true, device),
+            to_k: linear(d, w, false, device),
+            to_v: linear(d, w, true, device),
+            to_k_r: linear(d, w, false, device),
+            to_v_r: linear(d, w, true, device),
+            to_s: linear(d, w, true, device),
+            to_g: linear(w + d, w, true, device),
+            to_out: linear(w, d, true, device),
+            attn_drop: DropoutConfig::new(dropout).init(),
+            ln_post: layer_norm(d, device),
+            ff_pre: layer_norm(d, device),
+            ff1: linear(d, 4 * d, true, device),
+            ff_drop: DropoutConfig::new(dropout).init(),
+            ff2: linear(4 * d, d, true, device),
+            ff_post: layer_norm(d, device),
+            num_heads,
+            head_dim,
+        }
+    }
+
+    /// Keys/values of source nodes `[N_src, d]` (done once per node, then gathered per edge).
+    pub fn project_src(&self, x_src: Tensor<2>) -> SourceKv {
+        let x = self.ln_src.forward(x_src);
+        SourceKv {
+            k: self.to_k.forward(x.clone()),
+            v: self.to_v.forward(x),
+        }
+    }
+
+    /// Updates destination nodes `x_dst` `[N, d]` from gathered source keys/values
+    /// `[N, K, H·h]`, relative-position embeddings `r` `[N, K, d]` and `mask` `[N, K]` (1 = edge).
+    pub fn forward(
+        &self,
+        x_dst: Tensor<2>,
+        k_src: Tensor<3>,
+        v_src: Tensor<3>,
+        r: Tensor<3>,
+        mask: Tensor<2>,
+    ) -> Tensor<2> {
+        let [n, k, w] = k_src.dims();
+        let (h, hd) = (self.num_heads, self.head_dim);
+        let xd = match &self.ln_dst {
+            Some(ln) => ln.forward(x_dst.clone()),
+            None => self.ln_src.forward(x_dst.clone()),
+        };
+        let r = self.ln_r.forward(r);
+        let key = (k_src + self.to_k_r.forward(r.clone())).reshape([n, k, h, hd]);
+        let val = (v_src + self.to_v_r.forward(r)).reshape([n, k, h, hd]);
+        let q = self.to_q.forward(xd.clone()).reshape([n, 1, h, hd]);
+        let scale = 1.0 / (hd as f64).sqrt();
+        let scores = (q * key).sum_dim(3).reshape([n, k, h]) * scale;
+        let m = mask.reshape([n, k, 1]);
+        let scores = scores + (m.clone() - 1.0) * 1e9;
+        let att = softmax(scores, 1) * m;
+        let att = self.attn_drop.forward(att);
+        let agg = (att.reshape([n, k, h, 1]) * val).sum_dim(1).reshape([n, w]);
+        let g = sigmoid(
+            self.to_g
+                .forward(Tensor::cat(vec![agg.clone(), xd.clone()], 1)),
+        );
+        let upd = agg.clone() + g * (self.to_s.forward(xd) - agg);
+        let x = x_dst + self.ln_post.forward(self.to_out.forward(upd));
+        let ff = self.ff2.forward(
+            self.ff_drop
+                .forward(relu(self.ff1.forward(self.ff_pre.forward(x.clone())))),
+        );
+        x.clone() + self.ff_post.forward(ff)
+    }
+}

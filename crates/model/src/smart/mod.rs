@@ -1,0 +1,413 @@
+//! The SMART decoder (smart.md §4): map encoder, agent token/motion embedding, per block
+//! temporal → map→agent → agent↔agent attention, next-token head.
+//!
+//! **Graph layout (why dense):** instead of SMART's radius edge lists with scatter-softmax, every
+//! destination node gets a fixed number of source *slots* with a 0/1 mask: the temporal graph is
+//! banded (the `time_span` previous token steps of the same agent), map→agent and agent↔agent
+//! keep the nearest-K sources inside the radius (neighbour lists are built on the CPU in
+//! [`crate::graph`]). That turns every attention into plain batched element-wise products and a
+//! softmax over the slot axis, which Burn's CPU backends run far faster than gathers + scatter
+//! sums over ragged edge lists, costs the same FLOPs per real edge, and makes the temporal
+//! key/value cache of rollouts a simple stack of the last `time_span` steps. Radii and caps are in
+//! [`SmartConfig`]; nodes beyond the cap are the farthest ones, which SMART would keep.
+
+pub mod layers;
+
+use crate::config::{AGENT_TYPES, MAP_SHAPE_POINTS, SmartConfig};
+use burn::module::Module;
+use burn::nn::Embedding;
+use burn::tensor::{Device, Int, Tensor};
+use layers::{AttentionLayer, FourierEmbedding, MlpEmbedding, MlpLayer, SourceKv, embedding};
+
+/// Inputs per token feature (last-frame box contour, 4 corners × 2).
+pub const TOKEN_FEATURES: usize = 8;
+
+/// Dense neighbour slots of `n` destination nodes: source indices (`n·k`, into the source node
+/// tensor; anything where masked), `mask` `[n, k]` and relative features `rel` `[n, k, c]`.
+#[derive(Debug, Clone)]
+pub struct Slots {
+    pub idx: Tensor<1, Int>,
+    pub mask: Tensor<2>,
+    pub rel: Tensor<3>,
+}
+
+impl Slots {
+    pub fn k(&self) -> usize {
+        self.mask.dims()[1]
+    }
+}
+
+/// Map tokens of the batch, flattened over scenes.
+#[derive(Debug, Clone)]
+pub struct MapInput {
+    /// `[M, 2·MAP_SHAPE_POINTS]` shape points in the token's own frame.
+    pub shape: Tensor<2>,
+    /// `[M]` token kind.
+    pub kind: Tensor<1, Int>,
+    /// Map↔map neighbours (features: distance, bearing, relative heading).
+    pub nbr: Slots,
+}
+
+/// Agent nodes (one per agent and token step in training; one per agent in a rollout step).
+#[derive(Debug, Clone)]
+pub struct AgentInput {
+    /// `[N]` index into the stacked token tables: `table · V + token`.
+    pub token: Tensor<1, Int>,
+    /// `[N]` agent type row (0 vehicle, 1 pedestrian, 2 cyclist).
+    pub agent_type: Tensor<1, Int>,
+    /// `[N, 3]` length, width, height.
+    pub size: Tensor<2>,
+    /// `[N, 2]` motion feature: |Δp| and its bearing relative to the heading.
+    pub motion: Tensor<2>,
+    /// Temporal slots (offset o = 1..=time_span; features add Δt). In a rollout step `idx` is
+    /// unused: sources come from the key/value cache.
+    pub temporal: Slots,
+    /// Map→agent slots (indices into the map tokens).
+    pub map: Slots,
+    /// Agent↔agent slots (indices into these same nodes).
+    pub agent: Slots,
+}
+
+/// One agent block: temporal, map→agent and agent↔agent attention.
+#[derive(Module, Debug)]
+pub struct AgentBlock {
+    temporal: AttentionLayer,
+    map: AttentionLayer,
+    agent: AttentionLayer,
+}
+
+/// The SMART decoder.
+#[derive(Module, Debug)]
+pub struct Smart {
+    map_token: MlpEmbedding,
+    map_kind: Embedding,
+    map_rel: FourierEmbedding,
+    map_layers: Vec<AttentionLayer>,
+    token_emb: Vec<MlpEmbedding>,
+    type_emb: Embedding,
+    shape_emb: MlpLayer,
+    motion_emb: FourierEmbedding,
+    fusion: MlpEmbedding,
+    temporal_rel: FourierEmbedding,
+    pl2a_rel: FourierEmbedding,
+    a2a_rel: FourierEmbedding,
+    blocks: Vec<AgentBlock>,
+    head: MlpLayer,
+}
+
+/// Per-rollout state of [`Smart::step`]: map features, map keys/values per block and the
+/// temporal keys/values of the last `time_span` token steps per block.
+#[derive(Debug, Clone)]
+pub struct StepCache {
+    map_kv: Vec<SourceKv>,
+    temporal: Vec<Vec<SourceKv>>,
+    span: usize,
+}
+
+impl StepCache {
+    /// Token steps already run.
+    pub fn steps(&self) -> usize {
+        self.temporal.first().map_or(0, Vec::len)
+    }
+}
+
+impl Smart {
+    pub fn new(cfg: &SmartConfig, device: &Device) -> Self {
+        let d = cfg.d_model;
+        let f = cfg.fourier_bands;
+        let att = |bip: bool| {
+            AttentionLayer::new(d, cfg.num_heads, cfg.head_dim, cfg.dropout, bip, device)
+        };
+        Smart {
+            map_token: MlpEmbedding::new(2 * MAP_SHAPE_POINTS, d, device),
+            map_kind: embedding(cfg.map_kinds, d, device),
+            map_rel: FourierEmbedding::new(3, d, f, device),
+            map_layers: (0..cfg.map_layers).map(|_| att(false)).collect(),
+            token_emb: (0..cfg.token_tables)
+                .map(|_| MlpEmbedding::new(TOKEN_FEATURES, d, device))
+                .collect(),
+            type_emb: embedding(AGENT_TYPES, d, device),
+            shape_emb: MlpLayer::new(3, d, d, device),
+            motion_emb: FourierEmbedding::new(2, d, f, device),
+            fusion: MlpEmbedding::new(2 * d, d, device),
+            temporal_rel: FourierEmbedding::new(4, d, f, device),
+            pl2a_rel: FourierEmbedding::new(3, d, f, device),
+            a2a_rel: FourierEmbedding::new(3, d, f, device),
+            blocks: (0..cfg.agent_layers)
+                .map(|_| AgentBlock {
+                    temporal: att(false),
+                    map: att(true),
+                    agent: att(false),
+                })
+                .collect(),
+            head: MlpLayer::new(d, d, cfg.vocab_size, device),
+        }
+    }
+
+    /// Map token features `[M, d]` after the map encoder (once per scenario).
+    pub fn encode_map(&self, map: &MapInput) -> Tensor<2> {
+        let cat = embed_rows(&self.map_kind, map.kind.clone());
+        let mut x = self.map_token.forward(map.shape.clone()) + cat;
+        let m = x.dims()[0];
+        let k = map.nbr.k();
+        let r = self.map_rel.forward3(map.nbr.rel.clone());
+        for layer in &self.map_layers {
+            let (ks, vs) = layer.project_src(x.clone()).gather(&map.nbr.idx, m, k);
+            x = layer.forward(x, ks, vs, r.clone(), map.nbr.mask.clone());
+        }
+        x
+    }
+
+    /// Stacked token embedding tables `[tables·V, d]` from per-token features `[V, 8]`.
+    pub fn token_table(&self, token_features: Tensor<2>) -> Tensor<2> {
+        Tensor::cat(
+            self.token_emb
+                .iter()
+                .map(|e| e.forward(token_features.clone()))
+                .collect(),
+            0,
+        )
+    }
+
+    fn embed_agents(&self, table: &Tensor<2>, a: &AgentInput) -> Tensor<2> {
+        let tok = table.clone().select(0, a.token.clone());
+        let cat = embed_rows(&self.type_emb, a.agent_type.clone())
+            + self.shape_emb.forward(a.size.clone());
+        let motion = self.motion_emb.forward(a.motion.clone(), Some(cat));
+        self.fusion.forward(Tensor::cat(vec![tok, motion], 1))
+    }
+
+    /// Teacher-forced logits `[N, V]` for every agent node.
+    pub fn forward(
+        &self,
+        map_feat: Tensor<2>,
+        token_table: &Tensor<2>,
+        a: &AgentInput,
+    ) -> Tensor<2> {
+        let mut x = self.embed_agents(token_table, a);
+        let n = x.dims()[0];
+        let (kt, km, ka) = (a.temporal.k(), a.map.k(), a.agent.k());
+        let rt = self.temporal_rel.forward3(a.temporal.rel.clone());
+        let rm = self.pl2a_rel.forward3(a.map.rel.clone());
+        let ra = self.a2a_rel.forward3(a.agent.rel.clone());
+        for b in &self.blocks {
+            let (ks, vs) = b
+                .temporal
+                .project_src(x.clone())
+                .gather(&a.temporal.idx, n, kt);
+            x = b
+                .temporal
+                .forward(x, ks, vs, rt.clone(), a.temporal.mask.clone());
+            let (ks, vs) = b
+                .map
+                .project_src(map_feat.clone())
+                .gather(&a.map.idx, n, km);
+            x = b.map.forward(x, ks, vs, rm.clone(), a.map.mask.clone());
+            let (ks, vs) = b.agent.project_src(x.clone()).gather(&a.agent.idx, n, ka);
+            x = b.agent.forward(x, ks, vs, ra.clone(), a.agent.mask.clone());
+        }
+        self.head.forward(x)
+    }
+
+    /// Starts a rollout: caches the map keys/values of every block.
+    pub fn begin_steps(&self, map_feat: Tensor<2>, span: usize) -> StepCache {
+        StepCache {
+            map_kv: self
+                .blocks
+                .iter()
+                .map(|b| b.map.project_src(map_feat.clone()))
+                .collect(),
+            temporal: vec![Vec::new(); self.blocks.len()],
+            span,
+        }
+    }
+
+    /// Runs only the newest token step (one node per agent, `a.temporal.idx` ignored: slot o
+    /// reads the cached keys/values of step `t − o`) and returns its logits `[N, V]`.
+    pub fn step(
+        &self,
+        cache: &mut StepCache,
+        token_table: &Tensor<2>,
+        a: &AgentInput,
+    ) -> Tensor<2> {
+        let mut x = self.embed_agents(token_table, a);
+        let n = x.dims()[0];
+        let (km, ka) = (a.map.k(), a.agent.k());
+        let kt = a.temporal.k();
+        let rt = self.temporal_rel.forward3(a.temporal.rel.clone());
+        let rm = self.pl2a_rel.forward3(a.map.rel.clone());
+        let ra = self.a2a_rel.forward3(a.agent.rel.clone());
+        let device = x.device();
+        for (l, b) in self.blocks.iter().enumerate() {
+            let kv_new = b.temporal.project_src(x.clone());
+            let hist = &mut cache.temporal[l];
+            let w = kv_new.k.dims()[1];
+            let (mut ks, mut vs) = (Vec::with_capacity(kt), Vec::with_capacity(kt));
+            for o in 1..=kt {
+                match hist.len().checked_sub(o).map(|i| &hist[i]) {
+                    Some(kv) => {
+                        ks.push(kv.k.clone());
+                        vs.push(kv.v.clone());
+                    }
+                    None => {
+                        ks.push(Tensor::zeros([n, w], &device));
+                        vs.push(Tensor::zeros([n, w], &device));
+                    }
+                }
+            }
+            hist.push(kv_new);
+            if hist.len() > cache.span {
+                hist.remove(0);
+            }
+            x = b.temporal.forward(
+                x,
+                Tensor::stack(ks, 1),
+                Tensor::stack(vs, 1),
+                rt.clone(),
+                a.temporal.mask.clone(),
+            );
+            let (ks, vs) = cache.map_kv[l].gather(&a.map.idx, n, km);
+            x = b.map.forward(x, ks, vs, rm.clone(), a.map.mask.clone());
+            let (ks, vs) = b.agent.project_src(x.clone()).gather(&a.agent.idx, n, ka);
+            x = b.agent.forward(x, ks, vs, ra.clone(), a.agent.mask.clone());
+        }
+        self.head.forward(x)
+    }
+}
+
+fn embed_rows(e: &Embedding, idx: Tensor<1, Int>) -> Tensor<2> {
+    e.weight.val().select(0, idx)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::default_device;
+    use crate::batch::{SceneSample, build_batch, token_features};
+    use crate::testdata::freeway;
+    use burn::tensor::Tolerance;
+    use rand_chacha::ChaCha8Rng;
+    use stopgo_core::tokenizer::{
+        MapTokenConfig, MotionVocab, VocabConfig, tokenize_agents, tokenize_map, vehicle_agents,
+    };
+
+    fn count(cfg: &SmartConfig) -> usize {
+        Smart::new(cfg, &default_device().expect("backend")).num_params()
+    }
+
+    #[test]
+    fn smart_tiny_matches_the_analytic_7001024() {
+        // smart.md §4.8: SMART-tiny (d 128, V 2048, 3 token tables, 19 map category rows).
+        assert_eq!(count(&SmartConfig::smart_tiny_7m()), 7_001_024);
+    }
+
+    #[test]
+    fn paper_config_has_about_8m_parameters() {
+        let n = count(&SmartConfig::paper());
+        println!("paper config: {n} parameters");
+        assert!((7_500_000..=8_500_000).contains(&n), "{n}");
+        // 6,802,880 (V 512, smart.md §4.8) + one agent block 843,904 + one map layer 281,216,
+        // with 9 map-kind rows instead of 19 (−1,280).
+        assert_eq!(n, 7_926_720);
+    }
+
+    #[test]
+    fn nano_is_about_1m_and_tiny_is_between() {
+        let nano = count(&SmartConfig::nano());
+        let tiny = count(&SmartConfig::tiny());
+        println!("nano {nano}, tiny {tiny}");
+        assert!((900_000..=1_200_000).contains(&nano), "{nano}");
+        assert!(tiny < count(&SmartConfig::paper()));
+    }
+
+    /// Small vocabulary + two tokenized synthetic scenes.
+    pub(crate) fn samples(n: usize, vocab_size: usize) -> (MotionVocab, Vec<SceneSample>) {
+        let scenarios: Vec<_> = (0..n as u64).map(|s| freeway(s, 3, 3)).collect();
+        let vocab = MotionVocab::build(
+            &scenarios,
+            &VocabConfig {
+                size: vocab_size,
+                ..VocabConfig::default()
+            },
+        )
+        .expect("vocab");
+        let samples = scenarios
+            .iter()
+            .map(|s| {
+                let agents = vehicle_agents(s);
+                SceneSample::from_tokens(
+                    &tokenize_agents(s, &vocab, &agents),
+                    &tokenize_map(s, &MapTokenConfig::default()),
+                )
+            })
+            .collect();
+        (vocab, samples)
+    }
+
+    #[test]
+    fn cached_steps_reproduce_the_full_forward() {
+        let device = default_device().expect("backend");
+        let (vocab, samples) = samples(1, 64);
+        let mut cfg = SmartConfig::tiny();
+        cfg.vocab_size = vocab.len();
+        let model = Smart::new(&cfg, &device);
+        let table = model.token_table(token_features(&vocab, &device));
+        let b = build_batch::<ChaCha8Rng>(&[&samples[0]], &cfg, None, &device);
+        let full = model.forward(model.encode_map(&b.map), &table, &b.agents);
+        let s = &samples[0];
+        let agents = s.agents.len();
+        let steps = s.num_tokens() - 1;
+        let mut cache = model.begin_steps(model.encode_map(&b.map), cfg.time_span);
+        // Re-slice the batch per step: node (a, t) is row a·steps + t.
+        for t in 0..steps {
+            let rows: Vec<i64> = (0..agents).map(|a| (a * steps + t) as i64).collect();
+            let sel = Tensor::<1, Int>::from_data(
+                burn::tensor::TensorData::new(rows.clone(), [agents]),
+                &device,
+            );
+            let slot_rows = |sl: &Slots, remap: Option<usize>| {
+                let k = sl.k();
+                let mut idx = Vec::new();
+                let all: Vec<i64> = sl
+                    .idx
+                    .clone()
+                    .into_data()
+                    .convert::<i64>()
+                    .try_to_vec()
+                    .expect("ints");
+                for &r in &rows {
+                    for j in 0..k {
+                        let v = all[r as usize * k + j];
+                        idx.push(match remap {
+                            // agent↔agent sources are node a'·steps + t → a'
+                            Some(st) => v / st as i64,
+                            None => v,
+                        });
+                    }
+                }
+                Slots {
+                    idx: Tensor::from_data(
+                        burn::tensor::TensorData::new(idx, [agents * k]),
+                        &device,
+                    ),
+                    mask: sl.mask.clone().select(0, sel.clone()),
+                    rel: sl.rel.clone().select(0, sel.clone()),
+                }
+            };
+            let a = &b.agents;
+            let input = AgentInput {
+                token: a.token.clone().select(0, sel.clone()),
+                agent_type: a.agent_type.clone().select(0, sel.clone()),
+                size: a.size.clone().select(0, sel.clone()),
+                motion: a.motion.clone().select(0, sel.clone()),
+                temporal: slot_rows(&a.temporal, None),
+                map: slot_rows(&a.map, None),
+                agent: slot_rows(&a.agent, Some(steps)),
+            };
+            let got = model.step(&mut cache, &table, &input);
+            let want = full.clone().select(0, sel);
+            got.into_data()
+                .assert_approx_eq::<f32>(&want.into_data(), Tolerance::absolute(1e-4));
+        }
+    }
+}

@@ -1,0 +1,96 @@
+//! Small synthetic freeway scenarios for tests and benchmarks: straight lanes along +x with
+//! road edges, vehicles at 25–35 m/s keeping a headway, some of them slowing down or
+//! accelerating gently; 91 steps at 10 Hz, current index 10.
+
+use glam::{DVec3, Vec2, Vec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use stopgo_core::scenario::{
+    Lane, LaneType, MapFeature, MapFeatureKind, ObjectState, ObjectType, RoadEdge, RoadEdgeType,
+    Scenario, SensorExtras, Track,
+};
+
+/// Lane spacing, metres.
+pub const LANE_WIDTH: f64 = 3.6;
+
+/// A freeway scene with `lanes` lanes and `vehicles_per_lane` vehicles per lane, seeded.
+pub fn freeway(seed: u64, lanes: usize, vehicles_per_lane: usize) -> Scenario {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let steps = 91;
+    let mut tracks = Vec::new();
+    for l in 0..lanes {
+        let y = l as f64 * LANE_WIDTH;
+        let mut x = rng.random_range(0.0..30.0);
+        for _ in 0..vehicles_per_lane {
+            let v0: f64 = rng.random_range(25.0..35.0);
+            let accel: f64 = rng.random_range(-1.0..0.6);
+            let length: f32 = rng.random_range(4.2..5.2);
+            let states = (0..steps)
+                .map(|t| {
+                    let s = t as f64 * 0.1;
+                    let v = (v0 + accel * s).max(5.0);
+                    let pos = x + v0 * s + 0.5 * accel * s * s;
+                    ObjectState {
+                        center: DVec3::new(pos, y, 0.8),
+                        size: Vec3::new(length, 1.9, 1.6),
+                        heading: 0.0,
+                        velocity: Vec2::new(v as f32, 0.0),
+                        valid: true,
+                        present: Default::default(),
+                    }
+                })
+                .collect();
+            tracks.push(Track {
+                id: tracks.len() as i32,
+                object_type: ObjectType::Vehicle,
+                states,
+            });
+            x += v0 * rng.random_range(1.2..2.2) + 5.0;
+        }
+    }
+    // The road covers every vehicle's path with 60 m to spare at both ends.
+    let xs = tracks
+        .iter()
+        .flat_map(|t: &Track| t.states.iter().map(|s| s.center.x));
+    let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+        (a.min(x), b.max(x))
+    });
+    let (start, end) = ((lo - 60.0).floor(), (hi + 60.0).ceil());
+    let line = |y: f64| {
+        let n = ((end - start) / 10.0).ceil() as usize;
+        (0..=n)
+            .map(|i| DVec3::new(start + 10.0 * i as f64, y, 0.0))
+            .collect::<Vec<_>>()
+    };
+    let mut map_features = Vec::new();
+    for l in 0..lanes {
+        map_features.push(MapFeature {
+            id: l as i64,
+            kind: MapFeatureKind::Lane(Lane::new(LaneType::Freeway, line(l as f64 * LANE_WIDTH))),
+        });
+    }
+    for (i, y) in [-0.5 * LANE_WIDTH, (lanes as f64 - 0.5) * LANE_WIDTH]
+        .into_iter()
+        .enumerate()
+    {
+        map_features.push(MapFeature {
+            id: 100 + i as i64,
+            kind: MapFeatureKind::RoadEdge(RoadEdge {
+                edge_type: Some(RoadEdgeType::Boundary),
+                polyline: line(y),
+            }),
+        });
+    }
+    Scenario {
+        id: format!("synthetic-freeway-{seed}"),
+        timestamps: (0..steps).map(|t| t as f64 * 0.1).collect(),
+        current_index: 10,
+        tracks,
+        dynamic_map_states: vec![Vec::new(); steps],
+        map_features,
+        sdc_track_index: Some(0),
+        objects_of_interest: Vec::new(),
+        tracks_to_predict: Vec::new(),
+        sensors: SensorExtras::default(),
+    }
+}

@@ -1,0 +1,538 @@
+//! Teacher-forced training (smart.md §5): AdamW, per-step cosine schedule, global gradient-norm
+//! clipping, seeded everything, and checkpoints from which training resumes bit-identically.
+//!
+//! Determinism: the model is initialised after `device.seed(seed)`; the scene order of epoch e
+//! is a ChaCha8 shuffle seeded by (seed, e); history-node dropout and the backend RNG (dropout)
+//! are re-seeded from (seed, step) before every step. A checkpoint stores parameters, AdamW
+//! moments and the step counter, so step s after a resume sees exactly what it would have seen.
+
+use crate::batch::{Batch, SceneSample, build_batch, token_features};
+use crate::bundle::{Bundle, BundleError, BundleMeta, load_model, model_bytes, write_atomic};
+use crate::config::SmartConfig;
+use crate::loss::{Loss, ScalarExt, token_accuracy};
+use crate::smart::Smart;
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Bytes, Device, Tensor};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab};
+
+/// Optimisation settings (CAT-K BC pre-training defaults, smart.md §5.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    pub loss: Loss,
+    pub lr: f64,
+    /// Final learning rate as a fraction of `lr` (cosine, no warm-up).
+    pub min_lr_ratio: f64,
+    pub weight_decay: f32,
+    /// Global L2 norm the gradients are clipped to.
+    pub grad_clip: f64,
+    /// Scenes per optimizer step.
+    pub batch_size: usize,
+    pub epochs: usize,
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            loss: Loss::LabelSmoothing { epsilon: 0.1 },
+            lr: 5e-4,
+            min_lr_ratio: 0.01,
+            weight_decay: 0.01,
+            grad_clip: 0.5,
+            batch_size: 8,
+            epochs: 32,
+            seed: 817,
+        }
+    }
+}
+
+/// Progress counters saved with a checkpoint.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Optimizer steps done.
+    pub step: u64,
+    /// Steps per epoch for the training set the run started with.
+    pub steps_per_epoch: u64,
+}
+
+/// Statistics of one step or one evaluation pass.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepStats {
+    pub loss: f64,
+    pub correct: f64,
+    pub counted: f64,
+    pub scenes: usize,
+}
+
+impl StepStats {
+    pub fn accuracy(&self) -> f64 {
+        if self.counted > 0.0 {
+            self.correct / self.counted
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Model, optimizer and schedule.
+pub struct Trainer {
+    pub model: Smart,
+    pub optim: ModuleOptimizer,
+    pub model_cfg: SmartConfig,
+    pub cfg: TrainConfig,
+    pub state: TrainState,
+    pub vocab: MotionVocab,
+    pub map_tokens: MapTokenConfig,
+    /// Autodiff device the model trains on.
+    pub device: Device,
+    token_feats: Tensor<2>,
+}
+
+fn mix(seed: u64, a: u64) -> u64 {
+    // splitmix64 of (seed, a): independent streams per epoch / step.
+    let mut z = seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+struct SquaredNorm<'a> {
+    grads: &'a GradientsParams,
+    sum: Option<Tensor<1>>,
+}
+
+impl ModuleVisitor for SquaredNorm<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.grads.get::<D>(param.id) {
+            let s = g.square().sum();
+            self.sum = Some(match self.sum.take() {
+                Some(acc) => acc + s,
+                None => s,
+            });
+        }
+    }
+}
+
+struct ScaleGrads<'a> {
+    grads: &'a mut GradientsParams,
+    factor: f64,
+}
+
+impl ModuleVisitor for ScaleGrads<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.grads.remove::<D>(param.id) {
+            self.grads.register(param.id, g * self.factor);
+        }
+    }
+}
+
+/// Clips gradients to a global L2 norm (what PyTorch Lightning's `gradient_clip_val` does);
+/// returns the norm before clipping.
+pub fn clip_global_norm(model: &Smart, grads: &mut GradientsParams, max_norm: f64) -> f64 {
+    let mut v = SquaredNorm { grads, sum: None };
+    model.visit(&mut v);
+    let norm = v.sum.map_or(0.0, |s| s.into_scalar_f64().sqrt());
+    if norm > max_norm && norm.is_finite() {
+        let mut s = ScaleGrads {
+            grads,
+            factor: max_norm / (norm + 1e-6),
+        };
+        model.visit(&mut s);
+    }
+    norm
+}
+
+/// Checkpoint files besides the bundle ones.
+pub const OPTIM_FILE: &str = "optim.bpk";
+pub const STATE_FILE: &str = "train_state.json";
+pub const TRAIN_CONFIG_FILE: &str = "train_config.json";
+
+impl Trainer {
+    /// A fresh model (initialised from `cfg.seed`) on the autodiff version of `device`.
+    pub fn new(
+        model_cfg: SmartConfig,
+        cfg: TrainConfig,
+        vocab: MotionVocab,
+        map_tokens: MapTokenConfig,
+        device: &Device,
+    ) -> Self {
+        let device = device.clone().autodiff();
+        device.seed(cfg.seed);
+        let model = Smart::new(&model_cfg, &device);
+        Self::with_model(model, model_cfg, cfg, vocab, map_tokens, device)
+    }
+
+    fn with_model(
+        model: Smart,
+        model_cfg: SmartConfig,
+        cfg: TrainConfig,
+        vocab: MotionVocab,
+        map_tokens: MapTokenConfig,
+        device: Device,
+    ) -> Self {
+        let optim = AdamWConfig::new()
+            .with_weight_decay(cfg.weight_decay)
+            .init();
+        let token_feats = token_features(&vocab, &device);
+        Trainer {
+            model,
+            optim,
+            model_cfg,
+            cfg,
+            state: TrainState::default(),
+            vocab,
+            map_tokens,
+            device,
+            token_feats,
+        }
+    }
+
+    /// Learning rate at `step` of `total` (cosine from `lr` to `lr · min_lr_ratio`).
+    pub fn lr_at(&self, step: u64, total: u64) -> f64 {
+        let hi = self.cfg.lr;
+        let lo = hi * self.cfg.min_lr_ratio;
+        let u = if total == 0 {
+            0.0
+        } else {
+            (step as f64 / total as f64).min(1.0)
+        };
+        lo + (hi - lo) * 0.5 * (1.0 + (std::f64::consts::PI * u).cos())
+    }
+
+    /// Total optimizer steps of the run.
+    pub fn total_steps(&self) -> u64 {
+        self.state.steps_per_epoch * self.cfg.epochs as u64
+    }
+
+    /// Scene indices of the batch used at `step` (epoch shuffles seeded by (seed, epoch)).
+    pub fn batch_indices(&self, step: u64, n_train: usize) -> Vec<usize> {
+        let spe = self.state.steps_per_epoch.max(1);
+        let epoch = step / spe;
+        let within = (step % spe) as usize;
+        let mut order: Vec<usize> = (0..n_train).collect();
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(self.cfg.seed, epoch)));
+        let bs = self.cfg.batch_size.max(1);
+        order.into_iter().skip(within * bs).take(bs).collect()
+    }
+
+    /// Steps per epoch for `n_train` scenes.
+    pub fn steps_for(&self, n_train: usize) -> u64 {
+        n_train.div_ceil(self.cfg.batch_size.max(1)) as u64
+    }
+
+    /// One optimizer step on the scenes chosen for the current step.
+    pub fn train_step(&mut self, train: &[SceneSample]) -> StepStats {
+        if self.state.steps_per_epoch == 0 {
+            self.state.steps_per_epoch = self.steps_for(train.len());
+        }
+        let step = self.state.step;
+        let idx = self.batch_indices(step, train.len());
+        let scenes: Vec<&SceneSample> = idx.iter().map(|&i| &train[i]).collect();
+        let step_seed = mix(self.cfg.seed ^ 0x5EED, step);
+        self.device.seed(step_seed);
+        let mut rng = ChaCha8Rng::seed_from_u64(step_seed);
+        let batch = build_batch(&scenes, &self.model_cfg, Some(&mut rng), &self.device);
+        let lr = self.lr_at(step, self.total_steps());
+        let stats = self.step_on(&batch, lr);
+        self.state.step += 1;
+        stats
+    }
+
+    /// Forward, backward, clip and AdamW update on one batch.
+    pub fn step_on(&mut self, batch: &Batch, lr: f64) -> StepStats {
+        let table = self.model.token_table(self.token_feats.clone());
+        let map_feat = self.model.encode_map(&batch.map);
+        let logits = self.model.forward(map_feat, &table, &batch.agents);
+        let (correct, counted) = token_accuracy(
+            logits.clone().detach(),
+            batch.targets.clone(),
+            batch.mask.clone(),
+        );
+        let loss = self
+            .cfg
+            .loss
+            .masked_mean(logits, batch.targets.clone(), batch.mask.clone());
+        let loss_value = loss.clone().detach().into_scalar_f64();
+        let mut grads = GradientsParams::from_grads(loss.backward(), &self.model);
+        clip_global_norm(&self.model, &mut grads, self.cfg.grad_clip);
+        let model = self.model.clone();
+        self.model = self.optim.step(lr, model, grads);
+        StepStats {
+            loss: loss_value,
+            correct,
+            counted,
+            scenes: batch.scenes,
+        }
+    }
+
+    /// Loss and accuracy over `scenes` without gradients (batches of `batch_size`).
+    pub fn evaluate(&self, scenes: &[SceneSample]) -> StepStats {
+        let model = self.model.valid();
+        let device = self.device.clone().without_autodiff();
+        let feats = token_features(&self.vocab, &device);
+        let table = model.token_table(feats);
+        let mut total = StepStats::default();
+        let mut weighted = 0.0;
+        for chunk in scenes.chunks(self.cfg.batch_size.max(1)) {
+            let refs: Vec<&SceneSample> = chunk.iter().collect();
+            let b = build_batch::<ChaCha8Rng>(&refs, &self.model_cfg, None, &device);
+            let map_feat = model.encode_map(&b.map);
+            let logits = model.forward(map_feat, &table, &b.agents);
+            let (c, n) = token_accuracy(logits.clone(), b.targets.clone(), b.mask.clone());
+            let l = self
+                .cfg
+                .loss
+                .masked_mean(logits, b.targets, b.mask)
+                .into_scalar_f64();
+            weighted += l * n;
+            total.correct += c;
+            total.counted += n;
+            total.scenes += chunk.len();
+        }
+        total.loss = if total.counted > 0.0 {
+            weighted / total.counted
+        } else {
+            0.0
+        };
+        total
+    }
+
+    /// The inference bundle of the current parameters.
+    pub fn bundle(&self) -> Bundle {
+        Bundle {
+            meta: BundleMeta {
+                model: self.model_cfg.clone(),
+                map_tokens: self.map_tokens.clone(),
+                loss: self.cfg.loss.name().into(),
+                steps: self.state.step,
+                precision: "f32".into(),
+            },
+            vocab: self.vocab.clone(),
+            model: self.model.valid(),
+        }
+    }
+
+    /// Writes a checkpoint directory atomically: files go to `DIR.tmp`, then the directory is
+    /// swapped in (the previous one survives as `DIR.old` until the swap is done).
+    pub fn save_checkpoint(&self, dir: &Path) -> Result<(), BundleError> {
+        let tmp = dir.with_extension("tmp");
+        let old = dir.with_extension("old");
+        let io = |p: &Path| {
+            let p = p.display().to_string();
+            move |source| BundleError::Io { path: p, source }
+        };
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+        }
+        self.bundle().save(&tmp, false)?;
+        let fmt = |p: &Path, e: String| BundleError::Format {
+            path: p.display().to_string(),
+            reason: e,
+        };
+        let optim = self
+            .optim
+            .into_bytes()
+            .map_err(|e| fmt(&tmp, e.to_string()))?;
+        write_atomic(&tmp.join(OPTIM_FILE), &optim)?;
+        let state =
+            serde_json::to_string_pretty(&self.state).map_err(|e| fmt(&tmp, e.to_string()))?;
+        write_atomic(&tmp.join(STATE_FILE), state.as_bytes())?;
+        let tc = serde_json::to_string_pretty(&self.cfg).map_err(|e| fmt(&tmp, e.to_string()))?;
+        write_atomic(&tmp.join(TRAIN_CONFIG_FILE), tc.as_bytes())?;
+        if dir.exists() {
+            if old.exists() {
+                std::fs::remove_dir_all(&old).map_err(io(&old))?;
+            }
+            std::fs::rename(dir, &old).map_err(io(dir))?;
+        }
+        std::fs::rename(&tmp, dir).map_err(io(&tmp))?;
+        if old.exists() {
+            std::fs::remove_dir_all(&old).map_err(io(&old))?;
+        }
+        Ok(())
+    }
+
+    /// Resumes from a checkpoint written by [`Trainer::save_checkpoint`] (falls back to
+    /// `DIR.old` if a crash interrupted the swap).
+    pub fn load_checkpoint(dir: &Path, device: &Device) -> Result<Self, BundleError> {
+        let dir = if dir.exists() {
+            dir.to_path_buf()
+        } else {
+            dir.with_extension("old")
+        };
+        let device = device.clone().autodiff();
+        let read = |name: &str| {
+            let p = dir.join(name);
+            std::fs::read(&p).map_err(|source| BundleError::Io {
+                path: p.display().to_string(),
+                source,
+            })
+        };
+        let fmt = |name: &str, e: String| BundleError::Format {
+            path: dir.join(name).display().to_string(),
+            reason: e,
+        };
+        let meta_bytes = read(crate::bundle::CONFIG_FILE)?;
+        let meta: BundleMeta = serde_json::from_slice(&meta_bytes)
+            .map_err(|e| fmt(crate::bundle::CONFIG_FILE, e.to_string()))?;
+        let cfg: TrainConfig = serde_json::from_slice(&read(TRAIN_CONFIG_FILE)?)
+            .map_err(|e| fmt(TRAIN_CONFIG_FILE, e.to_string()))?;
+        let state: TrainState = serde_json::from_slice(&read(STATE_FILE)?)
+            .map_err(|e| fmt(STATE_FILE, e.to_string()))?;
+        let vocab = MotionVocab::load(dir.join(crate::bundle::VOCAB_FILE))?;
+        let model = load_model(
+            &meta.model,
+            read(crate::bundle::MODEL_FILE)?,
+            &device,
+            &dir.join(crate::bundle::MODEL_FILE),
+        )?
+        .train();
+        let mut t = Self::with_model(model, meta.model, cfg, vocab, meta.map_tokens, device);
+        t.optim = t
+            .optim
+            .from_bytes(Bytes::from_bytes_vec(read(OPTIM_FILE)?))
+            .map_err(|e| fmt(OPTIM_FILE, e.to_string()))?;
+        t.state = state;
+        Ok(t)
+    }
+
+    /// Parameter bytes (for bit-identity checks).
+    pub fn parameter_bytes(&self) -> Vec<u8> {
+        model_bytes(&self.model, false, Path::new("<memory>")).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::default_device;
+    use crate::testdata::freeway;
+    use stopgo_core::tokenizer::VocabConfig;
+
+    fn data(n: usize, vocab: usize) -> (MotionVocab, Vec<SceneSample>) {
+        let sc: Vec<_> = (0..n as u64).map(|s| freeway(s, 2, 3)).collect();
+        let vocab = MotionVocab::build(
+            &sc,
+            &VocabConfig {
+                size: vocab,
+                ..VocabConfig::default()
+            },
+        )
+        .expect("vocab");
+        let m = MapTokenConfig::default();
+        let s = sc
+            .iter()
+            .map(|s| SceneSample::from_scenario(s, &vocab, &m))
+            .collect();
+        (vocab, s)
+    }
+
+    #[test]
+    fn overfits_eight_scenarios() {
+        let (vocab, scenes) = data(8, 128);
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        cfg.dropout = 0.0;
+        cfg.hist_drop_prob = 0.0;
+        let tc = TrainConfig {
+            loss: Loss::Ce,
+            lr: 3e-3,
+            min_lr_ratio: 0.1,
+            batch_size: 8,
+            epochs: 120,
+            ..TrainConfig::default()
+        };
+        let device = default_device().expect("backend");
+        let mut t = Trainer::new(cfg, tc, vocab, MapTokenConfig::default(), &device);
+        let first = t.train_step(&scenes);
+        let mut last = first;
+        while t.state.step < 120 {
+            last = t.train_step(&scenes);
+            if last.accuracy() > 0.97 {
+                break;
+            }
+        }
+        let eval = t.evaluate(&scenes);
+        println!(
+            "overfit: step {} loss {:.3} → {:.3}, train acc {:.3}, eval acc {:.3} over {} targets",
+            t.state.step,
+            first.loss,
+            last.loss,
+            last.accuracy(),
+            eval.accuracy(),
+            eval.counted
+        );
+        assert!(eval.counted > 100.0);
+        assert!(eval.accuracy() > 0.9, "accuracy {}", eval.accuracy());
+        assert!(last.loss < first.loss * 0.5);
+    }
+
+    #[test]
+    fn resume_continues_bit_identically() {
+        let (vocab, scenes) = data(3, 48);
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        let tc = TrainConfig {
+            batch_size: 2,
+            epochs: 3,
+            ..TrainConfig::default()
+        };
+        let device = default_device().expect("backend");
+        let mut a = Trainer::new(
+            cfg.clone(),
+            tc.clone(),
+            vocab.clone(),
+            MapTokenConfig::default(),
+            &device,
+        );
+        let la: Vec<f64> = (0..4).map(|_| a.train_step(&scenes).loss).collect();
+
+        let mut b = Trainer::new(cfg, tc, vocab, MapTokenConfig::default(), &device);
+        let mut lb: Vec<f64> = (0..2).map(|_| b.train_step(&scenes).loss).collect();
+        let dir = std::env::temp_dir().join(format!("stopgo-resume-{}", std::process::id()));
+        let ckpt = dir.join("checkpoint");
+        b.save_checkpoint(&ckpt).expect("save");
+        b.save_checkpoint(&ckpt)
+            .expect("save over an existing checkpoint");
+        drop(b);
+        let mut c = Trainer::load_checkpoint(&ckpt, &device).expect("load");
+        assert_eq!(c.state.step, 2);
+        lb.extend((0..2).map(|_| c.train_step(&scenes).loss));
+        assert_eq!(la, lb, "losses after resume differ");
+        assert!(
+            a.parameter_bytes() == c.parameter_bytes(),
+            "parameters differ"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn cosine_schedule_and_batches() {
+        let (vocab, _) = data(1, 16);
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        let device = default_device().expect("backend");
+        let mut t = Trainer::new(
+            cfg,
+            TrainConfig::default(),
+            vocab,
+            MapTokenConfig::default(),
+            &device,
+        );
+        assert!((t.lr_at(0, 100) - 5e-4).abs() < 1e-12);
+        assert!((t.lr_at(50, 100) - 0.5 * (5e-4 + 5e-6)).abs() < 1e-12);
+        assert!((t.lr_at(100, 100) - 5e-6).abs() < 1e-12);
+        t.state.steps_per_epoch = t.steps_for(20);
+        assert_eq!(t.state.steps_per_epoch, 3);
+        let mut seen: Vec<usize> = (0..3).flat_map(|s| t.batch_indices(s, 20)).collect();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..20).collect::<Vec<_>>());
+        assert_ne!(t.batch_indices(0, 20), t.batch_indices(3, 20));
+    }
+}
