@@ -35,7 +35,6 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
             "--quiet",
             "--seed",
             "3",
-            "--no-smart",
         ])
         .arg("--out")
         .arg(&out)
