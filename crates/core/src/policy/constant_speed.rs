@@ -52,15 +52,7 @@ impl Policy for ConstantSpeed {
         let start = agents
             .iter()
             .map(|&a| {
-                let track = scenario.tracks.get(a).ok_or_else(|| {
-                    Error::invalid("sim agents", format!("track index {a} out of range"))
-                })?;
-                let s = track.valid_state(now).ok_or_else(|| {
-                    Error::invalid(
-                        format!("scenario {}", scenario.id),
-                        format!("object {} is not valid at step {now}", track.id),
-                    )
-                })?;
+                let (track, s) = super::agent_at_current(scenario, a)?;
                 let v = last_velocity(track, now, &scenario.timestamps);
                 Ok((s.center, v, f64::from(s.heading)))
             })

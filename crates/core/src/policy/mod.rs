@@ -84,6 +84,26 @@ impl SimTrace {
     }
 }
 
+/// The track of sim agent `a` (a track index) and its state at the current step, or a typed
+/// error when the index is out of range or the object is not observed then.
+pub fn agent_at_current(
+    scenario: &Scenario,
+    a: usize,
+) -> Result<(&crate::scenario::Track, &crate::scenario::ObjectState), Error> {
+    let now = scenario.current_index;
+    let track = scenario
+        .tracks
+        .get(a)
+        .ok_or_else(|| Error::invalid("sim agents", format!("track index {a} out of range")))?;
+    let state = track.valid_state(now).ok_or_else(|| {
+        Error::invalid(
+            format!("scenario {}", scenario.id),
+            format!("object {} is not valid at step {now}", track.id),
+        )
+    })?;
+    Ok((track, state))
+}
+
 /// A way of driving agents (log replay, constant speed, IDM, SMART, ...).
 pub trait Policy: Sync {
     /// Short name used in reports and submissions (e.g. `idm`, `smart-ls`).

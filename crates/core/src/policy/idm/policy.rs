@@ -79,15 +79,7 @@ impl IdmPolicy {
         let mut start = Vec::with_capacity(agents.len());
         let mut length = Vec::with_capacity(agents.len());
         for &a in agents {
-            let track = scenario.tracks.get(a).ok_or_else(|| {
-                Error::invalid("sim agents", format!("track index {a} out of range"))
-            })?;
-            let st = track.valid_state(now).ok_or_else(|| {
-                Error::invalid(
-                    format!("scenario {}", scenario.id),
-                    format!("object {} is not valid at step {now}", track.id),
-                )
-            })?;
+            let (track, st) = crate::policy::agent_at_current(scenario, a)?;
             let heading = f64::from(st.heading);
             let velocity = last_velocity(track, now, &scenario.timestamps);
             let snapped = (track.object_type == ObjectType::Vehicle)
