@@ -1,24 +1,8 @@
 //! `stopgo data import-i24` → `stopgo inspect` → `stopgo data stats` on a real I-24 fixture.
 
-use std::path::PathBuf;
 use std::process::Command;
 
-fn fixture(rel: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data")
-        .join(rel);
-    if p.exists() {
-        return Some(p);
-    }
-    if std::env::var("CI").is_ok_and(|v| v == "true") {
-        panic!(
-            "fixture {} is missing (CI=true makes this a failure)",
-            p.display()
-        );
-    }
-    eprintln!("notice: fixture {} missing, skipping", p.display());
-    None
-}
+use stopgo_tests::fixture;
 
 fn stopgo(args: &[&str]) -> (bool, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_stopgo"))
