@@ -55,10 +55,9 @@ pub struct Args {
     /// Where the browser assets go.
     #[arg(long, default_value = "web/assets")]
     pub web_assets: PathBuf,
-    /// Also train and score SMART with each loss (needs the SMART trainer, `stopgo train`;
-    /// without it the demo compares the baselines only).
+    /// Skip SMART: compare constant speed and IDM only (minutes instead of about an hour).
     #[arg(long)]
-    pub smart: bool,
+    pub baselines_only: bool,
     #[arg(long)]
     pub quiet: bool,
 }
@@ -93,7 +92,8 @@ impl Plan {
             Plan {
                 // at least half an hour: 180 s blocks go to train/val/test, test needs ≥ 9 blocks
                 synth_hours: b.clamp(0.5, 100.0),
-                train_steps: Some(((400.0 * b).round() as u64).max(4)),
+                // flex trains nano at ≈ 1.3 scenes/s on 2 cores: 100 steps × 8 ≈ 10 min per loss
+                train_steps: Some(((100.0 * b).round() as u64).max(4)),
                 train_scenarios: Some(((3000.0 * b).round() as usize).max(8)),
                 epochs: 32,
                 eval_scenarios: Some(((12.0 * b).round() as usize).max(2)),
@@ -133,12 +133,6 @@ fn path_str(p: &Path) -> String {
 
 pub fn run(a: Args) -> Result<()> {
     let plan = Plan::new(&a)?;
-    if a.smart && !crate::has_subcommand("train") {
-        bail!(
-            "--smart needs the SMART trainer (`stopgo train`), which this build does not have yet \
-             (crates/model is not in the workspace build; see crates/model/pending-trainer/README.md)"
-        );
-    }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut stages = Stages::default();
     let data_dir = a.out.join("data");
@@ -173,7 +167,7 @@ pub fn run(a: Args) -> Result<()> {
         ("constant speed".into(), "cv".into()),
         ("IDM".into(), format!("idm:{}", idm_params.display())),
     ];
-    if a.smart {
+    if !a.baselines_only {
         for loss in &a.losses {
             let dir = a.out.join("models").join(format!("{loss}-{}", plan.config));
             stages.time(&format!("train SMART ({loss})"), || {
@@ -207,7 +201,7 @@ pub fn run(a: Args) -> Result<()> {
         .push(("table + report".into(), started.elapsed().as_secs_f64()));
 
     // 7. browser assets
-    if a.smart {
+    if !a.baselines_only {
         stages.time("export nano + web assets", || {
             export_web(&a, &plan, &data_dir, &test, &idm_params)
         })?;
@@ -823,7 +817,8 @@ fn export_web(
         "--checkpoint".into(),
         path_str(&nano.join("model")),
         "--out".into(),
-        path_str(&a.web_assets),
+        path_str(&a.web_assets.join("smart")),
+        "--half".into(),
     ])
 }
 
@@ -872,7 +867,7 @@ mod tests {
             rollouts: 32,
             seed: 1,
             web_assets: "w".into(),
-            smart: true,
+            baselines_only: false,
             quiet: true,
         };
         let p1 = Plan::new(&a).unwrap();

@@ -6,12 +6,14 @@ mod data;
 mod data_synth;
 mod demo;
 mod eval;
+mod export;
 mod inspect;
 mod plots;
 mod progress;
 mod rollout;
 mod sweep;
 mod timespace;
+mod train;
 mod vocab;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +37,10 @@ enum Command {
     Rollout(rollout::Args),
     /// Calibrate a baseline (IDM) to logged car following.
     Calibrate(calibrate::Args),
+    /// Train SMART (next-token motion model) with a noise-aware loss on scenario shards.
+    Train(train::Args),
+    /// Export a trained SMART model (burnpack record, vocabulary) for the web explorer.
+    Export(export::Args),
     /// Build the k-disks motion vocabulary (SMART tokens) and report its reconstruction error.
     Vocab(vocab::Args),
     /// Build datasets: import I-24 MOTION JSON into scenario shards, dataset statistics.
@@ -85,6 +91,8 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Eval(a) => eval::run(a),
         Command::Rollout(a) => rollout::run(a),
         Command::Calibrate(a) => calibrate::run(a),
+        Command::Train(a) => train::run(a),
+        Command::Export(a) => export::run(a),
         Command::Vocab(a) => vocab::run(a),
         Command::Data(a) => data::run(a),
         Command::Demo(a) => demo::run(a),

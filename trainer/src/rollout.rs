@@ -58,8 +58,22 @@ pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>> {
                 .with_context(|| format!("reading IDM parameters for --policy {spec}"))?;
             Ok(Box::new(IdmPolicy::new(params)?))
         }
+        ("smart", Some(dir)) => {
+            let device = stopgo_model::backend::default_device()
+                .context("this build has no CPU backend for SMART")?;
+            let policy = stopgo_model::policy::SmartPolicy::load(
+                std::path::Path::new(dir),
+                stopgo_model::policy::Sampling::default(),
+                device,
+            )
+            .with_context(|| format!("loading the SMART model for --policy {spec}"))?;
+            Ok(Box::new(policy))
+        }
         ("cv" | "constant_speed", Some(_)) => bail!("policy `cv` takes no argument (got {spec:?})"),
-        _ => bail!("unknown policy {spec:?}: expected `cv`, `idm` or `idm:PARAMS.json`"),
+        ("smart", None) => bail!("policy `smart` needs a model directory: `smart:RUN/model`"),
+        _ => bail!(
+            "unknown policy {spec:?}: expected `cv`, `idm`, `idm:PARAMS.json` or `smart:MODEL_DIR`"
+        ),
     }
 }
 

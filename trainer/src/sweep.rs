@@ -41,12 +41,6 @@ struct Cell {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    if !crate::has_subcommand("train") {
-        anyhow::bail!(
-            "the sweep trains SMART, and this build has no `stopgo train` yet (crates/model is \
-             not in the workspace build; see crates/model/pending-trainer/README.md)"
-        );
-    }
     std::fs::create_dir_all(&a.out)?;
     let mut cells = Vec::new();
     for noise in &a.noise {
@@ -61,7 +55,7 @@ pub fn run(a: Args) -> Result<()> {
             rollouts: a.rollouts,
             seed: a.seed,
             web_assets: a.out.join(noise).join("web"),
-            smart: true,
+            baselines_only: false,
             quiet: a.quiet,
         };
         let plan = Plan::new(&demo_args)?;

@@ -35,6 +35,8 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
             "--quiet",
             "--seed",
             "3",
+            "--losses",
+            "ce,ls",
         ])
         .arg("--out")
         .arg(&out)
@@ -53,6 +55,8 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
     let table = parse_json(&out.join("table2.json"));
     let methods: Vec<&String> = table.as_object().unwrap().keys().collect();
     assert!(methods.iter().any(|m| *m == "IDM") && methods.iter().any(|m| *m == "constant speed"));
+    let smart = methods.iter().filter(|m| m.starts_with("SMART")).count();
+    assert_eq!(smart, 2, "one SMART row per trained loss: {methods:?}");
     for (m, v) in table.as_object().unwrap() {
         let r = v["challenge_2025"]["bucketed_metrics"]["realism_meta_metric"]
             .as_f64()
@@ -89,5 +93,24 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
     let sample = stopgo_core::io::read_scenarios(&web.join("sample.tfrecord")).unwrap();
     assert!(!sample.is_empty());
     parse_json(&web.join("idm_params.json"));
+    // The exported browser model (f16 nano) with its training curve.
+    let cfg = parse_json(&web.join("smart/config.json"));
+    assert_eq!(cfg["model"]["name"], "nano");
+    assert_eq!(cfg["precision"], "f16");
+    parse_json(&web.join("smart/vocab.json"));
+    assert!(
+        std::fs::metadata(web.join("smart/model.bpk"))
+            .unwrap()
+            .len()
+            > 100_000
+    );
+    png(&out.join("models/ls-nano/loss.png"));
+    assert!(
+        std::fs::read_to_string(out.join("models/ce-nano/metrics.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            > 2
+    );
     std::fs::remove_dir_all(&out).ok();
 }

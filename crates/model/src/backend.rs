@@ -32,14 +32,16 @@ impl Backend {
         }
     }
 
-    /// Backends this build was compiled with, default first.
+    /// Backends this build was compiled with, default first: flex before ndarray, because
+    /// it measures faster (`stopgo train --bench`: 2.3× the training throughput and 3× the
+    /// rollout speed of ndarray for nano on 2 cores).
     pub fn available() -> Vec<Backend> {
         let mut v = Vec::new();
-        if cfg!(feature = "ndarray") {
-            v.push(Backend::Ndarray);
-        }
         if cfg!(feature = "flex") {
             v.push(Backend::Flex);
+        }
+        if cfg!(feature = "ndarray") {
+            v.push(Backend::Ndarray);
         }
         if cfg!(feature = "wgpu") {
             v.push(Backend::Wgpu);
@@ -69,7 +71,16 @@ pub fn device(backend: Backend) -> Option<Device> {
     }
 }
 
-/// The default device of this build (ndarray if compiled in, else flex, else wgpu).
+/// The default device of this build (flex if compiled in, else ndarray, else wgpu).
 pub fn default_device() -> Option<Device> {
     Backend::default_available().and_then(device)
+}
+
+/// Serialises every use of the backends' random number generators. Burn keeps one RNG per
+/// backend for the whole process (`Device::seed` replaces it), so two threads that seed and
+/// draw at once would interleave their draws; holding this lock makes seeded sections exact.
+pub fn backend_rng_lock() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }

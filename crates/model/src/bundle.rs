@@ -1,5 +1,5 @@
 //! A trained model on disk: `config.json` (architecture + how it was trained), `vocab.json` (the
-//! motion vocabulary it predicts) and `model.bpk` (burnpack parameters, f32 or f16).
+//! motion vocabulary it predicts) and `model.bpk` (burnpack parameters in f32, or our f16 pack).
 
 use crate::config::SmartConfig;
 use crate::smart::Smart;
@@ -99,28 +99,73 @@ impl Bundle {
         }
         let model_path = dir.join(MODEL_FILE);
         let bytes = std::fs::read(&model_path).map_err(io_err(&model_path))?;
-        let model = if meta.precision == "f16" {
-            // widen on a backend with f16 tensors, then move
-            let dev = crate::precision::half_device().ok_or_else(|| BundleError::Format {
-                path: model_path.display().to_string(),
-                reason: "f16 records need the `flex` backend in this build".into(),
+        let model = match meta.precision.as_str() {
+            "f16" => load_model_f16(&meta.model, &bytes, device, &model_path)?,
+            "f32" => load_model(&meta.model, bytes, device, &model_path)?,
+            other => {
+                return Err(BundleError::Format {
+                    path: cfg_path.display().to_string(),
+                    reason: format!("unknown precision {other:?} (expected f32 or f16)"),
+                });
+            }
+        };
+        Ok(Bundle { meta, vocab, model })
+    }
+
+    /// A bundle from in-memory files (the browser), f32 burnpack or f16 pack by `meta.precision`.
+    pub fn from_bytes(
+        config_json: &str,
+        vocab_json: &str,
+        model: &[u8],
+        device: &Device,
+    ) -> Result<Self, BundleError> {
+        let meta: BundleMeta =
+            serde_json::from_str(config_json).map_err(|e| BundleError::Format {
+                path: CONFIG_FILE.into(),
+                reason: e.to_string(),
             })?;
-            load_model(&meta.model, bytes, &dev, &model_path)?.to_device(device)
+        let vocab = MotionVocab::from_json(vocab_json)?;
+        if vocab.len() != meta.model.vocab_size {
+            return Err(BundleError::Format {
+                path: VOCAB_FILE.into(),
+                reason: format!(
+                    "vocabulary has {} tokens but the model predicts {}",
+                    vocab.len(),
+                    meta.model.vocab_size
+                ),
+            });
+        }
+        let at = Path::new(MODEL_FILE);
+        let model = if meta.precision == "f16" {
+            load_model_f16(&meta.model, model, device, at)?
         } else {
-            load_model(&meta.model, bytes, device, &model_path)?
+            load_model(&meta.model, model.to_vec(), device, at)?
         };
         Ok(Bundle { meta, vocab, model })
     }
 }
 
+/// A model from an f16 pack ([`crate::precision::pack_f16`]).
+pub fn load_model_f16(
+    cfg: &SmartConfig,
+    bytes: &[u8],
+    device: &Device,
+    at: &Path,
+) -> Result<Smart, BundleError> {
+    crate::precision::unpack_f16(Smart::new(cfg, device), bytes, device).map_err(|reason| {
+        BundleError::Format {
+            path: at.display().to_string(),
+            reason,
+        }
+    })
+}
+
 /// Burnpack bytes of a model (optionally cast to f16 first).
 pub fn model_bytes(model: &Smart, half: bool, at: &Path) -> Result<Vec<u8>, BundleError> {
     let m = model.valid();
-    let m = if half {
-        crate::precision::to_half(m)
-    } else {
-        m
-    };
+    if half {
+        return Ok(crate::precision::pack_f16(&m));
+    }
     let bytes = m
         .into_record()
         .into_bytes()

@@ -1,13 +1,14 @@
 //! Teacher-forced training (smart.md §5): AdamW, per-step cosine schedule, global gradient-norm
 //! clipping, seeded everything, and checkpoints from which training resumes bit-identically.
 //!
-//! Determinism: the model is initialised after `device.seed(seed)`; the scene order of epoch e
+//! Determinism: the model is initialised eagerly after `device.seed(seed)`; the scene order of epoch e
 //! is a ChaCha8 shuffle seeded by (seed, e); history-node dropout and the backend RNG (dropout)
-//! are re-seeded from (seed, step) before every step. A checkpoint stores parameters, AdamW
+//! are re-seeded from (seed, step) before every step, all under
+//! [`backend_rng_lock`](crate::backend::backend_rng_lock). A checkpoint stores parameters, AdamW
 //! moments and the step counter, so step s after a resume sees exactly what it would have seen.
 
 use crate::batch::{Batch, SceneSample, build_batch, token_features};
-use crate::bundle::{Bundle, BundleError, BundleMeta, load_model, model_bytes, write_atomic};
+use crate::bundle::{Bundle, BundleError, BundleMeta, load_model, write_atomic};
 use crate::config::SmartConfig;
 use crate::loss::{Loss, ScalarExt, token_accuracy};
 use crate::smart::Smart;
@@ -163,8 +164,7 @@ impl Trainer {
         device: &Device,
     ) -> Self {
         let device = device.clone().autodiff();
-        device.seed(cfg.seed);
-        let model = Smart::new(&model_cfg, &device);
+        let model = Smart::seeded(&model_cfg, &device, cfg.seed);
         Self::with_model(model, model_cfg, cfg, vocab, map_tokens, device)
     }
 
@@ -235,6 +235,7 @@ impl Trainer {
         let idx = self.batch_indices(step, train.len());
         let scenes: Vec<&SceneSample> = idx.iter().map(|&i| &train[i]).collect();
         let step_seed = mix(self.cfg.seed ^ 0x5EED, step);
+        let _rng = crate::backend::backend_rng_lock();
         self.device.seed(step_seed);
         let mut rng = ChaCha8Rng::seed_from_u64(step_seed);
         let batch = build_batch(&scenes, &self.model_cfg, Some(&mut rng), &self.device);
@@ -402,9 +403,21 @@ impl Trainer {
         Ok(t)
     }
 
-    /// Parameter bytes (for bit-identity checks).
+    /// Every parameter value's f32 bits in module order (for bit-identity checks; records
+    /// also hold parameter ids, which differ between runs).
     pub fn parameter_bytes(&self) -> Vec<u8> {
-        model_bytes(&self.model, false, Path::new("<memory>")).unwrap_or_default()
+        struct Bits(Vec<u8>);
+        impl ModuleVisitor for Bits {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                let data = param.val().into_data().convert::<f32>();
+                for v in data.iter::<f32>() {
+                    self.0.extend_from_slice(&v.to_bits().to_le_bytes());
+                }
+            }
+        }
+        let mut b = Bits(Vec::new());
+        self.model.visit(&mut b);
+        b.0
     }
 }
 
@@ -433,6 +446,9 @@ mod tests {
         (vocab, s)
     }
 
+    /// Memorises 8 scenes (6 vehicles each, 768 targets). The model is nano with 16 Fourier
+    /// bands, one map layer and two agent blocks, so it converges in ≈ 180 steps (≈ 2–3 min
+    /// on 2 cores in the dev profile); full nano needs more steps at 1.7 s each.
     #[test]
     fn overfits_eight_scenarios() {
         let (vocab, scenes) = data(8, 128);
@@ -440,19 +456,23 @@ mod tests {
         cfg.vocab_size = vocab.len();
         cfg.dropout = 0.0;
         cfg.hist_drop_prob = 0.0;
+        cfg.fourier_bands = 16;
+        cfg.map_layers = 1;
+        cfg.agent_layers = 2;
+        let max_steps = 260;
         let tc = TrainConfig {
             loss: Loss::Ce,
-            lr: 3e-3,
+            lr: 2e-3,
             min_lr_ratio: 0.1,
             batch_size: 8,
-            epochs: 120,
+            epochs: max_steps,
             ..TrainConfig::default()
         };
         let device = default_device().expect("backend");
         let mut t = Trainer::new(cfg, tc, vocab, MapTokenConfig::default(), &device);
         let first = t.train_step(&scenes);
         let mut last = first;
-        while t.state.step < 120 {
+        while t.state.step < max_steps as u64 {
             last = t.train_step(&scenes);
             if last.accuracy() > 0.97 {
                 break;
@@ -468,9 +488,14 @@ mod tests {
             eval.accuracy(),
             eval.counted
         );
-        assert!(eval.counted > 100.0);
+        assert!(
+            first.accuracy() < 0.2,
+            "starts near chance: {}",
+            first.accuracy()
+        );
+        assert!(eval.counted > 700.0);
         assert!(eval.accuracy() > 0.9, "accuracy {}", eval.accuracy());
-        assert!(last.loss < first.loss * 0.5);
+        assert!(last.loss < first.loss * 0.2);
     }
 
     #[test]
@@ -508,6 +533,40 @@ mod tests {
         assert!(
             a.parameter_bytes() == c.parameter_bytes(),
             "parameters differ"
+        );
+        let other = Trainer::new(
+            c.model_cfg.clone(),
+            TrainConfig {
+                seed: c.cfg.seed + 1,
+                ..c.cfg.clone()
+            },
+            c.vocab.clone(),
+            MapTokenConfig::default(),
+            &device,
+        );
+        let fresh = Trainer::new(
+            c.model_cfg.clone(),
+            c.cfg.clone(),
+            c.vocab.clone(),
+            MapTokenConfig::default(),
+            &device,
+        );
+        let again = Trainer::new(
+            c.model_cfg.clone(),
+            c.cfg.clone(),
+            c.vocab.clone(),
+            MapTokenConfig::default(),
+            &device,
+        );
+        assert_eq!(
+            fresh.parameter_bytes(),
+            again.parameter_bytes(),
+            "same seed, same init"
+        );
+        assert_ne!(
+            fresh.parameter_bytes(),
+            other.parameter_bytes(),
+            "seed changes the init"
         );
         let _ = std::fs::remove_dir_all(&dir);
     }

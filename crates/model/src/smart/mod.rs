@@ -111,8 +111,36 @@ impl StepCache {
     }
 }
 
+/// Forces burn's lazily initialised parameters, so they are drawn now, not at first use.
+struct Materialize;
+
+impl burn::module::ModuleVisitor for Materialize {
+    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+        let _ = param.val();
+    }
+}
+
 impl Smart {
+    /// A freshly initialised model (parameters drawn from the backend RNG as it stands).
     pub fn new(cfg: &SmartConfig, device: &Device) -> Self {
+        let _rng = crate::backend::backend_rng_lock();
+        Self::build(cfg, device).materialized()
+    }
+
+    /// A model initialised from `seed`: the same parameters for the same seed and backend,
+    /// whatever else the process does with the backend RNG.
+    pub fn seeded(cfg: &SmartConfig, device: &Device, seed: u64) -> Self {
+        let _rng = crate::backend::backend_rng_lock();
+        device.seed(seed);
+        Self::build(cfg, device).materialized()
+    }
+
+    fn materialized(self) -> Self {
+        self.visit(&mut Materialize);
+        self
+    }
+
+    fn build(cfg: &SmartConfig, device: &Device) -> Self {
         let d = cfg.d_model;
         let f = cfg.fourier_bands;
         let att = |bip: bool| {

@@ -55,8 +55,9 @@ pub struct Args {
     /// Continue from OUT/checkpoint (bit-identical to an uninterrupted run).
     #[arg(long)]
     pub resume: bool,
-    /// Backend: ndarray (default) or flex.
-    #[arg(long, default_value = "ndarray", value_parser = ["ndarray", "flex", "wgpu"])]
+    /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
+    /// ndarray; wgpu needs a build with the `wgpu` feature.
+    #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
     pub backend: String,
     /// Use at most this many training scenarios.
     #[arg(long)]
@@ -165,6 +166,19 @@ fn tokenize_all(
     out
 }
 
+/// Set by Ctrl-C; the handler is installed once per process (the demo trains several models).
+fn interrupt_flag() -> Result<Arc<AtomicBool>> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+    if let Some(f) = FLAG.get() {
+        return Ok(f.clone());
+    }
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    ctrlc::set_handler(move || f.store(true, Ordering::SeqCst))
+        .context("installing the Ctrl-C handler")?;
+    Ok(FLAG.get_or_init(|| flag).clone())
+}
+
 pub fn run(args: Args) -> Result<()> {
     if args.bench {
         return bench(&args);
@@ -236,12 +250,8 @@ pub fn run(args: Args) -> Result<()> {
     let total = trainer.total_steps();
     let stop_at = args.max_steps.map_or(total, |m| m.min(total));
 
-    let interrupted = Arc::new(AtomicBool::new(false));
-    {
-        let flag = interrupted.clone();
-        ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-            .context("installing the Ctrl-C handler")?;
-    }
+    let interrupted = interrupt_flag()?;
+    interrupted.store(false, Ordering::SeqCst);
     let metrics_path = args.out.join("metrics.csv");
     let val_path = args.out.join("val.csv");
     let mut metrics = csv_appender(
