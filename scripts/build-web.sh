@@ -9,6 +9,6 @@ cargo build -p stopgo-web --target wasm32-unknown-unknown --profile wasm-release
 rm -rf web/dist && mkdir -p web/dist/pkg
 wasm-bindgen --target web --out-dir web/dist/pkg \
   "$CARGO_TARGET_DIR/wasm32-unknown-unknown/wasm-release/stopgo_web.wasm"
-cp web/index.html web/app.js web/worker.js web/style.css web/dist/
+cp web/index.html web/app.js web/worker.js web/smart.js web/style.css web/dist/
 cp -r web/assets web/dist/
 echo "explorer built in web/dist"

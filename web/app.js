@@ -12,6 +12,8 @@ async function loadWasm() {
   }
 }
 
+import { ensureSmart } from "./smart.js";
+
 const $ = (id) => document.getElementById(id);
 const wasm = await loadWasm();
 const ex = new wasm.Explorer("scene");
@@ -134,15 +136,16 @@ function simulate(method, rollouts, seed, brake) {
     const msg = { job: id, scenario: ex.scenario_bytes(), method, rollouts, seed, idm: method === "idm" ? idmParams : "", brake: brake ? JSON.stringify(brake) : "" };
     if (!worker) {
       // No module workers: run in the page (blocks while it runs).
-      try {
+      (method === "smart" ? ensureSmart(wasm) : Promise.resolve(null)).then(() => {
         const run = new wasm.SimRun(msg.scenario, method, rollouts, BigInt(seed), msg.idm, msg.brake);
         const t0 = performance.now();
         while (run.advance()) {}
         resolve({ done: true, ms: performance.now() - t0, rollouts: run.rollouts(), scores: run.scores() });
-      } catch (e) { reject(e); }
+      }).catch(reject);
       return;
     }
     pending.set(id, (d) => {
+      if (d.model) { $("status").textContent = `SMART ${d.model.name} loaded: ${d.model.params} parameters, ${d.model.tokens} tokens, ${d.model.precision}, ${d.model.backend}`; return; }
       if (d.progress !== undefined && !d.done) { $("simprog").value = d.progress; return; }
       pending.delete(id);
       if (d.error) reject(new Error(d.error)); else resolve(d);

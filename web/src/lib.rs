@@ -4,6 +4,7 @@
 pub mod render;
 pub mod scene;
 pub mod sim;
+pub mod smart;
 pub mod timespace;
 pub mod view;
 
@@ -409,6 +410,32 @@ impl SimRun {
     pub fn scores(&self) -> Result<String, JsError> {
         self.0.scores_json().map_err(|e| JsError::new(&e))
     }
+}
+
+/// Loads the exported SMART model (`config.json`, `vocab.json`, `model.bpk` of
+/// `stopgo export`) for rollouts with method `smart`; `backend` is `flex`, `ndarray` or empty
+/// (this build's default). Returns a JSON summary (name, params, tokens, precision, backend).
+#[wasm_bindgen(js_name = loadSmart)]
+pub fn load_smart(
+    config_json: &str,
+    vocab_json: &str,
+    model: &[u8],
+    backend: &str,
+) -> Result<String, JsError> {
+    smart::load(config_json, vocab_json, model, backend).map_err(|e| JsError::new(&e))
+}
+
+/// Whether a SMART model is loaded in this wasm instance.
+#[wasm_bindgen(js_name = smartLoaded)]
+pub fn smart_loaded() -> bool {
+    smart::loaded()
+}
+
+/// Teacher-forced logits of the loaded SMART model on one encoded Scenario.
+#[wasm_bindgen(js_name = smartLogits)]
+pub fn smart_logits(scenario: &[u8]) -> Result<Vec<f32>, JsError> {
+    let s = Scenario::decode(scenario).map_err(|e| JsError::new(&e.to_string()))?;
+    smart::logits(&s).map_err(|e| JsError::new(&e))
 }
 
 /// A NoiseConfig from JSON: either a full config or `{"intensities": {component: value}}`

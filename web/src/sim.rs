@@ -24,7 +24,8 @@ pub fn make_policy(
             };
             Box::new(IdmPolicy::new(params).map_err(|e| e.to_string())?)
         }
-        other => return Err(format!("unknown method {other:?} (log, cv, idm)")),
+        "smart" => crate::smart::policy(stopgo_model::policy::Sampling::default())?,
+        other => return Err(format!("unknown method {other:?} (log, cv, idm, smart)")),
     };
     Ok(match brake {
         Some(b) => Box::new(Braking {

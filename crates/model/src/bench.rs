@@ -2,7 +2,9 @@
 //! milliseconds per token step for 32 agents, and the wall time of 32 rollouts of one scenario,
 //! with achieved GFLOP/s from [`crate::flops`].
 
-use crate::batch::{SceneSample, build_batch};
+use crate::batch::SceneSample;
+#[cfg(feature = "train")]
+use crate::batch::build_batch;
 use crate::bundle::{Bundle, BundleMeta};
 use crate::config::SmartConfig;
 use crate::flops::{ForwardShape, forward_flops};
@@ -10,6 +12,7 @@ use crate::policy::{Sampling, SmartPolicy};
 use crate::smart::Smart;
 use crate::testdata::freeway;
 use burn::tensor::Device;
+#[cfg(feature = "train")]
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
 use stopgo_core::policy::{Policy, SimTrace};

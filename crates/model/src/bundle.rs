@@ -145,6 +145,25 @@ impl Bundle {
     }
 }
 
+impl Bundle {
+    /// Teacher-forced next-token logits of every agent valid at the scenario's current step,
+    /// flattened `[nodes × V]` in batch order: the input-for-input check between the native
+    /// and wasm builds.
+    pub fn scenario_logits(&self, scenario: &stopgo_core::Scenario, device: &Device) -> Vec<f32> {
+        use crate::batch::{SceneSample, build_batch, token_features};
+        let sample = SceneSample::from_scenario(scenario, &self.vocab, &self.meta.map_tokens);
+        let table = self.model.token_table(token_features(&self.vocab, device));
+        let batch =
+            build_batch::<rand_chacha::ChaCha8Rng>(&[&sample], &self.meta.model, None, device);
+        self.model
+            .forward(self.model.encode_map(&batch.map), &table, &batch.agents)
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .unwrap_or_default()
+    }
+}
+
 /// A model from an f16 pack ([`crate::precision::pack_f16`]).
 pub fn load_model_f16(
     cfg: &SmartConfig,

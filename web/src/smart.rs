@@ -1,0 +1,196 @@
+//! The bundled SMART model in the page: loaded once from the exported files (config, vocabulary,
+//! f16 or f32 parameters), then handed to rollouts as a policy.
+
+use std::cell::RefCell;
+use stopgo_core::policy::Policy;
+use stopgo_model::backend::{self, Backend};
+use stopgo_model::bundle::Bundle;
+use stopgo_model::burn::tensor::Device;
+use stopgo_model::policy::{Sampling, SmartPolicy};
+
+struct Loaded {
+    bundle: Bundle,
+    device: Device,
+    backend: Backend,
+}
+
+thread_local! {
+    static MODEL: RefCell<Option<Loaded>> = const { RefCell::new(None) };
+}
+
+/// Loads the exported model on `backend` (`flex`, `ndarray` or empty for this build's
+/// default); replaces any model loaded before only when the new one loads.
+pub fn load(
+    config_json: &str,
+    vocab_json: &str,
+    model: &[u8],
+    backend_name: &str,
+) -> Result<String, String> {
+    let backend = if backend_name.is_empty() {
+        Backend::default_available().ok_or("this build has no CPU backend")?
+    } else {
+        Backend::parse(backend_name).ok_or_else(|| format!("unknown backend {backend_name:?}"))?
+    };
+    let device = backend::device(backend)
+        .ok_or_else(|| format!("this build has no {} backend", backend.name()))?;
+    let bundle = Bundle::from_bytes(config_json, vocab_json, model, &device)
+        .map_err(|e| format!("SMART model: {e}"))?;
+    let info = serde_json::json!({
+        "name": bundle.meta.model.name,
+        "loss": bundle.meta.loss,
+        "params": stopgo_model::burn::module::Module::num_params(&bundle.model),
+        "tokens": bundle.vocab.len(),
+        "precision": bundle.meta.precision,
+        "backend": backend.name(),
+    })
+    .to_string();
+    MODEL.with(|m| {
+        *m.borrow_mut() = Some(Loaded {
+            bundle,
+            device,
+            backend,
+        })
+    });
+    Ok(info)
+}
+
+/// Whether a model is loaded.
+pub fn loaded() -> bool {
+    MODEL.with(|m| m.borrow().is_some())
+}
+
+/// A rollout policy driven by the loaded model.
+pub fn policy(sampling: Sampling) -> Result<Box<dyn Policy>, String> {
+    MODEL.with(|m| {
+        let m = m.borrow();
+        let l = m
+            .as_ref()
+            .ok_or("no SMART model loaded (the page loads assets/smart/ on first use)")?;
+        Ok(Box::new(SmartPolicy::new(
+            l.bundle.clone(),
+            sampling,
+            l.device.clone(),
+        )) as Box<dyn Policy>)
+    })
+}
+
+/// Teacher-forced logits of the loaded model on `scenario` (see [`Bundle::scenario_logits`]).
+pub fn logits(scenario: &stopgo_core::Scenario) -> Result<Vec<f32>, String> {
+    MODEL.with(|m| {
+        let m = m.borrow();
+        let l = m.as_ref().ok_or("no SMART model loaded")?;
+        Ok(l.bundle.scenario_logits(scenario, &l.device))
+    })
+}
+
+/// Name of the backend the loaded model runs on.
+pub fn backend_name() -> Option<&'static str> {
+    MODEL.with(|m| m.borrow().as_ref().map(|l| l.backend.name()))
+}
+
+/// Logits sampled for the native-vs-wasm parity check (`web/tests/data/smart_logits.json`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LogitsFixture {
+    /// CRC32C of the `model.bpk` the numbers belong to.
+    pub model_crc32c: u32,
+    pub scenario_id: String,
+    /// Length of the full logits vector.
+    pub count: usize,
+    /// Every `stride`-th value is kept.
+    pub stride: usize,
+    pub values: Vec<f32>,
+    pub sum: f64,
+}
+
+impl LogitsFixture {
+    pub const STRIDE: usize = 61;
+
+    pub fn of(model_bytes: &[u8], scenario_id: &str, logits: &[f32]) -> Self {
+        LogitsFixture {
+            model_crc32c: crc32c::crc32c(model_bytes),
+            scenario_id: scenario_id.into(),
+            count: logits.len(),
+            stride: Self::STRIDE,
+            values: logits.iter().step_by(Self::STRIDE).copied().collect(),
+            sum: logits.iter().map(|&v| v as f64).sum(),
+        }
+    }
+
+    /// Largest absolute difference to `logits` over the kept values (Err if shapes differ).
+    pub fn max_abs_diff(&self, logits: &[f32]) -> Result<f32, String> {
+        if logits.len() != self.count {
+            return Err(format!(
+                "{} logits, fixture has {}",
+                logits.len(),
+                self.count
+            ));
+        }
+        Ok(logits
+            .iter()
+            .step_by(self.stride)
+            .zip(&self.values)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max))
+    }
+}
+
+#[cfg(all(test, not(target_arch = "wasm32")))]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn web_dir() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    }
+
+    /// Native logits of the bundled model on the first sample scenario equal the committed
+    /// fixture that the wasm test compares against (`STOPGO_BLESS=1` rewrites it after a new
+    /// export), on every CPU backend of this build.
+    #[test]
+    fn bundled_model_logits_match_the_parity_fixture() {
+        let dir = web_dir().join("assets/smart");
+        let fixture_path = web_dir().join("tests/data/smart_logits.json");
+        let model = std::fs::read(dir.join("model.bpk")).expect("web/assets/smart/model.bpk");
+        let scenarios = stopgo_core::io::read_scenarios(&web_dir().join("assets/sample.tfrecord"))
+            .expect("sample");
+        let sc = &scenarios[0];
+        let mut first: Option<Vec<f32>> = None;
+        for b in Backend::available() {
+            if b == Backend::Wgpu {
+                continue;
+            }
+            let device = backend::device(b).expect("device");
+            let bundle = Bundle::load(&dir, &device).expect("bundle");
+            let logits = bundle.scenario_logits(sc, &device);
+            assert!(logits.len() > 1000 && logits.iter().all(|v| v.is_finite()));
+            if std::env::var_os("STOPGO_BLESS").is_some() && first.is_none() {
+                let f = LogitsFixture::of(&model, &sc.id, &logits);
+                std::fs::write(&fixture_path, serde_json::to_string(&f).unwrap()).unwrap();
+            }
+            let f: LogitsFixture =
+                serde_json::from_str(&std::fs::read_to_string(&fixture_path).expect("fixture"))
+                    .expect("fixture json");
+            assert_eq!(
+                f.model_crc32c,
+                crc32c::crc32c(&model),
+                "fixture is for another export: rerun with STOPGO_BLESS=1"
+            );
+            assert_eq!(f.scenario_id, sc.id);
+            let d = f.max_abs_diff(&logits).unwrap();
+            assert!(
+                d <= 1e-4,
+                "{}: logits differ from the fixture by {d}",
+                b.name()
+            );
+            if let Some(prev) = &first {
+                let d = prev
+                    .iter()
+                    .zip(&logits)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f32::max);
+                assert!(d <= 1e-4, "{} vs first backend: {d}", b.name());
+            }
+            first.get_or_insert(logits);
+        }
+    }
+}
