@@ -7,6 +7,7 @@ import { createServer } from "node:http";
 import { readFile, writeFile, mkdtemp } from "node:fs/promises";
 import { join, extname, resolve } from "node:path";
 import { tmpdir } from "node:os";
+import { gzipSync } from "node:zlib";
 
 const dist = resolve(process.argv[2] ?? new URL("../../web/dist", import.meta.url).pathname);
 const types = { ".html": "text/html", ".js": "text/javascript", ".wasm": "application/wasm", ".css": "text/css", ".json": "application/json" };
@@ -53,6 +54,28 @@ try {
   const realism = Number(cells[2]);
   check("IDM scores appear in the DOM", cells[0] === "idm" && cells[1] === "32" && realism > 0 && realism <= 1, `(realism ${cells[2]}, minADE ${cells[6]}, ${ms} ms)`);
 
+  // Benchmark: one 8 s rollout of the busiest sample scenario (≈ 32 vehicles) with the bundled
+  // SMART and with IDM; the ms column is the worker's rollout time (model load excluded).
+  const counts = (await page.locator("#list tbody tr").evaluateAll((trs) => trs.map((tr) => Number(tr.children[1].textContent))));
+  const busiest = counts.indexOf(Math.max(...counts));
+  await page.locator("#list tbody tr").nth(busiest).click();
+  const runOne = async (method) => {
+    const n = await page.locator("#scores tbody tr").count();
+    await page.selectOption("#method", method);
+    await page.selectOption("#nroll", "1");
+    await page.click("#run");
+    await page.waitForFunction((k) => document.querySelectorAll("#scores tbody tr").length > k || !document.getElementById("error").hidden, n, { timeout: 300000 });
+    const err = await page.locator("#error").isVisible() ? await page.locator("#error").textContent() : "";
+    const row = await page.locator("#scores tbody tr").nth(n).locator("td").allTextContents().catch(() => []);
+    return { err, row };
+  };
+  const smart = await runOne("smart");
+  const smartOk = smart.err === "" && smart.row[0] === "smart" && Number(smart.row[2]) > 0 && Number(smart.row[2]) <= 1;
+  check("SMART rollout runs in the page and is scored", smartOk, `(${smart.err || `realism ${smart.row[2]}, ${smart.row[7]} ms, ${counts[busiest]} vehicles`})`);
+  const idm1 = await runOne("idm");
+  const gz = async (f) => gzipSync(await readFile(join(dist, f)), { level: 9 }).length;
+  const download = { wasm_gz: await gz("pkg/stopgo_web_bg.wasm"), js_gz: await gz("pkg/stopgo_web.js"), model_gz: await gz("assets/smart/model.bpk"), vocab_gz: await gz("assets/smart/vocab.json") };
+
   const distinct = await page.evaluate(() => {
     const c = document.getElementById("scene");
     const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
@@ -76,7 +99,10 @@ try {
   check("corrupt file shows an error", /corrupt\.tfrecord: record #\d+/.test(msg) && msg.includes("checksum"), `(${msg.slice(0, 120)})`);
   check("previous scene stays loaded", after === before, `(${before} → ${after})`);
   check("no uncaught page errors", errors.length === 0, errors.join("; "));
-  const timing = JSON.stringify({ idm_32_rollouts_ms: ms });
+  const timing = JSON.stringify({
+    idm_32_rollouts_ms: ms, vehicles: counts[busiest], smart_1_rollout_ms: Number(smart.row[7]), idm_1_rollout_ms: Number(idm1.row[7]),
+    ...download, total_download_gz: Object.values(download).reduce((a, b) => a + b, 0),
+  });
   console.log(`timing ${timing}`);
 } finally {
   await browser.close();

@@ -24,7 +24,8 @@ use stopgo_core::submission::SubmissionMeta;
 /// evaluation; `--full` uses the paper's settings (paper-size model, all test scenarios).
 #[derive(clap::Args, Debug, Clone)]
 pub struct Args {
-    /// Output folder (created; stages already finished there are redone).
+    /// Output folder (created). A rerun into the same folder keeps the data and the trained
+    /// models when they were made with the same settings, and redoes the rest.
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
     /// User data instead of the built-in set: a directory or files of I24-MSD / WOMD scenario
@@ -137,8 +138,21 @@ pub fn run(a: Args) -> Result<()> {
     let mut stages = Stages::default();
     let data_dir = a.out.join("data");
 
-    // 1. data
-    stages.time("data", || prepare_data(&a, &plan, &data_dir))?;
+    // 1. data (kept from an earlier run into the same folder when made the same way)
+    let data_key = serde_json::json!({
+        "data": a.data, "hours": plan.synth_hours, "seed": a.seed, "noise": a.noise,
+    });
+    let key_file = data_dir.join("demo_data.json");
+    let same_data = std::fs::read_to_string(&key_file)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|k| k == data_key);
+    if same_data {
+        eprintln!("== data: reusing {} (same source, hours, seed, noise)", data_dir.display());
+    } else {
+        stages.time("data", || prepare_data(&a, &plan, &data_dir))?;
+        std::fs::write(&key_file, data_key.to_string())?;
+    }
     let splits = split_files(&data_dir)?;
     let test = read_limited(&splits.test, plan.eval_scenarios)?;
     if test.is_empty() {
@@ -170,9 +184,13 @@ pub fn run(a: Args) -> Result<()> {
     if !a.baselines_only {
         for loss in &a.losses {
             let dir = a.out.join("models").join(format!("{loss}-{}", plan.config));
-            stages.time(&format!("train SMART ({loss})"), || {
-                train(&a, &plan, &data_dir, loss, &plan.config, &dir)
-            })?;
+            if same_data && trained_already(&dir, loss, &plan) {
+                eprintln!("== train SMART ({loss}): reusing {}", dir.display());
+            } else {
+                stages.time(&format!("train SMART ({loss})"), || {
+                    train(&a, &plan, &data_dir, loss, &plan.config, &dir)
+                })?;
+            }
             methods.push((
                 smart_label(loss),
                 format!("smart:{}", dir.join("model").display()),
@@ -362,6 +380,19 @@ pub(crate) fn prepare_data(a: &Args, plan: &Plan, dir: &Path) -> Result<()> {
     io::write_scenarios(&dir.join("val.tfrecord"), &all[a_end..b_end])?;
     io::write_scenarios(&dir.join("test.tfrecord"), &all[b_end..])?;
     Ok(())
+}
+
+/// Whether `dir` holds a finished model of this loss, config and step budget.
+fn trained_already(dir: &Path, loss: &str, plan: &Plan) -> bool {
+    let Ok(text) = std::fs::read_to_string(dir.join("model").join("config.json")) else {
+        return false;
+    };
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return false;
+    };
+    v["loss"] == loss
+        && v["model"]["name"] == plan.config.as_str()
+        && plan.train_steps.is_some_and(|s| v["steps"].as_u64() == Some(s))
 }
 
 pub(crate) fn train(
