@@ -148,7 +148,10 @@ pub fn run(a: Args) -> Result<()> {
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .is_some_and(|k| k == data_key);
     if same_data {
-        eprintln!("== data: reusing {} (same source, hours, seed, noise)", data_dir.display());
+        eprintln!(
+            "== data: reusing {} (same source, hours, seed, noise)",
+            data_dir.display()
+        );
     } else {
         stages.time("data", || prepare_data(&a, &plan, &data_dir))?;
         std::fs::write(&key_file, data_key.to_string())?;
@@ -392,7 +395,9 @@ fn trained_already(dir: &Path, loss: &str, plan: &Plan) -> bool {
     };
     v["loss"] == loss
         && v["model"]["name"] == plan.config.as_str()
-        && plan.train_steps.is_some_and(|s| v["steps"].as_u64() == Some(s))
+        && plan
+            .train_steps
+            .is_some_and(|s| v["steps"].as_u64() == Some(s))
 }
 
 pub(crate) fn train(

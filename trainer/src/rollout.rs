@@ -1,4 +1,4 @@
-//! `stopgo rollout --policy cv|idm[:PARAMS.json] --data DIR|FILE --out submission.binproto`
+//! `stopgo rollout --policy cv|idm[:PARAMS.json]|smart:DIR --data DIR|FILE --out submission.binproto`
 
 use crate::progress;
 use anyhow::{Context, Result, bail};
@@ -16,8 +16,9 @@ use stopgo_core::submission::SubmissionMeta;
 /// per record.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Policy: `cv` (constant speed), `idm` (SUMO default IDM parameters) or
-    /// `idm:PARAMS.json` (parameters written by `stopgo calibrate idm`).
+    /// Policy: `cv` (constant speed), `idm` (SUMO default IDM parameters),
+    /// `idm:PARAMS.json` (parameters written by `stopgo calibrate idm`) or `smart:MODEL_DIR`
+    /// (a model of `stopgo train`, e.g. RUN/model, or an export; top-5 sampling).
     #[arg(long, default_value = "idm")]
     policy: String,
     /// Scenario TFRecord files (plain or .gz) or directories of them.

@@ -94,6 +94,44 @@ fn train_resume_export() {
     assert!(cfg.contains("\"f16\""), "{cfg}");
     assert!(web.join("vocab.json").exists() && web.join("model.bpk").exists());
 
+    // The trained model drives `stopgo rollout` like the baselines, from the export too.
+    let sub = root.join("smart.binproto");
+    let spec = format!("smart:{w}");
+    let r = stopgo(&[
+        "rollout",
+        "--policy",
+        &spec,
+        "--data",
+        data.join("val-00000.tfrecord").to_str().expect("utf8"),
+        "--rollouts",
+        "2",
+        "--out",
+        sub.to_str().expect("utf8"),
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let sub = stopgo_core::Submission::read_binproto(&sub).expect("submission decodes");
+    assert_eq!(sub.scenario_rollouts.len(), 2);
+    let scene = &sub.scenario_rollouts[0].joint_scenes[1];
+    assert_eq!(scene.trajectories.len(), 4);
+    assert!(
+        scene
+            .trajectories
+            .iter()
+            .all(|t| t.x.len() == 80 && t.x.iter().all(|v| v.is_finite()))
+    );
+    let r = stopgo(&[
+        "rollout",
+        "--policy",
+        "smart:/no/such/model",
+        "--data",
+        d,
+        "--out",
+        "x.binproto",
+    ]);
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("/no/such/model"));
+
     let bad = stopgo(&[
         "train",
         "--data",

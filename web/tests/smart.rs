@@ -1,6 +1,6 @@
 //! SMART in headless Chromium: the bundled nano export loads on each compiled CPU backend, its
-//! logits equal the native ones (committed fixture, 1e-4), and a rollout of 32 vehicles runs;
-//! prints the time of one 8 s rollout per backend.
+//! logits equal the native ones (committed fixture, 1e-4), and SMART and IDM rollouts of 32
+//! vehicles run and are scored; prints the time of one 8 s rollout per backend.
 //! `cargo test -p stopgo-web --target wasm32-unknown-unknown` (headless Chromium).
 
 use stopgo_core::policy::Policy;
