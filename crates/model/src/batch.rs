@@ -281,7 +281,7 @@ pub fn agent_input(
             cfg.pl2a_radius,
         );
     }
-    let mut a2a_rows: Vec<Option<Vec<(usize, [f32; 4])>>> = vec![None; n];
+    let mut a2a_rows: Vec<Option<EdgeRow>> = vec![None; n];
     for g in groups {
         for &i in g {
             if !nodes[i].valid {
@@ -379,7 +379,7 @@ pub fn build_batch<R: Rng>(
         let base = nodes.len();
         let mut step_groups = vec![Vec::new(); steps];
         for (ai, a) in s.agents.iter().enumerate() {
-            for t in 0..steps {
+            for (t, group) in step_groups.iter_mut().enumerate() {
                 let valid = a.token_valid[t] && a.pose_valid[t + 1];
                 let pose = a.poses[t + 1];
                 let motion = if a.pose_valid[t] && valid {
@@ -401,7 +401,7 @@ pub fn build_batch<R: Rng>(
                 let target = a.tokens[t + 1].min(cfg.vocab_size as u32 - 1);
                 targets.push(if trained { i64::from(target) } else { 0 });
                 mask.push(if trained { 1.0f32 } else { 0.0 });
-                step_groups[t].push(base + ai * steps + t);
+                group.push(base + ai * steps + t);
                 let drop = match rng.as_deref_mut() {
                     Some(r) if cfg.hist_drop_prob > 0.0 => r.random_bool(cfg.hist_drop_prob),
                     _ => false,
@@ -438,3 +438,5 @@ pub fn build_batch<R: Rng>(
         scenes: scenes.len(),
     }
 }
+/// Neighbour edges of one node: (source node, relative features).
+type EdgeRow = Vec<(usize, [f32; 4])>;

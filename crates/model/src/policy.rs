@@ -120,7 +120,7 @@ impl Policy for SmartPolicy {
         seed: u64,
     ) -> Result<Box<dyn Controller + 'a>, Error> {
         let cur = scenario.current_index;
-        if cur % STEPS_PER_TOKEN != 0 || cur < STEPS_PER_TOKEN {
+        if !cur.is_multiple_of(STEPS_PER_TOKEN) || cur < STEPS_PER_TOKEN {
             return Err(Error::invalid(
                 format!("scenario {}", scenario.id),
                 format!("SMART needs the current index on a token boundary ≥ 5, got {cur}"),
