@@ -148,7 +148,9 @@ mod tests {
         assert_eq!(policy_from_spec("cv").unwrap().name(), "constant_speed");
         assert_eq!(policy_from_spec("idm").unwrap().name(), "idm");
         let e = policy_from_spec("smart").err().unwrap().to_string();
-        assert!(e.contains("unknown policy"), "{e}");
+        assert!(e.contains("needs a model directory"), "{e}");
+        let e = policy_from_spec("sumo").err().unwrap().to_string();
+        assert!(e.contains("unknown policy") && e.contains("smart:MODEL_DIR"), "{e}");
         let e = format!(
             "{:#}",
             policy_from_spec("idm:/no/such/params.json").err().unwrap()
