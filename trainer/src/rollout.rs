@@ -150,7 +150,10 @@ mod tests {
         let e = policy_from_spec("smart").err().unwrap().to_string();
         assert!(e.contains("needs a model directory"), "{e}");
         let e = policy_from_spec("sumo").err().unwrap().to_string();
-        assert!(e.contains("unknown policy") && e.contains("smart:MODEL_DIR"), "{e}");
+        assert!(
+            e.contains("unknown policy") && e.contains("smart:MODEL_DIR"),
+            "{e}"
+        );
         let e = format!(
             "{:#}",
             policy_from_spec("idm:/no/such/params.json").err().unwrap()

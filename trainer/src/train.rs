@@ -128,19 +128,81 @@ fn load_split(files: &[PathBuf], what: &str, limit: Option<usize>) -> Result<Vec
     Ok(out)
 }
 
-/// Splits shard files by name: `train*` and `val*` (anything else counts as training).
+/// Splits shard files by name: `val*` for validation, `train*` for training; `test*` shards
+/// are never read (they are the held-out split). Without any `train*` file, every file that
+/// is neither `val*` nor `test*` trains.
 pub fn split_files(data: &Path) -> Result<(Vec<PathBuf>, Vec<PathBuf>)> {
     let files = stopgo_core::io::scenario_files(&[data.to_path_buf()])
         .with_context(|| format!("listing shards in {}", data.display()))?;
     if files.is_empty() {
         bail!("no scenario shards found in {}", data.display());
     }
-    let (val, train): (Vec<_>, Vec<_>) = files.into_iter().partition(|f| {
+    let name = |f: &PathBuf| {
         f.file_name()
             .and_then(|n| n.to_str())
-            .is_some_and(|n| n.starts_with("val"))
-    });
+            .unwrap_or_default()
+            .to_string()
+    };
+    let val: Vec<PathBuf> = files
+        .iter()
+        .filter(|f| name(f).starts_with("val"))
+        .cloned()
+        .collect();
+    let mut train: Vec<PathBuf> = files
+        .iter()
+        .filter(|f| name(f).starts_with("train"))
+        .cloned()
+        .collect();
+    if train.is_empty() {
+        train = files
+            .iter()
+            .filter(|f| !name(f).starts_with("val") && !name(f).starts_with("test"))
+            .cloned()
+            .collect();
+    }
+    if train.is_empty() {
+        bail!(
+            "no training shards in {} (names starting with `train`; `test*` shards are held out)",
+            data.display()
+        );
+    }
     Ok((train, val))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_shards_are_never_training_data() {
+        let dir = std::env::temp_dir().join(format!("stopgo-split-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let sc = vec![stopgo_model::testdata::freeway(1, 1, 1)];
+        for f in [
+            "test.tfrecord",
+            "train-00000.tfrecord",
+            "train-00001.tfrecord",
+            "val.tfrecord",
+        ] {
+            stopgo_core::io::write_scenarios(&dir.join(f), &sc).unwrap();
+        }
+        let (train, val) = split_files(&dir).unwrap();
+        let names = |v: &[PathBuf]| -> Vec<String> {
+            v.iter()
+                .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+                .collect()
+        };
+        assert_eq!(
+            names(&train),
+            ["train-00000.tfrecord", "train-00001.tfrecord"]
+        );
+        assert_eq!(names(&val), ["val.tfrecord"]);
+        std::fs::remove_file(dir.join("train-00000.tfrecord")).unwrap();
+        std::fs::remove_file(dir.join("train-00001.tfrecord")).unwrap();
+        let err = split_files(&dir).unwrap_err().to_string();
+        assert!(err.contains("held out"), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
 
 fn tokenize_all(
