@@ -169,42 +169,6 @@ pub fn split_files(data: &Path) -> Result<(Vec<PathBuf>, Vec<PathBuf>)> {
     Ok((train, val))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn test_shards_are_never_training_data() {
-        let dir = std::env::temp_dir().join(format!("stopgo-split-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let sc = vec![stopgo_model::testdata::freeway(1, 1, 1)];
-        for f in [
-            "test.tfrecord",
-            "train-00000.tfrecord",
-            "train-00001.tfrecord",
-            "val.tfrecord",
-        ] {
-            stopgo_core::io::write_scenarios(&dir.join(f), &sc).unwrap();
-        }
-        let (train, val) = split_files(&dir).unwrap();
-        let names = |v: &[PathBuf]| -> Vec<String> {
-            v.iter()
-                .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
-                .collect()
-        };
-        assert_eq!(
-            names(&train),
-            ["train-00000.tfrecord", "train-00001.tfrecord"]
-        );
-        assert_eq!(names(&val), ["val.tfrecord"]);
-        std::fs::remove_file(dir.join("train-00000.tfrecord")).unwrap();
-        std::fs::remove_file(dir.join("train-00001.tfrecord")).unwrap();
-        let err = split_files(&dir).unwrap_err().to_string();
-        assert!(err.contains("held out"), "{err}");
-        std::fs::remove_dir_all(&dir).ok();
-    }
-}
-
 fn tokenize_all(
     scenarios: &[Scenario],
     vocab: &MotionVocab,
@@ -528,4 +492,40 @@ pub fn plot_curve(path: &Path, train: &[(f64, f64)], val: &[(f64, f64)]) -> Resu
     }
     std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_shards_are_never_training_data() {
+        let dir = std::env::temp_dir().join(format!("stopgo-split-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let sc = vec![stopgo_model::testdata::freeway(1, 1, 1)];
+        for f in [
+            "test.tfrecord",
+            "train-00000.tfrecord",
+            "train-00001.tfrecord",
+            "val.tfrecord",
+        ] {
+            stopgo_core::io::write_scenarios(&dir.join(f), &sc).unwrap();
+        }
+        let (train, val) = split_files(&dir).unwrap();
+        let names = |v: &[PathBuf]| -> Vec<String> {
+            v.iter()
+                .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+                .collect()
+        };
+        assert_eq!(
+            names(&train),
+            ["train-00000.tfrecord", "train-00001.tfrecord"]
+        );
+        assert_eq!(names(&val), ["val.tfrecord"]);
+        std::fs::remove_file(dir.join("train-00000.tfrecord")).unwrap();
+        std::fs::remove_file(dir.join("train-00001.tfrecord")).unwrap();
+        let err = split_files(&dir).unwrap_err().to_string();
+        assert!(err.contains("held out"), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
