@@ -343,10 +343,14 @@ pub(crate) fn prepare_data(a: &Args, plan: &Plan, dir: &Path) -> Result<()> {
         }
     }
     if !json.is_empty() {
+        // I-24 MOTION JSON: import into scenario shards next to `dir`, then split those like
+        // user TFRecords (one recording gives one shard, so 80/10/10 in time order).
+        let staging = dir.with_extension("imported");
         let mut words = vec!["data".to_string(), "import-i24".into()];
         words.extend(json.iter().map(|p| path_str(p)));
-        words.extend(["--out".into(), path_str(dir)]);
-        return run_words(&words);
+        words.extend(["--out".into(), path_str(&staging)]);
+        run_words(&words)?;
+        tfrecords.extend(io::scenario_files(std::slice::from_ref(&staging))?);
     }
     if tfrecords.is_empty() {
         bail!("--data names no I-24 JSON or scenario TFRecord files");
