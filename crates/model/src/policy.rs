@@ -459,16 +459,9 @@ mod tests {
 
     #[test]
     fn runs_on_the_womd_fixture() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data/womd/motion_data_one_scenario.tfrecord");
-        if !path.exists() {
-            assert!(
-                std::env::var("CI").map_or(true, |v| v != "true"),
-                "fixture missing in CI"
-            );
-            eprintln!("notice: {} missing, skipping", path.display());
+        let Some(path) = stopgo_tests::fixture("womd/motion_data_one_scenario.tfrecord") else {
             return;
-        }
+        };
         let sc = stopgo_core::io::read_scenarios(&path)
             .expect("fixture reads")
             .remove(0);
