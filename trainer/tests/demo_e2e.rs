@@ -114,3 +114,82 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
     );
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// The noise sweep end to end at a tiny budget: one loss, three ψ levels, table and plot.
+#[test]
+fn sweep_at_a_tiny_budget_scores_every_noise_level() {
+    let out = std::env::temp_dir().join(format!("stopgo-sweep-e2e-{}", std::process::id()));
+    let status = stopgo()
+        .args([
+            "sweep",
+            "--budget",
+            "0.02",
+            "--losses",
+            "ce",
+            "--rollouts",
+            "2",
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .expect("runs stopgo");
+    assert!(status.success());
+    let cells = parse_json(&out.join("sweep.json"));
+    let cells = cells.as_array().unwrap();
+    assert_eq!(cells.len(), 3, "clean, i24-like, heavy × ce");
+    let noises: Vec<&str> = cells.iter().map(|c| c["noise"].as_str().unwrap()).collect();
+    assert_eq!(noises, ["clean", "i24-like", "heavy"]);
+    for c in cells {
+        let r = c["scores"]["challenge_2025"]["bucketed_metrics"]["realism_meta_metric"]
+            .as_f64()
+            .unwrap();
+        assert!(r > 0.0 && r <= 1.0, "{c}");
+    }
+    // The noisy levels train on different observations than the clean one.
+    let curve =
+        |n: &str| std::fs::read_to_string(out.join(n).join("models/ce-nano/metrics.csv")).unwrap();
+    assert_ne!(curve("clean"), curve("heavy"));
+    let md = std::fs::read_to_string(out.join("sweep.md")).unwrap();
+    assert!(md.contains("| SMART (CE) |"), "{md}");
+    png(&out.join("sweep.png"));
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// `demo --data` on the real I-24 MOTION JSON fixture: imported, split, every method scored.
+#[test]
+fn demo_runs_on_real_i24_json() {
+    let Some(json) = stopgo_tests::fixture("i24/REC_ii_Bhat.json") else {
+        return;
+    };
+    let out = std::env::temp_dir().join(format!("stopgo-demo-i24-{}", std::process::id()));
+    let status = stopgo()
+        .args([
+            "demo",
+            "--budget",
+            "0.02",
+            "--rollouts",
+            "2",
+            "--losses",
+            "ce",
+            "--quiet",
+        ])
+        .arg("--data")
+        .arg(&json)
+        .arg("--out")
+        .arg(&out)
+        .arg("--web-assets")
+        .arg(out.join("web"))
+        .status()
+        .expect("runs stopgo");
+    assert!(status.success());
+    let table = parse_json(&out.join("table2.json"));
+    let methods: Vec<&String> = table.as_object().unwrap().keys().collect();
+    assert_eq!(methods.len(), 3, "{methods:?}");
+    assert!(
+        !stopgo_core::io::read_scenarios(&out.join("data/test.tfrecord"))
+            .unwrap()
+            .is_empty()
+    );
+    std::fs::remove_dir_all(&out).ok();
+}
