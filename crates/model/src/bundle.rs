@@ -87,29 +87,9 @@ impl Bundle {
             reason: e.to_string(),
         })?;
         let vocab = MotionVocab::load(dir.join(VOCAB_FILE))?;
-        if vocab.len() != meta.model.vocab_size {
-            return Err(BundleError::Format {
-                path: dir.join(VOCAB_FILE).display().to_string(),
-                reason: format!(
-                    "vocabulary has {} tokens but the model predicts {}",
-                    vocab.len(),
-                    meta.model.vocab_size
-                ),
-            });
-        }
         let model_path = dir.join(MODEL_FILE);
         let bytes = std::fs::read(&model_path).map_err(io_err(&model_path))?;
-        let model = match meta.precision.as_str() {
-            "f16" => load_model_f16(&meta.model, &bytes, device, &model_path)?,
-            "f32" => load_model(&meta.model, bytes, device, &model_path)?,
-            other => {
-                return Err(BundleError::Format {
-                    path: cfg_path.display().to_string(),
-                    reason: format!("unknown precision {other:?} (expected f32 or f16)"),
-                });
-            }
-        };
-        Ok(Bundle { meta, vocab, model })
+        Self::assemble(meta, vocab, bytes, dir, device)
     }
 
     /// A bundle from in-memory files (the browser), f32 burnpack or f16 pack by `meta.precision`.
@@ -125,9 +105,21 @@ impl Bundle {
                 reason: e.to_string(),
             })?;
         let vocab = MotionVocab::from_json(vocab_json)?;
+        Self::assemble(meta, vocab, model.to_vec(), Path::new(""), device)
+    }
+
+    /// Checks the vocabulary against the head and loads the parameters in the stored precision
+    /// (`dir` only names files in errors).
+    fn assemble(
+        meta: BundleMeta,
+        vocab: MotionVocab,
+        bytes: Vec<u8>,
+        dir: &Path,
+        device: &Device,
+    ) -> Result<Self, BundleError> {
         if vocab.len() != meta.model.vocab_size {
             return Err(BundleError::Format {
-                path: VOCAB_FILE.into(),
+                path: dir.join(VOCAB_FILE).display().to_string(),
                 reason: format!(
                     "vocabulary has {} tokens but the model predicts {}",
                     vocab.len(),
@@ -135,11 +127,16 @@ impl Bundle {
                 ),
             });
         }
-        let at = Path::new(MODEL_FILE);
-        let model = if meta.precision == "f16" {
-            load_model_f16(&meta.model, model, device, at)?
-        } else {
-            load_model(&meta.model, model.to_vec(), device, at)?
+        let model_path = dir.join(MODEL_FILE);
+        let model = match meta.precision.as_str() {
+            "f16" => load_model_f16(&meta.model, &bytes, device, &model_path)?,
+            "f32" => load_model(&meta.model, bytes, device, &model_path)?,
+            other => {
+                return Err(BundleError::Format {
+                    path: dir.join(CONFIG_FILE).display().to_string(),
+                    reason: format!("unknown precision {other:?} (expected f32 or f16)"),
+                });
+            }
         };
         Ok(Bundle { meta, vocab, model })
     }
@@ -150,11 +147,17 @@ impl Bundle {
     /// flattened `[nodes × V]` in batch order: the input-for-input check between the native
     /// and wasm builds.
     pub fn scenario_logits(&self, scenario: &stopgo_core::Scenario, device: &Device) -> Vec<f32> {
-        use crate::batch::{SceneSample, build_batch, token_features};
-        let sample = SceneSample::from_scenario(scenario, &self.vocab, &self.meta.map_tokens);
+        let sample =
+            crate::batch::SceneSample::from_scenario(scenario, &self.vocab, &self.meta.map_tokens);
+        self.sample_logits(&sample, device)
+    }
+
+    /// Teacher-forced logits of one tokenized scene, flattened `[nodes × V]`.
+    pub fn sample_logits(&self, sample: &crate::batch::SceneSample, device: &Device) -> Vec<f32> {
+        use crate::batch::{build_batch, token_features};
         let table = self.model.token_table(token_features(&self.vocab, device));
         let batch =
-            build_batch::<rand_chacha::ChaCha8Rng>(&[&sample], &self.meta.model, None, device);
+            build_batch::<rand_chacha::ChaCha8Rng>(&[sample], &self.meta.model, None, device);
         self.model
             .forward(self.model.encode_map(&batch.map), &table, &batch.agents)
             .into_data()
@@ -216,20 +219,14 @@ pub fn load_model(
 mod tests {
     use super::*;
     use crate::backend::default_device;
-    use crate::batch::{SceneSample, build_batch, token_features};
+    use crate::batch::SceneSample;
     use crate::testdata::freeway;
-    use rand_chacha::ChaCha8Rng;
     use stopgo_core::tokenizer::VocabConfig;
 
     fn logits(b: &Bundle, s: &SceneSample, device: &Device) -> Vec<f32> {
-        let table = b.model.token_table(token_features(&b.vocab, device));
-        let batch = build_batch::<ChaCha8Rng>(&[s], &b.meta.model, None, device);
-        b.model
-            .forward(b.model.encode_map(&batch.map), &table, &batch.agents)
-            .into_data()
-            .convert::<f32>()
-            .try_to_vec()
-            .expect("floats")
+        let v = b.sample_logits(s, device);
+        assert!(!v.is_empty(), "no logits");
+        v
     }
 
     fn fixture() -> (Bundle, SceneSample) {
