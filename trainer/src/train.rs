@@ -10,7 +10,7 @@ use std::time::Instant;
 use stopgo_core::Scenario;
 use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
 use stopgo_model::SmartConfig;
-use stopgo_model::backend::{Backend, device};
+use stopgo_model::backend::{Backend, device, devices};
 use stopgo_model::batch::SceneSample;
 use stopgo_model::loss::Loss;
 use stopgo_model::train::{StepStats, TrainConfig, Trainer};
@@ -59,10 +59,16 @@ pub struct Args {
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
     pub backend: String,
+    /// Data-parallel training on this many devices (wgpu: discrete GPUs 0..N); each step's
+    /// scenes are split across them and the gradients summed. CPU backends take 1.
+    #[arg(long, default_value_t = 1)]
+    pub devices: usize,
     /// Use at most this many training scenarios.
     #[arg(long)]
     pub max_scenarios: Option<usize>,
-    /// Stop after this many optimizer steps (for smoke runs).
+    /// Train for at most this many optimizer steps; the cosine schedule spans them, and the
+    /// run ends with a validation pass. Saved in the checkpoint; given with --resume it
+    /// replaces the saved cap (changing the schedule from there on).
     #[arg(long)]
     pub max_steps: Option<u64>,
     /// Disable dropout (and history dropout), e.g. to overfit.
@@ -211,8 +217,8 @@ pub fn run(args: Args) -> Result<()> {
     }
     let data = args.data.clone().context("--data is required")?;
     let backend = Backend::parse(&args.backend).context("unknown backend")?;
-    let dev =
-        device(backend).with_context(|| format!("this build has no {} backend", backend.name()))?;
+    let devs = devices(backend, args.devices).map_err(anyhow::Error::msg)?;
+    let dev = devs[0].clone();
     let loss = Loss::parse(&args.loss).context("unknown loss")?;
     let (train_files, val_files) = split_files(&data)?;
     let train_sc = load_split(&train_files, "training", args.max_scenarios)?;
@@ -224,8 +230,17 @@ pub fn run(args: Args) -> Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let ckpt = args.out.join("checkpoint");
     let mut trainer = if args.resume {
-        Trainer::load_checkpoint(&ckpt, &dev)
-            .with_context(|| format!("resuming from {}", ckpt.display()))?
+        let mut t = Trainer::load_checkpoint(&ckpt, &dev)
+            .with_context(|| format!("resuming from {}", ckpt.display()))?;
+        if args.max_steps.is_some() && args.max_steps != t.cfg.max_steps {
+            eprintln!(
+                "note: --max-steps {} replaces the checkpoint's cap ({}); the schedule changes",
+                args.max_steps.unwrap_or_default(),
+                t.cfg.max_steps.map_or("none".into(), |m| m.to_string())
+            );
+            t.cfg.max_steps = args.max_steps;
+        }
+        t
     } else {
         let vocab = MotionVocab::build(
             &train_sc,
@@ -246,18 +261,21 @@ pub fn run(args: Args) -> Result<()> {
             lr: args.lr,
             batch_size: args.batch_size,
             epochs: args.epochs,
+            max_steps: args.max_steps,
             seed: args.seed,
             ..TrainConfig::default()
         };
         Trainer::new(model_cfg, cfg, vocab, MapTokenConfig::default(), &dev)
     };
+    trainer.set_data_parallel(&devs);
     eprintln!(
-        "model {} ({} parameters), vocabulary {} tokens (max {:.1} m/s), backend {}",
+        "model {} ({} parameters), vocabulary {} tokens (max {:.1} m/s), backend {} × {}",
         trainer.model_cfg.name,
         burn_params(&trainer),
         trainer.vocab.len(),
         trainer.vocab.max_speed(),
-        backend.name()
+        backend.name(),
+        devs.len()
     );
     let map_cfg = trainer.map_tokens.clone();
     let train = tokenize_all(&train_sc, &trainer.vocab, &map_cfg, "tokenize", args.quiet);
@@ -274,7 +292,6 @@ pub fn run(args: Args) -> Result<()> {
         trainer.state.steps_per_epoch = trainer.steps_for(train.len());
     }
     let total = trainer.total_steps();
-    let stop_at = args.max_steps.map_or(total, |m| m.min(total));
 
     let interrupted = interrupt_flag()?;
     interrupted.store(false, Ordering::SeqCst);
@@ -291,7 +308,7 @@ pub fn run(args: Args) -> Result<()> {
         trainer.state.step,
     )?;
 
-    let pb = progress::items(stop_at, "train");
+    let pb = progress::items(total, "train");
     if args.quiet {
         pb.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
@@ -301,7 +318,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut curve: Vec<(f64, f64)> = read_curve(&metrics_path);
     let mut val_curve: Vec<(f64, f64)> = read_val_curve(&val_path);
     let spe = trainer.state.steps_per_epoch;
-    while trainer.state.step < stop_at {
+    while trainer.state.step < total {
         let lr = trainer.lr_at(trainer.state.step, total);
         let t0 = Instant::now();
         let s = trainer.train_step(&train);
@@ -329,7 +346,8 @@ pub fn run(args: Args) -> Result<()> {
             trainer.save_checkpoint(&ckpt)?;
             bail!("loss became {} at step {step}; checkpoint saved", s.loss);
         }
-        let epoch_done = step % spe == 0;
+        // validate after each epoch, and after the last step of a run capped mid-epoch
+        let epoch_done = step % spe == 0 || step == total;
         if epoch_done {
             let v = if val.is_empty() {
                 StepStats::default()

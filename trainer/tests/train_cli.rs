@@ -56,7 +56,27 @@ fn train_resume_export() {
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert!(out.join("checkpoint/model.bpk").exists());
     assert!(out.join("checkpoint/optim.bpk").exists());
-    let r = stopgo(&[common.as_slice(), &["--resume"]].concat());
+    // The 3-step cap is the schedule's length: the third step runs at lr_at(2 of 3), a
+    // quarter of the way from the floor to the peak (2.5e-4 if the cap were ignored), and
+    // the capped run ends with a validation pass (epoch 1 at step 2, then step 3).
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics");
+    let lrs: Vec<f64> = metrics
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .nth(4)
+                .and_then(|s| s.parse().ok())
+                .expect("lr")
+        })
+        .collect();
+    assert_eq!(lrs.len(), 3);
+    let expect = 5e-6 + (5e-4 - 5e-6) * 0.25;
+    assert!((lrs[2] - expect).abs() < 1e-7, "{lrs:?}");
+    let val = std::fs::read_to_string(out.join("val.csv")).expect("val");
+    assert_eq!(val.lines().count(), 3, "{val}");
+    assert!(val.lines().nth(2).expect("row").contains(",3,"), "{val}");
+    let r = stopgo(&[common.as_slice(), &["--resume", "--max-steps", "4"]].concat());
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let metrics = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics");
     let steps: Vec<u64> = metrics
@@ -75,7 +95,7 @@ fn train_resume_export() {
         "2 epochs × 2 steps, no duplicates after resume"
     );
     let val = std::fs::read_to_string(out.join("val.csv")).expect("val");
-    assert_eq!(val.lines().count(), 3, "{val}");
+    assert_eq!(val.lines().count(), 4, "{val}");
     assert!(std::fs::metadata(out.join("loss.png")).expect("png").len() > 100);
     assert!(out.join("model/config.json").exists());
 

@@ -71,6 +71,26 @@ pub fn device(backend: Backend) -> Option<Device> {
     }
 }
 
+/// `n` devices of `backend` for data-parallel training: wgpu takes discrete GPUs 0..n; a CPU
+/// backend is one device that already uses every core, so it only takes `n = 1`.
+pub fn devices(backend: Backend, n: usize) -> Result<Vec<Device>, String> {
+    let one =
+        device(backend).ok_or_else(|| format!("this build has no {} backend", backend.name()))?;
+    match (backend, n) {
+        (_, 0) => Err("--devices must be at least 1".into()),
+        (_, 1) => Ok(vec![one]),
+        #[cfg(feature = "wgpu")]
+        (Backend::Wgpu, n) => Ok((0..n)
+            .map(|i| Device::wgpu(burn::tensor::DeviceKind::DiscreteGpu(i)))
+            .collect()),
+        (b, n) => Err(format!(
+            "{n} devices need a GPU backend (--backend wgpu, built with --features wgpu); {} is one \
+             CPU device that already uses every core",
+            b.name()
+        )),
+    }
+}
+
 /// The default device of this build (flex if compiled in, else ndarray, else wgpu).
 pub fn default_device() -> Option<Device> {
     Backend::default_available().and_then(device)

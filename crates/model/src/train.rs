@@ -13,7 +13,7 @@ use crate::config::SmartConfig;
 use crate::loss::{Loss, ScalarExt, token_accuracy};
 use crate::smart::Smart;
 use burn::module::{Module, ModuleVisitor, Param};
-use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamWConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Bytes, Device, Tensor};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -35,6 +35,10 @@ pub struct TrainConfig {
     /// Scenes per optimizer step.
     pub batch_size: usize,
     pub epochs: usize,
+    /// Caps the run at this many optimizer steps; the cosine schedule then spans the capped
+    /// run (so a short run still decays to the final learning rate).
+    #[serde(default)]
+    pub max_steps: Option<u64>,
     pub seed: u64,
 }
 
@@ -48,6 +52,7 @@ impl Default for TrainConfig {
             grad_clip: 0.5,
             batch_size: 8,
             epochs: 32,
+            max_steps: None,
             seed: 817,
         }
     }
@@ -90,9 +95,27 @@ pub struct Trainer {
     pub state: TrainState,
     pub vocab: MotionVocab,
     pub map_tokens: MapTokenConfig,
-    /// Autodiff device the model trains on.
+    /// Autodiff device the model and optimizer state live on.
     pub device: Device,
+    /// Data parallel: with two or more devices, each step's scenes are split into one shard
+    /// per device, every shard runs forward and backward on its device with a forked copy of
+    /// the model, and the gradients are summed on `device` before clipping and AdamW.
+    pub shard_devices: Vec<Device>,
     token_feats: Tensor<2>,
+}
+
+/// Splits `scenes` into `n` contiguous shards whose sizes differ by at most one.
+fn shards<'a>(scenes: &[&'a SceneSample], n: usize) -> Vec<Vec<&'a SceneSample>> {
+    let n = n.max(1);
+    let (q, r) = (scenes.len() / n, scenes.len() % n);
+    let mut out = Vec::with_capacity(n);
+    let mut at = 0;
+    for i in 0..n {
+        let len = q + usize::from(i < r);
+        out.push(scenes[at..at + len].to_vec());
+        at += len;
+    }
+    out
 }
 
 fn mix(seed: u64, a: u64) -> u64 {
@@ -189,8 +212,19 @@ impl Trainer {
             vocab,
             map_tokens,
             device,
+            shard_devices: Vec::new(),
             token_feats,
         }
+    }
+
+    /// Trains data-parallel over `devices` (their autodiff versions); one device or none
+    /// turns it off.
+    pub fn set_data_parallel(&mut self, devices: &[Device]) {
+        self.shard_devices = if devices.len() > 1 {
+            devices.iter().map(|d| d.clone().autodiff()).collect()
+        } else {
+            Vec::new()
+        };
     }
 
     /// Learning rate at `step` of `total` (cosine from `lr` to `lr · min_lr_ratio`).
@@ -205,9 +239,10 @@ impl Trainer {
         lo + (hi - lo) * 0.5 * (1.0 + (std::f64::consts::PI * u).cos())
     }
 
-    /// Total optimizer steps of the run.
+    /// Total optimizer steps of the run: the epochs, capped by `max_steps`.
     pub fn total_steps(&self) -> u64 {
-        self.state.steps_per_epoch * self.cfg.epochs as u64
+        let full = self.state.steps_per_epoch * self.cfg.epochs as u64;
+        self.cfg.max_steps.map_or(full, |m| m.min(full))
     }
 
     /// Scene indices of the batch used at `step` (epoch shuffles seeded by (seed, epoch)).
@@ -238,38 +273,85 @@ impl Trainer {
         let _rng = crate::backend::backend_rng_lock();
         self.device.seed(step_seed);
         let mut rng = ChaCha8Rng::seed_from_u64(step_seed);
-        let batch = build_batch(&scenes, &self.model_cfg, Some(&mut rng), &self.device);
+        let batches: Vec<Batch> = if self.shard_devices.len() > 1 {
+            shards(&scenes, self.shard_devices.len())
+                .iter()
+                .zip(&self.shard_devices)
+                .filter(|(s, _)| !s.is_empty())
+                .map(|(s, d)| build_batch(s, &self.model_cfg, Some(&mut rng), d))
+                .collect()
+        } else {
+            vec![build_batch(
+                &scenes,
+                &self.model_cfg,
+                Some(&mut rng),
+                &self.device,
+            )]
+        };
         let lr = self.lr_at(step, self.total_steps());
-        let stats = self.step_on(&batch, lr);
+        let stats = self.step_on_shards(&batches, lr);
         self.state.step += 1;
         stats
     }
 
     /// Forward, backward, clip and AdamW update on one batch.
     pub fn step_on(&mut self, batch: &Batch, lr: f64) -> StepStats {
-        let table = self.model.token_table(self.token_feats.clone());
-        let map_feat = self.model.encode_map(&batch.map);
-        let logits = self.model.forward(map_feat, &table, &batch.agents);
-        let (correct, counted) = token_accuracy(
-            logits.clone().detach(),
-            batch.targets.clone(),
-            batch.mask.clone(),
-        );
-        let loss = self
-            .cfg
-            .loss
-            .masked_mean(logits, batch.targets.clone(), batch.mask.clone());
-        let loss_value = loss.clone().detach().into_scalar_f64();
-        let mut grads = GradientsParams::from_grads(loss.backward(), &self.model);
+        self.step_on_shards(std::slice::from_ref(batch), lr)
+    }
+
+    /// One update from the shards of one batch (each on its own device).
+    pub fn step_on_shards(&mut self, shards: &[Batch], lr: f64) -> StepStats {
+        let (mut grads, stats) = self.gradients(shards);
         clip_global_norm(&self.model, &mut grads, self.cfg.grad_clip);
         let model = self.model.clone();
         self.model = self.optim.step(lr, model, grads);
-        StepStats {
-            loss: loss_value,
-            correct,
-            counted,
-            scenes: batch.scenes,
+        stats
+    }
+
+    /// Gradients of the batch made of `shards`, summed on the model's device. Each shard's
+    /// masked mean loss is weighted by its share of the targets, so the sum is the gradient
+    /// of the whole batch's masked mean, however the scenes were split.
+    pub fn gradients(&self, shards: &[Batch]) -> (GradientsParams, StepStats) {
+        let total: usize = shards.iter().map(|b| b.targets_counted).sum();
+        let mut stats = StepStats::default();
+        let mut sum = GradientsAccumulator::<Smart>::new();
+        for b in shards {
+            stats.scenes += b.scenes;
+            if b.targets_counted == 0 && shards.len() > 1 {
+                continue;
+            }
+            let dev = b.mask.device();
+            let local = shards.len() == 1 || dev == self.device;
+            let model = if local {
+                self.model.clone()
+            } else {
+                self.model.clone().fork(&dev)
+            };
+            let table = model.token_table(self.token_feats.clone().to_device(&dev));
+            let map_feat = model.encode_map(&b.map);
+            let logits = model.forward(map_feat, &table, &b.agents);
+            let (c, n) = token_accuracy(logits.clone().detach(), b.targets.clone(), b.mask.clone());
+            stats.correct += c;
+            stats.counted += n;
+            let share = b.targets_counted as f64 / total.max(1) as f64;
+            let mut loss = self
+                .cfg
+                .loss
+                .masked_mean(logits, b.targets.clone(), b.mask.clone());
+            if shards.len() > 1 {
+                loss = loss * share;
+            }
+            stats.loss += loss.clone().detach().into_scalar_f64();
+            let mut g = GradientsParams::from_grads(loss.backward(), &model);
+            if !local {
+                g = g.to_device(&self.device, &model);
+            }
+            if shards.len() == 1 {
+                return (g, stats);
+            }
+            sum.accumulate(&self.model, g);
         }
+        (sum.grads(), stats)
     }
 
     /// Loss and accuracy over `scenes` without gradients (batches of `batch_size`).
@@ -401,6 +483,24 @@ impl Trainer {
             .map_err(|e| fmt(OPTIM_FILE, e.to_string()))?;
         t.state = state;
         Ok(t)
+    }
+
+    /// Every gradient value of `grads` in module order (0 where a parameter has none).
+    pub fn gradient_values(&self, grads: &GradientsParams) -> Vec<f32> {
+        struct Values<'a>(&'a GradientsParams, Vec<f32>);
+        impl ModuleVisitor for Values<'_> {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                match self.0.get::<D>(param.id) {
+                    Some(g) => self.1.extend(g.into_data().convert::<f32>().iter::<f32>()),
+                    None => self
+                        .1
+                        .extend(std::iter::repeat_n(0.0, param.shape().num_elements())),
+                }
+            }
+        }
+        let mut v = Values(grads, Vec::new());
+        self.model.visit(&mut v);
+        v.1
     }
 
     /// Every parameter value's f32 bits in module order (for bit-identity checks; records
@@ -571,6 +671,73 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// Two shards (here both on the CPU device, as two GPUs would be) give the gradient of
+    /// the whole batch, and a data-parallel step trains.
+    #[test]
+    fn data_parallel_shards_sum_to_the_batch_gradient() {
+        let (vocab, mut scenes) = data(2, 48);
+        // a smaller third scene, so the two shards hold different numbers of targets
+        let small = freeway(9, 1, 2);
+        scenes.push(SceneSample::from_scenario(
+            &small,
+            &vocab,
+            &MapTokenConfig::default(),
+        ));
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        cfg.dropout = 0.0;
+        cfg.hist_drop_prob = 0.0;
+        let device = default_device().expect("backend");
+        let mut t = Trainer::new(
+            cfg.clone(),
+            TrainConfig {
+                batch_size: 3,
+                ..TrainConfig::default()
+            },
+            vocab,
+            MapTokenConfig::default(),
+            &device,
+        );
+        let refs: Vec<&SceneSample> = scenes.iter().collect();
+        let none = None::<&mut ChaCha8Rng>;
+        let whole = build_batch(&refs, &cfg, none, &t.device);
+        let parts = shards(&refs, 2);
+        assert_eq!(parts.iter().map(Vec::len).collect::<Vec<_>>(), [2, 1]);
+        let split: Vec<Batch> = parts
+            .iter()
+            .map(|p| build_batch::<ChaCha8Rng>(p, &cfg, None, &t.device))
+            .collect();
+        assert_ne!(split[0].targets_counted, split[1].targets_counted * 2);
+        let (g1, s1) = t.gradients(std::slice::from_ref(&whole));
+        let (g2, s2) = t.gradients(&split);
+        let (a, b) = (t.gradient_values(&g1), t.gradient_values(&g2));
+        let scale = a.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let worst = a
+            .iter()
+            .zip(&b)
+            .fold(0f32, |m, (x, y)| m.max((x - y).abs()));
+        assert!(scale > 1e-3, "gradients are not trivially zero: {scale}");
+        assert!(worst <= 1e-4 * scale, "max diff {worst} vs max |g| {scale}");
+        assert!(
+            (s1.loss - s2.loss).abs() < 1e-5 * s1.loss,
+            "{} vs {}",
+            s1.loss,
+            s2.loss
+        );
+        assert_eq!(
+            (s1.counted, s1.correct, s1.scenes),
+            (s2.counted, s2.correct, s2.scenes)
+        );
+
+        t.set_data_parallel(&[device.clone(), device.clone()]);
+        assert_eq!(t.shard_devices.len(), 2);
+        let before = t.parameter_bytes();
+        let s = t.train_step(&scenes);
+        assert_eq!(s.scenes, 3);
+        assert!(s.loss.is_finite() && s.loss > 0.0);
+        assert_ne!(before, t.parameter_bytes(), "the step updates the model");
+    }
+
     #[test]
     fn cosine_schedule_and_batches() {
         let (vocab, _) = data(1, 16);
@@ -593,5 +760,12 @@ mod tests {
         seen.sort_unstable();
         assert_eq!(seen, (0..20).collect::<Vec<_>>());
         assert_ne!(t.batch_indices(0, 20), t.batch_indices(3, 20));
+        // 32 epochs of 3 steps = 96; a 10-step cap makes the schedule decay within 10 steps
+        assert_eq!(t.total_steps(), 96);
+        t.cfg.max_steps = Some(10);
+        assert_eq!(t.total_steps(), 10);
+        assert!((t.lr_at(10, t.total_steps()) - 5e-6).abs() < 1e-12);
+        t.cfg.max_steps = Some(1000);
+        assert_eq!(t.total_steps(), 96);
     }
 }
