@@ -5,10 +5,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/stopgo-target}"
-# One SMART backend in the shipped page: flex (faster than ndarray in wasm and natively;
-# tests build both and compare them), with simd128 kernels (.cargo/config.toml).
-cargo build -p stopgo-web --target wasm32-unknown-unknown --profile wasm-release --locked \
-  --no-default-features --features flex,simd
+# SMART in the page runs on burn-flex by default (about 2x burn-ndarray here) and on
+# burn-ndarray with ?backend=ndarray; simd128 kernels come from .cargo/config.toml.
+cargo build -p stopgo-web --target wasm32-unknown-unknown --profile wasm-release --locked
 rm -rf web/dist && mkdir -p web/dist/pkg
 wasm-bindgen --target web --out-dir web/dist/pkg \
   "$CARGO_TARGET_DIR/wasm32-unknown-unknown/wasm-release/stopgo_web.wasm"

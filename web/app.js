@@ -124,7 +124,8 @@ requestAnimationFrame(frame);
 $("status").textContent = "ready: open a file or load the bundled sample";
 // --- simulate (Web Worker), what-if, scores
 let worker = null;
-try { worker = new Worker("worker.js", { type: "module" }); } catch (e) { worker = null; }
+// the page's query (e.g. ?backend=ndarray) goes on to the worker
+try { worker = new Worker("worker.js" + location.search, { type: "module" }); } catch (e) { worker = null; }
 let job = 0, lastRollouts = null, idmParams = "";
 fetch("assets/idm_params.json").then((r) => (r.ok ? r.text() : "")).then((t) => { idmParams = t; });
 const pending = new Map();

@@ -99,8 +99,18 @@ try {
   check("corrupt file shows an error", /corrupt\.tfrecord: record #\d+/.test(msg) && msg.includes("checksum"), `(${msg.slice(0, 120)})`);
   check("previous scene stays loaded", after === before, `(${before} → ${after})`);
   check("no uncaught page errors", errors.length === 0, errors.join("; "));
+
+  // The same SMART rollout on burn-ndarray (?backend=ndarray), the design card's backend.
+  await page.goto(url + "?backend=ndarray");
+  await page.waitForFunction(() => document.getElementById("status").textContent.startsWith("ready"), null, { timeout: 60000 });
+  await page.click("#sample");
+  await page.waitForFunction(() => document.querySelectorAll("#list tbody tr").length > 0, null, { timeout: 60000 });
+  await page.locator("#list tbody tr").nth(busiest).click();
+  const nd = await runOne("smart");
+  const status = await page.locator("#status").textContent();
+  check("SMART runs on burn-ndarray with ?backend=ndarray", nd.err === "" && nd.row[0] === "smart" && Number(nd.row[2]) > 0 && /ndarray/.test(status), `(${nd.err || `realism ${nd.row[2]}, ${nd.row[7]} ms; ${status}`})`);
   const timing = JSON.stringify({
-    idm_32_rollouts_ms: ms, vehicles: counts[busiest], smart_1_rollout_ms: Number(smart.row[7]), idm_1_rollout_ms: Number(idm1.row[7]),
+    idm_32_rollouts_ms: ms, vehicles: counts[busiest], smart_1_rollout_ms: Number(smart.row[7]), smart_ndarray_1_rollout_ms: Number(nd.row[7]), idm_1_rollout_ms: Number(idm1.row[7]),
     ...download, total_download_gz: Object.values(download).reduce((a, b) => a + b, 0),
   });
   console.log(`timing ${timing}`);

@@ -318,6 +318,48 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// The GPU path: a model exported from the CPU loads on wgpu (any adapter; Mesa's
+    /// lavapipe runs it on a machine without a GPU), gives the CPU logits and trains
+    /// data-parallel. Only in builds with `--features wgpu` (not CI).
+    #[cfg(all(feature = "wgpu", feature = "train"))]
+    #[test]
+    fn wgpu_matches_the_cpu_and_trains() {
+        use crate::backend::{Backend, devices};
+        use crate::train::{TrainConfig, Trainer};
+        let cpu = default_device().expect("backend");
+        let (b, sample) = fixture();
+        let want = logits(&b, &sample, &cpu);
+        let dir = std::env::temp_dir().join(format!("stopgo-wgpu-{}", std::process::id()));
+        b.save(&dir, false).expect("save");
+        let gpu = devices(Backend::Wgpu, 1).expect("wgpu device").remove(0);
+        let on_gpu = Bundle::load(&dir, &gpu).expect("load on wgpu");
+        let got = logits(&on_gpu, &sample, &gpu);
+        let worst = got
+            .iter()
+            .zip(&want)
+            .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+        println!("wgpu vs cpu logits: max diff {worst:.2e} over {}", got.len());
+        assert_eq!(got.len(), want.len());
+        assert!(worst < 1e-3, "wgpu logits differ by {worst}");
+        let mut t = Trainer::new(
+            b.meta.model.clone(),
+            TrainConfig {
+                batch_size: 2,
+                ..TrainConfig::default()
+            },
+            b.vocab.clone(),
+            MapTokenConfig::default(),
+            &gpu,
+        );
+        t.set_data_parallel(&[gpu.clone(), gpu.clone()]);
+        let scenes = [sample.clone(), sample];
+        let first = t.train_step(&scenes).loss;
+        let later = (0..5).map(|_| t.train_step(&scenes).loss).last().expect("steps");
+        println!("wgpu data-parallel training: loss {first:.3} -> {later:.3}");
+        assert!(later < first, "loss {first} -> {later}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn load_reports_missing_files_and_vocab_mismatch() {
         let device = default_device().expect("backend");

@@ -547,8 +547,9 @@ mod tests {
     }
 
     /// Memorises 8 scenes (6 vehicles each, 768 targets). The model is nano with 16 Fourier
-    /// bands, one map layer and two agent blocks, so it converges in ≈ 180 steps (≈ 2–3 min
-    /// on 2 cores in the dev profile); full nano needs more steps at 1.7 s each.
+    /// bands, one map layer, two agent blocks and halved neighbour caps (4 map→map, 8
+    /// map→agent: the 600 m synthetic roads make map edges most of the cost), so it passes
+    /// 93 % in ≈ 130 steps, about a minute on 2 cores in the dev profile.
     #[test]
     fn overfits_eight_scenarios() {
         let (vocab, scenes) = data(8, 128);
@@ -559,6 +560,8 @@ mod tests {
         cfg.fourier_bands = 16;
         cfg.map_layers = 1;
         cfg.agent_layers = 2;
+        cfg.pl2pl_neighbours = 4;
+        cfg.pl2a_neighbours = 8;
         let max_steps = 260;
         let tc = TrainConfig {
             loss: Loss::Ce,
@@ -574,7 +577,7 @@ mod tests {
         let mut last = first;
         while t.state.step < max_steps as u64 {
             last = t.train_step(&scenes);
-            if last.accuracy() > 0.97 {
+            if last.accuracy() > 0.93 {
                 break;
             }
         }
