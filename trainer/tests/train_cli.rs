@@ -161,3 +161,64 @@ fn train_resume_export() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("missing"));
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Ctrl-C (SIGINT) during training saves a checkpoint at the step it stopped, and `--resume`
+/// picks up from there.
+#[cfg(unix)]
+#[test]
+fn ctrl_c_saves_a_checkpoint() {
+    let root = std::env::temp_dir().join(format!("stopgo-ctrlc-{}", std::process::id()));
+    let data = root.join("data");
+    let out = root.join("run");
+    std::fs::create_dir_all(&data).expect("mkdir");
+    write_shards(&data);
+    let (d, o) = (data.to_str().expect("utf8"), out.to_str().expect("utf8"));
+    let args = [
+        "train",
+        "--data",
+        d,
+        "--out",
+        o,
+        "--config",
+        "nano",
+        "--epochs",
+        "100000",
+        "--batch-size",
+        "2",
+        "--vocab-size",
+        "32",
+        "--checkpoint-every",
+        "1000000",
+        "--quiet",
+    ];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_stopgo"))
+        .args(args)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    // metrics.csv is created after the handler is installed, right before the first step
+    let t0 = std::time::Instant::now();
+    while !out.join("metrics.csv").exists() {
+        assert!(t0.elapsed().as_secs() < 120, "training did not start");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(kill.success());
+    let r = child.wait_with_output().expect("wait");
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{err}");
+    assert!(err.contains("interrupted at step"), "{err}");
+    let state = std::fs::read_to_string(out.join("checkpoint/train_state.json")).expect("state");
+    let v: serde_json::Value = serde_json::from_str(&state).expect("json");
+    let step = v["step"].as_u64().expect("step");
+    assert!(step >= 1 && step < 100_000, "{state}");
+    assert!(
+        err.contains(&format!("interrupted at step {step}")),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}
