@@ -54,10 +54,12 @@ try {
   const realism = Number(cells[2]);
   check("IDM scores appear in the DOM", cells[0] === "idm" && cells[1] === "32" && realism > 0 && realism <= 1, `(realism ${cells[2]}, minADE ${cells[6]}, ${ms} ms)`);
 
-  // Benchmark: one 8 s rollout of the busiest sample scenario (≈ 32 vehicles) with the bundled
-  // SMART and with IDM; the ms column is the worker's rollout time (model load excluded).
+  // Benchmark: one 8 s rollout of the sample scenario closest to 32 vehicles (the larger on a
+  // tie) with the bundled SMART and with IDM; the ms column is the worker's rollout time (model
+  // load excluded).
   const counts = (await page.locator("#list tbody tr").evaluateAll((trs) => trs.map((tr) => Number(tr.children[1].textContent))));
-  const busiest = counts.indexOf(Math.max(...counts));
+  const gap = (c) => Math.abs(c - 32) - c / 1000;
+  const busiest = counts.reduce((best, c, i) => (gap(c) < gap(counts[best]) ? i : best), 0);
   await page.locator("#list tbody tr").nth(busiest).click();
   const runOne = async (method) => {
     const n = await page.locator("#scores tbody tr").count();

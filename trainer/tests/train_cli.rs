@@ -191,7 +191,7 @@ fn ctrl_c_saves_a_checkpoint() {
         "1000000",
         "--quiet",
     ];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_stopgo"))
+    let child = Command::new(env!("CARGO_BIN_EXE_stopgo"))
         .args(args)
         .stderr(std::process::Stdio::piped())
         .spawn()

@@ -80,15 +80,36 @@ pub fn devices(backend: Backend, n: usize) -> Result<Vec<Device>, String> {
         (_, 0) => Err("--devices must be at least 1".into()),
         (_, 1) => Ok(vec![one]),
         #[cfg(feature = "wgpu")]
-        (Backend::Wgpu, n) => Ok((0..n)
-            .map(|i| Device::wgpu(burn::tensor::DeviceKind::DiscreteGpu(i)))
-            .collect()),
+        (Backend::Wgpu, n) => (0..n)
+            .map(|i| {
+                let d = Device::wgpu(burn::tensor::DeviceKind::DiscreteGpu(i));
+                probe(&d).map(|()| d).map_err(|e| {
+                    format!("discrete GPU {i} is not available to wgpu (the log above lists the adapters it found; {e})")
+                })
+            })
+            .collect(),
         (b, n) => Err(format!(
             "{n} devices need a GPU backend (--backend wgpu, built with --features wgpu); {} is one \
              CPU device that already uses every core",
             b.name()
         )),
     }
+}
+
+/// Allocates one tensor on `device`; Burn's GPU runtimes panic when a device is missing, so
+/// this turns that panic into an error message.
+#[cfg(feature = "wgpu")]
+fn probe(device: &Device) -> Result<(), String> {
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let r = std::panic::catch_unwind(|| burn::tensor::Tensor::<1>::zeros([1], device).into_data());
+    std::panic::set_hook(hook);
+    r.map(|_| ()).map_err(|e| {
+        e.downcast_ref::<String>()
+            .cloned()
+            .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_else(|| "device unavailable".into())
+    })
 }
 
 /// The default device of this build (flex if compiled in, else ndarray, else wgpu).

@@ -338,7 +338,10 @@ mod tests {
             .iter()
             .zip(&want)
             .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
-        println!("wgpu vs cpu logits: max diff {worst:.2e} over {}", got.len());
+        println!(
+            "wgpu vs cpu logits: max diff {worst:.2e} over {}",
+            got.len()
+        );
         assert_eq!(got.len(), want.len());
         assert!(worst < 1e-3, "wgpu logits differ by {worst}");
         let mut t = Trainer::new(
@@ -354,9 +357,15 @@ mod tests {
         t.set_data_parallel(&[gpu.clone(), gpu.clone()]);
         let scenes = [sample.clone(), sample];
         let first = t.train_step(&scenes).loss;
-        let later = (0..5).map(|_| t.train_step(&scenes).loss).last().expect("steps");
+        let later = (0..5)
+            .map(|_| t.train_step(&scenes).loss)
+            .last()
+            .expect("steps");
         println!("wgpu data-parallel training: loss {first:.3} -> {later:.3}");
         assert!(later < first, "loss {first} -> {later}");
+        // more GPUs than the machine has: an error naming the missing one, not a panic
+        let err = devices(Backend::Wgpu, 64).expect_err("64 discrete GPUs");
+        assert!(err.contains("discrete GPU"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
