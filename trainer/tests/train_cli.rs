@@ -215,7 +215,7 @@ fn ctrl_c_saves_a_checkpoint() {
     let state = std::fs::read_to_string(out.join("checkpoint/train_state.json")).expect("state");
     let v: serde_json::Value = serde_json::from_str(&state).expect("json");
     let step = v["step"].as_u64().expect("step");
-    assert!(step >= 1 && step < 100_000, "{state}");
+    assert!((1..100_000).contains(&step), "{state}");
     assert!(
         err.contains(&format!("interrupted at step {step}")),
         "{err}"
