@@ -21,6 +21,26 @@ fn write_shards(dir: &Path) {
     stopgo_core::io::write_scenarios(&dir.join("val-00000.tfrecord"), &val).expect("val");
 }
 
+/// `stopgo train` of a nano model on the shards in `data`, batches of 2, 32 tokens, quiet.
+fn nano_train<'a>(data: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut v = vec![
+        "train",
+        "--data",
+        data,
+        "--out",
+        out,
+        "--config",
+        "nano",
+        "--batch-size",
+        "2",
+        "--vocab-size",
+        "32",
+        "--quiet",
+    ];
+    v.extend_from_slice(extra);
+    v
+}
+
 #[test]
 fn train_resume_export() {
     let root = std::env::temp_dir().join(format!("stopgo-train-cli-{}", std::process::id()));
@@ -30,26 +50,11 @@ fn train_resume_export() {
     std::fs::create_dir_all(&data).expect("mkdir");
     write_shards(&data);
     let (d, o) = (data.to_str().expect("utf8"), out.to_str().expect("utf8"));
-    let common = [
-        "train",
-        "--data",
+    let common = nano_train(
         d,
-        "--out",
         o,
-        "--config",
-        "nano",
-        "--loss",
-        "sce",
-        "--epochs",
-        "2",
-        "--batch-size",
-        "2",
-        "--vocab-size",
-        "32",
-        "--checkpoint-every",
-        "1",
-        "--quiet",
-    ];
+        &["--loss", "sce", "--epochs", "2", "--checkpoint-every", "1"],
+    );
     let mut first: Vec<&str> = common.to_vec();
     first.extend(["--max-steps", "3"]);
     let r = stopgo(&first);
@@ -173,24 +178,11 @@ fn ctrl_c_saves_a_checkpoint() {
     std::fs::create_dir_all(&data).expect("mkdir");
     write_shards(&data);
     let (d, o) = (data.to_str().expect("utf8"), out.to_str().expect("utf8"));
-    let args = [
-        "train",
-        "--data",
+    let args = nano_train(
         d,
-        "--out",
         o,
-        "--config",
-        "nano",
-        "--epochs",
-        "100000",
-        "--batch-size",
-        "2",
-        "--vocab-size",
-        "32",
-        "--checkpoint-every",
-        "1000000",
-        "--quiet",
-    ];
+        &["--epochs", "100000", "--checkpoint-every", "1000000"],
+    );
     let child = Command::new(env!("CARGO_BIN_EXE_stopgo"))
         .args(args)
         .stderr(std::process::Stdio::piped())
