@@ -28,6 +28,10 @@ pub enum DataCommand {
     /// Print and plot dataset statistics (the paper's Figure 2): vehicles per scenario,
     /// speed distribution, trajectories shifted to the origin coloured by speed.
     Stats(StatsArgs),
+    /// Driving-behaviour and track-noise statistics of datasets side by side (real I-24 vs
+    /// built-in truth vs its ψ observation): acceleration, jerk, headways, lane changes,
+    /// platoon speed spread, residual noise; markdown, JSON and histograms.
+    Compare(crate::data_compare::Args),
     /// Generate the built-in I-24-like synthetic dataset (simulated freeway with stop-and-go
     /// waves; train/val noisy through ψ, test clean), with summary.json and timespace.png.
     Synth(crate::data_synth::Args),
@@ -61,7 +65,7 @@ pub struct PipelineArgs {
     #[arg(long, default_value = "0.8,0.1,0.1", value_parser = parse_fractions)]
     pub split: [f64; 3],
     /// Seconds of absolute time per split block (a block goes to one split as a whole).
-    #[arg(long, default_value_t = 300.0)]
+    #[arg(long, default_value_t = 60.0)]
     pub block_seconds: f64,
     /// Scenarios per shard file.
     #[arg(long, default_value_t = 1000)]
@@ -164,6 +168,7 @@ pub fn run(args: Args) -> Result<()> {
     match args.command {
         DataCommand::ImportI24(a) => import_i24(a),
         DataCommand::Stats(a) => stats(a),
+        DataCommand::Compare(a) => crate::data_compare::run(a),
         DataCommand::Synth(a) => crate::data_synth::run(a),
     }
 }

@@ -3,6 +3,7 @@
 
 mod calibrate;
 mod data;
+mod data_compare;
 mod data_synth;
 mod demo;
 mod eval;

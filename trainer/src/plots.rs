@@ -278,3 +278,83 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+/// Line series `(name, points)` on shared axes with a legend, written as PNG (histograms of
+/// several datasets, learning curves).
+pub fn line_chart(
+    path: &Path,
+    size: (u32, u32),
+    labels: &Labels,
+    series: &[(String, Vec<(f64, f64)>)],
+    log_y: bool,
+) -> Result<()> {
+    let text = text_available();
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let pts = || series.iter().flat_map(|s| s.1.iter());
+    let fold = |f: fn(f64, f64) -> f64, init: f64, pick: fn(&(f64, f64)) -> f64| {
+        pts().map(pick).filter(|v| v.is_finite()).fold(init, f)
+    };
+    let (x0, x1) = (
+        fold(f64::min, f64::INFINITY, |p| p.0),
+        fold(f64::max, f64::NEG_INFINITY, |p| p.0),
+    );
+    let (x0, x1) = if x0.is_finite() && x1 > x0 {
+        (x0, x1)
+    } else {
+        (0.0, 1.0)
+    };
+    let tr = |y: f64| if log_y { y.max(1e-6).log10() } else { y };
+    let ys = || pts().map(|p| tr(p.1)).filter(|v| v.is_finite());
+    let y0 = ys().fold(f64::INFINITY, f64::min);
+    let y1 = ys().fold(f64::NEG_INFINITY, f64::max);
+    let (y0, y1) = if y0.is_finite() && y1 > y0 {
+        (if log_y { y0 } else { y0.min(0.0) }, y1 + 0.05 * (y1 - y0))
+    } else {
+        (0.0, 1.0)
+    };
+    let mut b = ChartBuilder::on(&root);
+    b.margin(12);
+    if text {
+        b.caption(labels.title, ("sans-serif", 22))
+            .x_label_area_size(42)
+            .y_label_area_size(64);
+    }
+    let mut chart = b.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?;
+    mesh(&mut chart, text, labels)?;
+    let palette = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+    ];
+    for (i, (name, p)) in series.iter().enumerate() {
+        let c = palette[i % palette.len()];
+        let s = chart
+            .draw_series(LineSeries::new(
+                p.iter()
+                    .map(|&(x, y)| (x, tr(y)))
+                    .filter(|q| q.1.is_finite()),
+                c.stroke_width(2),
+            ))
+            .map_err(err)?;
+        if text {
+            s.label(name.as_str()).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
+            });
+        }
+    }
+    if text {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(err)?;
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}

@@ -102,8 +102,10 @@ impl SmartConfig {
         }
     }
 
-    /// SMART-nano-1M's shape (d 64, 4×8 heads, 2 map + 4 agent layers, radii 10/20/20 m, 2 s
-    /// window) with the 512-token head: ≈ 1.06 M parameters, the browser model.
+    /// SMART-nano-1M's shape (d 64, 4×8 heads, 2 map + 4 agent layers, 2 s window) with the
+    /// 512-token head: ≈ 1.06 M parameters, the browser model. Radii 10/20/60 m: at freeway
+    /// gaps the same-lane leader is beyond 20 m for most agents, so agents see each other to
+    /// 60 m (nano's original 20 m reached the leader for 1.4 % of training agents).
     pub fn nano() -> Self {
         SmartConfig {
             name: "nano".into(),
@@ -114,7 +116,7 @@ impl SmartConfig {
             map_layers: 2,
             agent_layers: 4,
             pl2a_radius: 20.0,
-            a2a_radius: 20.0,
+            a2a_radius: 60.0,
             time_span: 4,
             pl2pl_neighbours: 8,
             pl2a_neighbours: 16,

@@ -26,6 +26,9 @@ pub struct Sampling {
     pub top_k: usize,
     /// Softmax temperature (1 = the model's distribution).
     pub temperature: f32,
+    /// Nucleus: keep the smallest set of the top-k tokens whose probability reaches `top_p`
+    /// (1 = all of the top-k).
+    pub top_p: f32,
 }
 
 impl Default for Sampling {
@@ -33,11 +36,34 @@ impl Default for Sampling {
         Sampling {
             top_k: 5,
             temperature: 1.0,
+            top_p: 1.0,
         }
     }
 }
 
-/// Draws one index from the top-k of `logits` at `temperature`.
+impl Sampling {
+    /// Checks the ranges: top-k ≥ 1, temperature > 0, top-p in (0, 1].
+    pub fn validate(&self) -> Result<(), Error> {
+        if self.top_k == 0 {
+            return Err(Error::invalid("sampling", "top-k must be at least 1"));
+        }
+        if !(self.temperature.is_finite() && self.temperature > 0.0) {
+            return Err(Error::invalid(
+                "sampling",
+                format!("temperature must be positive, got {}", self.temperature),
+            ));
+        }
+        if !(self.top_p > 0.0 && self.top_p <= 1.0) {
+            return Err(Error::invalid(
+                "sampling",
+                format!("top-p must be in (0, 1], got {}", self.top_p),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Draws one index from the top-k (then top-p) of `logits` at `temperature`.
 pub fn sample_top_k<R: Rng>(logits: &[f32], s: Sampling, rng: &mut R) -> usize {
     let k = s.top_k.clamp(1, logits.len().max(1));
     let mut idx: Vec<usize> = (0..logits.len()).collect();
@@ -45,10 +71,24 @@ pub fn sample_top_k<R: Rng>(logits: &[f32], s: Sampling, rng: &mut R) -> usize {
     idx.truncate(k);
     let t = s.temperature.max(1e-6);
     let top = logits[idx[0]];
-    let w: Vec<f64> = idx
+    let mut w: Vec<f64> = idx
         .iter()
         .map(|&i| f64::from((logits[i] - top) / t).exp())
         .collect();
+    if s.top_p < 1.0 {
+        let total: f64 = w.iter().sum();
+        let mut acc = 0.0;
+        let keep = w
+            .iter()
+            .position(|x| {
+                acc += x / total;
+                acc >= f64::from(s.top_p)
+            })
+            .map_or(w.len(), |p| p + 1);
+        w.truncate(keep);
+        idx.truncate(keep);
+    }
+    let k = idx.len();
     let total: f64 = w.iter().sum();
     let mut u = rng.random::<f64>() * total;
     for (j, wj) in w.iter().enumerate() {
@@ -88,8 +128,10 @@ impl SmartPolicy {
 struct AgentState {
     /// Node poses of the last `time_span` token steps, newest last (`None` = invalid node).
     history: VecDeque<Option<Pose2>>,
-    /// Pose at the newest boundary.
+    /// Pose at the newest boundary, and whether it was observed (training zeroes the motion
+    /// feature of a node that starts from an unobserved pose; so does the rollout).
     pose: Pose2,
+    pose_valid: bool,
     type_row: usize,
     size: [f32; 3],
     z: f64,
@@ -157,6 +199,7 @@ impl Policy for SmartPolicy {
                 AgentState {
                     history: VecDeque::new(),
                     pose: s.poses[0],
+                    pose_valid: s.pose_valid[0],
                     type_row: s.type_row,
                     size: s.size,
                     z,
@@ -201,7 +244,11 @@ impl SmartController<'_> {
                 token_row: token_row(cfg, st.type_row, tokens[i].min(cfg.vocab_size as u32 - 1)),
                 type_row: st.type_row as i64,
                 size: st.size,
-                motion: motion_feature(st.pose, poses[i]),
+                motion: if valid[i] && st.pose_valid {
+                    motion_feature(st.pose, poses[i])
+                } else {
+                    [0.0, 0.0]
+                },
             });
         }
         let groups = vec![(0..nodes.len()).collect::<Vec<_>>()];
@@ -224,6 +271,7 @@ impl SmartController<'_> {
                 st.history.pop_front();
             }
             st.pose = poses[i];
+            st.pose_valid = valid[i];
         }
         logits
             .into_data()
@@ -265,6 +313,11 @@ impl SmartController<'_> {
         }
         let mut logits = Vec::new();
         for t in 0..cur {
+            // Each history node starts from the logged pose, valid or not, as in training.
+            for (st, a) in self.agents.iter_mut().zip(&agents) {
+                st.pose = a.poses[t];
+                st.pose_valid = a.pose_valid[t];
+            }
             let mut tokens = Vec::with_capacity(n);
             let mut poses = Vec::with_capacity(n);
             let mut valid = Vec::with_capacity(n);
@@ -364,6 +417,7 @@ mod tests {
         let s = Sampling {
             top_k: 2,
             temperature: 1.0,
+            top_p: 1.0,
         };
         let mut counts = [0usize; 5];
         for _ in 0..4000 {
@@ -376,8 +430,30 @@ mod tests {
         let greedy = Sampling {
             top_k: 5,
             temperature: 1e-4,
+            top_p: 1.0,
         };
         assert!((0..50).all(|_| sample_top_k(&logits, greedy, &mut rng) == 1));
+        // top-p 0.5 over probabilities 0.6 / 0.3 / 0.1 keeps only the first.
+        let nucleus = Sampling {
+            top_k: 3,
+            temperature: 1.0,
+            top_p: 0.5,
+        };
+        let p = [0.6f32.ln(), 0.3f32.ln(), 0.1f32.ln()];
+        assert!((0..100).all(|_| sample_top_k(&p, nucleus, &mut rng) == 0));
+        // top-p 0.85 keeps two: the third never comes, the second about a third of the time.
+        let two = Sampling {
+            top_p: 0.85,
+            ..nucleus
+        };
+        let mut c = [0usize; 3];
+        for _ in 0..3000 {
+            c[sample_top_k(&p, two, &mut rng)] += 1;
+        }
+        assert_eq!(c[2], 0);
+        assert!((c[1] as f64 / 3000.0 - 1.0 / 3.0).abs() < 0.04, "{c:?}");
+        assert!(Sampling { top_p: 0.0, ..two }.validate().is_err());
+        assert!(Sampling { top_k: 0, ..two }.validate().is_err());
     }
 
     pub(crate) fn untrained_policy(scenarios: &[Scenario]) -> SmartPolicy {

@@ -3,6 +3,7 @@
 //! [`TrajectorySet`] is the hand-over format between the sources (I-24 MOTION import, the
 //! built-in simulator, each after the noise model) and the I24-MSD scenario pipeline.
 
+pub mod driving_stats;
 pub mod pipeline;
 pub mod stats;
 

@@ -704,11 +704,11 @@ impl fmt::Display for Split {
 /// How time is divided among the splits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SplitConfig {
-    /// Shares of train, val and test (normalised).
+    /// Shares of train, val and test (normalised; realised in tenths).
     pub fractions: [f64; 3],
     /// Seconds of absolute time per block; each block goes to one split as a whole.
     pub block_seconds: f64,
-    /// Shifts the deterministic block → split assignment (a different "seed").
+    /// Seeds the order of the splits inside each cycle of ten blocks.
     pub offset: f64,
 }
 
@@ -716,31 +716,60 @@ impl Default for SplitConfig {
     fn default() -> Self {
         SplitConfig {
             fractions: [0.8, 0.1, 0.1],
-            block_seconds: 300.0,
+            block_seconds: 60.0,
             offset: 0.0,
         }
     }
 }
 
+/// Blocks per interleaving cycle: every ten consecutive blocks hold each split's share.
+pub const SPLIT_CYCLE_BLOCKS: usize = 10;
+
 impl SplitConfig {
-    /// The split of absolute time block `block` (golden-ratio sequence: well spread, the
-    /// long-run shares equal `fractions`).
-    pub fn split_of_block(&self, block: i64) -> Split {
+    /// Blocks of each split per cycle (largest remainder of the shares in tenths).
+    pub fn blocks_per_cycle(&self) -> [usize; 3] {
         let total: f64 = self.fractions.iter().map(|f| f.max(0.0)).sum();
-        let f: Vec<f64> = if total > 0.0 {
-            self.fractions.iter().map(|x| x.max(0.0) / total).collect()
-        } else {
-            vec![1.0, 0.0, 0.0]
-        };
-        let golden = 0.618_033_988_749_894_9;
-        let u = (self.offset + block as f64 * golden).rem_euclid(1.0);
-        if u < f[0] {
-            Split::Train
-        } else if u < f[0] + f[1] {
-            Split::Val
-        } else {
-            Split::Test
+        if !(total > 0.0 && total.is_finite()) {
+            return [SPLIT_CYCLE_BLOCKS, 0, 0];
         }
+        let c = SPLIT_CYCLE_BLOCKS as f64;
+        let exact: Vec<f64> = self
+            .fractions
+            .iter()
+            .map(|f| f.max(0.0) / total * c)
+            .collect();
+        let mut n: [usize; 3] = [0, 1, 2].map(|i| exact[i].floor() as usize);
+        let mut order = [0usize, 1, 2];
+        order.sort_by(|&a, &b| {
+            (exact[b] - exact[b].floor()).total_cmp(&(exact[a] - exact[a].floor()))
+        });
+        let mut k = 0;
+        while n.iter().sum::<usize>() < SPLIT_CYCLE_BLOCKS {
+            n[order[k % 3]] += 1;
+            k += 1;
+        }
+        n
+    }
+
+    /// The split of absolute time block `block`: blocks come in cycles of ten consecutive
+    /// blocks holding each split's share, in a seeded order per cycle, so every split sees
+    /// the whole period (free flow and congestion alike) and stays separated in time.
+    pub fn split_of_block(&self, block: i64) -> Split {
+        let counts = self.blocks_per_cycle();
+        let mut slots: Vec<Split> = Vec::with_capacity(SPLIT_CYCLE_BLOCKS);
+        for (split, n) in Split::ALL.iter().zip(counts) {
+            slots.extend(std::iter::repeat_n(*split, n));
+        }
+        let cycle = block.div_euclid(SPLIT_CYCLE_BLOCKS as i64);
+        let pos = block.rem_euclid(SPLIT_CYCLE_BLOCKS as i64) as usize;
+        let mut h = crate::noise::rng::mix64(
+            self.offset.to_bits() ^ crate::noise::rng::mix64(cycle as u64),
+        );
+        for i in (1..slots.len()).rev() {
+            h = crate::noise::rng::mix64(h);
+            slots.swap(i, (h % (i as u64 + 1)) as usize);
+        }
+        slots[pos]
     }
 }
 

@@ -18,6 +18,7 @@ pub(crate) struct Poles {
     cell: f64,
     grid: HashMap<(i64, i64), Vec<usize>>,
     height: f64,
+    stitched: bool,
 }
 
 /// The longest lane centre (else any polyline) of the map: where the poles stand.
@@ -55,26 +56,35 @@ fn line_from_tracks(tracks: &[RawTrack]) -> Option<Vec<DVec3>> {
     Some(vec![a.extend(0.0), b.extend(0.0)])
 }
 
-/// Points every `spacing` metres of arc length along a polyline, both ends included.
+/// Poles stand this far to the right of the reference line, beside the road: no vehicle
+/// drives over a pole's foot, where the radial error would flip direction.
+pub(crate) const POLE_SETBACK_M: f64 = 20.0;
+
+/// Pole sites every `spacing` metres of arc length along a polyline (both ends included),
+/// set back [`POLE_SETBACK_M`] to its right.
 fn sample_line(line: &[DVec3], spacing: f64) -> Vec<DVec2> {
-    let mut out = vec![line[0].truncate()];
+    let right = |a: DVec2, b: DVec2| -(b - a).try_normalize().unwrap_or(DVec2::X).perp();
+    let (a0, b0) = (line[0].truncate(), line[line.len() - 1].truncate());
+    let first = line.get(1).map_or(b0, |p| p.truncate());
+    let mut out = vec![a0 + POLE_SETBACK_M * right(a0, first)];
     let mut next = spacing;
     let mut run = 0.0;
+    let mut last_dir = right(a0, first);
     for w in line.windows(2) {
         let (a, b) = (w[0].truncate(), w[1].truncate());
         let l = a.distance(b);
+        if l > 0.0 {
+            last_dir = right(a, b);
+        }
         while l > 0.0 && next <= run + l {
-            out.push(a.lerp(b, (next - run) / l));
+            out.push(a.lerp(b, (next - run) / l) + POLE_SETBACK_M * last_dir);
             next += spacing;
         }
         run += l;
     }
-    if let Some(last) = line.last()
-        && out
-            .last()
-            .is_some_and(|p| p.distance(last.truncate()) > spacing * 0.25)
-    {
-        out.push(last.truncate());
+    let end = b0 + POLE_SETBACK_M * last_dir;
+    if out.last().is_some_and(|p| p.distance(end) > spacing * 0.25) {
+        out.push(end);
     }
     out
 }
@@ -121,6 +131,7 @@ impl Poles {
             cell,
             grid,
             height: c.pole_height_m,
+            stitched: c.stitched,
         })
     }
 
@@ -145,9 +156,35 @@ impl Poles {
         })
     }
 
-    /// Displacement of a point observed at grid step `step`.
+    /// Displacement of a point observed at grid step `step`: by the nearest camera, or for
+    /// stitched tracks a blend of the cameras within one pole spacing (weights fall to zero
+    /// at that distance, so the error has no jump at a camera handover).
     pub(crate) fn offset(&self, p: DVec2, step: usize) -> DVec2 {
-        let i = self.nearest(p);
+        if !self.stitched {
+            return self.offset_from(self.nearest(p), p, step);
+        }
+        let (cx, cy) = cell_of(p, self.cell);
+        let (mut sum, mut wsum) = (DVec2::ZERO, 0.0);
+        for i in (-1..=1)
+            .flat_map(|dx| (-1..=1).map(move |dy| (cx + dx, cy + dy)))
+            .filter_map(|k| self.grid.get(&k))
+            .flatten()
+            .copied()
+        {
+            let w = (self.cell - p.distance(self.positions[i])).max(0.0).powi(2);
+            if w > 0.0 {
+                sum += w * self.offset_from(i, p, step);
+                wsum += w;
+            }
+        }
+        if wsum > 0.0 {
+            sum / wsum
+        } else {
+            self.offset_from(self.nearest(p), p, step)
+        }
+    }
+
+    fn offset_from(&self, i: usize, p: DVec2, step: usize) -> DVec2 {
         let rel = p - self.positions[i];
         let d = rel.length();
         if d < 1e-9 {

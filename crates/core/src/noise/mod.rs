@@ -10,6 +10,8 @@ mod drift;
 mod map;
 pub(crate) mod rng;
 mod states;
+
+pub(crate) use states::smooth_error;
 mod tracks;
 
 use crate::data::{RawTrack, TrajectorySet};
@@ -17,8 +19,8 @@ use crate::error::{Error, Result};
 use crate::scenario::{ObjectState, Scenario, Track};
 use serde::{Deserialize, Serialize};
 
-/// Temporally correlated position error (Ornstein–Uhlenbeck), split along and across the
-/// vehicle's heading.
+/// Position error of a reconstructed track, split along and across the vehicle's heading: a
+/// smooth error (knots `correlation_s` apart joined by cubics) plus small per-frame noise.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PositionJitter {
@@ -26,17 +28,22 @@ pub struct PositionJitter {
     pub sigma_m: f64,
     /// Across-heading sigma as a fraction of `sigma_m`.
     pub lateral_ratio: f64,
-    /// Correlation time of the error, seconds.
+    /// Time scale of the smooth error (knot spacing), seconds.
     pub correlation_s: f64,
+    /// Per-frame independent error along the heading, metres (across: times `lateral_ratio`).
+    pub frame_sigma_m: f64,
 }
 
-/// Correlated heading error (Ornstein–Uhlenbeck).
+/// Heading error: smooth (like the position error) plus per-frame noise.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HeadingNoise {
     /// Stationary standard deviation, radians (the intensity).
     pub sigma_rad: f64,
+    /// Time scale of the smooth error, seconds.
     pub correlation_s: f64,
+    /// Per-frame independent error, radians.
+    pub frame_sigma_rad: f64,
 }
 
 /// Box-size error: a per-track bias plus per-frame jitter of half that size.
@@ -100,6 +107,9 @@ pub struct CalibrationDrift {
     pub pole_spacing_m: f64,
     /// Camera height above the road, metres.
     pub pole_height_m: f64,
+    /// Tracks stitched across cameras (as I-24 MOTION's reconstruction does): the error
+    /// blends between neighbouring poles instead of jumping at a handover.
+    pub stitched: bool,
 }
 
 /// The map as a whole shifted and rotated against the tracks.
@@ -230,11 +240,13 @@ impl NoiseConfig {
             position_jitter: PositionJitter {
                 sigma_m: 0.0,
                 lateral_ratio: 0.4,
-                correlation_s: 1.5,
+                correlation_s: 4.0,
+                frame_sigma_m: 0.0,
             },
             heading_noise: HeadingNoise {
                 sigma_rad: 0.0,
-                correlation_s: 0.8,
+                correlation_s: 4.0,
+                frame_sigma_rad: 0.0,
             },
             size_noise: SizeNoise { rel_sigma: 0.0 },
             dropped_frames: DroppedFrames { rate: 0.0 },
@@ -256,6 +268,7 @@ impl NoiseConfig {
                 correlation_s: 900.0,
                 pole_spacing_m: 100.0,
                 pole_height_m: 15.0,
+                stitched: true,
             },
             map_misalignment: MapMisalignment {
                 offset_m: 0.0,
@@ -264,11 +277,13 @@ impl NoiseConfig {
         }
     }
 
-    /// Noise of the order seen in I-24 MOTION reconstructions (the default).
+    /// Noise of the order seen in I-24 MOTION reconstructions (the default), calibrated on
+    /// the real I-24 fixtures (`stopgo data compare`): reconstructed tracks are smooth, so the
+    /// position error is mostly slow (decimetres over seconds) with millimetre frame noise.
     pub fn i24_like() -> Self {
         let mut c = Self::clean();
         c.position_jitter.sigma_m = 0.3;
-        c.heading_noise.sigma_rad = 0.02;
+        c.heading_noise.sigma_rad = 0.003;
         c.size_noise.rel_sigma = 0.05;
         c.dropped_frames.rate = 0.01;
         c.occlusion.rate_per_min = 0.5;
@@ -284,13 +299,18 @@ impl NoiseConfig {
     pub fn heavy() -> Self {
         let mut c = Self::clean();
         c.position_jitter.sigma_m = 1.0;
+        c.position_jitter.correlation_s = 1.5;
+        c.position_jitter.frame_sigma_m = 0.1;
         c.heading_noise.sigma_rad = 0.08;
+        c.heading_noise.correlation_s = 1.0;
+        c.heading_noise.frame_sigma_rad = 0.02;
         c.size_noise.rel_sigma = 0.15;
         c.dropped_frames.rate = 0.05;
         c.occlusion.rate_per_min = 2.0;
         c.fragmentation.rate_per_min = 1.0;
         c.ghosts.rate_per_min = 0.5;
         c.calibration_drift.tilt_rad = 0.004;
+        c.calibration_drift.stitched = false;
         c.map_misalignment.offset_m = 1.0;
         c.map_misalignment.rotation_deg = 0.2;
         c
@@ -401,6 +421,14 @@ impl NoiseConfig {
                 self.position_jitter.lateral_ratio,
             ),
             ("fragmentation.max_gap_s", self.fragmentation.max_gap_s),
+            (
+                "position_jitter.frame_sigma_m",
+                self.position_jitter.frame_sigma_m,
+            ),
+            (
+                "heading_noise.frame_sigma_rad",
+                self.heading_noise.frame_sigma_rad,
+            ),
             ("ghosts.offset_m", self.ghosts.offset_m),
             (
                 "map_misalignment.rotation_deg",

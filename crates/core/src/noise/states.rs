@@ -13,28 +13,46 @@ pub(crate) fn track_key(id: i32) -> u64 {
     u64::from(id as u32)
 }
 
-/// A stationary Ornstein–Uhlenbeck process sampled every step.
-struct Ou {
-    phi: f64,
-    kick: f64,
-    x: f64,
-}
-
-impl Ou {
-    fn new(rng: &mut impl Rng, sigma: f64, correlation_s: f64) -> Self {
-        let phi = (-STEP_SECONDS / correlation_s).exp();
-        Ou {
-            phi,
-            kick: sigma * (1.0 - phi * phi).sqrt(),
-            x: sigma * normal(rng),
-        }
+/// A smooth stationary error: knots every `correlation_s` seconds drawn as an AR(1) sequence
+/// with sd `sigma` (lag-one correlation 1/e), joined by Catmull–Rom cubics, so the error has a
+/// continuous derivative and bounded second derivative (a reconstruction's error, not camera
+/// jitter), plus independent per-frame noise of sd `frame_sigma`.
+pub(crate) fn smooth_error(
+    rng: &mut impl Rng,
+    sigma: f64,
+    correlation_s: f64,
+    frame_sigma: f64,
+    n: usize,
+) -> Vec<f64> {
+    let spacing = (correlation_s / STEP_SECONDS).max(1.0);
+    let knots_n = (n as f64 / spacing).ceil() as usize + 4;
+    let phi = (-1.0f64).exp();
+    let kick = sigma * (1.0 - phi * phi).sqrt();
+    let mut knots = Vec::with_capacity(knots_n);
+    let mut x = sigma * normal(rng);
+    for _ in 0..knots_n {
+        knots.push(x);
+        x = phi * x + kick * normal(rng);
     }
-
-    fn next(&mut self, rng: &mut impl Rng) -> f64 {
-        let v = self.x;
-        self.x = self.phi * self.x + self.kick * normal(rng);
-        v
-    }
+    (0..n)
+        .map(|i| {
+            let t = i as f64 / spacing;
+            let j = t.floor() as usize;
+            let u = t - j as f64;
+            let (p0, p1, p2, p3) = (knots[j], knots[j + 1], knots[j + 2], knots[j + 3]);
+            let smooth = 0.5
+                * (2.0 * p1
+                    + (p2 - p0) * u
+                    + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * u * u
+                    + (3.0 * (p1 - p2) + p3 - p0) * u * u * u);
+            let white = if frame_sigma > 0.0 {
+                frame_sigma * normal(rng)
+            } else {
+                0.0
+            };
+            smooth + white
+        })
+        .collect()
 }
 
 pub(crate) fn corrupt_track(t: &mut RawTrack, cfg: &NoiseConfig, seed: u64, poles: Option<&Poles>) {
@@ -44,10 +62,11 @@ pub(crate) fn corrupt_track(t: &mut RawTrack, cfg: &NoiseConfig, seed: u64, pole
     let j = cfg.position_jitter;
     if j.sigma_m > 0.0 {
         let mut r = rng(Component::PositionJitter);
-        let mut lon = Ou::new(&mut r, j.sigma_m, j.correlation_s);
-        let mut lat = Ou::new(&mut r, j.sigma_m * j.lateral_ratio, j.correlation_s);
-        for s in &mut t.states {
-            let (a, b) = (lon.next(&mut r), lat.next(&mut r));
+        let n = t.states.len();
+        let (fl, fr) = (j.frame_sigma_m, j.frame_sigma_m * j.lateral_ratio);
+        let lon = smooth_error(&mut r, j.sigma_m, j.correlation_s, fl, n);
+        let lat = smooth_error(&mut r, j.sigma_m * j.lateral_ratio, j.correlation_s, fr, n);
+        for (s, (a, b)) in t.states.iter_mut().zip(lon.into_iter().zip(lat)) {
             if s.valid {
                 let (sin, cos) = f64::from(s.heading).sin_cos();
                 s.center.x += a * cos - b * sin;
@@ -69,9 +88,9 @@ pub(crate) fn corrupt_track(t: &mut RawTrack, cfg: &NoiseConfig, seed: u64, pole
     let h = cfg.heading_noise;
     if h.sigma_rad > 0.0 {
         let mut r = rng(Component::HeadingNoise);
-        let mut ou = Ou::new(&mut r, h.sigma_rad, h.correlation_s);
-        for s in &mut t.states {
-            let e = ou.next(&mut r);
+        let n = t.states.len();
+        let err = smooth_error(&mut r, h.sigma_rad, h.correlation_s, h.frame_sigma_rad, n);
+        for (s, e) in t.states.iter_mut().zip(err) {
             if s.valid {
                 s.heading = (f64::from(s.heading) + e) as f32;
             }

@@ -308,3 +308,35 @@ fn overlap_test_is_exact_for_rotated_boxes() {
         &st(3.1, 0.0, std::f32::consts::FRAC_PI_2)
     ));
 }
+
+#[test]
+fn splits_interleave_in_cycles_of_ten_blocks() {
+    let cfg = SplitConfig::default();
+    assert_eq!(cfg.blocks_per_cycle(), [8, 1, 1]);
+    let mut test_positions = std::collections::BTreeSet::new();
+    for cycle in 0..30i64 {
+        let splits: Vec<Split> = (0..10)
+            .map(|k| cfg.split_of_block(cycle * 10 + k))
+            .collect();
+        let count = |s: Split| splits.iter().filter(|&&x| x == s).count();
+        assert_eq!(
+            (count(Split::Train), count(Split::Val), count(Split::Test)),
+            (8, 1, 1)
+        );
+        test_positions.insert(splits.iter().position(|&s| s == Split::Test).unwrap());
+    }
+    // The test block moves around inside the cycle (not always the same phase of traffic).
+    assert!(test_positions.len() >= 5, "{test_positions:?}");
+    // Another offset gives another order; odd shares round to tenths.
+    let other = SplitConfig {
+        offset: 1.0,
+        ..SplitConfig::default()
+    };
+    assert!((0..100).any(|b| other.split_of_block(b) != cfg.split_of_block(b)));
+    let odd = SplitConfig {
+        fractions: [0.7, 0.15, 0.15],
+        ..SplitConfig::default()
+    };
+    assert_eq!(odd.blocks_per_cycle().iter().sum::<usize>(), 10);
+    assert_eq!(odd.blocks_per_cycle()[0], 7);
+}

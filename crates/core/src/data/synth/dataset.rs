@@ -20,7 +20,8 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DatasetConfig {
     pub synth: SynthConfig,
-    /// ψ for train and val (test stays clean).
+    /// ψ for train and val, and for the observed copy of test (`observed/`); `test*` stays
+    /// clean.
     pub noise: NoiseConfig,
     pub pipeline: PipelineConfig,
     pub split: SplitConfig,
@@ -37,10 +38,7 @@ impl DatasetConfig {
                 lane_width: synth.road.lane_width,
                 ..PipelineConfig::default()
             },
-            split: SplitConfig {
-                block_seconds: synth.chunk_s,
-                ..SplitConfig::default()
-            },
+            split: SplitConfig::default(),
             synth,
             noise,
             per_shard: 500,
@@ -56,7 +54,16 @@ pub struct SplitCounts {
     /// Seconds of recorded time assigned to the split.
     pub seconds: f64,
     pub noisy: bool,
+    /// Mean speed of the clean truth in the split's time, m/s.
+    #[serde(default)]
+    pub mean_speed_mps: f64,
+    /// Share of the truth's states below 3 m/s.
+    #[serde(default)]
+    pub share_below_3mps: f64,
 }
+
+/// Folder (inside the dataset folder) of the test split as the noisy observation ψ gives.
+pub const OBSERVED_TEST_DIR: &str = "observed";
 
 /// What `summary.json` holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -157,13 +164,21 @@ pub fn generate(
         .map(|&s| ShardSink::new(dir, s, cfg.per_shard))
         .collect();
     let mut seconds = [0.0f64; 3];
+    let (mut speed_sum, mut speed_n, mut slow) = ([0.0f64; 3], [0usize; 3], [0usize; 3]);
+    let observed_dir = dir.join(OBSERVED_TEST_DIR);
+    let mut observed = if cfg.noise.is_clean() {
+        None
+    } else {
+        std::fs::create_dir_all(&observed_dir).map_err(|e| Error::io(&observed_dir, e))?;
+        Some(ShardSink::new(&observed_dir, Split::Test, cfg.per_shard))
+    };
     let mut filters = FilterSummary::default();
     let outcome = run(
         &cfg.synth,
         |chunk| {
             let clean = chunk.clean;
             let ranges = split_by_time(&clean, &cfg.split);
-            let needs_noise = ranges.iter().any(|(s, _)| *s != Split::Test);
+            let needs_noise = !cfg.noise.is_clean();
             let noisy = if needs_noise {
                 Some(apply_to_set(
                     &clean,
@@ -176,12 +191,22 @@ pub fn generate(
             for (split, range) in ranges {
                 let k = split as usize;
                 seconds[k] += range.len() as f64 * crate::scenario::STEP_SECONDS;
+                for t in &clean.tracks {
+                    for step in range.clone() {
+                        if let Some(st) = t.state_at(step) {
+                            let v = f64::from(st.speed());
+                            speed_sum[k] += v;
+                            speed_n[k] += 1;
+                            slow[k] += usize::from(v < 3.0);
+                        }
+                    }
+                }
                 let source = match (split, &noisy) {
                     (Split::Test, _) | (_, None) => &clean,
                     (_, Some(n)) => n,
                 };
                 let pc = PipelineConfig {
-                    step_range: Some(range),
+                    step_range: Some(range.clone()),
                     ..cfg.pipeline.clone()
                 };
                 let mut failure = None;
@@ -190,16 +215,47 @@ pub fn generate(
                         failure = sinks[k].push(&scn.encode()).err();
                     }
                 });
-                if let Some(e) = failure {
+                if let Some(e) = failure.take() {
                     return Err(e);
                 }
                 filters.merge(&sum);
+                if let (Split::Test, Some(n), Some(sink)) = (split, &noisy, observed.as_mut()) {
+                    let pc = PipelineConfig {
+                        step_range: Some(range),
+                        ..cfg.pipeline.clone()
+                    };
+                    build_scenarios_with(n, &pc, &mut |scn| {
+                        if failure.is_none() {
+                            failure = sink.push(&scn.encode()).err();
+                        }
+                    });
+                    if let Some(e) = failure {
+                        return Err(e);
+                    }
+                }
             }
             Ok(())
         },
         progress,
     )?;
     let mut splits = BTreeMap::new();
+    let ratio = |a: f64, n: usize| if n > 0 { a / n as f64 } else { 0.0 };
+    if let Some(sink) = observed {
+        let scenarios = sink.count;
+        let shards = sink.finish()?;
+        let k = Split::Test as usize;
+        splits.insert(
+            format!("{OBSERVED_TEST_DIR}/test"),
+            SplitCounts {
+                scenarios,
+                shards,
+                seconds: seconds[k],
+                noisy: true,
+                mean_speed_mps: ratio(speed_sum[k], speed_n[k]),
+                share_below_3mps: ratio(slow[k] as f64, speed_n[k]),
+            },
+        );
+    }
     for (k, sink) in sinks.into_iter().enumerate() {
         let split = sink.split;
         let scenarios = sink.count;
@@ -211,6 +267,8 @@ pub fn generate(
                 shards,
                 seconds: seconds[k],
                 noisy: split != Split::Test && !cfg.noise.is_clean(),
+                mean_speed_mps: ratio(speed_sum[k], speed_n[k]),
+                share_below_3mps: ratio(slow[k] as f64, speed_n[k]),
             },
         );
     }
@@ -259,7 +317,7 @@ mod tests {
         });
         c.synth.warmup_s = 120.0;
         c.synth.chunk_s = 60.0;
-        c.split.block_seconds = 60.0;
+        c.split.block_seconds = 30.0;
         c.per_shard = 40;
         c
     }
@@ -320,8 +378,27 @@ mod tests {
                 );
             }
         }
+        // The observed test copy: the same time blocks through ψ.
+        let observed = scenarios(&dir.join(OBSERVED_TEST_DIR), "test");
+        let counts = &summary.splits["observed/test"];
+        assert_eq!(observed.len(), counts.scenarios);
+        assert!(counts.noisy && !observed.is_empty());
+        let looks_clean = observed.iter().filter(|s| sizes_constant(s)).count();
+        assert!(looks_clean < observed.len() / 2, "{looks_clean} clean");
+        // Every split sees its share of the time, with speeds reported.
+        for split in ["train", "val", "test"] {
+            let c = &summary.splits[split];
+            assert!(c.mean_speed_mps > 1.0 && c.mean_speed_mps < 40.0, "{split}");
+            assert!((0.0..=1.0).contains(&c.share_below_3mps));
+        }
         assert!(summary.vehicles > 100);
-        assert!(summary.filters.scenarios >= summary.splits.values().map(|c| c.scenarios).sum());
+        assert!(
+            summary.filters.scenarios
+                >= ["train", "val", "test"]
+                    .iter()
+                    .map(|k| summary.splits[*k].scenarios)
+                    .sum()
+        );
         assert!(
             !dir.read_dir().unwrap().any(|e| e
                 .unwrap()

@@ -1,6 +1,10 @@
-//! Heterogeneous drivers: per-driver parameters drawn from distributions, an IDM+ style
-//! acceleration law (Schakel et al. 2010: the free and interaction terms combined by `min`),
-//! a Krauss-type safe speed as collision guard, and MOBIL lane-change incentives.
+//! Heterogeneous drivers: per-driver parameters drawn from distributions, a mix of
+//! car-following laws (IDM+ after Schakel et al. 2010, the free and interaction terms combined
+//! by `min`; and Gipps 1981), bounded rationality through action points (a driver keeps its
+//! acceleration until the perceived situation changes past a threshold), a Krauss-type safe
+//! speed as collision guard, and MOBIL lane-change incentives. The IDM baseline therefore
+//! does not own the generator: a share of drivers follow another law, and none of them
+//! re-plans every step.
 
 use crate::noise::rng::normal;
 use rand::Rng;
@@ -67,6 +71,29 @@ pub struct DriverMix {
     pub change_randomness: f64,
     /// Duration of a lane change, s (uniform per driver).
     pub change_duration_s: (f64, f64),
+    /// Share of drivers following Gipps' law instead of IDM+.
+    #[serde(default)]
+    pub gipps_share: f64,
+    /// Perception threshold of an action point: change of the relative speed to the leader,
+    /// m/s (uniform per driver); zero re-plans every step.
+    #[serde(default)]
+    pub action_point_dv: (f64, f64),
+    /// Longest time between action points, s (uniform per driver).
+    #[serde(default)]
+    pub action_point_max_s: (f64, f64),
+    /// Lane keeping: s.d. of the smooth lateral wander about the lane centre, metres.
+    #[serde(default)]
+    pub lane_wander_m: f64,
+    /// Time scale of the wander, seconds.
+    #[serde(default)]
+    pub lane_wander_s: f64,
+}
+
+/// A driver's car-following law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FollowingLaw {
+    IdmPlus,
+    Gipps,
 }
 
 impl Default for DriverMix {
@@ -106,6 +133,11 @@ impl Default for DriverMix {
             change_threshold: (0.1, 0.35),
             change_randomness: 0.1,
             change_duration_s: (3.0, 5.0),
+            gipps_share: 0.3,
+            action_point_dv: (0.15, 0.6),
+            action_point_max_s: (0.8, 2.5),
+            lane_wander_m: 0.3,
+            lane_wander_s: 4.0,
         }
     }
 }
@@ -128,6 +160,11 @@ pub struct Driver {
     pub politeness: f64,
     pub threshold: f64,
     pub change_duration_s: f64,
+    pub law: FollowingLaw,
+    /// Action point: relative-speed change that makes the driver re-plan, m/s.
+    pub ap_dv: f64,
+    /// Action point: steps after which the driver re-plans anyway.
+    pub ap_max_steps: u32,
 }
 
 fn uniform(rng: &mut impl Rng, (lo, hi): (f64, f64)) -> f64 {
@@ -155,6 +192,13 @@ impl DriverMix {
     ) -> Driver {
         let c = if truck { &self.truck } else { &self.car };
         let delay = uniform(rng, self.reaction_delay_s);
+        let law = if rng.random::<f64>() < self.gipps_share {
+            FollowingLaw::Gipps
+        } else {
+            FollowingLaw::IdmPlus
+        };
+        let ap_dv = uniform(rng, self.action_point_dv);
+        let ap_max = uniform(rng, self.action_point_max_s);
         Driver {
             truck,
             v0: c.desired_speed.sample(rng),
@@ -170,6 +214,9 @@ impl DriverMix {
             politeness: uniform(rng, self.politeness),
             threshold: uniform(rng, self.change_threshold),
             change_duration_s: uniform(rng, self.change_duration_s),
+            law,
+            ap_dv,
+            ap_max_steps: ((ap_max / dt).round() as u32).max(1),
         }
     }
 }
@@ -178,9 +225,35 @@ impl DriverMix {
 pub const MAX_BRAKE: f64 = 9.0;
 
 impl Driver {
-    /// IDM+ acceleration at speed `v` behind a leader at bumper gap `gap` driving `vl`
-    /// (`None`: free road). Bounded below by −[`MAX_BRAKE`].
+    /// Acceleration by the driver's law at speed `v` behind a leader at bumper gap `gap`
+    /// driving `vl` (`None`: free road). Bounded below by −[`MAX_BRAKE`].
     pub fn accel(&self, v: f64, gap: f64, vl: Option<f64>) -> f64 {
+        match self.law {
+            FollowingLaw::IdmPlus => self.idm_plus(v, gap, vl),
+            FollowingLaw::Gipps => self.gipps(v, gap, vl),
+        }
+    }
+
+    /// Gipps (1981): the lower of a free-road speed and the speed from which the driver can
+    /// stop behind a leader braking at `b`, reached over the driver's planning time
+    /// τ = 2/3 of the desired headway, as an acceleration.
+    pub fn gipps(&self, v: f64, gap: f64, vl: Option<f64>) -> f64 {
+        let tau = (0.66 * self.t).max(0.5);
+        let r = (v / self.v0).max(0.0);
+        let free = v + 2.5 * self.a * tau * (1.0 - r) * (0.025 + r).sqrt();
+        let target = match vl {
+            None => free,
+            Some(vl) => {
+                let b = self.b;
+                let room = b * b * tau * tau + b * (2.0 * (gap - self.s0) - v * tau + vl * vl / b);
+                free.min(-b * tau + room.max(0.0).sqrt())
+            }
+        };
+        ((target - v) / tau).clamp(-MAX_BRAKE, self.a)
+    }
+
+    /// IDM+ acceleration.
+    pub fn idm_plus(&self, v: f64, gap: f64, vl: Option<f64>) -> f64 {
         let free = 1.0 - (v / self.v0).powi(4);
         let acc = match vl {
             None => self.a * free,

@@ -143,19 +143,47 @@ fn to_set(
     records: Vec<TrackRecord>,
     name: String,
     first_step: u64,
+    cfg: &SynthConfig,
 ) -> TrajectorySet {
     let tracks = records
         .into_iter()
         .map(|r| {
             let drv = r.driver;
+            // Lane keeping is not perfect: a smooth wander about the lane centre, drawn per
+            // vehicle from its own stream (it does not feed back into the dynamics).
+            let mix = &cfg.drivers;
+            let mut rng = crate::noise::rng::stream(cfg.seed, 0x1a7e, u64::from(r.id as u32));
+            let len = r.samples.len();
+            let wander = if mix.lane_wander_m > 0.0 {
+                crate::noise::smooth_error(
+                    &mut rng,
+                    mix.lane_wander_m,
+                    mix.lane_wander_s.max(STEP_SECONDS),
+                    0.0,
+                    len,
+                )
+            } else {
+                vec![0.0; len]
+            };
             let states = r
                 .samples
                 .iter()
-                .map(|smp| {
-                    let (p, theta) = freeway.to_xy(smp.s - 0.5 * drv.length, smp.d);
-                    let yaw = f64::from(smp.vd).atan2(f64::from(smp.v).max(0.5));
+                .enumerate()
+                .map(|(i, smp)| {
+                    let w = wander[i];
+                    let dw = if len > 1 {
+                        let (a, b) = (i.saturating_sub(1), (i + 1).min(len - 1));
+                        (wander[b] - wander[a]) / ((b - a) as f64 * STEP_SECONDS)
+                    } else {
+                        0.0
+                    };
+                    // A standing car does not wander: the wander fades out below 5 m/s.
+                    let f = (f64::from(smp.v) / 5.0).clamp(0.0, 1.0);
+                    let (p, theta) = freeway.to_xy(smp.s - 0.5 * drv.length, smp.d + f * w);
+                    let vd = f64::from(smp.vd) + f * dw;
+                    let yaw = vd.atan2(f64::from(smp.v).max(0.5));
                     let (t, n) = (DVec2::from_angle(theta), DVec2::from_angle(theta).perp());
-                    let vel = t * f64::from(smp.v) + n * f64::from(smp.vd);
+                    let vel = t * f64::from(smp.v) + n * vd;
                     ObjectState {
                         center: DVec3::new(p.x, p.y, 0.5 * drv.height),
                         size: Vec3::new(drv.length as f32, drv.width as f32, drv.height as f32),
@@ -224,7 +252,7 @@ pub fn run(
             });
             if (k - warm).is_multiple_of(chunk) || k == total {
                 let name = format!("synth-seed{}-chunk{chunks:04}", cfg.seed);
-                let set = to_set(&freeway, sim.take_records(), name, chunk_start);
+                let set = to_set(&freeway, sim.take_records(), name, chunk_start, cfg);
                 on_chunk(SynthChunk {
                     index: chunks,
                     clean: set,

@@ -100,6 +100,10 @@ struct Vehicle {
     lc_to: f64,
     lc_elapsed: f64,
     noise: f64,
+    /// Action point: the acceleration held, when it was planned and what was perceived then.
+    held_acc: f64,
+    planned_step: u64,
+    planned_dv: f64,
     born: u64,
     hist_s: [f64; HISTORY],
     hist_v: [f64; HISTORY],
@@ -252,6 +256,7 @@ impl Simulation {
         let step = self.step;
         // 1. Accelerations from delayed perception, all computed before anyone moves.
         let mut new_v: Vec<(usize, f64)> = Vec::with_capacity(self.vehicle_count());
+        let mut plans: Vec<(usize, bool, f64, f64)> = Vec::with_capacity(self.vehicle_count());
         for lane in 0..self.lanes.len() {
             let list = &self.lanes[lane];
             for (k, &i) in list.iter().enumerate() {
@@ -272,7 +277,18 @@ impl Simulation {
                     }
                     (p, n) => p.or(n),
                 };
-                let acc = Self::accel_with(&me.drv, me.v, perceived) + me.noise;
+                let wanted = Self::accel_with(&me.drv, me.v, perceived);
+                let dv = perceived.map_or(0.0, |(_, vl)| vl - me.v);
+                // Action points: re-plan when the relative speed changed past the driver's
+                // threshold, after its longest interval, or when it must brake harder.
+                let replan = me.held_acc.is_nan()
+                    || (dv - me.planned_dv).abs() > me.drv.ap_dv
+                    || step - me.planned_step >= u64::from(me.drv.ap_max_steps)
+                    || wanted < me.held_acc - 0.5
+                    || (me.held_acc > 0.0 && wanted < 0.0);
+                let base = if replan { wanted } else { me.held_acc };
+                plans.push((i, replan, base, dv));
+                let acc = base + me.noise;
                 let mut v = me.v + acc * DT;
                 if let Some((gap, vl)) = now {
                     v = v.min(me.drv.safe_speed(gap, vl, me.v, 0.5));
@@ -280,6 +296,14 @@ impl Simulation {
                 }
                 v = v.max(me.v - 1.5 * MAX_BRAKE * DT).max(0.0);
                 new_v.push((i, v));
+            }
+        }
+        for (i, replan, acc, dv) in plans {
+            let veh = self.slots[i].as_mut().expect("live slot");
+            if replan {
+                veh.held_acc = acc;
+                veh.planned_step = step;
+                veh.planned_dv = dv;
             }
         }
         // 2. Integrate (ballistic), update noise, lateral motion and history.
@@ -559,6 +583,9 @@ impl Simulation {
             lc_to: 0.0,
             lc_elapsed: f64::INFINITY,
             noise: 0.0,
+            held_acc: f64::NAN,
+            planned_step: self.step,
+            planned_dv: 0.0,
             born: self.step,
             hist_s: [s; HISTORY],
             hist_v: [v; HISTORY],
