@@ -27,8 +27,11 @@ use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab};
 pub struct TrainConfig {
     pub loss: Loss,
     pub lr: f64,
-    /// Final learning rate as a fraction of `lr` (cosine, no warm-up).
+    /// Final learning rate as a fraction of `lr` (cosine after the warm-up).
     pub min_lr_ratio: f64,
+    /// Linear warm-up steps, at most a tenth of the run (old checkpoints: none).
+    #[serde(default)]
+    pub warmup_steps: u64,
     pub weight_decay: f32,
     /// Global L2 norm the gradients are clipped to.
     pub grad_clip: f64,
@@ -48,6 +51,7 @@ impl Default for TrainConfig {
             loss: Loss::LabelSmoothing { epsilon: 0.1 },
             lr: 5e-4,
             min_lr_ratio: 0.01,
+            warmup_steps: 100,
             weight_decay: 0.01,
             grad_clip: 0.5,
             batch_size: 8,
@@ -227,14 +231,19 @@ impl Trainer {
         };
     }
 
-    /// Learning rate at `step` of `total` (cosine from `lr` to `lr · min_lr_ratio`).
+    /// Learning rate at `step` of `total`: a linear warm-up over `warmup_steps` (at most a
+    /// tenth of the run), then a cosine from `lr` to `lr · min_lr_ratio` at `total`.
     pub fn lr_at(&self, step: u64, total: u64) -> f64 {
         let hi = self.cfg.lr;
         let lo = hi * self.cfg.min_lr_ratio;
-        let u = if total == 0 {
+        let warm = self.cfg.warmup_steps.min(total / 10);
+        if step < warm {
+            return hi * (step + 1) as f64 / warm as f64;
+        }
+        let u = if total <= warm {
             0.0
         } else {
-            (step as f64 / total as f64).min(1.0)
+            ((step - warm) as f64 / (total - warm) as f64).min(1.0)
         };
         lo + (hi - lo) * 0.5 * (1.0 + (std::f64::consts::PI * u).cos())
     }
@@ -754,9 +763,19 @@ mod tests {
             MapTokenConfig::default(),
             &device,
         );
+        t.cfg.warmup_steps = 0;
         assert!((t.lr_at(0, 100) - 5e-4).abs() < 1e-12);
         assert!((t.lr_at(50, 100) - 0.5 * (5e-4 + 5e-6)).abs() < 1e-12);
         assert!((t.lr_at(100, 100) - 5e-6).abs() < 1e-12);
+        t.cfg.warmup_steps = 100;
+        // A 100-step run warms up over its first 10 steps only.
+        assert!((t.lr_at(0, 100) - 5e-5).abs() < 1e-12);
+        // 100 warm-up steps in a 2000-step run: linear to the peak, then the cosine.
+        assert!((t.lr_at(0, 2000) - 5e-6).abs() < 1e-12);
+        assert!((t.lr_at(99, 2000) - 5e-4).abs() < 1e-12);
+        assert!((t.lr_at(49, 2000) - 2.5e-4).abs() < 1e-12);
+        assert!((t.lr_at(100, 2000) - 5e-4).abs() < 1e-12);
+        assert!((t.lr_at(1050, 2000) - 0.5 * (5e-4 + 5e-6)).abs() < 1e-12);
         t.state.steps_per_epoch = t.steps_for(20);
         assert_eq!(t.state.steps_per_epoch, 3);
         let mut seen: Vec<usize> = (0..3).flat_map(|s| t.batch_indices(s, 20)).collect();
