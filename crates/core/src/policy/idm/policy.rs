@@ -160,10 +160,11 @@ impl Policy for IdmPolicy {
         Ok(Box::new(IdmController {
             params: self.params,
             prepared,
-            lane_state,
             current: scenario.current_index,
             order: Vec::new(),
             next_v: Vec::new(),
+            emitted: vec![None; lane_state.len()],
+            lane_state,
         }))
     }
 }
@@ -187,6 +188,8 @@ struct IdmController {
     /// Scratch: (lane, s, index into lane_state), sorted.
     order: Vec<(usize, f64, usize)>,
     next_v: Vec<f64>,
+    /// Per lane agent, the position this controller emitted last step.
+    emitted: Vec<Option<DVec3>>,
 }
 
 impl IdmController {
@@ -234,6 +237,7 @@ impl IdmController {
 impl Controller for IdmController {
     fn step(&mut self, trace: &SimTrace) -> Vec<Pose> {
         let dt = STEP_SECONDS;
+        self.resync(trace, dt);
         self.order.clear();
         self.order.extend(
             self.lane_state
@@ -275,12 +279,45 @@ impl Controller for IdmController {
                 Start::Lane { .. } => Pose::default(),
             })
             .collect();
-        for a in &self.lane_state {
+        for (a, e) in self.lane_state.iter().zip(&mut self.emitted) {
             let (mut position, heading) = idx.pose_at(a.lane, a.s, a.lateral);
             position.z += a.dz;
             out[a.agent] = Pose { position, heading };
+            *e = Some(position);
         }
         out
+    }
+}
+
+impl IdmController {
+    /// Agents whose last pose in the trace is not the one emitted were moved by a wrapper
+    /// (a what-if brake): continue them from the trace, so their followers react.
+    fn resync(&mut self, trace: &SimTrace, dt: f64) {
+        let t = trace.last_step();
+        let idx = &self.prepared.index;
+        for (a, e) in self.lane_state.iter_mut().zip(&self.emitted) {
+            let (Some(e), Some(poses)) = (e, trace.poses.get(a.agent)) else {
+                continue;
+            };
+            let (Some(now), Some(prev)) =
+                (poses.get(t), t.checked_sub(1).and_then(|p| poses.get(p)))
+            else {
+                continue;
+            };
+            if now.position == *e {
+                continue;
+            }
+            let near = idx.project_filtered(
+                now.position.truncate(),
+                Some((now.heading, std::f64::consts::FRAC_PI_4)),
+                5.0,
+                |_| true,
+            );
+            if let Some(p) = near {
+                (a.lane, a.s, a.lateral) = (p.lane, p.s, p.lateral);
+                a.v = (now.position - prev.position).truncate().length() / dt;
+            }
+        }
     }
 }
 
@@ -372,6 +409,46 @@ mod tests {
         assert!(min_follower < 12.0, "follower braked to {min_follower}");
         assert!(speed(2, 11) > 15.0, "the free lane accelerates");
         assert!(speed(2, 90) > speed(1, 90) + 3.0);
+    }
+
+    #[test]
+    fn followers_react_to_a_what_if_brake() {
+        use crate::policy::whatif::{Braking, HardBrake};
+        // Leader 50 m ahead of its follower in lane 1, both at 20 m/s; the leader brakes.
+        let mut sc = with_lanes(straight_scenario(&[(20.0, true), (20.0, true)]));
+        for s in &mut sc.tracks[0].states {
+            (s.center.x, s.center.y) = (s.center.x + 50.0, 0.0);
+        }
+        for s in &mut sc.tracks[1].states {
+            s.center.y = 0.0;
+        }
+        let brake = HardBrake {
+            object_id: 100,
+            from_step: 20,
+            decel: 6.0,
+            hold_steps: 0,
+        };
+        let policy = Braking {
+            inner: IdmPolicy::new(IdmParams::default()).unwrap(),
+            brake,
+        };
+        let agents = sc.sim_agent_indices();
+        let mut trace = SimTrace::from_history(&sc, &agents);
+        let mut c = policy.begin(&sc, &agents, 7).unwrap();
+        for _ in 0..80 {
+            let next = c.step(&trace);
+            trace.push(&next);
+        }
+        let x = |a: usize, t: usize| trace.poses[a][t].position.x;
+        assert!((x(0, 90) - x(0, 89)).abs() < 1e-9, "the leader stopped");
+        assert!(x(0, 90) - x(1, 90) > 4.5, "no collision");
+        let v = |t: usize| (x(1, t) - x(1, t - 1)) / 0.1;
+        let slowest = (21..=90).map(v).fold(f64::MAX, f64::min);
+        assert!(
+            v(20) > 19.0 && slowest < 8.0,
+            "follower {} → {slowest} m/s",
+            v(20)
+        );
     }
 
     #[test]
