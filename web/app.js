@@ -1,14 +1,14 @@
-// stopgo explorer: wires DOM events to the wasm Explorer; every computation happens in wasm.
+// stopgo explorer: wires DOM events to the wasm Explorer; every computation happens in wasm
+// (rollouts and scores in a pool of Web Workers, one per core).
+// The bindings live in pkg/ in both builds (scripts/build-web.sh and trunk, web/Trunk.toml).
 async function loadWasm() {
   try {
-    const m = await import("./pkg/stopgo_web.js");
+    const m = await import("./pkg/stopgo-web.js");
     await m.default();
     return m;
   } catch (e) {
-    // Built by trunk: its loader exposes the bindings on window.
-    if (window.wasmBindings) return window.wasmBindings;
-    return await new Promise((resolve) =>
-      addEventListener("TrunkApplicationStarted", () => resolve(window.wasmBindings), { once: true }));
+    document.getElementById("status").textContent = `could not load pkg/stopgo-web.js: ${e.message ?? e}`;
+    throw e;
   }
 }
 
@@ -18,6 +18,7 @@ const $ = (id) => document.getElementById(id);
 const wasm = await loadWasm();
 const ex = new wasm.Explorer("scene");
 let playing = false, rate = 1, last = 0;
+const errText = (e) => String(e?.message ?? e);
 
 function showError(msg) {
   const e = $("error");
@@ -25,41 +26,120 @@ function showError(msg) {
   e.hidden = !msg;
 }
 
-function refreshList(json) {
-  const rows = JSON.parse(json);
-  const body = $("list").querySelector("tbody");
-  body.innerHTML = "";
-  rows.forEach((r, i) => {
-    const tr = document.createElement("tr");
-    tr.dataset.index = i;
-    if (i === ex.selected()) tr.className = "selected";
-    for (const v of [r.id, r.vehicles, r.duration_s.toFixed(1), r.mean_speed.toFixed(1)]) {
-      const td = document.createElement("td");
-      td.textContent = v;
-      tr.appendChild(td);
-    }
-    tr.onclick = () => { ex.select(i); refreshList(ex.list()); sync(); };
-    body.appendChild(tr);
-  });
-  $("status").textContent = `${rows.length} scenario(s) loaded`;
+// --- canvases: fill the width, sharp on high-DPI screens
+const heights = { scene: 460, legend: 40, "ts-log": 280, "ts-sim": 280, chart: 240 };
+function sizeCanvases() {
+  const dpr = window.devicePixelRatio || 1;
+  ex.set_dpr(dpr);
+  for (const [id, h] of Object.entries(heights)) {
+    const c = $(id);
+    c.style.height = `${h}px`;
+    const w = Math.max(50, c.clientWidth);
+    c.width = Math.round(w * dpr);
+    c.height = Math.round(h * dpr);
+  }
+  drawLegend();
 }
+
+function drawLegend() {
+  const c = $("legend"), dpr = window.devicePixelRatio || 1;
+  const g = c.getContext("2d");
+  g.setTransform(dpr, 0, 0, dpr, 0, 0);
+  const w = c.width / dpr, max = wasm.speedMax(), x0 = 70, x1 = Math.min(w - 20, 760);
+  g.fillStyle = "#15181c"; g.fillRect(0, 0, w, 40);
+  for (let x = x0; x < x1; x++) { g.fillStyle = wasm.speedColor(((x - x0) / (x1 - x0)) * max); g.fillRect(x, 13, 1, 12); }
+  g.fillStyle = "#ddd"; g.font = "11px sans-serif";
+  g.fillText("speed  m/s", 2, 11); g.fillText("km/h", 34, 38);
+  for (let v = 0; v <= max; v += 5) { const x = x0 + (v / max) * (x1 - x0); g.fillRect(x, 9, 1, 4); g.fillText(String(v), x - 4, 10); }
+  for (let k = 0; k <= max * 3.6; k += 20) { const x = x0 + (k / 3.6 / max) * (x1 - x0); g.fillRect(x, 25, 1, 4); g.fillText(String(k), x - 6, 38); }
+}
+
+// --- scenario list: sortable, filterable, draws at most 200 rows (whole shards stay fast)
+let summaries = [], sortKey = null, sortDir = 1;
+const MAX_ROWS = 200;
+function parseFilter(text) {
+  const keys = { veh: "vehicles", vehicles: "vehicles", speed: "mean_speed", slow: "slow_share" };
+  const tests = [];
+  for (const word of text.trim().split(/\s+/).filter(Boolean)) {
+    const m = word.match(/^(veh|vehicles|speed|slow)(<=|>=|<|>|=)(-?[\d.]+)$/);
+    if (!m) { const w = word.toLowerCase(); tests.push((r) => r.id.toLowerCase().includes(w)); continue; }
+    const key = keys[m[1]], x = Number(m[3]) / (key === "slow_share" ? 100 : 1), op = m[2];
+    tests.push((r) => { const v = r[key]; return op === "<" ? v < x : op === ">" ? v > x : op === "<=" ? v <= x : op === ">=" ? v >= x : Math.abs(v - x) < 1e-9; });
+  }
+  return (r) => tests.every((t) => t(r));
+}
+function renderList() {
+  const keep = parseFilter($("list-filter").value);
+  let rows = summaries.map((r, i) => ({ ...r, index: i })).filter(keep);
+  if (sortKey) rows.sort((a, b) => (a[sortKey] < b[sortKey] ? -1 : a[sortKey] > b[sortKey] ? 1 : 0) * sortDir);
+  const body = $("list").querySelector("tbody");
+  const frag = document.createDocumentFragment();
+  for (const r of rows.slice(0, MAX_ROWS)) {
+    const tr = document.createElement("tr");
+    tr.dataset.index = r.index;
+    if (r.index === ex.selected()) tr.className = "selected";
+    for (const v of [r.id, r.vehicles, r.mean_speed.toFixed(1), `${(100 * r.slow_share).toFixed(0)}%`]) {
+      const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
+    }
+    frag.appendChild(tr);
+  }
+  body.replaceChildren(frag);
+  $("list-count").textContent = `(${rows.length} of ${summaries.length})`;
+  $("list-more").textContent = rows.length > MAX_ROWS ? `showing ${MAX_ROWS} of ${rows.length}: filter or sort to see others` : "";
+  for (const th of $("list").querySelectorAll("th")) th.className = th.dataset.key === sortKey ? (sortDir > 0 ? "asc" : "desc") : "";
+}
+$("list").querySelector("tbody").onclick = (e) => {
+  const tr = e.target.closest("tr");
+  if (!tr) return;
+  ex.select(Number(tr.dataset.index));
+  lastRollouts = null;
+  renderList(); fillLanes(); sync();
+};
+for (const th of $("list").querySelectorAll("th")) {
+  th.onclick = () => { if (sortKey === th.dataset.key) sortDir = -sortDir; else { sortKey = th.dataset.key; sortDir = th.dataset.key === "id" ? 1 : -1; } renderList(); };
+}
+$("list-filter").oninput = renderList;
+function refreshList(json) {
+  summaries = JSON.parse(json);
+  renderList();
+  $("status").textContent = `${summaries.length} scenario(s) loaded`;
+}
+
+// --- lanes for the time-space diagrams
+function fillLanes() {
+  const sel = $("ts-lane");
+  const lanes = JSON.parse(ex.lanes());
+  sel.replaceChildren(...lanes.map((l) => { const o = document.createElement("option"); o.value = l.index; o.textContent = `${l.label} · ${l.vehicles} veh`; return o; }));
+  sel.value = String(ex.ts_lane());
+}
+$("ts-lane").onchange = (e) => { ex.set_ts_lane(Number(e.target.value)); sync(); };
 
 function sync() {
   $("scrub").max = Math.max(0, ex.num_steps() - 1);
   $("scrub").value = ex.step();
   $("clock").textContent = `${(ex.step() / 10).toFixed(1)} s`;
+  const f = ex.following();
+  $("follow-state").textContent = f >= 0 ? `following vehicle ${f}` : "not following";
+  $("unfollow").hidden = f < 0;
   ex.draw();
   ex.draw_timespace("ts-log", "ts-sim");
+  ex.draw_vehicle_chart("chart");
 }
 
 async function loadFile(name, bytes) {
   try {
-    refreshList(ex.load(name, bytes));
+    if (/\.binproto/.test(name)) return await loadSubmission(name, bytes);
+    try {
+      refreshList(ex.load(name, bytes));
+    } catch (e) {
+      // a TFRecord of ScenarioRollouts (`stopgo rollout --out x.tfrecord`) is a submission
+      try { return await loadSubmission(name, bytes); } catch { throw e; }
+    }
     showError("");
-    sync();
+    fillLanes(); sync();
   } catch (e) {
     // The explorer keeps whatever was loaded before.
-    showError(String(e.message ?? e));
+    showError(errText(e));
   }
 }
 
@@ -86,29 +166,45 @@ $("back").onclick = () => { ex.set_step(Math.floor(ex.step()) - 1); sync(); };
 $("fwd").onclick = () => { ex.set_step(Math.floor(ex.step()) + 1); sync(); };
 $("scrub").oninput = (e) => { ex.set_step(Number(e.target.value)); sync(); };
 $("rate").onchange = (e) => { rate = Number(e.target.value); };
-$("follow").onchange = (e) => { ex.follow(Number(e.target.value)); sync(); };
+
+// --- camera
+$("zoom-in").onclick = () => { ex.zoom_center(1.5); sync(); };
+$("zoom-out").onclick = () => { ex.zoom_center(1 / 1.5); sync(); };
+$("fit-road").onclick = () => { ex.fit_road(); sync(); };
+$("fit-vehicles").onclick = () => { ex.fit_vehicles(); sync(); };
+$("unfollow").onclick = () => { ex.follow(-1); sync(); };
+$("mode").onchange = (e) => { try { ex.set_mode(e.target.value); sync(); } catch (err) { showError(errText(err)); } };
 
 const canvas = $("scene");
 let drag = null;
-canvas.onmousedown = (e) => { drag = [e.offsetX, e.offsetY]; };
-addEventListener("mouseup", () => { drag = null; });
+canvas.onmousedown = (e) => { drag = { x: e.offsetX, y: e.offsetY, moved: 0 }; };
+addEventListener("mouseup", () => { setTimeout(() => { drag = null; }, 0); });
 canvas.onmousemove = (e) => {
-  if (drag) {
-    ex.pan(e.offsetX - drag[0], e.offsetY - drag[1]);
-    drag = [e.offsetX, e.offsetY];
-    ex.draw();
+  if (drag && e.buttons) {
+    const dx = e.offsetX - drag.x, dy = e.offsetY - drag.y;
+    drag.moved += Math.abs(dx) + Math.abs(dy);
+    ex.pan(dx, dy);
+    drag.x = e.offsetX; drag.y = e.offsetY;
+    sync();
   }
   const info = ex.hover(e.offsetX, e.offsetY);
   const tip = $("tooltip");
   if (!info) { tip.hidden = true; return; }
   const o = JSON.parse(info);
   const f = (v, d = 1) => (v === null || v === undefined ? "–" : v.toFixed(d));
-  tip.textContent = `id ${o.id} (${o.type})\nspeed ${f(o.speed)} m/s\naccel ${f(o.acceleration, 2)} m/s²\ngap ${f(o.gap)} m`;
-  tip.style.left = `${e.offsetX + 14}px`;
-  tip.style.top = `${e.offsetY + 40}px`;
+  tip.textContent = `vehicle ${o.id} (${o.type})${o.lane ? `, ${o.lane}` : ""}\nspeed ${f(o.speed)} m/s (${o.speed == null ? "–" : (o.speed * 3.6).toFixed(0)} km/h)\naccel ${f(o.acceleration, 2)} m/s²\ngap to leader ${f(o.gap)} m`;
+  tip.style.left = `${canvas.offsetLeft + e.offsetX + 14}px`;
+  tip.style.top = `${canvas.offsetTop + e.offsetY + 14}px`;
   tip.hidden = false;
 };
-canvas.onwheel = (e) => { e.preventDefault(); ex.zoom(e.deltaY < 0 ? 1.2 : 1 / 1.2, e.offsetX, e.offsetY); ex.draw(); };
+canvas.onmouseleave = () => { $("tooltip").hidden = true; };
+canvas.onclick = (e) => {
+  if (drag && drag.moved > 4) return;
+  const id = ex.click(e.offsetX, e.offsetY);
+  if (id >= 0) $("brake-id").value = id;
+  sync();
+};
+canvas.onwheel = (e) => { e.preventDefault(); ex.zoom(e.deltaY < 0 ? 1.2 : 1 / 1.2, e.offsetX, e.offsetY); sync(); };
 
 function frame(ts) {
   if (playing && last) {
@@ -121,75 +217,192 @@ function frame(ts) {
   requestAnimationFrame(frame);
 }
 requestAnimationFrame(frame);
-$("status").textContent = "ready: open a file or load the bundled sample";
-// --- simulate (Web Worker), what-if, scores
-let worker = null;
-// the page's query (e.g. ?backend=ndarray) goes on to the worker
-try { worker = new Worker("worker.js" + location.search, { type: "module" }); } catch (e) { worker = null; }
-let job = 0, lastRollouts = null, idmParams = "";
-fetch("assets/idm_params.json").then((r) => (r.ok ? r.text() : "")).then((t) => { idmParams = t; });
-const pending = new Map();
-if (worker) worker.onmessage = (ev) => { const cb = pending.get(ev.data.job); if (cb) cb(ev.data); };
 
-function simulate(method, rollouts, seed, brake) {
+// --- worker pool: one worker per core, each with its own wasm instance (and SMART model)
+const poolSize = Math.max(1, Math.min(navigator.hardwareConcurrency || 1, 16));
+const pool = [];
+try {
+  for (let i = 0; i < poolSize; i++) pool.push(new Worker("worker.js" + location.search, { type: "module" }));
+} catch { pool.length = 0; }
+const handlers = new Map();
+for (const w of pool) w.onmessage = (ev) => handlers.get(ev.data.job)?.(ev.data, w);
+let job = 0, lastRollouts = null, lastJob = null, idmParams = "";
+fetch("assets/idm_params.json").then((r) => (r.ok ? r.text() : "")).then((t) => { idmParams = t; });
+
+// Concatenated ScenarioRollouts encodings are one message with all joint scenes (protobuf
+// appends repeated fields), so rollouts merge without decoding.
+function concat(parts) {
+  const out = new Uint8Array(parts.reduce((n, p) => n + p.length, 0));
+  let at = 0;
+  for (const p of parts) { out.set(p, at); at += p.length; }
+  return out;
+}
+
+function scoreInWorker(scenario, rollouts, method) {
+  if (!pool.length) return Promise.resolve({ scores: wasm.scoreRollouts(scenario, rollouts, method) });
   return new Promise((resolve, reject) => {
     const id = ++job;
-    const msg = { job: id, scenario: ex.scenario_bytes(), method, rollouts, seed, idm: method === "idm" ? idmParams : "", brake: brake ? JSON.stringify(brake) : "" };
-    if (!worker) {
-      // No module workers: run in the page (blocks while it runs).
-      (method === "smart" ? ensureSmart(wasm) : Promise.resolve(null)).then(() => {
-        const run = new wasm.SimRun(msg.scenario, method, rollouts, BigInt(seed), msg.idm, msg.brake);
-        const t0 = performance.now();
-        while (run.advance()) {}
-        resolve({ done: true, ms: performance.now() - t0, rollouts: run.rollouts(), scores: run.scores() });
-      }).catch(reject);
-      return;
-    }
-    pending.set(id, (d) => {
-      if (d.model) { $("status").textContent = `SMART ${d.model.name} loaded: ${d.model.params} parameters, ${d.model.tokens} tokens, ${d.model.precision}, ${d.model.backend}`; return; }
-      if (d.progress !== undefined && !d.done) { $("simprog").value = d.progress; return; }
-      pending.delete(id);
-      if (d.error) reject(new Error(d.error)); else resolve(d);
-    });
-    worker.postMessage(msg);
+    handlers.set(id, (d) => { handlers.delete(id); if (d.error) reject(new Error(d.error)); else resolve(d); });
+    pool[id % pool.length].postMessage({ job: id, score: { scenario, rollouts, method } });
   });
 }
 
+// Runs `rollouts` rollouts over the pool; onRollout(k, bytes, done) as each one lands.
+function simulate(method, rollouts, seed, brake, horizon, onRollout = () => {}) {
+  const setup = { scenario: ex.scenario_bytes(), method, rollouts, seed, idm: method === "idm" ? idmParams : "", brake: brake ? JSON.stringify(brake) : "", horizon };
+  const t0 = performance.now();
+  if (!pool.length) {
+    // No module workers: run in the page (blocks while it runs).
+    return (method === "smart" ? ensureSmart(wasm) : Promise.resolve(null)).then(() => {
+      const run = new wasm.SimRun(setup.scenario, method, rollouts, BigInt(seed), setup.idm, setup.brake, horizon);
+      const parts = [];
+      for (let k = 0; k < rollouts; k++) { parts.push(run.run_one(k)); onRollout(k, parts[k], k + 1); }
+      const all = concat(parts);
+      return { ms: performance.now() - t0, rollouts: all, scores: wasm.scoreRollouts(setup.scenario, all, run.method()), workers: 0 };
+    });
+  }
+  return new Promise((resolve, reject) => {
+    const id = ++job;
+    const parts = new Array(rollouts);
+    let next = 0, done = 0, failed = false;
+    const used = pool.slice(0, Math.min(pool.length, rollouts));
+    handlers.set(id, (d, w) => {
+      if (failed) return;
+      if (d.error) { failed = true; handlers.delete(id); return reject(new Error(d.error)); }
+      if (d.model) { $("status").textContent = `SMART ${d.model.name} loaded in each of ${used.length} workers: ${d.model.params} parameters, ${d.model.tokens} tokens, ${d.model.precision}, ${d.model.backend}`; return; }
+      if (d.k !== undefined) {
+        parts[d.k] = d.rollout; done++;
+        onRollout(d.k, d.rollout, done);
+      }
+      if (d.ready || d.k !== undefined) {
+        if (next < rollouts) w.postMessage({ job: id, k: next++ });
+        else if (done === rollouts) {
+          handlers.delete(id);
+          const ms = performance.now() - t0;
+          const all = concat(parts);
+          scoreInWorker(setup.scenario, all, policyName(method, brake))
+            .then((s) => resolve({ ms, rollouts: all, scores: s.scores, workers: used.length }), reject);
+        }
+      }
+    });
+    for (const w of used) w.postMessage({ job: id, setup });
+  });
+}
+const policyName = (method, brake) => ({ log: "log_replay", cv: "constant_speed" }[method] ?? method) + (brake ? `+brake#${brake.object_id}` : "");
+
+// --- score table: one row per method × rollout count, best per column marked
+const scoreRows = new Map();
+const COLS = [
+  ["realism", (s) => s.buckets.realism_meta_metric, 4, 1], ["kinematic", (s) => s.buckets.kinematic_metrics, 4, 1],
+  ["interactive", (s) => s.buckets.interactive_metrics, 4, 1], ["map-based", (s) => s.buckets.map_based_metrics, 4, 1],
+  ["minADE", (s) => s.buckets.min_ade, 3, -1], ["ms", (s, d) => d.ms, 0, -1],
+  ["speed", (s) => s.challenge_2025.linear_speed_likelihood, 4, 1], ["accel", (s) => s.challenge_2025.linear_acceleration_likelihood, 4, 1],
+  ["collision", (s) => s.challenge_2025.collision_indication_likelihood, 4, 1], ["TTC", (s) => s.challenge_2025.time_to_collision_likelihood, 4, 1],
+  ["road edge", (s) => s.challenge_2025.distance_to_road_edge_likelihood, 4, 1], ["offroad", (s) => s.challenge_2025.offroad_indication_likelihood, 4, 1],
+];
 function addScores(label, d) {
   const s = JSON.parse(d.scores);
-  const b = s.buckets;
-  const tr = document.createElement("tr");
-  tr.dataset.method = label;
-  for (const v of [label, s.rollouts, b.realism_meta_metric.toFixed(4), b.kinematic_metrics.toFixed(4),
-    b.interactive_metrics.toFixed(4), b.map_based_metrics.toFixed(4), b.min_ade.toFixed(3), d.ms.toFixed(0)]) {
-    const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
-  }
-  $("scores").querySelector("tbody").appendChild(tr);
+  const key = `${ex.scenario_id()}|${label}|${s.rollouts}`;
+  scoreRows.set(key, { label, rollouts: s.rollouts, values: COLS.map(([, f]) => f(s, d)) });
+  renderScores();
 }
+function renderScores() {
+  const rows = [...scoreRows.entries()].filter(([k]) => k.startsWith(`${ex.scenario_id()}|`)).map(([, r]) => r);
+  const best = COLS.map(([, , , dir], c) => rows.reduce((b, r) => (b === null || r.values[c] * dir > b * dir ? r.values[c] : b), null));
+  const body = $("scores").querySelector("tbody");
+  body.replaceChildren(...rows.map((r) => {
+    const tr = document.createElement("tr");
+    tr.dataset.method = r.label;
+    const cell = (v, cls = "") => { const td = document.createElement("td"); td.textContent = v; if (cls) td.className = cls; tr.appendChild(td); };
+    cell(r.label); cell(r.rollouts);
+    COLS.forEach(([, , digits], c) => {
+      const cls = [c >= 6 ? "comp" : "", rows.length > 1 && r.values[c] === best[c] ? "best" : ""].join(" ").trim();
+      cell(r.values[c].toFixed(digits), cls);
+    });
+    return tr;
+  }));
+}
+$("components").onchange = (e) => { $("scores").classList.toggle("show-comp", e.target.checked); };
+
+const horizonSteps = () => {
+  const h = Number($("horizon").value);
+  if (!Number.isFinite(h) || h < 1 || h > 60) throw new Error(`horizon ${$("horizon").value} s: choose 1 to 60 s`);
+  return Math.round(h * 10);
+};
 
 async function runAndShow(method, brake) {
   const rollouts = Number($("nroll").value), seed = Number($("seed").value);
-  $("run").disabled = true; $("simprog").value = 0;
+  $("run").disabled = $("brake-run").disabled = true;
+  $("simprog").max = rollouts; $("simprog").value = 0; $("simcount").textContent = `0/${rollouts} rollouts`;
+  let shown = false;
+  const want = () => Math.min(Number($("rollout").value), rollouts - 1);
   try {
-    const d = await simulate(method, rollouts, seed, brake);
+    const horizon = horizonSteps();
+    const onRollout = (k, bytes, done) => {
+      $("simprog").value = done; $("simcount").textContent = `${done}/${rollouts} rollouts`;
+      // stream: the first rollout to land is shown at once, the chosen one when it lands
+      if (!shown || k === want()) {
+        try { ex.show_rollout(bytes, 0); shown = true; if (window.stopgo.firstRolloutAt === null) window.stopgo.firstRolloutAt = performance.now(); sync(); } catch (e) { showError(errText(e)); }
+      }
+    };
+    window.stopgo.firstRolloutAt = null;
+    const d = await simulate(method, rollouts, seed, brake, horizon, onRollout);
     lastRollouts = d.rollouts;
-    ex.show_rollout(lastRollouts, Math.min(Number($("rollout").value), rollouts - 1));
-    addScores(brake ? `${method} + brake #${brake.object_id}` : method, d);
-    $("simprog").value = 1; showError(""); sync();
-  } catch (e) { showError(String(e.message ?? e)); }
-  $("run").disabled = false;
+    ex.show_rollout(lastRollouts, want());
+    const label = brake ? `${method} + brake #${brake.object_id}${horizon !== 80 ? ` (${horizon / 10} s)` : ""}` : `${method}${horizon !== 80 ? ` (${horizon / 10} s)` : ""}`;
+    addScores(label, d);
+    lastJob = { method, rollouts, ms: d.ms, workers: d.workers };
+    if (brake) showWave(brake);
+    showError(""); fillLanes(); sync();
+  } catch (e) { showError(errText(e)); }
+  $("run").disabled = $("brake-run").disabled = false;
 }
 
-$("run").onclick = () => runAndShow($("method").value, null);
-$("rollout").onchange = () => { if (lastRollouts) { try { ex.show_rollout(lastRollouts, Number($("rollout").value)); sync(); } catch (e) { showError(String(e.message ?? e)); } } };
+function showWave(brake) {
+  const w = JSON.parse(ex.wave(brake.object_id, brake.from_step));
+  window.stopgo.lastWave = w;
+  const reacted = w.filter((r) => r.t_drop !== null).slice(0, 6);
+  if (!w.length) { $("wave").textContent = `vehicle ${brake.object_id} has no followers in its lane`; return; }
+  const parts = reacted.map((r) => `#${r.id} (${r.behind.toFixed(0)} m behind) ${r.v0.toFixed(1)} → ${r.vmin.toFixed(1)} m/s from ${r.t_drop.toFixed(1)} s`);
+  let speed = "";
+  if (reacted.length >= 2) {
+    const a = reacted[0], b = reacted[reacted.length - 1];
+    if (b.t_drop > a.t_drop) speed = ` · the slowdown travels upstream at ${((b.behind - a.behind) / (b.t_drop - a.t_drop)).toFixed(1)} m/s`;
+  }
+  $("wave").textContent = `wave behind #${brake.object_id}: ${parts.join("; ") || "no follower slowed by 1 m/s"}${speed}`;
+}
+
+$("run").onclick = () => { ex.set_brake(-1); runAndShow($("method").value, null); };
+$("rollout").onchange = () => { if (lastRollouts) { try { ex.show_rollout(lastRollouts, Number($("rollout").value)); sync(); } catch (e) { showError(errText(e)); } } };
 $("showlog").onclick = () => { ex.clear_simulation(); sync(); };
-canvas.onclick = (e) => { const info = ex.hover(e.offsetX, e.offsetY); if (info) $("brake-id").value = JSON.parse(info).id; };
+$("brake-pick").onclick = () => {
+  const id = ex.suggest_brake();
+  if (id < 0) return showError("no vehicle here has a follower in its lane");
+  $("brake-id").value = id; ex.follow(id); ex.set_brake(id); fillLanes(); sync();
+};
 $("brake-run").onclick = () => {
   const id = Number($("brake-id").value);
   if (!Number.isFinite(id) || $("brake-id").value === "") return showError("click a vehicle first (its id goes into the what-if box)");
   const brake = { object_id: id, from_step: Math.round(Number($("brake-t").value) * 10), decel: Number($("brake-d").value), hold_steps: 0 };
+  ex.set_brake(id); ex.set_vehicle(id); fillLanes();
   runAndShow($("method").value === "log" ? "idm" : $("method").value, brake);
 };
+
+// --- submissions: score a file's rollouts on the matching loaded scenario
+async function loadSubmission(name, bytes) {
+  const info = JSON.parse(ex.load_submission(name, bytes));
+  const m = info.matched.find((x) => x.index === ex.selected()) ?? info.matched[0];
+  if (m.index !== ex.selected()) { ex.select(m.index); renderList(); fillLanes(); }
+  const r = ex.submission_rollouts(m.scenario_id);
+  ex.show_rollout(r, 0);
+  lastRollouts = r;
+  sync();
+  const t0 = performance.now();
+  const d = await scoreInWorker(ex.scenario_bytes(), r, info.method);
+  addScores(`${info.method} (file)`, { ...d, ms: performance.now() - t0 });
+  $("status").textContent = `${name}: ${info.matched.length} scenario(s) matched${info.unmatched ? `, ${info.unmatched} not loaded` : ""}; showing ${m.scenario_id}, ${m.rollouts} rollouts`;
+  showError("");
+}
 
 // --- noise panel: one slider per ψ component
 const comps = JSON.parse(wasm.noiseComponents());
@@ -205,8 +418,13 @@ $("noise-apply").onclick = () => {
   const cfg = {};
   for (const i of $("noise-sliders").querySelectorAll("input")) cfg[i.dataset.name] = Number(i.value);
   try { ex.observe(JSON.stringify({ intensities: cfg }), BigInt($("seed").value)); showError(""); sync(); }
-  catch (e) { showError(String(e.message ?? e)); }
+  catch (e) { showError(errText(e)); }
 };
-$("noise-truth").onclick = () => { try { ex.observe("clean", 0n); sync(); } catch (e) { showError(String(e.message ?? e)); } };
+$("noise-truth").onclick = () => { try { ex.observe("clean", 0n); sync(); } catch (e) { showError(errText(e)); } };
 
-window.stopgo = { ex, wasm, loadFile, simulate };
+sizeCanvases();
+new ResizeObserver(() => { sizeCanvases(); sync(); }).observe($("stage"));
+matchMedia(`(resolution: ${window.devicePixelRatio}dppx)`).addEventListener?.("change", () => { sizeCanvases(); sync(); });
+
+window.stopgo = { ex, wasm, loadFile, simulate, poolSize: pool.length, firstRolloutAt: null, lastWave: null, get lastJob() { return lastJob; } };
+$("status").textContent = `ready: open a file or load the bundled sample (${pool.length} workers)`;

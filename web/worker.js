@@ -1,25 +1,38 @@
-// Runs rollouts off the main thread so the page stays responsive; reports progress after
-// every rollout. Messages in: {job, scenario, method, rollouts, seed, idm, brake};
-// out: {job, model} (SMART loaded), {job, progress} … then {job, done, rollouts, scores} or
-// {job, error}.
-import init, * as wasm from "./pkg/stopgo_web.js";
+// One worker of the page's pool (one per core, each with its own wasm instance and SMART
+// model). Messages in:
+//   {job, setup: {scenario, method, rollouts, seed, idm, brake, horizon}}  prepare a batch
+//   {job, k}                                                              run rollout k of it
+//   {job, score: {scenario, rollouts, method}}                            WOSAC scores
+// out: {job, model} (SMART loaded), {job, k, rollout, ms}, {job, scores, ms}, {job, error}.
+import init, * as wasm from "./pkg/stopgo-web.js";
 import { ensureSmart } from "./smart.js";
 
 const ready = init();
+let batch = null; // {job, run}
 
 onmessage = async (ev) => {
   const m = ev.data;
   try {
     await ready;
-    if (m.method === "smart") {
-      const info = await ensureSmart(wasm);
-      if (info) postMessage({ job: m.job, model: info });
+    if (m.setup) {
+      const s = m.setup;
+      if (s.method === "smart") {
+        const info = await ensureSmart(wasm);
+        if (info) postMessage({ job: m.job, model: info });
+      }
+      batch?.run.free();
+      batch = { job: m.job, run: new wasm.SimRun(s.scenario, s.method, s.rollouts, BigInt(s.seed), s.idm ?? "", s.brake ?? "", s.horizon ?? 0) };
+      postMessage({ job: m.job, ready: true });
+    } else if (m.k !== undefined) {
+      if (!batch || batch.job !== m.job) throw new Error(`rollout ${m.k} of job ${m.job} before its setup`);
+      const t0 = performance.now();
+      const rollout = batch.run.run_one(m.k);
+      postMessage({ job: m.job, k: m.k, rollout, ms: performance.now() - t0 }, [rollout.buffer]);
+    } else if (m.score) {
+      const t0 = performance.now();
+      const scores = wasm.scoreRollouts(m.score.scenario, m.score.rollouts, m.score.method);
+      postMessage({ job: m.job, scores, ms: performance.now() - t0 });
     }
-    const run = new wasm.SimRun(m.scenario, m.method, m.rollouts, BigInt(m.seed), m.idm ?? "", m.brake ?? "");
-    const t0 = performance.now();
-    while (run.advance()) postMessage({ job: m.job, progress: run.progress() });
-    const ms = performance.now() - t0;
-    postMessage({ job: m.job, done: true, ms, rollouts: run.rollouts(), scores: run.scores() });
   } catch (e) {
     postMessage({ job: m.job, error: String(e.message ?? e) });
   }

@@ -96,12 +96,21 @@ impl Scene {
     }
 
     /// The scene of rollout `k`: logged history up to the current step, then the simulated
-    /// future of every sim agent (objects not simulated disappear after the current step).
+    /// future of every sim agent (objects not simulated disappear after the current step);
+    /// a horizon longer than the log extends the scene.
     pub fn from_rollout(s: &Scenario, r: &stopgo_core::ScenarioRollouts, k: usize) -> Option<Self> {
         let scene = r.joint_scenes.get(k)?;
         let mut out = Scene::from_log(s);
         out.id = format!("{} (rollout {k})", s.id);
+        let horizon = scene
+            .trajectories
+            .iter()
+            .filter_map(|t| t.num_steps())
+            .max()
+            .unwrap_or(0);
+        let steps = (s.current_index + 1 + horizon).max(s.num_steps());
         for tr in &mut out.tracks {
+            tr.poses.resize(steps, None);
             let sim = scene.trajectories.iter().find(|t| t.object_id == tr.id);
             for (step, pose) in tr.poses.iter_mut().enumerate().skip(s.current_index + 1) {
                 let f = step - s.current_index - 1;
@@ -174,15 +183,34 @@ fn map_lines(s: &Scenario) -> Vec<(LineStyle, Vec<DVec2>)> {
         .collect()
 }
 
-/// Traffic-engineering speed colours: red when stopped, yellow around 15 m/s, green at 30+.
+/// Top of the speed colour scale, m/s (126 km/h); faster is drawn in its colour.
+pub const SPEED_MAX: f64 = 35.0;
+
+/// Speed colour stops (m/s, rgb): red when stopped, orange and yellow in congestion, green
+/// around 25 m/s, blue in fast free flow, so free-flow speeds differ too.
+const STOPS: [(f64, [f64; 3]); 8] = [
+    (0.0, [200.0, 30.0, 45.0]),
+    (5.0, [240.0, 85.0, 40.0]),
+    (10.0, [250.0, 165.0, 40.0]),
+    (15.0, [240.0, 225.0, 60.0]),
+    (20.0, [150.0, 215.0, 70.0]),
+    (25.0, [50.0, 185.0, 95.0]),
+    (30.0, [40.0, 165.0, 200.0]),
+    (SPEED_MAX, [80.0, 105.0, 240.0]),
+];
+
+/// The colour of `speed` (m/s) on the page's one speed scale.
 pub fn speed_color(speed: f64) -> String {
-    let u = (speed / 30.0).clamp(0.0, 1.0);
-    let (r, g) = if u < 0.5 {
-        (230.0, 40.0 + 400.0 * u)
-    } else {
-        (230.0 - 400.0 * (u - 0.5), 240.0)
-    };
-    format!("rgb({:.0},{:.0},60)", r, g)
+    let v = speed.clamp(0.0, SPEED_MAX);
+    let i = STOPS
+        .iter()
+        .rposition(|s| s.0 <= v)
+        .unwrap_or(0)
+        .min(STOPS.len() - 2);
+    let ((v0, a), (v1, b)) = (STOPS[i], STOPS[i + 1]);
+    let f = ((v - v0) / (v1 - v0)).clamp(0.0, 1.0);
+    let c = |k: usize| a[k] + (b[k] - a[k]) * f;
+    format!("rgb({:.0},{:.0},{:.0})", c(0), c(1), c(2))
 }
 
 #[cfg(test)]
@@ -191,9 +219,10 @@ mod tests {
 
     #[test]
     fn speed_colours_run_red_to_green() {
-        assert_eq!(speed_color(0.0), "rgb(230,40,60)");
-        assert_eq!(speed_color(30.0), "rgb(30,240,60)");
-        assert_eq!(speed_color(99.0), speed_color(30.0));
+        assert_eq!(speed_color(0.0), "rgb(200,30,45)");
+        assert_eq!(speed_color(27.5), "rgb(45,175,148)");
+        assert_eq!(speed_color(99.0), "rgb(80,105,240)");
+        assert_eq!(speed_color(-1.0), speed_color(0.0));
     }
 
     #[test]

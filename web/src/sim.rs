@@ -1,5 +1,5 @@
-//! In-page simulation: one rollout at a time (so a Web Worker can report progress between
-//! them), then WOSAC scores of the finished rollouts.
+//! In-page simulation: one rollout at a time (so a pool of Web Workers can share them out and
+//! stream results), then WOSAC scores of the finished rollouts.
 
 use stopgo_core::metrics::{self, MetricsConfig};
 use stopgo_core::policy::whatif::{Braking, HardBrake};
@@ -36,6 +36,55 @@ pub fn make_policy(
     })
 }
 
+/// Longest horizon the page simulates, steps (60 s).
+pub const MAX_HORIZON_STEPS: usize = 600;
+
+/// Future steps of the log (what WOSAC scores).
+pub fn log_horizon(scenario: &Scenario) -> Result<usize, String> {
+    scenario
+        .num_steps()
+        .checked_sub(scenario.current_index + 1)
+        .filter(|&n| n > 0)
+        .ok_or_else(|| format!("scenario {} has no future steps to simulate", scenario.id))
+}
+
+/// WOSAC scores (2025 config and the freeway variant) of `r` on `scenario`, as JSON labelled
+/// `method`; rollouts longer than the log are scored on the log's horizon.
+pub fn score_json(
+    scenario: &Scenario,
+    r: &ScenarioRollouts,
+    method: &str,
+) -> Result<String, String> {
+    let steps = log_horizon(scenario)?;
+    let mut r = r.clone();
+    for t in r
+        .joint_scenes
+        .iter_mut()
+        .flat_map(|j| j.trajectories.iter_mut())
+    {
+        for v in [&mut t.x, &mut t.y, &mut t.z, &mut t.heading] {
+            v.truncate(steps);
+        }
+        t.valid.truncate(steps);
+    }
+    let score = |c: &MetricsConfig| {
+        metrics::score_scenario_single_threaded(scenario, &r, c).map_err(|e| e.to_string())
+    };
+    let standard = score(&MetricsConfig::challenge_2025())?;
+    let freeway = score(&MetricsConfig::freeway())?;
+    let bucket = |m: &metrics::ScenarioMetrics, c: &MetricsConfig| {
+        metrics::aggregate(std::slice::from_ref(m), c).bucketed_metrics
+    };
+    serde_json::to_string(&serde_json::json!({
+        "method": method,
+        "rollouts": r.joint_scenes.len(),
+        "challenge_2025": standard,
+        "buckets": bucket(&standard, &MetricsConfig::challenge_2025()),
+        "freeway": freeway,
+    }))
+    .map_err(|e| e.to_string())
+}
+
 /// N rollouts of one policy on one scenario, advanced one rollout per call.
 pub struct Simulation {
     pub scenario: Scenario,
@@ -53,15 +102,20 @@ impl Simulation {
         policy: Box<dyn Policy>,
         rollouts: usize,
         seed: u64,
+        horizon: Option<usize>,
     ) -> Result<Self, String> {
         if rollouts == 0 {
             return Err("at least one rollout".into());
         }
-        let steps = scenario
-            .num_steps()
-            .checked_sub(scenario.current_index + 1)
-            .filter(|&n| n > 0)
-            .ok_or_else(|| format!("scenario {} has no future steps to simulate", scenario.id))?;
+        let logged = log_horizon(&scenario)?;
+        let steps = horizon.unwrap_or(logged);
+        if !(1..=MAX_HORIZON_STEPS).contains(&steps) {
+            return Err(format!(
+                "horizon {:.1} s: choose 0.1 to {:.0} s",
+                steps as f64 * 0.1,
+                MAX_HORIZON_STEPS as f64 * 0.1
+            ));
+        }
         let agents = scenario.sim_agent_indices();
         if agents.is_empty() {
             return Err(format!(
@@ -85,25 +139,29 @@ impl Simulation {
         if self.done.len() >= self.total {
             return Ok(false);
         }
-        let k = self.done.len();
-        let poses = rollout_once(
+        let poses = self.run(self.done.len())?;
+        self.done.push(poses);
+        Ok(self.done.len() < self.total)
+    }
+
+    /// Rollout `k` of the batch (its seed depends on `k` only), not stored.
+    pub fn run(&self, k: usize) -> Result<Vec<Vec<Pose>>, String> {
+        rollout_once(
             &self.policy,
             &self.scenario,
             &self.agents,
             rollout_seed(self.seed, k),
             self.steps,
         )
-        .map_err(|e| e.to_string())?;
-        self.done.push(poses);
-        Ok(self.done.len() < self.total)
+        .map_err(|e| e.to_string())
     }
 
-    pub fn progress(&self) -> f64 {
-        self.done.len() as f64 / self.total as f64
+    /// Rollout `k` alone as WOSAC's per-scenario message (one joint scene).
+    pub fn run_one(&self, k: usize) -> Result<ScenarioRollouts, String> {
+        Ok(self.package(vec![self.run(k)?]))
     }
 
-    /// The finished rollouts as WOSAC's per-scenario message.
-    pub fn rollouts(&self) -> ScenarioRollouts {
+    fn package(&self, poses: Vec<Vec<Vec<Pose>>>) -> ScenarioRollouts {
         Rollouts {
             scenario_id: self.scenario.id.clone(),
             agents: self.agents.clone(),
@@ -112,31 +170,27 @@ impl Simulation {
                 .iter()
                 .map(|&a| self.scenario.tracks[a].id)
                 .collect(),
-            poses: self.done.clone(),
+            poses,
         }
         .to_scenario_rollouts()
     }
 
-    /// WOSAC scores (2025 config and the freeway variant) of the finished rollouts, as JSON.
+    pub fn method(&self) -> String {
+        self.policy.name()
+    }
+
+    pub fn progress(&self) -> f64 {
+        self.done.len() as f64 / self.total as f64
+    }
+
+    /// The finished rollouts as WOSAC's per-scenario message.
+    pub fn rollouts(&self) -> ScenarioRollouts {
+        self.package(self.done.clone())
+    }
+
+    /// WOSAC scores of the finished rollouts, as JSON.
     pub fn scores_json(&self) -> Result<String, String> {
-        let r = self.rollouts();
-        let score = |c: &MetricsConfig| {
-            metrics::score_scenario_single_threaded(&self.scenario, &r, c)
-                .map_err(|e| e.to_string())
-        };
-        let standard = score(&MetricsConfig::challenge_2025())?;
-        let freeway = score(&MetricsConfig::freeway())?;
-        let bucket = |m: &metrics::ScenarioMetrics, c: &MetricsConfig| {
-            metrics::aggregate(std::slice::from_ref(m), c).bucketed_metrics
-        };
-        serde_json::to_string(&serde_json::json!({
-            "method": self.policy.name(),
-            "rollouts": self.done.len(),
-            "challenge_2025": standard,
-            "buckets": bucket(&standard, &MetricsConfig::challenge_2025()),
-            "freeway": freeway,
-        }))
-        .map_err(|e| e.to_string())
+        score_json(&self.scenario, &self.rollouts(), &self.policy.name())
     }
 }
 
@@ -210,7 +264,7 @@ mod tests {
     fn log_replay_scores_near_perfect_and_idm_runs() {
         let s = platoon();
         let mut sim =
-            Simulation::new(s.clone(), make_policy("log", "", None).unwrap(), 4, 1).unwrap();
+            Simulation::new(s.clone(), make_policy("log", "", None).unwrap(), 4, 1, None).unwrap();
         while sim.advance().unwrap() {}
         assert_eq!(sim.progress(), 1.0);
         let r = sim.rollouts();
@@ -222,10 +276,54 @@ mod tests {
             .unwrap();
         assert!(ade < 1e-4, "log replay ADE {ade}");
 
-        let mut idm = Simulation::new(s, make_policy("idm", "", None).unwrap(), 2, 1).unwrap();
+        let mut idm =
+            Simulation::new(s.clone(), make_policy("idm", "", None).unwrap(), 2, 1, None).unwrap();
         while idm.advance().unwrap() {}
         let v: serde_json::Value = serde_json::from_str(&idm.scores_json().unwrap()).unwrap();
         assert!(v["challenge_2025"]["metametric"].as_f64().unwrap() > 0.0);
+
+        // One rollout alone equals the same rollout of a batch; a 30 s horizon is scored on
+        // the log's 8 s.
+        let one = idm.run_one(1).unwrap();
+        assert_eq!(one.joint_scenes[0], idm.rollouts().joint_scenes[1]);
+        let long = Simulation::new(
+            s.clone(),
+            make_policy("idm", "", None).unwrap(),
+            1,
+            1,
+            Some(300),
+        )
+        .unwrap();
+        let r = long.run_one(0).unwrap();
+        assert_eq!(r.joint_scenes[0].trajectories[0].x.len(), 300);
+        let v: serde_json::Value =
+            serde_json::from_str(&score_json(&s, &r, "idm").unwrap()).unwrap();
+        assert!(v["challenge_2025"]["metametric"].as_f64().unwrap() > 0.0);
+    }
+
+    #[test]
+    fn a_brake_slows_the_followers_one_after_another() {
+        use crate::lanes::{Lanes, wave};
+        use crate::scene::Scene;
+        let s = platoon();
+        let log = Scene::from_log(&s);
+        let lanes = Lanes::new(&s, log.travel_axis());
+        assert_eq!(lanes.chains.len(), 1);
+        let brake = HardBrake {
+            object_id: 3,
+            from_step: 20,
+            decel: 6.0,
+            hold_steps: 0,
+        };
+        let policy = make_policy("idm", "", Some(brake)).unwrap();
+        let sim = Simulation::new(s.clone(), policy, 1, 1, Some(150)).unwrap();
+        let scene = Scene::from_rollout(&s, &sim.run_one(0).unwrap(), 0).unwrap();
+        assert_eq!(scene.num_steps(), 161);
+        let w = wave(&scene, &lanes.assign(&scene), 3, 20);
+        assert_eq!(w.iter().map(|r| r.id).collect::<Vec<_>>(), [2, 1]);
+        assert!(w[0].vmin < w[0].v0 - 5.0, "{w:?}");
+        let (t2, t1) = (w[0].t_drop.unwrap(), w[1].t_drop.unwrap());
+        assert!(t2 > 2.0 && t1 > t2, "{w:?}");
     }
 
     #[test]
@@ -233,7 +331,10 @@ mod tests {
         assert!(make_policy("smart?", "", None).is_err());
         assert!(make_policy("idm", "{not json", None).is_err());
         let s = platoon();
-        assert!(Simulation::new(s, make_policy("cv", "", None).unwrap(), 0, 1).is_err());
+        assert!(
+            Simulation::new(s.clone(), make_policy("cv", "", None).unwrap(), 0, 1, None).is_err()
+        );
+        assert!(Simulation::new(s, make_policy("cv", "", None).unwrap(), 1, 1, Some(601)).is_err());
     }
 }
 

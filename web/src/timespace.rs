@@ -1,74 +1,193 @@
-//! Time-space diagram: position along the road (vertical) against time (horizontal), each
-//! sample coloured by speed — the picture stop-and-go waves are read from.
+//! Time-space diagram of one lane: metres along the lane (vertical) against time
+//! (horizontal), each vehicle a line coloured by speed — the picture stop-and-go waves and
+//! what-if brakes are read from.
 
+use crate::lanes::Assignment;
 use crate::scene::{Scene, speed_color};
-use glam::DVec2;
 use wasm_bindgen::JsValue;
 use web_sys::CanvasRenderingContext2d as Ctx;
 
-/// Samples `(t seconds, s metres, speed)` of every valid pose projected on `axis`.
-pub fn samples(scene: &Scene, axis: DVec2) -> Vec<(f64, f64, f64)> {
-    let mut out = Vec::new();
-    for tr in &scene.tracks {
-        for (k, p) in tr.poses.iter().enumerate() {
-            if let (Some((pos, _)), Some(v)) = (p, tr.speed(k, scene.dt)) {
-                out.push((k as f64 * scene.dt, pos.dot(axis), v));
-            }
-        }
-    }
-    out
+/// One diagram to draw.
+pub struct Diagram<'a> {
+    pub scene: &'a Scene,
+    pub assign: &'a Assignment,
+    pub chain: usize,
+    /// Position range (m) shared by side-by-side diagrams.
+    pub s_range: (f64, f64),
+    /// Time axis end, s.
+    pub t_max: f64,
+    pub title: &'a str,
+    /// Current time marker, s.
+    pub now: f64,
+    /// Objects drawn with a white outline (braking / selected vehicle).
+    pub highlight: &'a [i32],
 }
 
-#[allow(clippy::too_many_arguments)]
-/// Draws the diagram of `scene` into a `width × height` canvas with shared axis ranges.
-pub fn draw(
-    ctx: &Ctx,
-    width: f64,
-    height: f64,
-    scene: &Scene,
-    axis: DVec2,
-    s_range: (f64, f64),
-    title: &str,
-    now: f64,
-) -> Result<(), JsValue> {
+/// A round tick step giving about `n` ticks over `span`.
+pub fn tick_step(span: f64, n: f64) -> f64 {
+    let raw = (span / n).max(1e-9);
+    let mag = 10f64.powf(raw.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * mag)
+        .find(|&s| s >= raw)
+        .unwrap_or(10.0 * mag)
+}
+
+/// Range of positions (m) in `chain` over several scenes.
+pub fn s_range(assigns: &[&Assignment], chain: usize) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for a in assigns {
+        for (_, s) in a.iter().flatten().flatten().filter(|p| p.0 == chain) {
+            lo = lo.min(*s);
+            hi = hi.max(*s);
+        }
+    }
+    if lo.is_finite() && hi > lo {
+        (lo, hi)
+    } else {
+        (0.0, 1.0)
+    }
+}
+
+const LEFT: f64 = 54.0;
+const TOP: f64 = 22.0;
+const BOTTOM: f64 = 34.0;
+const RIGHT: f64 = 10.0;
+
+/// Draws `d` into a `width × height` (CSS px) canvas.
+pub fn draw(ctx: &Ctx, width: f64, height: f64, d: &Diagram) -> Result<(), JsValue> {
     ctx.set_fill_style_str("#111418");
     ctx.fill_rect(0.0, 0.0, width, height);
-    let t_max = (scene.num_steps().max(2) - 1) as f64 * scene.dt;
-    let (s0, s1) = s_range;
+    let (pw, ph) = (
+        (width - LEFT - RIGHT).max(10.0),
+        (height - TOP - BOTTOM).max(10.0),
+    );
+    let (s0, s1) = d.s_range;
     let span = (s1 - s0).max(1.0);
-    let (left, bottom) = (36.0, 20.0);
-    let pw = width - left - 6.0;
-    let ph = height - bottom - 18.0;
-    for (t, s, v) in samples(scene, axis) {
-        let x = left + t / t_max * pw;
-        let y = 18.0 + (1.0 - (s - s0) / span) * ph;
-        ctx.set_fill_style_str(&speed_color(v));
-        ctx.fill_rect(x - 1.0, y - 1.0, 2.5, 2.5);
+    let t_max = d.t_max.max(0.1);
+    let x_of = |t: f64| LEFT + t / t_max * pw;
+    let y_of = |s: f64| TOP + (1.0 - (s - s0) / span) * ph;
+    // grid and ticks
+    ctx.set_font("11px sans-serif");
+    ctx.set_line_width(1.0);
+    let ts = tick_step(t_max, 8.0);
+    let mut t = 0.0;
+    while t <= t_max + 1e-9 {
+        let x = x_of(t);
+        ctx.set_stroke_style_str("rgba(255,255,255,0.08)");
+        ctx.begin_path();
+        ctx.move_to(x, TOP);
+        ctx.line_to(x, TOP + ph);
+        ctx.stroke();
+        ctx.set_fill_style_str("#b8b8b8");
+        ctx.fill_text(&format!("{t:.0}"), x - 4.0, TOP + ph + 13.0)?;
+        t += ts;
     }
+    let ss = tick_step(span, 5.0);
+    let mut s = (s0 / ss).ceil() * ss;
+    while s <= s1 + 1e-9 {
+        let y = y_of(s);
+        ctx.set_stroke_style_str("rgba(255,255,255,0.08)");
+        ctx.begin_path();
+        ctx.move_to(LEFT, y);
+        ctx.line_to(LEFT + pw, y);
+        ctx.stroke();
+        ctx.set_fill_style_str("#b8b8b8");
+        ctx.set_text_align("right");
+        ctx.fill_text(&format!("{s:.0}"), LEFT - 4.0, y + 4.0)?;
+        ctx.set_text_align("left");
+        s += ss;
+    }
+    // trajectories, highlighted ones last
+    let order = d
+        .scene
+        .tracks
+        .iter()
+        .enumerate()
+        .filter(|(_, tr)| !d.highlight.contains(&tr.id))
+        .chain(
+            d.scene
+                .tracks
+                .iter()
+                .enumerate()
+                .filter(|(_, tr)| d.highlight.contains(&tr.id)),
+        );
+    for (i, tr) in order {
+        let Some(pts) = d.assign.get(i) else { continue };
+        let hl = d.highlight.contains(&tr.id);
+        for k in 0..pts.len().saturating_sub(1) {
+            let (Some((ca, sa)), Some((cb, sb))) = (pts[k], pts[k + 1]) else {
+                continue;
+            };
+            if ca != d.chain || cb != d.chain {
+                continue;
+            }
+            let v = tr.speed(k, d.scene.dt).unwrap_or(0.0);
+            let (xa, ya) = (x_of(k as f64 * d.scene.dt), y_of(sa));
+            let (xb, yb) = (x_of((k + 1) as f64 * d.scene.dt), y_of(sb));
+            if hl {
+                ctx.set_stroke_style_str("#ffffff");
+                ctx.set_line_width(4.5);
+                ctx.begin_path();
+                ctx.move_to(xa, ya);
+                ctx.line_to(xb, yb);
+                ctx.stroke();
+            }
+            ctx.set_stroke_style_str(&speed_color(v));
+            ctx.set_line_width(2.0);
+            ctx.begin_path();
+            ctx.move_to(xa, ya);
+            ctx.line_to(xb, yb);
+            ctx.stroke();
+        }
+    }
+    // history / future boundary and the current time
+    let x = x_of(d.scene.current_index as f64 * d.scene.dt);
+    ctx.set_stroke_style_str("rgba(255,255,255,0.25)");
+    dashed_vertical(ctx, x, TOP, TOP + ph)?;
+    let x = x_of(d.now.clamp(0.0, t_max));
+    ctx.set_stroke_style_str("rgba(255,255,255,0.9)");
+    ctx.set_line_width(1.5);
+    ctx.begin_path();
+    ctx.move_to(x, TOP);
+    ctx.line_to(x, TOP + ph);
+    ctx.stroke();
+    // frame and labels
+    ctx.set_stroke_style_str("#777777");
+    ctx.set_line_width(1.0);
+    ctx.stroke_rect(LEFT, TOP, pw, ph);
     ctx.set_fill_style_str("#e0e0e0");
     ctx.set_font("12px sans-serif");
-    ctx.fill_text(title, left, 13.0)?;
-    ctx.fill_text(&format!("{t_max:.0} s"), width - 34.0, height - 5.0)?;
-    ctx.fill_text("0 s", left, height - 5.0)?;
-    ctx.fill_text(&format!("{:.0} m", span), 2.0, 30.0)?;
-    let x = left + (now / t_max).clamp(0.0, 1.0) * pw;
-    ctx.set_stroke_style_str("rgba(255,255,255,0.6)");
-    ctx.begin_path();
-    ctx.move_to(x, 18.0);
-    ctx.line_to(x, 18.0 + ph);
-    ctx.stroke();
+    ctx.fill_text(d.title, LEFT, 15.0)?;
+    ctx.fill_text("time (s)", LEFT + pw / 2.0 - 20.0, height - 5.0)?;
+    ctx.save();
+    ctx.translate(11.0, TOP + ph / 2.0 + 62.0)?;
+    ctx.rotate(-std::f64::consts::FRAC_PI_2)?;
+    ctx.fill_text("position along lane (m)", 0.0, 0.0)?;
+    ctx.restore();
     Ok(())
 }
 
-/// The range of road positions over several scenes (so side-by-side plots share an axis).
-pub fn s_range(scenes: &[&Scene], axis: DVec2) -> (f64, f64) {
-    let mut lo = f64::INFINITY;
-    let mut hi = f64::NEG_INFINITY;
-    for sc in scenes {
-        for (_, s, _) in samples(sc, axis) {
-            lo = lo.min(s);
-            hi = hi.max(s);
-        }
+fn dashed_vertical(ctx: &Ctx, x: f64, y0: f64, y1: f64) -> Result<(), JsValue> {
+    let arr = js_sys::Array::of2(&JsValue::from_f64(4.0), &JsValue::from_f64(4.0));
+    ctx.set_line_dash(&arr)?;
+    ctx.begin_path();
+    ctx.move_to(x, y0);
+    ctx.line_to(x, y1);
+    ctx.stroke();
+    ctx.set_line_dash(&js_sys::Array::new())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_round() {
+        assert_eq!(tick_step(9.0, 8.0), 2.0);
+        assert_eq!(tick_step(30.0, 8.0), 5.0);
+        assert_eq!(tick_step(800.0, 5.0), 200.0);
+        assert_eq!(tick_step(0.5, 5.0), 0.1);
     }
-    if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) }
 }

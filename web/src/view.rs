@@ -26,6 +26,29 @@ impl View {
         }
     }
 
+    /// Like [`View::fit`], but never less than `min_scale` px/m (centred on the box).
+    pub fn fit_at_least(lo: DVec2, hi: DVec2, width: f64, height: f64, min_scale: f64) -> Self {
+        let mut v = View::fit(lo, hi, width, height);
+        v.scale = v.scale.max(min_scale);
+        v
+    }
+
+    /// The same view on a canvas of another size (centre and scale kept).
+    pub fn resized(self, width: f64, height: f64) -> Self {
+        View {
+            width,
+            height,
+            ..self
+        }
+    }
+
+    /// The world box the canvas shows.
+    pub fn visible(&self) -> (DVec2, DVec2) {
+        let a = self.to_world(DVec2::new(0.0, self.height));
+        let b = self.to_world(DVec2::new(self.width, 0.0));
+        (a.min(b), a.max(b))
+    }
+
     pub fn to_screen(&self, p: DVec2) -> DVec2 {
         DVec2::new(
             self.width * 0.5 + (p.x - self.center.x) * self.scale,
@@ -73,5 +96,11 @@ mod tests {
         assert!((v.to_world(DVec2::new(100.0, 50.0)) - before).length() < 1e-9);
         v.pan(10.0, 0.0);
         assert!(v.to_world(DVec2::new(100.0, 50.0)).x < before.x);
+        let (lo, hi) = v.visible();
+        assert!((hi.x - lo.x - 800.0 / v.scale).abs() < 1e-9);
+        let r = v.resized(400.0, 200.0);
+        assert_eq!((r.center, r.scale), (v.center, v.scale));
+        let f = View::fit_at_least(DVec2::ZERO, DVec2::new(1000.0, 10.0), 800.0, 400.0, 3.0);
+        assert_eq!(f.scale, 3.0);
     }
 }
