@@ -219,7 +219,8 @@ function frame(ts) {
 requestAnimationFrame(frame);
 
 // --- worker pool: one worker per core, each with its own wasm instance (and SMART model)
-const poolSize = Math.max(1, Math.min(navigator.hardwareConcurrency || 1, 16));
+// `?workers=N` overrides the pool size (e.g. 1 to compare with a single worker).
+const poolSize = Math.max(1, Math.min(Number(new URLSearchParams(location.search).get("workers")) || navigator.hardwareConcurrency || 1, 16));
 const pool = [];
 try {
   for (let i = 0; i < poolSize; i++) pool.push(new Worker("worker.js" + location.search, { type: "module" }));
@@ -367,7 +368,7 @@ function showWave(brake) {
   let speed = "";
   if (reacted.length >= 2) {
     const a = reacted[0], b = reacted[reacted.length - 1];
-    if (b.t_drop > a.t_drop) speed = ` · the slowdown travels upstream at ${((b.behind - a.behind) / (b.t_drop - a.t_drop)).toFixed(1)} m/s`;
+    if (b.t_drop > a.t_drop) speed = ` · its onset travels upstream at ${((b.behind - a.behind) / (b.t_drop - a.t_drop)).toFixed(1)} m/s`;
   }
   $("wave").textContent = `wave behind #${brake.object_id}: ${parts.join("; ") || "no follower slowed by 1 m/s"}${speed}`;
 }
