@@ -50,6 +50,8 @@ function records(buf) {
   return out;
 }
 const varint = (b, at) => { let v = 0, k = 0, x; do { x = b[at++]; v += (x & 0x7f) * 2 ** k; k += 7; } while (x & 0x80); return [v, at]; };
+// Bytes of the payload of a length-delimited field `b` (tag and length skipped).
+const varintLen = (b) => { let at = 0; [, at] = varint(b, 0); const [n] = varint(b, at); return n; };
 const encVarint = (v) => { const o = []; do { o.push((v & 0x7f) | (v > 0x7f ? 0x80 : 0)); v = Math.floor(v / 128); } while (v > 0); return Buffer.from(o); };
 // Top-level protobuf fields of a message: [field, bytes of the whole field].
 function fields(b) {
@@ -227,6 +229,7 @@ try {
   check("IDM what-if: the slowdown reaches a vehicle further upstream later", !!later, `(${w.text.slice(0, 200)})`);
   await page.locator("#timespace").screenshot({ path: join(out, "whatif-timespace.png") });
   await page.locator("#chart").screenshot({ path: join(out, "vehicle-chart.png") });
+  await page.screenshot({ path: join(out, "page.png"), fullPage: true });
   await page.fill("#horizon", "8");
 
   // --- SMART: 32 rollouts over the pool (the benchmark), each worker with its own model
@@ -273,6 +276,14 @@ try {
     const golden = JSON.parse(await readFile(join(shared, "womd/wosac_golden_2025.json"), "utf8"));
     const want = golden.challenge_2025_sim_agents.metametric;
     check("submission .binproto is shown and scored like the official package", err === "" && row[1] === "32" && Math.abs(Number(row[2]) - want) < 1e-3, `(${err || `realism ${row[2]} vs golden ${want}`})`);
+    // The same rollouts as a TFRecord of ScenarioRollouts (what `stopgo rollout --out x.tfrecord` writes).
+    const tf = join(out, "womd_rollouts.tfrecord");
+    await writeFile(tf, Buffer.concat(fields(await readFile(sub)).filter(([k]) => k === 1).map(([, b]) => frame(b.subarray(b.length - varintLen(b)))))); 
+    await page.setInputFiles("#file", tf);
+    await page.waitForFunction(() => [...document.querySelectorAll("#scores tbody tr")].some((r) => r.children[0].textContent === "womd_rollouts (file)") || !document.getElementById("error").hidden, null, { timeout: 300000 });
+    const err2 = (await page.locator("#error").isVisible()) ? await page.locator("#error").textContent() : "";
+    const row2 = await page.locator("#scores tbody tr", { hasText: "womd_rollouts (file)" }).first().locator("td").allTextContents().catch(() => []);
+    check("submission as a TFRecord of ScenarioRollouts scores the same", err2 === "" && row2[2] === row[2], `(${err2 || `realism ${row2[2]}`})`);
   } else {
     const msg = `shared fixtures missing (${womd})`;
     if (process.env.CI === "true") check("submission fixture present", false, msg); else console.log(`skip submission: ${msg}`);
@@ -333,13 +344,29 @@ try {
   timing.smart_ndarray_1_rollout_ms = Number(ndRow[7]);
   await hi.close();
 
+  // Benchmark baseline: the same 32 SMART rollouts in one worker (?workers=1).
+  const one = await browser.newPage({ viewport: { width: 1400, height: 1200 } });
+  await one.goto(url + "?workers=1");
+  await one.waitForFunction(() => document.getElementById("status").textContent.startsWith("ready"), null, { timeout: 60000 });
+  await one.click("#sample");
+  await one.waitForFunction(() => document.querySelectorAll("#list tbody tr").length > 0, null, { timeout: 60000 });
+  await one.locator("#list tbody tr").nth(busiest).click();
+  await one.selectOption("#method", "smart");
+  await one.selectOption("#nroll", "32");
+  await one.click("#run");
+  await one.waitForFunction(() => document.querySelectorAll("#scores tbody tr").length > 0 || !document.getElementById("error").hidden, null, { timeout: 600000 });
+  const oneJob = await one.evaluate(() => window.stopgo.lastJob);
+  check("SMART: 32 rollouts in a single worker (?workers=1, the baseline)", oneJob?.workers === 1, JSON.stringify(oneJob));
+  timing.smart_32_rollouts_1_worker_ms = Math.round(oneJob?.ms ?? -1);
+  await one.close();
+
   const gz = async (f) => gzipSync(await readFile(join(dist, f)), { level: 9 }).length;
   const download = { wasm_gz: await gz("pkg/stopgo-web_bg.wasm"), js_gz: await gz("pkg/stopgo-web.js"), page_gz: await gz("app.js") + await gz("worker.js") + await gz("smart.js") + await gz("index.html") + await gz("style.css"), model_gz: await gz("assets/smart/model.bpk"), vocab_gz: await gz("assets/smart/vocab.json") };
   Object.assign(timing, download, { total_download_gz: Object.values(download).reduce((a, b) => a + b, 0) });
   check("download ≤ 3 MB gzipped", timing.total_download_gz <= 3 * 1024 * 1024, `(${(timing.total_download_gz / 1048576).toFixed(2)} MB)`);
   }
   console.log(`timing ${JSON.stringify(timing)}`);
-  console.log(`screenshots in ${out}: fit-road.png zoom.png whatif-timespace.png vehicle-chart.png`);
+  console.log(`screenshots in ${out}: fit-road.png zoom.png whatif-timespace.png vehicle-chart.png page.png`);
 } finally {
   await browser.close();
   server.close();
