@@ -997,6 +997,7 @@ pub fn import_i24_file(
     let total = file.metadata().map(|m| m.len()).unwrap_or(0);
     let mut magic = [0u8; 2];
     let got = file.read(&mut magic).map_err(|e| Error::io(path, e))?;
+    #[allow(clippy::drop_non_drop)] // wasm32's File has no Drop
     drop(file);
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let counter = ByteCounter::default();
