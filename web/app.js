@@ -92,13 +92,20 @@ $("list").querySelector("tbody").onclick = (e) => {
   const tr = e.target.closest("tr");
   if (!tr) return;
   ex.select(Number(tr.dataset.index));
-  lastRollouts = null;
+  forgetScenario();
   renderList(); fillLanes(); sync();
 };
 for (const th of $("list").querySelectorAll("th")) {
   th.onclick = () => { if (sortKey === th.dataset.key) sortDir = -sortDir; else { sortKey = th.dataset.key; sortDir = th.dataset.key === "id" ? 1 : -1; } renderList(); };
 }
 $("list-filter").oninput = renderList;
+// What belonged to the previous scenario (rollouts, what-if vehicle, wave read-out).
+function forgetScenario() {
+  lastRollouts = null;
+  $("brake-id").value = "";
+  $("wave").textContent = "";
+  renderScores();
+}
 function refreshList(json) {
   summaries = JSON.parse(json);
   renderList();
@@ -393,7 +400,7 @@ $("brake-run").onclick = () => {
 async function loadSubmission(name, bytes) {
   const info = JSON.parse(ex.load_submission(name, bytes));
   const m = info.matched.find((x) => x.index === ex.selected()) ?? info.matched[0];
-  if (m.index !== ex.selected()) { ex.select(m.index); renderList(); fillLanes(); }
+  if (m.index !== ex.selected()) { ex.select(m.index); forgetScenario(); renderList(); fillLanes(); }
   const r = ex.submission_rollouts(m.scenario_id);
   ex.show_rollout(r, 0);
   lastRollouts = r;

@@ -4,6 +4,9 @@ use crate::timespace::tick_step;
 use wasm_bindgen::JsValue;
 use web_sys::CanvasRenderingContext2d as Ctx;
 
+/// `(t seconds, value)` samples.
+pub type Series = Vec<(f64, f64)>;
+
 pub const LOGGED: &str = "#c8c8c8";
 pub const SIMULATED: &str = "#4fc3f7";
 

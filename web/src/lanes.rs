@@ -91,7 +91,7 @@ impl Lanes {
             let arrow = if forward { "→" } else { "←" };
             let short = raw[c].1 < 0.8 * longest;
             let label = if short {
-                format!("lane {n} {arrow} (auxiliary, {:.0} m)", raw[c].1)
+                format!("lane {n} {arrow} ({:.0} m)", raw[c].1)
             } else {
                 format!("lane {n} {arrow}")
             };

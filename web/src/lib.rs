@@ -764,7 +764,7 @@ impl Explorer {
                 h / 2.0,
             );
         };
-        let series = |scene: &Scene| -> Option<(Vec<(f64, f64)>, Vec<(f64, f64)>)> {
+        let series = |scene: &Scene| -> Option<(chart::Series, chart::Series)> {
             let tr = scene.tracks.iter().find(|t| t.id == id)?;
             let v = (0..tr.poses.len())
                 .filter_map(|k| Some((k as f64 * scene.dt, tr.speed(k, scene.dt)?)))
