@@ -230,6 +230,13 @@ try {
   await page.locator("#timespace").screenshot({ path: join(out, "whatif-timespace.png") });
   await page.locator("#chart").screenshot({ path: join(out, "vehicle-chart.png") });
   await page.screenshot({ path: join(out, "page.png"), fullPage: true });
+  // Logged and simulated split (one camera): the first pane is the log, in the top half.
+  await page.selectOption("#mode", "split");
+  const top = await ex(`ex.screen_of(${w.id})`);
+  const sceneH = await page.evaluate(() => document.getElementById("scene").clientHeight);
+  check("split view: logged above simulated", top.length === 2 && top[1] < (sceneH - 44) / 2, JSON.stringify(top));
+  await page.locator("#scene").screenshot({ path: join(out, "split.png") });
+  await page.selectOption("#mode", "ghosts");
   await page.fill("#horizon", "8");
 
   // --- SMART: 32 rollouts over the pool (the benchmark), each worker with its own model
@@ -276,6 +283,7 @@ try {
     const golden = JSON.parse(await readFile(join(shared, "womd/wosac_golden_2025.json"), "utf8"));
     const want = golden.challenge_2025_sim_agents.metametric;
     check("submission .binproto is shown and scored like the official package", err === "" && row[1] === "32" && Math.abs(Number(row[2]) - want) < 1e-3, `(${err || `realism ${row[2]} vs golden ${want}`})`);
+    await page.locator("#stage").screenshot({ path: join(out, "womd-submission.png") });
     // The same rollouts as a TFRecord of ScenarioRollouts (what `stopgo rollout --out x.tfrecord` writes).
     const tf = join(out, "womd_rollouts.tfrecord");
     await writeFile(tf, Buffer.concat(fields(await readFile(sub)).filter(([k]) => k === 1).map(([, b]) => frame(b.subarray(b.length - varintLen(b)))))); 
@@ -366,7 +374,7 @@ try {
   check("download ≤ 3 MB gzipped", timing.total_download_gz <= 3 * 1024 * 1024, `(${(timing.total_download_gz / 1048576).toFixed(2)} MB)`);
   }
   console.log(`timing ${JSON.stringify(timing)}`);
-  console.log(`screenshots in ${out}: fit-road.png zoom.png whatif-timespace.png vehicle-chart.png page.png`);
+  console.log(`screenshots in ${out}: fit-road.png zoom.png whatif-timespace.png vehicle-chart.png page.png womd-submission.png split.png`);
 } finally {
   await browser.close();
   server.close();
