@@ -298,13 +298,19 @@ try {
   }
 
   // --- bad input: error shown, previous scene kept
+  await page.fill("#horizon", "99");
+  await page.click("#run");
+  await page.waitForFunction(() => !document.getElementById("error").hidden, null, { timeout: 30000 });
+  const hmsg = await page.locator("#error").textContent();
+  check("an out-of-range horizon is a message", /horizon 99 s: choose 1 to 60 s/.test(hmsg), `(${hmsg})`);
+  await page.fill("#horizon", "8");
   const listBefore = await page.locator("#list-count").textContent();
   const bad = join(out, "corrupt.tfrecord");
   const sample = await readFile(join(dist, "assets/sample.tfrecord"));
   sample[Math.floor(sample.length / 2)] ^= 0xff;
   await writeFile(bad, sample);
   await page.setInputFiles("#file", bad);
-  await page.waitForFunction(() => !document.getElementById("error").hidden, null, { timeout: 30000 });
+  await page.waitForFunction(() => /corrupt\.tfrecord/.test(document.getElementById("error").textContent), null, { timeout: 30000 }).catch(() => {});
   const msg = await page.locator("#error").textContent();
   check("corrupt file shows an error", /corrupt\.tfrecord: record #\d+/.test(msg) && msg.includes("checksum"), `(${msg.slice(0, 120)})`);
   check("previous scenarios stay loaded", (await page.locator("#list-count").textContent()) === listBefore, listBefore);

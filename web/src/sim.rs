@@ -56,6 +56,19 @@ pub fn score_json(
     method: &str,
 ) -> Result<String, String> {
     let steps = log_horizon(scenario)?;
+    if let Some(n) = r
+        .joint_scenes
+        .iter()
+        .flat_map(|j| &j.trajectories)
+        .filter_map(|t| t.num_steps())
+        .find(|&n| n < steps)
+    {
+        return Err(format!(
+            "WOSAC scores need {:.1} s of rollout (the log's horizon); this one has {:.1} s",
+            steps as f64 * 0.1,
+            n as f64 * 0.1
+        ));
+    }
     let mut r = r.clone();
     for t in r
         .joint_scenes
@@ -299,6 +312,18 @@ mod tests {
         let v: serde_json::Value =
             serde_json::from_str(&score_json(&s, &r, "idm").unwrap()).unwrap();
         assert!(v["challenge_2025"]["metametric"].as_f64().unwrap() > 0.0);
+        let short = Simulation::new(
+            s.clone(),
+            make_policy("idm", "", None).unwrap(),
+            1,
+            1,
+            Some(20),
+        )
+        .unwrap()
+        .run_one(0)
+        .unwrap();
+        let e = score_json(&s, &short, "idm").unwrap_err();
+        assert!(e.contains("8.0 s") && e.contains("2.0 s"), "{e}");
     }
 
     #[test]
