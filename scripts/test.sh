@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Every stopgo test: native workspace tests, the wasm32 build of core, browser tests in
-# headless Chromium. Installs what is missing first (scripts/tools.sh, pinned versions).
+# headless Chromium, the explorer built both ways (cargo + wasm-bindgen, and trunk). Installs
+# what is missing first (scripts/tools.sh --trunk, pinned versions).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-scripts/tools.sh
+scripts/tools.sh --trunk
 # Reuse one build directory across checkouts (CI clones afresh; a cold build still fits).
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/stopgo-target}"
 export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
@@ -21,3 +22,8 @@ CHROMEDRIVER="$(command -v chromedriver)" cargo test -p stopgo-web --target wasm
 echo "== explorer end to end (built page on localhost, Debian chromium via playwright-core)"
 scripts/build-web.sh
 ( cd tests/e2e && npm ci --no-audit --no-fund --silent && node explorer.test.mjs ../../web/dist )
+
+echo "== the same page built by trunk (web/Trunk.toml), smoke-tested so that path cannot rot"
+trunk_dist="$CARGO_TARGET_DIR/trunk-dist"
+( cd web && trunk build --offline --dist "$trunk_dist" )
+( cd tests/e2e && E2E_SMOKE=1 node explorer.test.mjs "$trunk_dist" )

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs the pinned tools stopgo's builds and tests need, only where missing.
 #   scripts/tools.sh          wasm32 target, wasm-bindgen-cli, Chromium + ChromeDriver
-#   scripts/tools.sh --trunk  also trunk (for `trunk serve` of the explorer)
+#   scripts/tools.sh --trunk  also trunk (scripts/test.sh builds the explorer with it too)
 set -euo pipefail
 
 WASM_BINDGEN=0.2.130   # must equal the wasm-bindgen crate pinned in Cargo.toml

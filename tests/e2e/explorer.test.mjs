@@ -380,7 +380,8 @@ try {
   check("download ≤ 3 MB gzipped", timing.total_download_gz <= 3 * 1024 * 1024, `(${(timing.total_download_gz / 1048576).toFixed(2)} MB)`);
   }
   console.log(`timing ${JSON.stringify(timing)}`);
-  console.log(`screenshots in ${out}: fit-road.png zoom.png whatif-timespace.png vehicle-chart.png page.png womd-submission.png split.png`);
+  const shots = process.env.E2E_SMOKE === "1" ? "fit-road.png zoom.png" : "fit-road.png zoom.png whatif-timespace.png vehicle-chart.png page.png womd-submission.png split.png";
+  console.log(`screenshots in ${out}: ${shots}`);
 } finally {
   await browser.close();
   server.close();
