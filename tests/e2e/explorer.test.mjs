@@ -166,6 +166,18 @@ try {
   const c1 = await ex("ex.view_center()");
   check("drag pans the view by the dragged metres", Math.abs((c0[0] - c1[0]) - 100 / scaleZoom) < 0.5 && (await ex("ex.following()")) === -1, `(${(c0[0] - c1[0]).toFixed(2)} m)`);
 
+  // Wheel zooms about the pointer; a click on the overview strip moves the camera there.
+  await page.mouse.move(box.x + 500, box.y + 200);
+  await page.mouse.wheel(0, -100);
+  await page.waitForFunction((s) => window.stopgo.ex.scale() > s, scaleZoom, { timeout: 5000 }).catch(() => {});
+  const scaleWheel = await ex("ex.scale()");
+  check("wheel zooms in", Math.abs(scaleWheel / scaleZoom - 1.2) < 1e-6, `(${scaleWheel.toFixed(2)} px/m)`);
+  await page.mouse.click(box.x + 60, box.y + box.height - 20);
+  const left = await ex("ex.view_center()");
+  await page.mouse.click(box.x + box.width - 60, box.y + box.height - 20);
+  const right = await ex("ex.view_center()");
+  check("clicking the overview strip moves the camera along the road", Math.abs(right[0] - left[0]) > 300, `(${left[0].toFixed(0)} ↔ ${right[0].toFixed(0)} m)`);
+
   // Lanes: one lane per time-space diagram, chosen by the user.
   const lanes = await page.locator("#ts-lane option").allTextContents();
   check("time-space lane choice lists the lanes", lanes.length >= 2, JSON.stringify(lanes));
