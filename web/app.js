@@ -31,6 +31,9 @@ const heights = { scene: 460, legend: 40, "ts-log": 280, "ts-sim": 280, chart: 2
 function sizeCanvases() {
   const dpr = window.devicePixelRatio || 1;
   ex.set_dpr(dpr);
+  // a long straight road needs less height than a junction
+  const a = ex.aspect();
+  heights.scene = a > 0 ? Math.round(Math.min(560, Math.max(300, $("scene").clientWidth * a * 3 + 44))) : 460;
   for (const [id, h] of Object.entries(heights)) {
     const c = $(id);
     c.style.height = `${h}px`;
@@ -93,7 +96,7 @@ $("list").querySelector("tbody").onclick = (e) => {
   if (!tr) return;
   ex.select(Number(tr.dataset.index));
   forgetScenario();
-  renderList(); fillLanes(); sync();
+  renderList(); fillLanes(); sizeCanvases(); sync();
 };
 for (const th of $("list").querySelectorAll("th")) {
   th.onclick = () => { if (sortKey === th.dataset.key) sortDir = -sortDir; else { sortKey = th.dataset.key; sortDir = th.dataset.key === "id" ? 1 : -1; } renderList(); };
@@ -143,7 +146,7 @@ async function loadFile(name, bytes) {
       try { return await loadSubmission(name, bytes); } catch { throw e; }
     }
     showError("");
-    fillLanes(); sync();
+    fillLanes(); sizeCanvases(); sync();
   } catch (e) {
     // The explorer keeps whatever was loaded before.
     showError(errText(e));
@@ -400,7 +403,7 @@ $("brake-run").onclick = () => {
 async function loadSubmission(name, bytes) {
   const info = JSON.parse(ex.load_submission(name, bytes));
   const m = info.matched.find((x) => x.index === ex.selected()) ?? info.matched[0];
-  if (m.index !== ex.selected()) { ex.select(m.index); forgetScenario(); renderList(); fillLanes(); }
+  if (m.index !== ex.selected()) { ex.select(m.index); forgetScenario(); renderList(); fillLanes(); sizeCanvases(); }
   const r = ex.submission_rollouts(m.scenario_id);
   ex.show_rollout(r, 0);
   lastRollouts = r;

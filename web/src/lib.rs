@@ -323,6 +323,15 @@ impl Explorer {
             .unwrap_or_default()
     }
 
+    /// Height over width of the logged scene's bounding box (0 with nothing loaded).
+    pub fn aspect(&self) -> f64 {
+        let Some((lo, hi)) = self.log.as_ref().and_then(Scene::bounds) else {
+            return 0.0;
+        };
+        let d = (hi - lo).max(DVec2::splat(1.0));
+        d.y / d.x
+    }
+
     /// Pixels per metre of the view (0 before the first draw).
     pub fn scale(&self) -> f64 {
         self.view.map_or(0.0, |v| v.scale)
