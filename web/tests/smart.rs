@@ -58,7 +58,7 @@ fn smart_rollout_of_32_vehicles_runs_and_is_timed() {
         smart::load(CONFIG, VOCAB, MODEL, b.name()).expect("model loads");
         let policy = smart::policy(Default::default()).expect("policy");
         assert!(policy.name().starts_with("smart"));
-        let mut sim = Simulation::new(scenario.clone(), policy, 1, 3).expect("simulation");
+        let mut sim = Simulation::new(scenario.clone(), policy, 1, 3, None).expect("simulation");
         let t0 = now_ms();
         while sim.advance().expect("rollout") {}
         let ms = now_ms() - t0;
