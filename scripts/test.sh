@@ -26,4 +26,4 @@ scripts/build-web.sh
 echo "== the same page built by trunk (web/Trunk.toml), smoke-tested so that path cannot rot"
 trunk_dist="$CARGO_TARGET_DIR/trunk-dist"
 ( cd web && trunk build --offline --dist "$trunk_dist" )
-( cd tests/e2e && E2E_SMOKE=1 node explorer.test.mjs "$trunk_dist" )
+( cd tests/e2e && E2E_SMOKE=1 E2E_OUT=out/trunk node explorer.test.mjs "$trunk_dist" )
