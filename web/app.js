@@ -183,6 +183,11 @@ $("zoom-out").onclick = () => { ex.zoom_center(1 / 1.5); sync(); };
 $("fit-road").onclick = () => { ex.fit_road(); sync(); };
 $("fit-vehicles").onclick = () => { ex.fit_vehicles(); sync(); };
 $("unfollow").onclick = () => { ex.follow(-1); sync(); };
+$("follow-btn").onclick = () => {
+  const id = ex.vehicle() >= 0 ? ex.vehicle() : Number($("brake-id").value || -1);
+  if (id < 0) return showError("click a vehicle first: the camera follows the selected one");
+  ex.follow(id); showError(""); sync();
+};
 $("mode").onchange = (e) => { try { ex.set_mode(e.target.value); sync(); } catch (err) { showError(errText(err)); } };
 
 const canvas = $("scene");

@@ -155,6 +155,10 @@ try {
   for (let i = 0; i < 15; i++) await page.click("#fwd");
   const followed = await ex(`ex.screen_of(${target.id})`);
   const cw = await page.evaluate(() => document.getElementById("scene").clientWidth);
+  await page.click("#unfollow");
+  const unfollowed = await ex("ex.following()");
+  await page.click("#follow-btn");
+  check("stop following / follow vehicle buttons", unfollowed === -1 && (await ex("ex.following()")) === target.id);
   check("the followed vehicle stays centred while time runs", followed.length === 2 && Math.abs(followed[0] - cw / 2) < 1, JSON.stringify(followed));
 
   // Drag pans (and stops following).
