@@ -10,9 +10,11 @@
 //!   `traffic_light.rs` (red-light violation).
 //! * [`estimators`] — histogram / Bernoulli / KDE likelihoods.
 //! * [`ade`] — ADE and minADE.
+//! * [`bootstrap`] — percentile-bootstrap intervals of scenario means.
 //! * this file — per-scenario scores ([`score_scenario`]) and dataset aggregation ([`aggregate`]).
 
 pub mod ade;
+pub mod bootstrap;
 pub mod config;
 pub mod demo;
 pub mod estimators;

@@ -9,10 +9,14 @@ pub mod calibrate;
 pub mod constant_speed;
 pub mod idm;
 pub mod log_replay;
+pub mod ngram;
+pub mod token_replay;
 
 pub use constant_speed::ConstantSpeed;
 pub use idm::{IdmParams, IdmPolicy, PositionUpdate};
 pub use log_replay::LogReplay;
+pub use ngram::TokenNgram;
+pub use token_replay::TokenizedLog;
 
 use crate::error::Error;
 use crate::scenario::Scenario;
