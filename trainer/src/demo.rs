@@ -1,9 +1,12 @@
 //! `stopgo demo`: the paper's experiment end to end, on the built-in data or on user data.
 //!
-//! Stages: data → IDM calibration → SMART with each loss → 32 × 80 rollouts of every method on
-//! the clean test split → WOSAC scores → Table 2 (markdown, JSON, PNG) and a report → web
-//! assets (exported `nano` model, sample scenarios, IDM parameters). Each stage runs the same
-//! code as its own subcommand, in process.
+//! Stages: data → IDM calibration → SMART with each loss → motion vocabulary and token trigram
+//! → 32 × 80 rollouts of every method (with the reference rows log replay, the log through the
+//! vocabulary and the trigram) on a seeded sample of the clean test split, on its noisy
+//! observation (`data/observed/`, when present) and on real I-24 data (`--real-test`) → WOSAC
+//! scores with bootstrap intervals → Table 2 (markdown, JSON, PNG) and a report → web assets
+//! (exported `nano` model, sample scenarios, IDM parameters). Each stage runs the same code as
+//! its own subcommand, in process.
 
 use crate::{plots, progress, run_words};
 use anyhow::{Context, Result, bail};
@@ -14,9 +17,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use stopgo_core::Scenario;
 use stopgo_core::io;
+use stopgo_core::metrics::bootstrap::{self, BucketIntervals};
 use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics};
 use stopgo_core::rollout::{self, RolloutConfig, SubmissionWriter};
 use stopgo_core::submission::SubmissionMeta;
+use stopgo_core::tokenizer::{MotionVocab, VocabConfig};
 
 /// Run the whole experiment into one output folder and print how to open the explorer.
 ///
@@ -56,9 +61,17 @@ pub struct Args {
     /// Where the browser assets go.
     #[arg(long, default_value = "web/assets")]
     pub web_assets: PathBuf,
-    /// Skip SMART: compare constant speed and IDM only (minutes instead of about an hour).
+    /// Skip SMART: compare the baselines and reference rows only (minutes instead of an hour).
     #[arg(long)]
     pub baselines_only: bool,
+    /// Also score every method on real data, as a separate table (`table2_real_i24.md/json`):
+    /// I-24 MOTION JSON files (imported, every scenario a test scenario) or scenario TFRecords.
+    /// Models, IDM and the trigram stay fitted on the training data.
+    #[arg(long, num_args = 1..)]
+    pub real_test: Vec<PathBuf>,
+    /// Top-k sampling of the token trigram.
+    #[arg(long, default_value_t = 5)]
+    pub ngram_top_k: usize,
     #[arg(long)]
     pub quiet: bool,
 }
@@ -97,7 +110,8 @@ impl Plan {
                 train_steps: Some(((100.0 * b).round() as u64).max(4)),
                 train_scenarios: Some(((3000.0 * b).round() as usize).max(8)),
                 epochs: 32,
-                eval_scenarios: Some(((12.0 * b).round() as usize).max(2)),
+                // a seeded sample over the whole test split (48 at budget 1)
+                eval_scenarios: Some(((48.0 * b).round() as usize).max(2)),
                 config: a.config.clone().unwrap_or_else(|| "nano".into()),
             }
         })
@@ -119,13 +133,24 @@ impl Stages {
     }
 }
 
-/// One method's scores on the test split.
+/// One method's scores on a test target.
 #[derive(Debug, Clone, Serialize)]
 pub struct MethodScores {
     pub method: String,
     pub challenge_2025: DatasetMetrics,
     /// Freeway variant (speed histogram to 40 m/s), reported beside the standard numbers.
     pub freeway: DatasetMetrics,
+    /// 95 % bootstrap intervals over scenarios (2025 config, then the freeway variant).
+    pub intervals: BucketIntervals,
+    pub freeway_intervals: BucketIntervals,
+}
+
+/// Scenarios every method is scored on, with where they come from.
+pub(crate) struct Target {
+    /// JSON key and submission folder: `clean`, `observed`, `real_i24`.
+    pub key: &'static str,
+    pub title: String,
+    pub scenarios: Vec<Scenario>,
 }
 
 fn path_str(p: &Path) -> String {
@@ -157,10 +182,51 @@ pub fn run(a: Args) -> Result<()> {
         std::fs::write(&key_file, data_key.to_string())?;
     }
     let splits = split_files(&data_dir)?;
-    let test = read_limited(&splits.test, plan.eval_scenarios)?;
+    let test = sample_scenarios(&splits.test, plan.eval_scenarios, a.seed)?;
     if test.is_empty() {
         bail!("the test split of {} has no scenarios", data_dir.display());
     }
+    let mut targets = vec![Target {
+        key: "clean",
+        title: format!(
+            "clean test split (truth): {} of {} scenarios",
+            test.len(),
+            count_scenarios(&splits.test)?
+        ),
+        scenarios: test.clone(),
+    }];
+    let observed_files = observed_test_files(&data_dir)?;
+    if !observed_files.is_empty() {
+        let observed = sample_scenarios(&observed_files, plan.eval_scenarios, a.seed)?;
+        targets.push(Target {
+            key: "observed",
+            title: format!(
+                "observed test split (ψ {} applied to the test blocks; the paper's setting): {} of {} scenarios",
+                a.noise,
+                observed.len(),
+                count_scenarios(&observed_files)?
+            ),
+            scenarios: observed,
+        });
+    }
+    let real = if a.real_test.is_empty() {
+        None
+    } else {
+        let files = stages.time("real test data", || prepare_real_test(&a, &a.out))?;
+        let scenarios = sample_scenarios(&files, plan.eval_scenarios, a.seed)?;
+        if scenarios.is_empty() {
+            bail!("--real-test holds no scenarios");
+        }
+        Some(Target {
+            key: "real_i24",
+            title: format!(
+                "real I-24 data (--real-test, imported): {} of {} scenarios",
+                scenarios.len(),
+                count_scenarios(&files)?
+            ),
+            scenarios,
+        })
+    };
 
     // 2. IDM calibration on the training split
     let idm_params = a.out.join("idm_params.json");
@@ -180,10 +246,8 @@ pub fn run(a: Args) -> Result<()> {
     })?;
 
     // 3. SMART, one model per loss
-    let mut methods: Vec<(String, String)> = vec![
-        ("constant speed".into(), "cv".into()),
-        ("IDM".into(), format!("idm:{}", idm_params.display())),
-    ];
+    let mut smart_methods: Vec<(String, String)> = vec![];
+    let mut run_vocab: Option<PathBuf> = None;
     if !a.baselines_only {
         for loss in &a.losses {
             let dir = a.out.join("models").join(format!("{loss}-{}", plan.config));
@@ -194,29 +258,101 @@ pub fn run(a: Args) -> Result<()> {
                     train(&a, &plan, &data_dir, loss, &plan.config, &dir)
                 })?;
             }
-            methods.push((
+            smart_methods.push((
                 smart_label(loss),
                 format!("smart:{}", dir.join("model").display()),
             ));
+            run_vocab.get_or_insert(dir.join("model").join("vocab.json"));
         }
     }
 
-    // 4. rollouts + 5. scores
-    let mut scores = Vec::new();
-    let sub_dir = a.out.join("submissions");
-    std::fs::create_dir_all(&sub_dir)?;
-    for (label, spec) in &methods {
-        let s = stages.time(&format!("rollouts + WOSAC ({label})"), || {
-            evaluate(label, spec, &test, a.rollouts, a.seed, &sub_dir, a.quiet)
-        })?;
-        scores.push(s);
+    // 3b. the run's motion vocabulary (the models' own, else built like theirs) and the trigram
+    let vocab_file = match run_vocab {
+        Some(v) => v,
+        None => stages.time("motion vocabulary", || {
+            build_vocab(&splits.train, plan.train_scenarios, &a.out)
+        })?,
+    };
+    let ngram_file = a.out.join("ngram.json");
+    let ngram = stages.time("token trigram", || {
+        crate::vocab::fit_ngram(&crate::vocab::NgramArgs {
+            vocab: vocab_file.clone(),
+            data: splits.train.clone(),
+            val: splits.val.clone(),
+            top_k: a.ngram_top_k,
+            max_scenarios: plan.train_scenarios,
+            out: ngram_file.clone(),
+            json: false,
+        })
+    })?;
+    std::fs::write(
+        a.out.join("ngram_summary.json"),
+        serde_json::to_string_pretty(&ngram)?,
+    )?;
+    let mut methods: Vec<(String, String)> = vec![
+        (LOG_REPLAY.into(), "log".into()),
+        (
+            LOG_VIA_VOCAB.into(),
+            format!("log-via-vocab:{}", vocab_file.display()),
+        ),
+        ("constant speed".into(), "cv".into()),
+        ("IDM".into(), format!("idm:{}", idm_params.display())),
+        (TRIGRAM.into(), format!("ngram:{}", ngram_file.display())),
+    ];
+    methods.extend(smart_methods);
+
+    // 4. rollouts + 5. scores, on every target
+    let mut scores: Vec<Vec<MethodScores>> = Vec::new();
+    let all_targets: Vec<&Target> = targets.iter().chain(real.as_ref()).collect();
+    for t in &all_targets {
+        let sub_dir = if t.key == "clean" {
+            a.out.join("submissions")
+        } else {
+            a.out.join("submissions").join(t.key)
+        };
+        std::fs::create_dir_all(&sub_dir)?;
+        let mut rows = Vec::new();
+        for (label, spec) in &methods {
+            let s = stages.time(&format!("rollouts + WOSAC ({label}, {})", t.key), || {
+                evaluate(
+                    label,
+                    spec,
+                    &t.scenarios,
+                    a.rollouts,
+                    a.seed,
+                    &sub_dir,
+                    a.quiet,
+                )
+            })?;
+            rows.push(s);
+        }
+        scores.push(rows);
     }
+    let synthetic: Vec<(&Target, &[MethodScores])> = targets
+        .iter()
+        .zip(&scores)
+        .map(|(t, s)| (t, s.as_slice()))
+        .collect();
+    let real_table: Option<(&Target, &[MethodScores])> =
+        real.as_ref().map(|t| (t, scores[targets.len()].as_slice()));
 
     // 6. table, chart, report (the report lists the stage times so far)
     eprintln!("== table + report");
     let started = Instant::now();
-    write_table(&a.out, &scores)?;
-    write_report(&a, &plan, &data_dir, &test, &methods, &scores, &stages)?;
+    write_table(&a.out, "table2", &synthetic)?;
+    if let Some(r) = real_table {
+        write_table(&a.out, "table2_real_i24", &[r])?;
+    }
+    let report = ReportInputs {
+        data_dir: &data_dir,
+        test: &test,
+        methods: &methods,
+        synthetic: &synthetic,
+        real: real_table,
+        ngram: &ngram,
+        stages: &stages,
+    };
+    write_report(&a, &plan, &report)?;
     stages
         .0
         .push(("table + report".into(), started.elapsed().as_secs_f64()));
@@ -234,8 +370,107 @@ pub fn run(a: Args) -> Result<()> {
         a.out.join("stages.json"),
         serde_json::to_string_pretty(&serde_json::json!({ "plan": plan, "stages": stages }))?,
     )?;
-    print_summary(&a, &scores, &stages);
+    print_summary(&a, &scores[0], &stages);
     Ok(())
+}
+
+/// Labels of the reference rows.
+pub(crate) const LOG_REPLAY: &str = "log replay";
+pub(crate) const LOG_VIA_VOCAB: &str = "log via vocabulary";
+pub(crate) const TRIGRAM: &str = "token trigram";
+
+/// `DATA/observed/test*`: the noisy observation of the test split, when the data has one.
+fn observed_test_files(data_dir: &Path) -> Result<Vec<PathBuf>> {
+    let dir = data_dir.join("observed");
+    if !dir.is_dir() {
+        return Ok(vec![]);
+    }
+    Ok(io::scenario_files(&[dir])?
+        .into_iter()
+        .filter(|f| {
+            f.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("test"))
+        })
+        .collect())
+}
+
+/// The motion vocabulary `stopgo train` would build from the same training scenarios.
+fn build_vocab(train: &[PathBuf], limit: Option<usize>, out: &Path) -> Result<PathBuf> {
+    let scenarios = read_limited(train, limit)?;
+    let vocab = MotionVocab::build(&scenarios, &VocabConfig::default())
+        .context("building the motion vocabulary")?;
+    let file = out.join("vocab.json");
+    vocab.save(&file)?;
+    Ok(file)
+}
+
+/// Scenario files of `--real-test`: I-24 MOTION JSON imported into `OUT/real_i24/` (all its
+/// shards, whatever split they were given), TFRecord files or folders as they are.
+fn prepare_real_test(a: &Args, out: &Path) -> Result<Vec<PathBuf>> {
+    let (json, other): (Vec<&PathBuf>, Vec<&PathBuf>) = a.real_test.iter().partition(|p| {
+        let n = p.to_string_lossy();
+        n.ends_with(".json") || n.ends_with(".json.gz")
+    });
+    let mut files = if other.is_empty() {
+        vec![]
+    } else {
+        io::scenario_files(&other.into_iter().cloned().collect::<Vec<_>>())?
+    };
+    if !json.is_empty() {
+        let dir = out.join("real_i24");
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
+        }
+        let mut words = vec!["data".to_string(), "import-i24".into()];
+        words.extend(json.iter().map(|p| path_str(p)));
+        words.extend(["--out".into(), path_str(&dir)]);
+        run_words(&words)?;
+        files.extend(io::scenario_files(&[dir])?);
+    }
+    Ok(files)
+}
+
+/// Scenarios in `files`.
+fn count_scenarios(files: &[PathBuf]) -> Result<usize> {
+    let mut n = 0;
+    for f in files {
+        for s in io::open_scenarios(f)?.0 {
+            s.with_context(|| format!("reading {}", f.display()))?;
+            n += 1;
+        }
+    }
+    Ok(n)
+}
+
+/// A seeded uniform sample of `limit` scenarios over all of `files` (reservoir sampling, so
+/// only the sample is held), in file order; every scenario when `limit` is `None`.
+pub(crate) fn sample_scenarios(
+    files: &[PathBuf],
+    limit: Option<usize>,
+    seed: u64,
+) -> Result<Vec<Scenario>> {
+    let Some(n) = limit else {
+        return read_limited(files, None);
+    };
+    let mut kept: Vec<(usize, Scenario)> = Vec::with_capacity(n);
+    let mut i = 0usize;
+    for f in files {
+        for s in io::open_scenarios(f)?.0 {
+            let s = s.with_context(|| format!("reading {}", f.display()))?;
+            if kept.len() < n {
+                kept.push((i, s));
+            } else {
+                let j = (rollout::rollout_seed(seed, i) % (i as u64 + 1)) as usize;
+                if j < n {
+                    kept[j] = (i, s);
+                }
+            }
+            i += 1;
+        }
+    }
+    kept.sort_by_key(|(k, _)| *k);
+    Ok(kept.into_iter().map(|(_, s)| s).collect())
 }
 
 pub(crate) fn smart_label(loss: &str) -> String {
@@ -473,10 +708,13 @@ pub(crate) fn evaluate(
     }
     bar.finish_and_clear();
     writer.finish()?;
+    let resamples = bootstrap::DEFAULT_RESAMPLES;
     Ok(MethodScores {
         method: label.to_string(),
         challenge_2025: metrics::aggregate(&standard, &std_cfg),
         freeway: metrics::aggregate(&freeway, &fw_cfg),
+        intervals: bootstrap::bucket_intervals(&standard, &std_cfg, resamples, seed),
+        freeway_intervals: bootstrap::bucket_intervals(&freeway, &fw_cfg, resamples, seed),
     })
 }
 
@@ -497,35 +735,85 @@ pub(crate) fn slug(label: &str) -> String {
         .join("-")
 }
 
-/// Table 2 as markdown (`table2.md`), JSON (`table2.json`) and a bar chart (`table2.png`).
-pub fn write_table(out: &Path, scores: &[MethodScores]) -> Result<()> {
+/// `0.1234 [0.1100, 0.1300]`: a mean with its 95 % interval.
+fn with_interval(mean: f32, iv: Option<bootstrap::Interval>) -> String {
+    match iv {
+        Some(i) => format!("{mean:.4} [{:.4}, {:.4}]", i.lo, i.hi),
+        None => format!("{mean:.4}"),
+    }
+}
+
+/// The markdown table of one target.
+pub(crate) fn markdown_rows(scores: &[MethodScores]) -> String {
     let mut md = String::from(
-        "| method | realism | kinematic | interactive | map-based | minADE | realism (freeway variant) |\n|---|---|---|---|---|---|---|\n",
+        "| method | realism | kinematic | interactive | map-based | minADE | realism (freeway variant) | scenarios |\n|---|---|---|---|---|---|---|---|\n",
     );
     for s in scores {
         let b = &s.challenge_2025.bucketed_metrics;
+        let iv = &s.intervals;
         md.push_str(&format!(
-            "| {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
             s.method,
-            b.realism_meta_metric,
-            b.kinematic_metrics,
-            b.interactive_metrics,
-            b.map_based_metrics,
-            b.min_ade,
-            s.freeway.bucketed_metrics.realism_meta_metric
+            with_interval(b.realism_meta_metric, iv.realism_meta_metric),
+            with_interval(b.kinematic_metrics, iv.kinematic_metrics),
+            with_interval(b.interactive_metrics, iv.interactive_metrics),
+            with_interval(b.map_based_metrics, iv.map_based_metrics),
+            with_interval(b.min_ade, iv.min_ade),
+            with_interval(
+                s.freeway.bucketed_metrics.realism_meta_metric,
+                s.freeway_intervals.realism_meta_metric
+            ),
+            s.challenge_2025.num_scenarios
         ));
     }
-    std::fs::write(out.join("table2.md"), &md)?;
-    let json: BTreeMap<&str, &MethodScores> =
-        scores.iter().map(|s| (s.method.as_str(), s)).collect();
-    std::fs::write(
-        out.join("table2.json"),
-        serde_json::to_string_pretty(&json)?,
-    )?;
-    table_chart(&out.join("table2.png"), scores)
+    md
 }
 
-fn table_chart(path: &Path, scores: &[MethodScores]) -> Result<()> {
+#[derive(Serialize)]
+struct TargetTable<'a> {
+    title: &'a str,
+    scenarios: usize,
+    methods: BTreeMap<&'a str, &'a MethodScores>,
+}
+
+/// Table 2 as markdown (`STEM.md`, one section per target), JSON (`STEM.json`, keyed by target,
+/// then method) and a bar chart of the first target (`STEM.png`).
+pub(crate) fn write_table(
+    out: &Path,
+    stem: &str,
+    targets: &[(&Target, &[MethodScores])],
+) -> Result<()> {
+    let mut md = String::new();
+    let mut json = BTreeMap::new();
+    for (t, scores) in targets {
+        md.push_str(&format!("### {}\n\n", t.title));
+        md.push_str(&markdown_rows(scores));
+        md.push('\n');
+        json.insert(
+            t.key,
+            TargetTable {
+                title: &t.title,
+                scenarios: t.scenarios.len(),
+                methods: scores.iter().map(|s| (s.method.as_str(), s)).collect(),
+            },
+        );
+    }
+    md.push_str(&format!(
+        "Means over scenarios with percentile-bootstrap 95 % intervals ({} resamples).\n",
+        bootstrap::DEFAULT_RESAMPLES
+    ));
+    std::fs::write(out.join(format!("{stem}.md")), &md)?;
+    std::fs::write(
+        out.join(format!("{stem}.json")),
+        serde_json::to_string_pretty(&json)?,
+    )?;
+    match targets.first() {
+        Some((t, scores)) => table_chart(&out.join(format!("{stem}.png")), &t.title, scores),
+        None => Ok(()),
+    }
+}
+
+fn table_chart(path: &Path, title: &str, scores: &[MethodScores]) -> Result<()> {
     use plotters::prelude::*;
     let text = plots::text_available();
     let root = BitMapBackend::new(path, (1100, 520)).into_drawing_area();
@@ -535,12 +823,13 @@ fn table_chart(path: &Path, scores: &[MethodScores]) -> Result<()> {
     let mut b = ChartBuilder::on(&root);
     b.margin(14);
     if text {
-        b.caption(
-            "WOSAC scores on the clean test split (2025 config)",
-            ("sans-serif", 22),
-        )
-        .x_label_area_size(60)
-        .y_label_area_size(50);
+        let caption = format!(
+            "WOSAC scores (2025 config): {}",
+            title.split(':').next().unwrap_or(title)
+        );
+        b.caption(caption, ("sans-serif", 22))
+            .x_label_area_size(60)
+            .y_label_area_size(50);
     }
     let mut chart = b.build_cartesian_2d(0.0..n, 0.0..1.0).map_err(|x| e(&x))?;
     let mut mesh = chart.configure_mesh();
@@ -712,30 +1001,90 @@ fn timespace_pngs(
     Ok(files)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn write_report(
-    a: &Args,
-    plan: &Plan,
-    data_dir: &Path,
-    test: &[Scenario],
-    methods: &[(String, String)],
-    scores: &[MethodScores],
-    stages: &Stages,
-) -> Result<()> {
+/// What the report is written from.
+struct ReportInputs<'a> {
+    data_dir: &'a Path,
+    test: &'a [Scenario],
+    methods: &'a [(String, String)],
+    synthetic: &'a [(&'a Target, &'a [MethodScores])],
+    real: Option<(&'a Target, &'a [MethodScores])>,
+    ngram: &'a crate::vocab::NgramSummary,
+    stages: &'a Stages,
+}
+
+fn write_report(a: &Args, plan: &Plan, inp: &ReportInputs) -> Result<()> {
+    let (data_dir, test, methods, stages) = (inp.data_dir, inp.test, inp.methods, inp.stages);
+    let scores = inp.synthetic.first().map_or(&[][..], |t| t.1);
     let mut r = String::from("# stopgo demo report\n\n");
     r.push_str(&format!(
-        "Budget {} ({}), SMART config `{}`, {} rollouts × 80 steps on {} clean test scenarios, seed {}.\n\n",
+        "Budget {} ({}), SMART config `{}`, {} rollouts × 80 steps, seed {}. Test scenarios are a \
+         seeded uniform sample over the whole test split ({} at this budget{}).\n\n",
         a.budget,
-        if a.full { "full paper settings" } else { "scaled" },
+        if a.full {
+            "full paper settings"
+        } else {
+            "scaled"
+        },
         plan.config,
         a.rollouts,
+        a.seed,
         test.len(),
-        a.seed
+        if a.full { ": all of them" } else { "" }
     ));
     r.push_str("## Table 2 (WOSAC 2025 config; last column: freeway variant)\n\n");
+    r.push_str(
+        "Reference rows: *log replay* is the metric's ceiling; *log via vocabulary* replays the \
+         logged future tokenized with the run's motion vocabulary and decoded back (the \
+         tokenizer's ceiling: what a model predicting every logged token would score); *token \
+         trigram* draws each agent's next token from trigram counts of the training tokens \
+         (back-off to bigram and unigram, top-k sampling), a floor for any learned model.\n\n",
+    );
+    if inp.synthetic.iter().any(|(t, _)| t.key == "observed") {
+        r.push_str(
+            "Two targets side by side: the clean truth, and the noisy observation of the same \
+             test blocks (ψ applied as to the training data). **The observed target is the \
+             paper's setting**: its test data are real, noisy I24-MSD observations, so history \
+             and scored future are both observed, not true, motion.\n\n",
+        );
+    } else {
+        r.push_str("(No `data/observed/` test split: only the clean target is scored.)\n\n");
+    }
     r.push_str(&std::fs::read_to_string(a.out.join("table2.md"))?);
     r.push_str("\n![Table 2](table2.png)\n\n");
+    for (t, rows) in inp.synthetic {
+        r.push_str(&format!(
+            "Headroom on the {} target: {}\n\n",
+            t.key,
+            headroom(rows)
+        ));
+    }
     r.push_str(&ordering_verdict(scores));
+    if let Some(ce) = &inp.ngram.val_cross_entropy {
+        r.push_str(&format!(
+            "\nToken trigram: {} token runs of {} training scenarios, {} trigram contexts, top-{}; \
+             held-out cross-entropy on {} validation tokens (nats/token): unigram {:.3}, bigram \
+             {:.3}, trigram {:.3}.\n",
+            inp.ngram.token_runs,
+            inp.ngram.train_scenarios,
+            inp.ngram.trigram_contexts,
+            inp.ngram.top_k,
+            ce.tokens,
+            ce.unigram,
+            ce.bigram,
+            ce.trigram
+        ));
+    }
+    if let Some((t, rows)) = inp.real {
+        r.push_str(&format!(
+            "\n## Table 2 on real I-24 data (separate; never merged with the synthetic table)\n\n\
+             {} scenarios imported from `--real-test`. Every method was trained or fitted on the \
+             built-in training data. Headroom: {}\n\n",
+            t.scenarios.len(),
+            headroom(rows)
+        ));
+        r.push_str(&std::fs::read_to_string(a.out.join("table2_real_i24.md"))?);
+        r.push_str("\n![Table 2 on real I-24](table2_real_i24.png)\n");
+    }
     r.push_str("\n## Dataset\n\n");
     match std::fs::read_to_string(data_dir.join("summary.json")) {
         Ok(s) => {
@@ -786,6 +1135,24 @@ fn write_report(
     }
     std::fs::write(a.out.join("report.md"), r)?;
     Ok(())
+}
+
+/// IDM's realism against log replay's, in words.
+fn headroom(scores: &[MethodScores]) -> String {
+    let realism = |m: &str| {
+        scores
+            .iter()
+            .find(|s| s.method == m)
+            .map(|s| s.challenge_2025.bucketed_metrics.realism_meta_metric)
+    };
+    match (realism("IDM"), realism(LOG_REPLAY)) {
+        (Some(idm), Some(log)) if log > 0.0 => format!(
+            "IDM {idm:.4} against log replay {log:.4} ({:.1} % of the ceiling, {:.4} below).",
+            100.0 * idm / log,
+            log - idm
+        ),
+        _ => "n/a (IDM or log replay missing).".into(),
+    }
 }
 
 /// Whether the paper's ordering holds, in words with the numbers.
@@ -863,9 +1230,12 @@ fn export_web(
 }
 
 fn print_summary(a: &Args, scores: &[MethodScores], stages: &Stages) {
-    println!("\nTable 2 (clean test split, WOSAC 2025 config):\n");
+    println!("\nTable 2 (WOSAC 2025 config):\n");
     if let Ok(md) = std::fs::read_to_string(a.out.join("table2.md")) {
         println!("{md}");
+    }
+    if let Ok(md) = std::fs::read_to_string(a.out.join("table2_real_i24.md")) {
+        println!("Table 2 on real I-24 data (separate):\n\n{md}");
     }
     print!("{}", ordering_verdict(scores));
     println!("\nstage wall times:");
@@ -895,6 +1265,49 @@ mod tests {
     }
 
     #[test]
+    fn test_scenarios_are_a_seeded_sample_over_every_file() {
+        let dir = std::env::temp_dir().join(format!("stopgo-sample-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut files = Vec::new();
+        for f in 0..2 {
+            let scenarios: Vec<Scenario> = (0..10)
+                .map(|i| {
+                    let mut s =
+                        stopgo_core::tokenizer::synthetic::freeway_scenario(i, 2, (20.0, 25.0));
+                    s.id = format!("{f}-{i:02}");
+                    s
+                })
+                .collect();
+            let p = dir.join(format!("test.tfrecord-0000{f}-of-00002"));
+            io::write_scenarios(&p, &scenarios).unwrap();
+            files.push(p);
+        }
+        let ids = |seed: u64| -> Vec<String> {
+            sample_scenarios(&files, Some(5), seed)
+                .unwrap()
+                .into_iter()
+                .map(|s| s.id)
+                .collect()
+        };
+        let a = ids(7);
+        assert_eq!(a.len(), 5);
+        assert_eq!(a, ids(7));
+        assert_ne!(a, ids(8));
+        let mut sorted = a.clone();
+        sorted.sort();
+        assert_eq!(a, sorted, "kept in file order");
+        assert_ne!(
+            a,
+            ["0-00", "0-01", "0-02", "0-03", "0-04"],
+            "not the first five"
+        );
+        assert!(a.iter().any(|id| id.starts_with("1-")), "both files: {a:?}");
+        assert_eq!(sample_scenarios(&files, None, 7).unwrap().len(), 20);
+        assert_eq!(sample_scenarios(&files, Some(50), 7).unwrap().len(), 20);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
     fn budget_scales_the_plan() {
         let mut a = Args {
             out: "x".into(),
@@ -908,12 +1321,15 @@ mod tests {
             seed: 1,
             web_assets: "w".into(),
             baselines_only: false,
+            real_test: vec![],
+            ngram_top_k: 5,
             quiet: true,
         };
         let p1 = Plan::new(&a).unwrap();
         a.budget = 0.1;
         let p2 = Plan::new(&a).unwrap();
         assert!(p2.train_steps < p1.train_steps && p2.synth_hours < p1.synth_hours);
+        assert_eq!(p1.eval_scenarios, Some(48));
         a.budget = f64::NAN;
         assert!(Plan::new(&a).is_err());
         a.budget = 1.0;

@@ -5,6 +5,7 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::path::PathBuf;
+use stopgo_core::metrics::bootstrap::{self, BucketIntervals};
 use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics, ValidationMode};
 use stopgo_core::{ScenarioRollouts, Submission, io};
 
@@ -12,7 +13,7 @@ use stopgo_core::{ScenarioRollouts, Submission, io};
 ///
 /// Rollouts are matched to scenarios by scenario_id. Prints the paper's columns (realism
 /// meta-metric, kinematic, interactive, map-based, minADE) and every likelihood, aggregated
-/// over all matched scenarios.
+/// over all matched scenarios, with percentile-bootstrap 95 % intervals over scenarios.
 #[derive(clap::Args)]
 pub struct Args {
     /// Scenario TFRecord files (plain or .gz) or directories of them.
@@ -37,6 +38,12 @@ pub struct Args {
     /// Also list every scenario's scores.
     #[arg(long)]
     per_scenario: bool,
+    /// Bootstrap resamples of the scenario means for the 95 % intervals (0: none).
+    #[arg(long, default_value_t = bootstrap::DEFAULT_RESAMPLES)]
+    bootstrap: usize,
+    /// Seed of the bootstrap resampling.
+    #[arg(long, default_value_t = 0)]
+    bootstrap_seed: u64,
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
@@ -48,6 +55,11 @@ struct Report {
     main: DatasetMetrics,
     #[serde(skip_serializing_if = "Option::is_none")]
     freeway: Option<DatasetMetrics>,
+    /// 95 % bootstrap intervals over scenarios of the bucketed scores.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    intervals: Option<BucketIntervals>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freeway_intervals: Option<BucketIntervals>,
     unmatched_scenarios: usize,
     unmatched_rollouts: Vec<String>,
     failed: Vec<Failure>,
@@ -151,11 +163,17 @@ pub fn run(args: Args) -> Result<()> {
             "note: {odd_counts} scenario(s) have a rollout count other than 32; the numbers are not comparable with the challenge's (use --strict to refuse them)"
         );
     }
+    let intervals = |s: &[ScenarioMetrics], c: &MetricsConfig| {
+        (args.bootstrap > 0)
+            .then(|| bootstrap::bucket_intervals(s, c, args.bootstrap, args.bootstrap_seed))
+    };
     let report = Report {
         main: metrics::aggregate(&scores, &config),
         freeway: freeway
             .as_ref()
             .map(|fw| metrics::aggregate(&scores_fw, fw)),
+        intervals: intervals(&scores, &config),
+        freeway_intervals: freeway.as_ref().and_then(|fw| intervals(&scores_fw, fw)),
         unmatched_scenarios,
         unmatched_rollouts,
         failed,
@@ -214,6 +232,28 @@ fn print_tables(r: &Report, config: &MetricsConfig) {
             b.min_ade
         );
     }
+    let ivs: Vec<&BucketIntervals> = std::iter::once(&r.intervals)
+        .chain(std::iter::once(&r.freeway_intervals))
+        .flatten()
+        .collect();
+    if !ivs.is_empty() {
+        println!();
+        println!(
+            "95 % bootstrap intervals over {} scenarios ({} resamples):",
+            r.main.num_scenarios, ivs[0].resamples
+        );
+        for (d, iv) in sets.iter().zip(&ivs) {
+            println!(
+                "{:<16} {:>19} {:>19} {:>19} {:>19} {:>19}",
+                d.config,
+                interval_text(iv.realism_meta_metric),
+                interval_text(iv.kinematic_metrics),
+                interval_text(iv.interactive_metrics),
+                interval_text(iv.map_based_metrics),
+                interval_text(iv.min_ade)
+            );
+        }
+    }
     println!();
     print!("{:<40}", "field");
     for d in &sets {
@@ -248,4 +288,9 @@ fn print_tables(r: &Report, config: &MetricsConfig) {
             );
         }
     }
+}
+
+/// `[lo, hi]` with 4 decimals, or `n/a`.
+pub(crate) fn interval_text(iv: Option<bootstrap::Interval>) -> String {
+    iv.map_or("n/a".into(), |i| format!("[{:.4}, {:.4}]", i.lo, i.hi))
 }

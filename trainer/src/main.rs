@@ -33,7 +33,7 @@ enum Command {
     Inspect(inspect::Args),
     /// Score a submission's rollouts with the WOSAC realism metrics (2025/2024/custom config).
     Eval(eval::Args),
-    /// Roll out a policy (cv, idm[:params.json]) on scenarios and write a WOSAC submission.
+    /// Roll out a policy (cv, idm, smart, log, log-via-vocab, ngram) and write a WOSAC submission.
     Rollout(rollout::Args),
     /// Calibrate a baseline (IDM) to logged car following.
     Calibrate(calibrate::Args),
@@ -41,7 +41,8 @@ enum Command {
     Train(train::Args),
     /// Export a trained SMART model (burnpack record, vocabulary) for the web explorer.
     Export(export::Args),
-    /// Build the k-disks motion vocabulary (SMART tokens) and report its reconstruction error.
+    /// Build the k-disks motion vocabulary (SMART tokens), report its reconstruction error, fit
+    /// a token n-gram.
     Vocab(vocab::Args),
     /// Build datasets: import I-24 MOTION JSON into scenario shards, dataset statistics.
     Data(data::Args),

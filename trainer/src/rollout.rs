@@ -1,10 +1,13 @@
-//! `stopgo rollout --policy cv|idm[:PARAMS.json]|smart:DIR --data DIR|FILE --out submission.binproto`
+//! `stopgo rollout --policy cv|idm[:PARAMS.json]|smart:DIR|log|log-via-vocab:VOCAB|ngram:FILE
+//! --data DIR|FILE --out submission.binproto`
 
 use crate::progress;
 use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 use stopgo_core::io;
-use stopgo_core::policy::{ConstantSpeed, IdmParams, IdmPolicy, Policy};
+use stopgo_core::policy::{
+    ConstantSpeed, IdmParams, IdmPolicy, LogReplay, Policy, TokenNgram, TokenizedLog,
+};
 use stopgo_core::rollout::{self, RolloutConfig, SubmissionWriter};
 use stopgo_core::submission::SubmissionMeta;
 
@@ -18,7 +21,10 @@ use stopgo_core::submission::SubmissionMeta;
 pub struct Args {
     /// Policy: `cv` (constant speed), `idm` (SUMO default IDM parameters),
     /// `idm:PARAMS.json` (parameters written by `stopgo calibrate idm`) or `smart:MODEL_DIR`
-    /// (a model of `stopgo train`, e.g. RUN/model, or an export; top-5 sampling).
+    /// (a model of `stopgo train`, e.g. RUN/model, or an export; top-5 sampling). Reference
+    /// rows: `log` (log replay, the metric's ceiling), `log-via-vocab:VOCAB.json` (the logged
+    /// future tokenized and decoded back: the tokenizer's ceiling) and `ngram:FILE` (a token
+    /// trigram of `stopgo vocab ngram`).
     #[arg(long, default_value = "idm")]
     policy: String,
     /// Scenario TFRecord files (plain or .gz) or directories of them.
@@ -70,10 +76,27 @@ pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>> {
             .with_context(|| format!("loading the SMART model for --policy {spec}"))?;
             Ok(Box::new(policy))
         }
-        ("cv" | "constant_speed", Some(_)) => bail!("policy `cv` takes no argument (got {spec:?})"),
+        ("log" | "log_replay", None) => Ok(Box::new(LogReplay)),
+        ("log-via-vocab", Some(path)) => Ok(Box::new(
+            TokenizedLog::load(std::path::Path::new(path))
+                .with_context(|| format!("reading the vocabulary for --policy {spec}"))?,
+        )),
+        ("ngram", Some(path)) => Ok(Box::new(
+            TokenNgram::load(std::path::Path::new(path))
+                .with_context(|| format!("reading the n-gram for --policy {spec}"))?,
+        )),
+        ("cv" | "constant_speed" | "log" | "log_replay", Some(_)) => {
+            bail!("policy `{name}` takes no argument (got {spec:?})")
+        }
         ("smart", None) => bail!("policy `smart` needs a model directory: `smart:RUN/model`"),
+        ("log-via-vocab", None) => {
+            bail!("policy `log-via-vocab` needs a vocabulary: `log-via-vocab:VOCAB.json`")
+        }
+        ("ngram", None) => {
+            bail!("policy `ngram` needs a file of `stopgo vocab ngram`: `ngram:FILE`")
+        }
         _ => bail!(
-            "unknown policy {spec:?}: expected `cv`, `idm`, `idm:PARAMS.json` or `smart:MODEL_DIR`"
+            "unknown policy {spec:?}: expected `cv`, `idm`, `idm:PARAMS.json`, `smart:MODEL_DIR`, `log`, `log-via-vocab:VOCAB.json` or `ngram:FILE`"
         ),
     }
 }
@@ -160,5 +183,16 @@ mod tests {
         );
         assert!(e.contains("/no/such/params.json"), "{e}");
         assert!(policy_from_spec("cv:x").is_err());
+        assert_eq!(policy_from_spec("log").unwrap().name(), "log_replay");
+        assert!(policy_from_spec("log:x").is_err());
+        for spec in ["ngram", "log-via-vocab"] {
+            let e = policy_from_spec(spec).err().unwrap().to_string();
+            assert!(e.contains(&format!("{spec}:")), "{e}");
+        }
+        let e = format!(
+            "{:#}",
+            policy_from_spec("ngram:/no/such.json").err().unwrap()
+        );
+        assert!(e.contains("/no/such.json"), "{e}");
     }
 }

@@ -56,6 +56,8 @@ pub fn run(a: Args) -> Result<()> {
             seed: a.seed,
             web_assets: a.out.join(noise).join("web"),
             baselines_only: false,
+            real_test: vec![],
+            ngram_top_k: 5,
             quiet: a.quiet,
         };
         let plan = Plan::new(&demo_args)?;
@@ -63,7 +65,7 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("== noise {noise}: data");
         demo::prepare_data(&demo_args, &plan, &data)?;
         let splits = demo::split_files(&data)?;
-        let test = demo::read_limited(&splits.test, plan.eval_scenarios)?;
+        let test = demo::sample_scenarios(&splits.test, plan.eval_scenarios, a.seed)?;
         for loss in &a.losses {
             eprintln!("== noise {noise}: train {loss}");
             let dir = demo_args

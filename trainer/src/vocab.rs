@@ -1,4 +1,5 @@
-//! `stopgo vocab build|report`: the k-disks motion vocabulary and its reconstruction error.
+//! `stopgo vocab build|report|ngram`: the k-disks motion vocabulary, its reconstruction error,
+//! and a token n-gram over it.
 
 use crate::progress;
 use anyhow::{Context, Result, bail};
@@ -7,6 +8,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use stopgo_core::Scenario;
 use stopgo_core::io;
+use stopgo_core::policy::TokenNgram;
+use stopgo_core::policy::ngram::CrossEntropy;
 use stopgo_core::tokenizer::{
     MapTokenConfig, MotionVocab, VocabConfig, reconstruction_error, synthetic, tokenize_agents,
     tokenize_map, vehicle_agents,
@@ -25,6 +28,114 @@ enum VocabCommand {
     Build(BuildArgs),
     /// Print the reconstruction error of a saved vocabulary on some data.
     Report(ReportArgs),
+    /// Fit a token trigram (back-off to bigram and unigram, top-k sampling) on the vehicle
+    /// tokens of the training data, for `stopgo rollout --policy ngram:FILE`; prints the
+    /// held-out cross-entropy of the unigram, bigram and trigram.
+    Ngram(NgramArgs),
+}
+
+#[derive(clap::Args)]
+pub(crate) struct NgramArgs {
+    /// Vocabulary JSON (`stopgo vocab build`, or a model's vocab.json).
+    #[arg(long)]
+    pub vocab: PathBuf,
+    /// Training scenario TFRecord files or directories.
+    #[arg(required = true)]
+    pub data: Vec<PathBuf>,
+    /// Held-out scenario files for the cross-entropy (default: none).
+    #[arg(long, num_args = 1..)]
+    pub val: Vec<PathBuf>,
+    /// Sample from the k most frequent next tokens.
+    #[arg(long, default_value_t = 5)]
+    pub top_k: usize,
+    /// Read at most this many training (and held-out) scenarios.
+    #[arg(long)]
+    pub max_scenarios: Option<usize>,
+    /// Output JSON (counts and the vocabulary).
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What `vocab ngram` fitted.
+#[derive(Debug, Clone, serde::Serialize)]
+pub(crate) struct NgramSummary {
+    pub train_scenarios: usize,
+    pub token_runs: usize,
+    pub bigram_contexts: usize,
+    pub trigram_contexts: usize,
+    pub top_k: usize,
+    pub val_scenarios: usize,
+    /// Nats per held-out token; absent without `--val`.
+    pub val_cross_entropy: Option<CrossEntropy>,
+}
+
+/// Fits, saves and summarises a token n-gram (`stopgo vocab ngram`; the demo calls it too).
+pub(crate) fn fit_ngram(a: &NgramArgs) -> Result<NgramSummary> {
+    let vocab = MotionVocab::load(&a.vocab)?;
+    let capped = |files: &[PathBuf]| -> Result<Vec<Scenario>> {
+        let cap = a.max_scenarios.unwrap_or(usize::MAX);
+        let mut out = Vec::new();
+        for f in io::scenario_files(files)? {
+            read_file(&f, cap, &mut out).with_context(|| format!("reading {}", f.display()))?;
+            if out.len() >= cap {
+                break;
+            }
+        }
+        Ok(out)
+    };
+    let train = capped(&a.data)?;
+    if train.is_empty() {
+        bail!("the training data holds no scenarios");
+    }
+    let model = TokenNgram::fit(&train, vocab, a.top_k).context("fitting the token n-gram")?;
+    // An empty held-out split leaves the cross-entropy out.
+    let val = if a.val.is_empty() {
+        vec![]
+    } else {
+        capped(&a.val)?
+    };
+    let (bigram_contexts, trigram_contexts) = model.contexts();
+    let summary = NgramSummary {
+        train_scenarios: train.len(),
+        token_runs: model.sequences(),
+        bigram_contexts,
+        trigram_contexts,
+        top_k: a.top_k,
+        val_scenarios: val.len(),
+        val_cross_entropy: (!val.is_empty()).then(|| model.cross_entropy_on(&val)),
+    };
+    model.save(&a.out)?;
+    Ok(summary)
+}
+
+fn ngram(a: NgramArgs) -> Result<()> {
+    let s = fit_ngram(&a)?;
+    let mut out = std::io::stdout().lock();
+    if a.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&s)?)?;
+        return Ok(());
+    }
+    writeln!(
+        out,
+        "token trigram from {} scenarios: {} token runs, {} bigram and {} trigram contexts, top-{} sampling → {}",
+        s.train_scenarios,
+        s.token_runs,
+        s.bigram_contexts,
+        s.trigram_contexts,
+        s.top_k,
+        a.out.display()
+    )?;
+    if let Some(ce) = s.val_cross_entropy {
+        writeln!(
+            out,
+            "held-out cross-entropy over {} tokens of {} scenarios (nats/token): unigram {:.4}, bigram {:.4}, trigram {:.4}",
+            ce.tokens, s.val_scenarios, ce.unigram, ce.bigram, ce.trigram
+        )?;
+    }
+    Ok(())
 }
 
 /// Where scenarios come from.
@@ -85,6 +196,7 @@ pub fn run(args: Args) -> Result<()> {
     match args.command {
         VocabCommand::Build(a) => build(a),
         VocabCommand::Report(a) => report(a),
+        VocabCommand::Ngram(a) => ngram(a),
     }
 }
 

@@ -53,6 +53,7 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
 
     // Table 2 in all three forms, with every method and sane numbers.
     let table = parse_json(&out.join("table2.json"));
+    let table = &table["clean"]["methods"];
     let methods: Vec<&String> = table.as_object().unwrap().keys().collect();
     assert!(methods.iter().any(|m| *m == "IDM") && methods.iter().any(|m| *m == "constant speed"));
     let smart = methods.iter().filter(|m| m.starts_with("SMART")).count();
@@ -70,7 +71,9 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
         );
     }
     let md = std::fs::read_to_string(out.join("table2.md")).unwrap();
-    assert_eq!(md.lines().count(), 2 + methods.len(), "{md}");
+    let rows = md.lines().filter(|l| l.starts_with("| ")).count();
+    let sections = md.lines().filter(|l| l.starts_with("### ")).count();
+    assert_eq!(rows, sections * (1 + methods.len()), "{md}");
     png(&out.join("table2.png"));
 
     // Report, stage times, data summary, time-space diagrams, submissions.
@@ -184,8 +187,16 @@ fn demo_runs_on_real_i24_json() {
         .expect("runs stopgo");
     assert!(status.success());
     let table = parse_json(&out.join("table2.json"));
-    let methods: Vec<&String> = table.as_object().unwrap().keys().collect();
-    assert_eq!(methods.len(), 3, "{methods:?}");
+    let methods: Vec<&String> = table["clean"]["methods"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .collect();
+    assert_eq!(
+        methods.len(),
+        6,
+        "3 references, 2 baselines, 1 SMART: {methods:?}"
+    );
     assert!(
         !stopgo_core::io::read_scenarios(&out.join("data/test.tfrecord"))
             .unwrap()

@@ -1,0 +1,151 @@
+//! Table 2 as a fair benchmark, end to end at a tiny budget (baselines and reference rows only):
+//! reference rows, bootstrap intervals and scenario counts, the clean and observed test targets
+//! side by side, and a separate table on the real I-24 fixtures.
+
+use serde_json::Value;
+use std::path::Path;
+use std::process::Command;
+use stopgo_core::noise::{NoiseConfig, apply_to_scenario};
+
+fn stopgo() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_stopgo"))
+}
+
+fn parse_json(p: &Path) -> Value {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+const METHODS: [&str; 5] = [
+    "log replay",
+    "log via vocabulary",
+    "constant speed",
+    "IDM",
+    "token trigram",
+];
+
+fn realism(table: &Value, target: &str, method: &str) -> f64 {
+    table[target]["methods"][method]["challenge_2025"]["bucketed_metrics"]["realism_meta_metric"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{target}/{method} has no realism"))
+}
+
+/// Every method present with a mean inside its 95 % interval and the target's scenario count.
+fn check_target(table: &Value, target: &str) -> u64 {
+    let t = &table[target];
+    let n = t["scenarios"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{target}: {t}"));
+    assert!(n >= 2, "{target}: {n} scenarios");
+    for m in METHODS {
+        let row = &t["methods"][m];
+        assert_eq!(
+            row["challenge_2025"]["num_scenarios"].as_u64(),
+            Some(n),
+            "{m}"
+        );
+        let r = realism(table, target, m);
+        assert!(r > 0.0 && r <= 1.0, "{target}/{m}: realism {r}");
+        let iv = &row["intervals"]["realism_meta_metric"];
+        let (lo, hi) = (iv["lo"].as_f64().unwrap(), iv["hi"].as_f64().unwrap());
+        assert!(
+            lo <= r + 1e-6 && r <= hi + 1e-6,
+            "{target}/{m}: {r} outside [{lo}, {hi}]"
+        );
+        assert_eq!(iv["n"].as_u64(), Some(n));
+        assert_eq!(row["intervals"]["resamples"].as_u64(), Some(1000));
+    }
+    n
+}
+
+#[test]
+fn demo_scores_reference_rows_with_intervals_on_every_target() {
+    let out = std::env::temp_dir().join(format!("stopgo-bench-e2e-{}", std::process::id()));
+    let data = out.join("data");
+    // The built-in data the demo would make, plus its noisy test observation where the
+    // generator does not write one itself.
+    let ok = stopgo()
+        .args(["data", "synth", "--hours", "0.5", "--seed", "3", "--quiet"])
+        .args(["--noise", "i24-like", "--out"])
+        .arg(&data)
+        .status()
+        .expect("runs stopgo")
+        .success();
+    assert!(ok);
+    let observed = data.join("observed");
+    if !observed.exists() {
+        let test: Vec<_> = stopgo_core::io::scenario_files(&[data.clone()])
+            .unwrap()
+            .into_iter()
+            .filter(|f| f.file_name().unwrap().to_string_lossy().starts_with("test"))
+            .collect();
+        let clean = stopgo_core::io::read_scenarios(&test[0]).unwrap();
+        let noisy: Vec<_> = clean
+            .iter()
+            .take(6)
+            .enumerate()
+            .map(|(i, s)| apply_to_scenario(s, &NoiseConfig::i24_like(), i as u64).unwrap())
+            .collect();
+        std::fs::create_dir_all(&observed).unwrap();
+        stopgo_core::io::write_scenarios(&observed.join("test.tfrecord-00000-of-00001"), &noisy)
+            .unwrap();
+    }
+    let key = serde_json::json!({"data": [], "hours": 0.5, "seed": 3, "noise": "i24-like"});
+    std::fs::write(data.join("demo_data.json"), key.to_string()).unwrap();
+
+    let real = stopgo_tests::fixture("i24/REC_i_RT_LINEAR_ST30.json");
+    let mut cmd = stopgo();
+    cmd.args(["demo", "--budget", "0.02", "--rollouts", "4", "--quiet"])
+        .args(["--seed", "3", "--baselines-only", "--out"])
+        .arg(&out)
+        .arg("--web-assets")
+        .arg(out.join("web"));
+    if let Some(r) = &real {
+        cmd.arg("--real-test").arg(r);
+    }
+    assert!(cmd.status().expect("runs stopgo").success());
+
+    let table = parse_json(&out.join("table2.json"));
+    assert_eq!(
+        table.as_object().unwrap().keys().collect::<Vec<_>>(),
+        ["clean", "observed"]
+    );
+    check_target(&table, "clean");
+    check_target(&table, "observed");
+    // Log replay is the ceiling on the clean truth; every method sees the same scenarios.
+    let log = realism(&table, "clean", "log replay");
+    for m in METHODS {
+        assert!(
+            realism(&table, "clean", m) <= log + 1e-6,
+            "{m} above log replay"
+        );
+    }
+    assert_ne!(
+        realism(&table, "clean", "IDM"),
+        realism(&table, "observed", "IDM")
+    );
+    let md = std::fs::read_to_string(out.join("table2.md")).unwrap();
+    assert!(md.contains("### clean test split") && md.contains("### observed test split"));
+    assert!(md.contains("| log replay | "), "{md}");
+    assert!(md.contains(" ["), "intervals in the markdown: {md}");
+
+    // The trigram beats the unigram on held-out built-in tokens.
+    let ng = parse_json(&out.join("ngram_summary.json"));
+    let ce = &ng["val_cross_entropy"];
+    let (tri, uni) = (
+        ce["trigram"].as_f64().unwrap(),
+        ce["unigram"].as_f64().unwrap(),
+    );
+    assert!(ce["tokens"].as_u64().unwrap() > 100, "{ng}");
+    assert!(tri < uni, "trigram {tri} vs unigram {uni} nats/token");
+
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("paper's setting"), "{report}");
+    if real.is_some() {
+        let t = parse_json(&out.join("table2_real_i24.json"));
+        assert_eq!(t.as_object().unwrap().len(), 1);
+        check_target(&t, "real_i24");
+        assert!(report.contains("Table 2 on real I-24 data"));
+    }
+    std::fs::remove_dir_all(&out).ok();
+}
