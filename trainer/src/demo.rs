@@ -197,14 +197,25 @@ pub fn run(a: Args) -> Result<()> {
     }];
     let observed_files = observed_test_files(&data_dir)?;
     if !observed_files.is_empty() {
-        let observed = sample_scenarios(&observed_files, plan.eval_scenarios, a.seed)?;
+        let sample = sample_scenarios(&observed_files, plan.eval_scenarios, a.seed)?;
+        let (observed, dropped) = evaluable_in_observation(sample);
+        if observed.is_empty() {
+            bail!("no observed test scenario has an evaluated object observed at its current step");
+        }
         targets.push(Target {
             key: "observed",
             title: format!(
-                "observed test split (ψ {} applied to the test blocks; the paper's setting): {} of {} scenarios",
+                "observed test split (ψ {} applied to the test blocks; the paper's setting): {} of {} scenarios{}",
                 a.noise,
                 observed.len(),
-                count_scenarios(&observed_files)?
+                count_scenarios(&observed_files)?,
+                if dropped > 0 {
+                    format!(
+                        "; {dropped} evaluated objects unobserved at the current step left out"
+                    )
+                } else {
+                    String::new()
+                }
             ),
             scenarios: observed,
         });
@@ -213,7 +224,8 @@ pub fn run(a: Args) -> Result<()> {
         None
     } else {
         let files = stages.time("real test data", || prepare_real_test(&a, &a.out))?;
-        let scenarios = sample_scenarios(&files, plan.eval_scenarios, a.seed)?;
+        // Real data is scarce: every scenario is scored, whatever the budget.
+        let scenarios = read_limited(&files, None)?;
         if scenarios.is_empty() {
             bail!("--real-test holds no scenarios");
         }
@@ -393,6 +405,41 @@ fn observed_test_files(data_dir: &Path) -> Result<Vec<PathBuf>> {
                 .is_some_and(|n| n.starts_with("test"))
         })
         .collect())
+}
+
+/// Observed scenarios as a scorer sees them: evaluated objects (SDC, tracks to predict) that
+/// the observation lost at the current step cannot be simulated, so they are left out, and a
+/// scenario with none left is skipped. Returns the scenarios and the objects left out.
+fn evaluable_in_observation(scenarios: Vec<Scenario>) -> (Vec<Scenario>, usize) {
+    let mut dropped = 0;
+    let kept = scenarios
+        .into_iter()
+        .filter_map(|mut s| {
+            let now = s.current_index;
+            let seen = |s: &Scenario, i: usize| {
+                s.tracks
+                    .get(i)
+                    .is_some_and(|t| t.valid_state(now).is_some())
+            };
+            if let Some(i) = s.sdc_track_index
+                && !seen(&s, i)
+            {
+                s.sdc_track_index = None;
+                dropped += 1;
+            }
+            let before = s.tracks_to_predict.len();
+            let keep: Vec<_> = s
+                .tracks_to_predict
+                .iter()
+                .filter(|r| seen(&s, r.track_index))
+                .cloned()
+                .collect();
+            s.tracks_to_predict = keep;
+            dropped += before - s.tracks_to_predict.len();
+            (!s.evaluated_object_ids().is_empty()).then_some(s)
+        })
+        .collect();
+    (kept, dropped)
 }
 
 /// The motion vocabulary `stopgo train` would build from the same training scenarios.
@@ -1147,7 +1194,7 @@ fn headroom(scores: &[MethodScores]) -> String {
     };
     match (realism("IDM"), realism(LOG_REPLAY)) {
         (Some(idm), Some(log)) if log > 0.0 => format!(
-            "IDM {idm:.4} against log replay {log:.4} ({:.1} % of the ceiling, {:.4} below).",
+            "IDM {idm:.4} against log replay {log:.4}: {:.1} % of the ceiling (log replay − IDM = {:+.4}).",
             100.0 * idm / log,
             log - idm
         ),
@@ -1305,6 +1352,33 @@ mod tests {
         assert_eq!(sample_scenarios(&files, None, 7).unwrap().len(), 20);
         assert_eq!(sample_scenarios(&files, Some(50), 7).unwrap().len(), 20);
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn unobserved_evaluated_objects_are_left_out() {
+        use stopgo_core::scenario::{Difficulty, RequiredPrediction};
+        let mut s = stopgo_core::tokenizer::synthetic::freeway_scenario(1, 3, (20.0, 25.0));
+        s.sdc_track_index = Some(0);
+        s.tracks_to_predict = [1, 2]
+            .map(|i| RequiredPrediction {
+                track_index: i,
+                difficulty: Difficulty::None,
+            })
+            .to_vec();
+        s.tracks[1].states[s.current_index].valid = false;
+        let mut lost = s.clone();
+        for t in &mut lost.tracks {
+            t.states[lost.current_index].valid = false;
+        }
+        let (kept, dropped) = evaluable_in_observation(vec![s, lost]);
+        assert_eq!((kept.len(), dropped), (1, 4));
+        assert_eq!(kept[0].sdc_track_index, Some(0));
+        let left: Vec<usize> = kept[0]
+            .tracks_to_predict
+            .iter()
+            .map(|r| r.track_index)
+            .collect();
+        assert_eq!(left, [2]);
     }
 
     #[test]
