@@ -74,7 +74,7 @@ fn demo_scores_reference_rows_with_intervals_on_every_target() {
     assert!(ok);
     let observed = data.join("observed");
     if !observed.exists() {
-        let test: Vec<_> = stopgo_core::io::scenario_files(&[data.clone()])
+        let test: Vec<_> = stopgo_core::io::scenario_files(std::slice::from_ref(&data))
             .unwrap()
             .into_iter()
             .filter(|f| f.file_name().unwrap().to_string_lossy().starts_with("test"))
