@@ -139,6 +139,38 @@ fn demo_scores_reference_rows_with_intervals_on_every_target() {
     assert!(ce["tokens"].as_u64().unwrap() > 100, "{ng}");
     assert!(tri < uni, "trigram {tri} vs unigram {uni} nats/token");
 
+    // `stopgo eval` gives the same scenario count and a 95 % interval around its mean.
+    let test_file = stopgo_core::io::scenario_files(std::slice::from_ref(&data))
+        .unwrap()
+        .into_iter()
+        .filter(|f| f.file_name().unwrap().to_string_lossy().starts_with("test"))
+        .collect::<Vec<_>>();
+    let eval = stopgo()
+        .args(["eval", "--json", "--quiet", "--submission"])
+        .arg(out.join("submissions/idm.binproto"))
+        .arg("--scenarios")
+        .args(&test_file)
+        .output()
+        .expect("runs stopgo");
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+    let ev: Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let n = table["clean"]["scenarios"].as_u64().unwrap();
+    assert_eq!(ev["num_scenarios"].as_u64(), Some(n), "{ev}");
+    let r = ev["bucketed_metrics"]["realism_meta_metric"]
+        .as_f64()
+        .unwrap();
+    assert!((r - realism(&table, "clean", "IDM")).abs() < 1e-6);
+    let iv = &ev["intervals"]["realism_meta_metric"];
+    assert!(
+        iv["lo"].as_f64().unwrap() <= r && r <= iv["hi"].as_f64().unwrap(),
+        "{ev}"
+    );
+    assert_eq!(iv["n"].as_u64(), Some(n));
+
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("paper's setting"), "{report}");
     if real.is_some() {
