@@ -21,7 +21,8 @@ use stopgo_core::submission::SubmissionMeta;
 pub struct Args {
     /// Policy: `cv` (constant speed), `idm` (SUMO default IDM parameters),
     /// `idm:PARAMS.json` (parameters written by `stopgo calibrate idm`) or `smart:MODEL_DIR`
-    /// (a model of `stopgo train`, e.g. RUN/model, or an export; top-5 sampling). Reference
+    /// (a model of `stopgo train`, e.g. RUN/model, or an export; top-5 sampling at
+    /// temperature 1 unless set as `smart:DIR@top_k=8,top_p=0.95,temperature=0.9`). Reference
     /// rows: `log` (log replay, the metric's ceiling), `log-via-vocab:VOCAB.json` (the logged
     /// future tokenized and decoded back: the tokenizer's ceiling) and `ngram:FILE` (a token
     /// trigram of `stopgo vocab ngram`).
@@ -65,12 +66,21 @@ pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>> {
                 .with_context(|| format!("reading IDM parameters for --policy {spec}"))?;
             Ok(Box::new(IdmPolicy::new(params)?))
         }
-        ("smart", Some(dir)) => {
+        ("smart", Some(arg)) => {
+            // `DIR@top_k=8,top_p=0.95,temperature=0.9` sets the sampling (default top-5, T 1).
+            let (dir, sampling) = match arg.rsplit_once('@') {
+                Some((d, opts)) if opts.contains('=') => (
+                    d,
+                    stopgo_model::policy::Sampling::parse(opts)
+                        .with_context(|| format!("--policy {spec}"))?,
+                ),
+                _ => (arg, stopgo_model::policy::Sampling::default()),
+            };
             let device = stopgo_model::backend::default_device()
                 .context("this build has no CPU backend for SMART")?;
             let policy = stopgo_model::policy::SmartPolicy::load(
                 std::path::Path::new(dir),
-                stopgo_model::policy::Sampling::default(),
+                sampling,
                 device,
             )
             .with_context(|| format!("loading the SMART model for --policy {spec}"))?;
@@ -96,7 +106,7 @@ pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>> {
             bail!("policy `ngram` needs a file of `stopgo vocab ngram`: `ngram:FILE`")
         }
         _ => bail!(
-            "unknown policy {spec:?}: expected `cv`, `idm`, `idm:PARAMS.json`, `smart:MODEL_DIR`, `log`, `log-via-vocab:VOCAB.json` or `ngram:FILE`"
+            "unknown policy {spec:?}: expected `cv`, `idm`, `idm:PARAMS.json`, `smart:MODEL_DIR[@top_k=K,top_p=P,temperature=T]`, `log`, `log-via-vocab:VOCAB.json` or `ngram:FILE`"
         ),
     }
 }

@@ -42,6 +42,40 @@ impl Default for Sampling {
 }
 
 impl Sampling {
+    /// Parses `top_k=8,top_p=0.95,temperature=0.9` (any subset; the rest default) and checks
+    /// the ranges.
+    pub fn parse(text: &str) -> Result<Sampling, Error> {
+        let mut s = Sampling::default();
+        for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            let bad = |why: String| Error::invalid("sampling", why);
+            let (k, v) = part
+                .split_once('=')
+                .ok_or_else(|| bad(format!("{part:?}: expected name=value")))?;
+            let num = |v: &str| {
+                v.trim()
+                    .parse::<f64>()
+                    .map_err(|_| bad(format!("{k}: {v:?} is not a number")))
+            };
+            match k.trim() {
+                "top_k" | "top-k" => {
+                    s.top_k = v
+                        .trim()
+                        .parse()
+                        .map_err(|_| bad(format!("top_k: {v:?} is not a whole number")))?
+                }
+                "top_p" | "top-p" => s.top_p = num(v)? as f32,
+                "temperature" | "t" => s.temperature = num(v)? as f32,
+                other => {
+                    return Err(bad(format!(
+                        "unknown setting {other:?}: expected top_k, top_p or temperature"
+                    )));
+                }
+            }
+        }
+        s.validate()?;
+        Ok(s)
+    }
+
     /// Checks the ranges: top-k ≥ 1, temperature > 0, top-p in (0, 1].
     pub fn validate(&self) -> Result<(), Error> {
         if self.top_k == 0 {
@@ -453,6 +487,14 @@ mod tests {
         assert_eq!(c[2], 0);
         assert!((c[1] as f64 / 3000.0 - 1.0 / 3.0).abs() < 0.04, "{c:?}");
         assert!(Sampling { top_p: 0.0, ..two }.validate().is_err());
+        let parsed = Sampling::parse("top_k=8, top_p=0.9,temperature=0.7").unwrap();
+        assert_eq!(
+            (parsed.top_k, parsed.top_p, parsed.temperature),
+            (8, 0.9, 0.7)
+        );
+        assert_eq!(Sampling::parse("").unwrap(), Sampling::default());
+        assert!(Sampling::parse("top_k=0").is_err());
+        assert!(Sampling::parse("beam=3").is_err());
         assert!(Sampling { top_k: 0, ..two }.validate().is_err());
     }
 
