@@ -32,7 +32,7 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 fn main() {
-    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/womd");
+    let data = stopgo_core::fixture::shared_dir().join("data/womd");
     let scen = data.join("motion_data_one_scenario.tfrecord");
     let sub = data.join("test_submission.binproto");
     if !scen.exists() || !sub.exists() {

@@ -7,6 +7,7 @@
 
 pub mod data;
 pub mod error;
+pub mod fixture;
 pub mod io;
 pub mod map;
 pub mod metrics;

@@ -459,19 +459,8 @@ mod tests {
     use super::*;
 
     fn fixture(name: &str) -> Option<String> {
-        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data/womd")
-            .join(name);
-        match std::fs::read_to_string(&p) {
-            Ok(s) => Some(s),
-            Err(_) if std::env::var("CI").is_ok_and(|v| v == "true") => {
-                panic!("fixture {} missing", p.display())
-            }
-            Err(_) => {
-                eprintln!("notice: fixture {} missing, skipping", p.display());
-                None
-            }
-        }
+        let p = crate::fixture::fixture(&format!("womd/{name}"))?;
+        Some(std::fs::read_to_string(&p).expect("fixture reads"))
     }
 
     #[test]

@@ -98,17 +98,7 @@ pub fn contour_distance(a: &[[f32; 2]; 4], b: &[[f32; 2]; 4]) -> f32 {
 /// The WOMD fixture for tests: `None` (with a notice) when missing outside CI.
 #[cfg(test)]
 pub(crate) fn womd_fixture() -> Option<Vec<crate::Scenario>> {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/womd/motion_data_one_scenario.tfrecord");
-    if !p.exists() {
-        assert!(
-            std::env::var("CI").map_or(true, |v| v != "true"),
-            "fixture {} is missing (CI=true makes this a failure)",
-            p.display()
-        );
-        eprintln!("notice: fixture {} missing, skipping", p.display());
-        return None;
-    }
+    let p = crate::fixture::fixture("womd/motion_data_one_scenario.tfrecord")?;
     Some(crate::io::read_scenarios(&p).expect("fixture decodes"))
 }
 
