@@ -1,6 +1,7 @@
 //! Reading and writing scenario files: TFRecord framing, transparent gzip, typed decoding.
 
 pub mod i24;
+pub mod manifest;
 pub mod tfrecord;
 
 pub use tfrecord::{Record, RecordReader, RecordWriter, masked_crc32c};
@@ -72,6 +73,51 @@ pub fn records_from_bytes<'a>(name: &str, bytes: &'a [u8]) -> RecordReader<Sourc
         Box::new(bytes)
     };
     RecordReader::new(src, name)
+}
+
+/// A reader that fails once more than `limit` bytes came out of it (a cap on gunzip output).
+struct Capped<R> {
+    inner: R,
+    read: u64,
+    limit: u64,
+}
+
+impl<R: Read> Read for Capped<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.read += n as u64;
+        if self.read > self.limit {
+            return Err(std::io::Error::other(format!(
+                "decompressed data exceeds the limit of {} MB",
+                self.limit >> 20
+            )));
+        }
+        Ok(n)
+    }
+}
+
+/// [`scenarios_from_bytes`] with caps: at most `max_bytes` of (decompressed) record stream
+/// and `max_record` bytes per record, each an error naming the limit when exceeded.
+pub fn scenarios_from_bytes_capped<'a>(
+    name: &str,
+    bytes: &'a [u8],
+    max_bytes: u64,
+    max_record: u64,
+) -> ScenarioReader<Source<'a>> {
+    let src: Source<'a> = if bytes.starts_with(&GZIP_MAGIC) {
+        Box::new(Capped {
+            inner: MultiGzDecoder::new(bytes),
+            read: 0,
+            limit: max_bytes,
+        })
+    } else {
+        Box::new(Capped {
+            inner: bytes,
+            read: 0,
+            limit: max_bytes,
+        })
+    };
+    ScenarioReader::new(RecordReader::new(src, name).with_max_record_bytes(max_record))
 }
 
 /// Reads a whole file, gunzipping it if it is gzip-compressed.
@@ -196,8 +242,48 @@ pub fn write_records(
 /// Writes bytes to `path` atomically (temporary file + rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
     let tmp = temp_path(path);
-    std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, e))?;
+    if let Err(e) = std::fs::write(&tmp, bytes) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(&tmp, e));
+    }
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// `dir` with `suffix` appended to its last component (`run/model` → `run/model.tmp`).
+pub fn sibling(dir: &Path, suffix: &str) -> PathBuf {
+    let mut name = dir.file_name().unwrap_or_default().to_os_string();
+    name.push(suffix);
+    dir.with_file_name(name)
+}
+
+/// Writes a folder as a whole: `fill` writes into `DIR.tmp` (emptied first), which then
+/// replaces `dir`; the previous folder stays as `DIR.old` until the swap is done. On an error
+/// `dir` is untouched and the temporary folder is removed.
+pub fn replace_dir<E: From<Error>>(
+    dir: &Path,
+    fill: impl FnOnce(&Path) -> Result<(), E>,
+) -> Result<(), E> {
+    let tmp = sibling(dir, ".tmp");
+    let old = sibling(dir, ".old");
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    if let Err(e) = fill(&tmp) {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    if dir.exists() {
+        if old.exists() {
+            std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+        }
+        std::fs::rename(dir, &old).map_err(|e| Error::io(dir, e))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(|e| Error::io(&tmp, e))?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+    }
+    Ok(())
 }
 
 fn temp_path(path: &Path) -> PathBuf {
@@ -240,4 +326,50 @@ pub fn scenario_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, Error> {
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gunzip_output_and_record_length_are_capped() {
+        let payload = vec![7u8; 1 << 20];
+        let raw = tfrecord::encode_records([payload.as_slice(), payload.as_slice()]);
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+        gz.write_all(&raw).unwrap();
+        let gz = gz.finish().unwrap();
+        assert!(gz.len() < 100_000, "a small file that inflates to 2 MB");
+        let err = |bytes: &[u8], max: u64, rec: u64| {
+            scenarios_from_bytes_capped("x.gz", bytes, max, rec)
+                .find_map(|r| r.err())
+                .map(|e| e.to_string())
+        };
+        let e = err(&gz, 1 << 20, 1 << 30).expect("over the 1 MB cap");
+        assert!(e.contains("exceeds the limit of 1 MB"), "{e}");
+        let e = err(&raw, 1 << 30, 1000).expect("record over 1000 bytes");
+        assert!(e.contains("exceeds the limit of 1000 bytes"), "{e}");
+    }
+
+    #[test]
+    fn replace_dir_swaps_whole_folders_and_keeps_the_old_one_on_error() {
+        let root = std::env::temp_dir().join(format!("stopgo-replace-{}", std::process::id()));
+        let dir = root.join("model");
+        let fill = |text: &'static str| {
+            move |d: &Path| -> Result<(), Error> {
+                std::fs::write(d.join("a"), text).map_err(|e| Error::io(d, e))
+            }
+        };
+        replace_dir(&dir, fill("one")).unwrap();
+        replace_dir(&dir, fill("two")).unwrap();
+        assert_eq!(std::fs::read_to_string(dir.join("a")).unwrap(), "two");
+        let failed = replace_dir(&dir, |d: &Path| -> Result<(), Error> {
+            std::fs::write(d.join("a"), "half").map_err(|e| Error::io(d, e))?;
+            Err(Error::invalid("fill", "stopped"))
+        });
+        assert!(failed.is_err());
+        assert_eq!(std::fs::read_to_string(dir.join("a")).unwrap(), "two");
+        assert!(!sibling(&dir, ".tmp").exists() && !sibling(&dir, ".old").exists());
+        std::fs::remove_dir_all(&root).ok();
+    }
 }
