@@ -8,6 +8,7 @@ use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use stopgo_core::io::manifest::{Manifest, read_checked};
 use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab};
 
 /// Errors reading or writing a model bundle.
@@ -56,6 +57,37 @@ pub struct Bundle {
 pub const CONFIG_FILE: &str = "config.json";
 pub const VOCAB_FILE: &str = "vocab.json";
 pub const MODEL_FILE: &str = "model.bpk";
+/// The files of a bundle, as listed in its checksums.
+pub const FILES: [&str; 3] = [CONFIG_FILE, VOCAB_FILE, MODEL_FILE];
+
+/// `config.json`, with the architecture checked (one-line messages).
+pub fn parse_meta(bytes: &[u8], path: &Path) -> Result<BundleMeta, BundleError> {
+    let fmt = |reason: String| BundleError::Format {
+        path: path.display().to_string(),
+        reason,
+    };
+    let meta: BundleMeta = serde_json::from_slice(bytes).map_err(|e| fmt(e.to_string()))?;
+    meta.model.validate().map_err(fmt)?;
+    Ok(meta)
+}
+
+/// `vocab.json` (errors name the file).
+pub fn parse_vocab(bytes: &[u8], path: &Path) -> Result<MotionVocab, BundleError> {
+    MotionVocab::from_json(&String::from_utf8_lossy(bytes)).map_err(|e| BundleError::Format {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })
+}
+
+/// First line of a long error, at most 300 characters.
+pub(crate) fn one_line(reason: &str) -> String {
+    let line = reason.lines().next().unwrap_or_default();
+    let mut s: String = line.chars().take(300).collect();
+    if s.len() < reason.trim_end().len() {
+        s.push_str(" …");
+    }
+    s
+}
 
 /// Writes `bytes` to `path` through a temporary file and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), BundleError> {
@@ -63,9 +95,23 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), BundleError> {
 }
 
 impl Bundle {
-    /// Saves into `dir` (created if missing); with `half`, parameters are stored as f16.
+    /// Saves into `dir` (created if missing; other files there stay), each file atomically,
+    /// then their checksums; with `half`, parameters are stored as f16.
     pub fn save(&self, dir: &Path, half: bool) -> Result<(), BundleError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        self.write_files(dir, half)?;
+        Manifest::of_files(dir, &FILES)?.write(dir)?;
+        Ok(())
+    }
+
+    /// Saves `dir` as a whole (temporary folder + rename): a crash leaves the old folder or
+    /// the new one, never a mix of both.
+    pub fn save_dir(&self, dir: &Path, half: bool) -> Result<(), BundleError> {
+        stopgo_core::io::replace_dir(dir, |tmp| self.save(tmp, half))
+    }
+
+    /// The three files, without checksums.
+    pub(crate) fn write_files(&self, dir: &Path, half: bool) -> Result<(), BundleError> {
         let mut meta = self.meta.clone();
         meta.precision = if half { "f16" } else { "f32" }.into();
         let json = serde_json::to_string_pretty(&meta).map_err(|e| BundleError::Format {
@@ -78,17 +124,16 @@ impl Bundle {
         Ok(())
     }
 
-    /// Loads a bundle saved by [`Bundle::save`] onto `device` (f16 records are widened to f32).
+    /// Loads a bundle saved by [`Bundle::save`] onto `device` (f16 records are widened to f32),
+    /// checking each file against `checksums.json` when the folder has one.
     pub fn load(dir: &Path, device: &Device) -> Result<Self, BundleError> {
+        let sums = Manifest::read(dir)?;
         let cfg_path = dir.join(CONFIG_FILE);
-        let text = std::fs::read_to_string(&cfg_path).map_err(io_err(&cfg_path))?;
-        let meta: BundleMeta = serde_json::from_str(&text).map_err(|e| BundleError::Format {
-            path: cfg_path.display().to_string(),
-            reason: e.to_string(),
-        })?;
-        let vocab = MotionVocab::load(dir.join(VOCAB_FILE))?;
-        let model_path = dir.join(MODEL_FILE);
-        let bytes = std::fs::read(&model_path).map_err(io_err(&model_path))?;
+        let text = read_checked(dir, CONFIG_FILE, sums.as_ref())?;
+        let meta = parse_meta(&text, &cfg_path)?;
+        let vocab_bytes = read_checked(dir, VOCAB_FILE, sums.as_ref())?;
+        let vocab = parse_vocab(&vocab_bytes, &dir.join(VOCAB_FILE))?;
+        let bytes = read_checked(dir, MODEL_FILE, sums.as_ref())?;
         Self::assemble(meta, vocab, bytes, dir, device)
     }
 
@@ -99,11 +144,7 @@ impl Bundle {
         model: &[u8],
         device: &Device,
     ) -> Result<Self, BundleError> {
-        let meta: BundleMeta =
-            serde_json::from_str(config_json).map_err(|e| BundleError::Format {
-                path: CONFIG_FILE.into(),
-                reason: e.to_string(),
-            })?;
+        let meta = parse_meta(config_json.as_bytes(), Path::new(CONFIG_FILE))?;
         let vocab = MotionVocab::from_json(vocab_json)?;
         Self::assemble(meta, vocab, model.to_vec(), Path::new(""), device)
     }
@@ -207,7 +248,10 @@ pub fn load_model(
 ) -> Result<Smart, BundleError> {
     let fmt = |e: burn::store::RecordError| BundleError::Format {
         path: at.display().to_string(),
-        reason: e.to_string(),
+        reason: format!(
+            "cannot load the parameters: {}",
+            one_line(&e.to_string())
+        ),
     };
     let rec = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes))
         .map_err(fmt)?
@@ -380,6 +424,54 @@ mod tests {
         b.save(&dir, false).expect("save");
         let err = Bundle::load(&dir, &device).expect_err("mismatch");
         assert!(err.to_string().contains("vocabulary"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn saved_folders_are_whole_and_checked() {
+        let device = default_device().expect("backend");
+        let dir = std::env::temp_dir().join(format!("stopgo-sum-bundle-{}", std::process::id()));
+        let (b, _) = fixture();
+        b.save_dir(&dir, false).expect("save");
+        b.save_dir(&dir, false).expect("save over");
+        assert!(!stopgo_core::io::sibling(&dir, ".tmp").exists());
+        assert!(!stopgo_core::io::sibling(&dir, ".old").exists());
+        Bundle::load(&dir, &device).expect("load");
+        // one flipped byte in the parameters
+        let model = dir.join(MODEL_FILE);
+        let good = std::fs::read(&model).expect("read");
+        let mut bad = good.clone();
+        let at = bad.len() - 9;
+        bad[at] ^= 0x10;
+        std::fs::write(&model, &bad).expect("write");
+        let err = Bundle::load(&dir, &device).expect_err("corrupt").to_string();
+        assert!(
+            err.contains(MODEL_FILE) && err.contains("checksum mismatch"),
+            "{err}"
+        );
+        std::fs::write(&model, &good).expect("write");
+        // a config that cannot build a model: one short line
+        let cfg = dir.join(CONFIG_FILE);
+        let text = std::fs::read_to_string(&cfg).expect("config");
+        let mut v: serde_json::Value = serde_json::from_str(&text).expect("json");
+        v["model"]["num_heads"] = 0.into();
+        let bad_cfg = serde_json::to_string(&v).expect("json");
+        std::fs::write(&cfg, &bad_cfg).expect("write");
+        stopgo_core::io::manifest::Manifest::of_files(&dir, &FILES)
+            .expect("sums")
+            .write(&dir)
+            .expect("write sums");
+        let err = Bundle::load(&dir, &device).expect_err("num_heads 0").to_string();
+        assert!(err.contains("num_heads") && err.len() < 200, "{err}");
+        v["model"]["num_heads"] = 4.into();
+        v["model"]["d_model"] = 7.into();
+        std::fs::write(&cfg, serde_json::to_string(&v).expect("json")).expect("write");
+        stopgo_core::io::manifest::Manifest::of_files(&dir, &FILES)
+            .expect("sums")
+            .write(&dir)
+            .expect("write sums");
+        let err = Bundle::load(&dir, &device).expect_err("d_model 7").to_string();
+        assert!(err.len() < 500 && !err.contains('\n'), "{} bytes: {err}", err.len());
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -134,8 +134,98 @@ impl SmartConfig {
         }
     }
 
+    /// Checks the architecture before any tensor is built: one line naming the first bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("d_model", self.d_model),
+            ("num_heads", self.num_heads),
+            ("head_dim", self.head_dim),
+            ("fourier_bands", self.fourier_bands),
+            ("vocab_size", self.vocab_size),
+            ("token_tables", self.token_tables),
+            ("map_kinds", self.map_kinds),
+            ("time_span", self.time_span),
+        ];
+        for (name, v) in positive {
+            if v == 0 {
+                return Err(format!("model config: {name} must be at least 1, got 0"));
+            }
+        }
+        for (name, v, max) in [
+            ("d_model", self.d_model, 4096),
+            ("num_heads", self.num_heads, 256),
+            ("head_dim", self.head_dim, 1024),
+            ("fourier_bands", self.fourier_bands, 1024),
+            ("vocab_size", self.vocab_size, 65_536),
+            ("map_layers", self.map_layers, 64),
+            ("agent_layers", self.agent_layers, 64),
+            ("time_span", self.time_span, 64),
+            ("pl2pl_neighbours", self.pl2pl_neighbours, 1024),
+            ("pl2a_neighbours", self.pl2a_neighbours, 1024),
+            ("a2a_neighbours", self.a2a_neighbours, 1024),
+        ] {
+            if v > max {
+                return Err(format!("model config: {name} {v} exceeds the limit of {max}"));
+            }
+        }
+        if !(self.token_tables == 1 || self.token_tables == AGENT_TYPES) {
+            return Err(format!(
+                "model config: token_tables must be 1 or {AGENT_TYPES}, got {}",
+                self.token_tables
+            ));
+        }
+        if self.map_kinds < stopgo_core::tokenizer::MapTokenKind::COUNT {
+            return Err(format!(
+                "model config: map_kinds must be at least {}, got {}",
+                stopgo_core::tokenizer::MapTokenKind::COUNT,
+                self.map_kinds
+            ));
+        }
+        for (name, p) in [
+            ("dropout", self.dropout),
+            ("hist_drop_prob", self.hist_drop_prob),
+        ] {
+            if !(0.0..1.0).contains(&p) {
+                return Err(format!("model config: {name} must be in [0, 1), got {p}"));
+            }
+        }
+        for (name, r) in [
+            ("pl2pl_radius", self.pl2pl_radius),
+            ("pl2a_radius", self.pl2a_radius),
+            ("a2a_radius", self.a2a_radius),
+        ] {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(format!("model config: {name} must be a positive number, got {r}"));
+            }
+        }
+        Ok(())
+    }
+
     /// Width of the attention projections (heads × head_dim).
     pub fn attn_width(&self) -> usize {
         self.num_heads * self.head_dim
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_validate_and_bad_fields_get_one_line() {
+        for name in ["paper", "tiny", "nano", "smart-tiny-7m"] {
+            SmartConfig::preset(name).expect("preset").validate().expect(name);
+        }
+        let bad = |f: fn(&mut SmartConfig)| {
+            let mut c = SmartConfig::nano();
+            f(&mut c);
+            c.validate().expect_err("invalid")
+        };
+        let e = bad(|c| c.num_heads = 0);
+        assert!(e.contains("num_heads") && !e.contains('\n'), "{e}");
+        assert!(bad(|c| c.dropout = 1.5).contains("dropout"));
+        assert!(bad(|c| c.d_model = 1 << 20).contains("limit of 4096"));
+        assert!(bad(|c| c.token_tables = 2).contains("token_tables"));
+        assert!(bad(|c| c.a2a_radius = f32::NAN).contains("a2a_radius"));
     }
 }

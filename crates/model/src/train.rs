@@ -20,6 +20,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use stopgo_core::io::manifest::{Manifest, read_checked};
 use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab};
 
 /// Optimisation settings (CAT-K BC pre-training defaults, smart.md §5.2).
@@ -55,6 +56,34 @@ impl Default for TrainConfig {
             max_steps: None,
             seed: 817,
         }
+    }
+}
+
+impl TrainConfig {
+    /// One line naming the first setting that cannot train.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(format!("learning rate must be a positive number, got {}", self.lr));
+        }
+        if !(self.min_lr_ratio.is_finite() && (0.0..=1.0).contains(&self.min_lr_ratio)) {
+            return Err(format!("min_lr_ratio must be in [0, 1], got {}", self.min_lr_ratio));
+        }
+        if !(self.grad_clip.is_finite() && self.grad_clip > 0.0) {
+            return Err(format!("grad_clip must be positive, got {}", self.grad_clip));
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            return Err(format!("weight_decay must be non-negative, got {}", self.weight_decay));
+        }
+        if self.batch_size == 0 {
+            return Err("batch size must be at least 1".into());
+        }
+        if self.epochs == 0 {
+            return Err("epochs must be at least 1".into());
+        }
+        if self.max_steps == Some(0) {
+            return Err("max_steps must be at least 1".into());
+        }
+        Ok(())
     }
 }
 
@@ -401,74 +430,78 @@ impl Trainer {
         }
     }
 
-    /// Writes a checkpoint directory atomically: files go to `DIR.tmp`, then the directory is
-    /// swapped in (the previous one survives as `DIR.old` until the swap is done).
+    /// Writes a checkpoint directory as a whole: files and their checksums go to `DIR.tmp`,
+    /// then the directory is swapped in (the previous one survives as `DIR.old` until the swap
+    /// is done).
     pub fn save_checkpoint(&self, dir: &Path) -> Result<(), BundleError> {
-        let tmp = dir.with_extension("tmp");
-        let old = dir.with_extension("old");
-        let io = |p: &Path| {
-            let p = p.display().to_string();
-            move |source| BundleError::Io { path: p, source }
-        };
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+        if !self.parameters_finite() {
+            return Err(BundleError::Format {
+                path: dir.display().to_string(),
+                reason: format!(
+                    "parameters are not finite after step {} (training diverged); the last \
+                     checkpoint was kept",
+                    self.state.step
+                ),
+            });
         }
-        self.bundle().save(&tmp, false)?;
-        let fmt = |p: &Path, e: String| BundleError::Format {
-            path: p.display().to_string(),
-            reason: e,
-        };
-        let optim = self
-            .optim
-            .into_bytes()
-            .map_err(|e| fmt(&tmp, e.to_string()))?;
-        write_atomic(&tmp.join(OPTIM_FILE), &optim)?;
-        let state =
-            serde_json::to_string_pretty(&self.state).map_err(|e| fmt(&tmp, e.to_string()))?;
-        write_atomic(&tmp.join(STATE_FILE), state.as_bytes())?;
-        let tc = serde_json::to_string_pretty(&self.cfg).map_err(|e| fmt(&tmp, e.to_string()))?;
-        write_atomic(&tmp.join(TRAIN_CONFIG_FILE), tc.as_bytes())?;
-        if dir.exists() {
-            if old.exists() {
-                std::fs::remove_dir_all(&old).map_err(io(&old))?;
-            }
-            std::fs::rename(dir, &old).map_err(io(dir))?;
-        }
-        std::fs::rename(&tmp, dir).map_err(io(&tmp))?;
-        if old.exists() {
-            std::fs::remove_dir_all(&old).map_err(io(&old))?;
-        }
-        Ok(())
+        stopgo_core::io::replace_dir(dir, |tmp| {
+            self.bundle().write_files(tmp, false)?;
+            let fmt = |e: String| BundleError::Format {
+                path: tmp.display().to_string(),
+                reason: e,
+            };
+            let optim = self.optim.into_bytes().map_err(|e| fmt(e.to_string()))?;
+            write_atomic(&tmp.join(OPTIM_FILE), &optim)?;
+            let state = serde_json::to_string_pretty(&self.state).map_err(|e| fmt(e.to_string()))?;
+            write_atomic(&tmp.join(STATE_FILE), state.as_bytes())?;
+            let tc = serde_json::to_string_pretty(&self.cfg).map_err(|e| fmt(e.to_string()))?;
+            write_atomic(&tmp.join(TRAIN_CONFIG_FILE), tc.as_bytes())?;
+            let mut files = crate::bundle::FILES.to_vec();
+            files.extend([OPTIM_FILE, STATE_FILE, TRAIN_CONFIG_FILE]);
+            Manifest::of_files(tmp, &files)?.write(tmp)?;
+            Ok(())
+        })
     }
 
     /// Resumes from a checkpoint written by [`Trainer::save_checkpoint`] (falls back to
-    /// `DIR.old` if a crash interrupted the swap).
+    /// `DIR.old` if a crash interrupted the swap); every file is checked against the
+    /// checkpoint's checksums.
     pub fn load_checkpoint(dir: &Path, device: &Device) -> Result<Self, BundleError> {
         let dir = if dir.exists() {
             dir.to_path_buf()
         } else {
-            dir.with_extension("old")
+            stopgo_core::io::sibling(dir, ".old")
         };
         let device = device.clone().autodiff();
-        let read = |name: &str| {
-            let p = dir.join(name);
-            std::fs::read(&p).map_err(|source| BundleError::Io {
-                path: p.display().to_string(),
-                source,
-            })
-        };
+        let sums = Manifest::read(&dir)?;
+        let read = |name: &str| read_checked(&dir, name, sums.as_ref());
         let fmt = |name: &str, e: String| BundleError::Format {
             path: dir.join(name).display().to_string(),
             reason: e,
         };
-        let meta_bytes = read(crate::bundle::CONFIG_FILE)?;
-        let meta: BundleMeta = serde_json::from_slice(&meta_bytes)
-            .map_err(|e| fmt(crate::bundle::CONFIG_FILE, e.to_string()))?;
+        let meta = crate::bundle::parse_meta(
+            &read(crate::bundle::CONFIG_FILE)?,
+            &dir.join(crate::bundle::CONFIG_FILE),
+        )?;
         let cfg: TrainConfig = serde_json::from_slice(&read(TRAIN_CONFIG_FILE)?)
             .map_err(|e| fmt(TRAIN_CONFIG_FILE, e.to_string()))?;
+        cfg.validate().map_err(|e| fmt(TRAIN_CONFIG_FILE, e))?;
         let state: TrainState = serde_json::from_slice(&read(STATE_FILE)?)
             .map_err(|e| fmt(STATE_FILE, e.to_string()))?;
-        let vocab = MotionVocab::load(dir.join(crate::bundle::VOCAB_FILE))?;
+        let vocab = crate::bundle::parse_vocab(
+            &read(crate::bundle::VOCAB_FILE)?,
+            &dir.join(crate::bundle::VOCAB_FILE),
+        )?;
+        if vocab.len() != meta.model.vocab_size {
+            return Err(fmt(
+                crate::bundle::VOCAB_FILE,
+                format!(
+                    "vocabulary has {} tokens but the model predicts {}",
+                    vocab.len(),
+                    meta.model.vocab_size
+                ),
+            ));
+        }
         let model = load_model(
             &meta.model,
             read(crate::bundle::MODEL_FILE)?,
@@ -480,7 +513,7 @@ impl Trainer {
         t.optim = t
             .optim
             .from_bytes(Bytes::from_bytes_vec(read(OPTIM_FILE)?))
-            .map_err(|e| fmt(OPTIM_FILE, e.to_string()))?;
+            .map_err(|e| fmt(OPTIM_FILE, crate::bundle::one_line(&e.to_string())))?;
         t.state = state;
         Ok(t)
     }
@@ -501,6 +534,22 @@ impl Trainer {
         let mut v = Values(grads, Vec::new());
         self.model.visit(&mut v);
         v.1
+    }
+
+    /// Whether every parameter is finite (false after a diverged step).
+    pub fn parameters_finite(&self) -> bool {
+        struct Finite(bool);
+        impl ModuleVisitor for Finite {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                if self.0 {
+                    let data = param.val().into_data().convert::<f32>();
+                    self.0 = data.iter::<f32>().all(f32::is_finite);
+                }
+            }
+        }
+        let mut f = Finite(true);
+        self.model.visit(&mut f);
+        f.0
     }
 
     /// Every parameter value's f32 bits in module order (for bit-identity checks; records
@@ -671,6 +720,21 @@ mod tests {
             other.parameter_bytes(),
             "seed changes the init"
         );
+        // one flipped byte in the optimizer state: an error naming the file, not a resume
+        let optim = ckpt.join(OPTIM_FILE);
+        let mut bytes = std::fs::read(&optim).expect("optim");
+        let mid = bytes.len() / 2;
+        bytes[mid] ^= 1;
+        std::fs::write(&optim, bytes).expect("write");
+        let err = Trainer::load_checkpoint(&ckpt, &device)
+            .err()
+            .expect("corrupt checkpoint")
+            .to_string();
+        assert!(
+            err.contains(OPTIM_FILE) && err.contains("checksum mismatch"),
+            "{err}"
+        );
+        assert!(!stopgo_core::io::sibling(&ckpt, ".tmp").exists());
         let _ = std::fs::remove_dir_all(&dir);
     }
 
