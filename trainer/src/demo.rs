@@ -59,6 +59,10 @@ pub struct Args {
     /// Skip SMART: compare constant speed and IDM only (minutes instead of about an hour).
     #[arg(long)]
     pub baselines_only: bool,
+    /// NGSIM platoon CSV to fit IDM on as well as the training split (used only when given;
+    /// the report says which data the fit used).
+    #[arg(long)]
+    pub ngsim: Option<PathBuf>,
     #[arg(long)]
     pub quiet: bool,
 }
@@ -173,8 +177,8 @@ pub fn run(a: Args) -> Result<()> {
             "--max-scenarios".into(),
             "400".into(),
         ]);
-        if let Some(ngsim) = ngsim_fixture() {
-            words.extend(["--ngsim".into(), path_str(&ngsim)]);
+        if let Some(ngsim) = &a.ngsim {
+            words.extend(["--ngsim".into(), path_str(ngsim)]);
         }
         run_words(&words)
     })?;
@@ -246,12 +250,6 @@ pub(crate) fn smart_label(loss: &str) -> String {
         "sce" => "SMART (SCE)".into(),
         other => format!("SMART ({other})"),
     }
-}
-
-fn ngsim_fixture() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/ngsim/ngsim_platoons_speed_acc_spacing.csv");
-    p.exists().then_some(p)
 }
 
 /// Files of each split.
@@ -348,7 +346,7 @@ pub(crate) fn prepare_data(a: &Args, plan: &Plan, dir: &Path) -> Result<()> {
         let staging = dir.with_extension("imported");
         let mut words = vec!["data".to_string(), "import-i24".into()];
         words.extend(json.iter().map(|p| path_str(p)));
-        words.extend(["--out".into(), path_str(&staging)]);
+        words.extend(["--out".into(), path_str(&staging), "--overwrite".into()]);
         run_words(&words)?;
         tfrecords.extend(io::scenario_files(std::slice::from_ref(&staging))?);
     }
@@ -426,6 +424,8 @@ pub(crate) fn train(
         plan.epochs.to_string(),
         "--seed".into(),
         a.seed.to_string(),
+        // retrained only when the folder's model is stale
+        "--overwrite".into(),
     ];
     if let Some(s) = plan.train_steps {
         words.extend(["--max-steps".into(), s.to_string()]);
@@ -732,6 +732,13 @@ fn write_report(
         test.len(),
         a.seed
     ));
+    r.push_str(&match &a.ngsim {
+        Some(p) => format!(
+            "IDM fit: training split plus NGSIM platoons `{}` (`--ngsim`).\n\n",
+            p.display()
+        ),
+        None => "IDM fit: training split only (no `--ngsim`).\n\n".into(),
+    });
     r.push_str("## Table 2 (WOSAC 2025 config; last column: freeway variant)\n\n");
     r.push_str(&std::fs::read_to_string(a.out.join("table2.md"))?);
     r.push_str("\n![Table 2](table2.png)\n\n");

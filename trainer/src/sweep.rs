@@ -56,6 +56,7 @@ pub fn run(a: Args) -> Result<()> {
             seed: a.seed,
             web_assets: a.out.join(noise).join("web"),
             baselines_only: false,
+            ngsim: None,
             quiet: a.quiet,
         };
         let plan = Plan::new(&demo_args)?;

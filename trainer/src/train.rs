@@ -27,13 +27,16 @@ pub struct Args {
     /// Directory of scenario TFRecord shards (train*, val*).
     #[arg(long, required_unless_present = "bench")]
     pub data: Option<PathBuf>,
-    /// Loss: ce, ls (label smoothing 0.1), focal (γ 2) or sce (symmetric CE).
-    #[arg(long, default_value = "ls", value_parser = ["ce", "ls", "focal", "sce"])]
-    pub loss: String,
-    /// Model size: paper (≈ 8 M parameters), tiny or nano (≈ 1 M).
-    #[arg(long, default_value = "tiny", value_parser = ["paper", "tiny", "nano"])]
-    pub config: String,
-    /// Output directory.
+    /// Loss: ce, ls (label smoothing 0.1, the default), focal (γ 2) or sce (symmetric CE).
+    /// A resumed run keeps its loss.
+    #[arg(long, value_parser = ["ce", "ls", "focal", "sce"])]
+    pub loss: Option<String>,
+    /// Model size: paper (≈ 8 M parameters), tiny (the default) or nano (≈ 1 M). A resumed
+    /// run keeps its model.
+    #[arg(long, value_parser = ["paper", "tiny", "nano"])]
+    pub config: Option<String>,
+    /// Output directory. One that already holds a run is refused unless `--resume` continues
+    /// it or `--overwrite` replaces it.
     #[arg(long, default_value = "runs/smart")]
     pub out: PathBuf,
     #[arg(long, default_value_t = 32)]
@@ -41,9 +44,9 @@ pub struct Args {
     /// Scenes per optimizer step.
     #[arg(long, default_value_t = 8)]
     pub batch_size: usize,
-    /// Peak learning rate.
-    #[arg(long, default_value_t = 5e-4)]
-    pub lr: f64,
+    /// Peak learning rate (default 5e-4); given with --resume it replaces the saved one.
+    #[arg(long)]
+    pub lr: Option<f64>,
     #[arg(long, default_value_t = 817)]
     pub seed: u64,
     /// Motion vocabulary size (built from the training data).
@@ -53,8 +56,11 @@ pub struct Args {
     #[arg(long, default_value_t = 500)]
     pub checkpoint_every: u64,
     /// Continue from OUT/checkpoint (bit-identical to an uninterrupted run).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "overwrite")]
     pub resume: bool,
+    /// Delete the run already in OUT (checkpoint, model, metrics) and start afresh.
+    #[arg(long)]
+    pub overwrite: bool,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -85,8 +91,82 @@ pub struct Args {
     pub bench_steps: usize,
 }
 
+const DEFAULT_LOSS: &str = "ls";
+const DEFAULT_CONFIG: &str = "tiny";
+const DEFAULT_LR: f64 = 5e-4;
+
+/// Files and folders of a run in OUT (what `--overwrite` deletes).
+const RUN_FILES: [&str; 10] = [
+    "checkpoint",
+    "checkpoint.old",
+    "checkpoint.tmp",
+    "model",
+    "model.old",
+    "model.tmp",
+    "metrics.csv",
+    "val.csv",
+    "loss.png",
+    "loss.tmp.png",
+];
+
+/// Refuses to start over a run in `out` unless it is resumed or `overwrite` deletes it.
+fn claim_out(out: &Path, resume: bool, overwrite: bool) -> Result<()> {
+    let found: Vec<&str> = RUN_FILES
+        .iter()
+        .copied()
+        .filter(|f| out.join(f).exists())
+        .collect();
+    if resume || found.is_empty() {
+        return Ok(());
+    }
+    if !overwrite {
+        bail!(
+            "{} already holds a training run ({}): pass --resume to continue it or --overwrite \
+             to replace it",
+            out.display(),
+            found.join(", ")
+        );
+    }
+    for f in found {
+        let p = out.join(f);
+        let r = if p.is_dir() {
+            std::fs::remove_dir_all(&p)
+        } else {
+            std::fs::remove_file(&p)
+        };
+        r.with_context(|| format!("--overwrite: removing {}", p.display()))?;
+    }
+    Ok(())
+}
+
+/// The argument checks that need no data.
+fn check_args(args: &Args) -> Result<()> {
+    if args.batch_size == 0 {
+        bail!("--batch-size must be at least 1");
+    }
+    if args.epochs == 0 {
+        bail!("--epochs must be at least 1");
+    }
+    if args.max_steps == Some(0) {
+        bail!("--max-steps must be at least 1");
+    }
+    if args.checkpoint_every == 0 {
+        bail!("--checkpoint-every must be at least 1");
+    }
+    if args.vocab_size < 2 {
+        bail!("--vocab-size must be at least 2, got {}", args.vocab_size);
+    }
+    if let Some(lr) = args.lr
+        && !(lr.is_finite() && lr > 0.0)
+    {
+        bail!("--lr must be a positive number, got {lr}");
+    }
+    Ok(())
+}
+
 fn bench(args: &Args) -> Result<()> {
-    let mut cfg = SmartConfig::preset(&args.config).context("unknown config")?;
+    let name = args.config.as_deref().unwrap_or(DEFAULT_CONFIG);
+    let mut cfg = SmartConfig::preset(name).context("unknown config")?;
     cfg.vocab_size = args.vocab_size;
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     eprintln!(
@@ -216,10 +296,13 @@ pub fn run(args: Args) -> Result<()> {
         return bench(&args);
     }
     let data = args.data.clone().context("--data is required")?;
+    check_args(&args)?;
+    claim_out(&args.out, args.resume, args.overwrite)?;
     let backend = Backend::parse(&args.backend).context("unknown backend")?;
     let devs = devices(backend, args.devices).map_err(anyhow::Error::msg)?;
     let dev = devs[0].clone();
-    let loss = Loss::parse(&args.loss).context("unknown loss")?;
+    let loss_name = args.loss.as_deref().unwrap_or(DEFAULT_LOSS);
+    let loss = Loss::parse(loss_name).context("unknown loss")?;
     let (train_files, val_files) = split_files(&data)?;
     let train_sc = load_split(&train_files, "training", args.max_scenarios)?;
     let val_sc = load_split(&val_files, "validation", None)?;
@@ -232,6 +315,35 @@ pub fn run(args: Args) -> Result<()> {
     let mut trainer = if args.resume {
         let mut t = Trainer::load_checkpoint(&ckpt, &dev)
             .with_context(|| format!("resuming from {}", ckpt.display()))?;
+        if let Some(l) = &args.loss
+            && l != t.cfg.loss.name()
+        {
+            bail!(
+                "--loss {l} differs from the loss of the run in {} ({}): a resumed run keeps \
+                 its loss (drop --loss, or train into a new folder)",
+                ckpt.display(),
+                t.cfg.loss.name()
+            );
+        }
+        if let Some(c) = &args.config
+            && *c != t.model_cfg.name
+        {
+            bail!(
+                "--config {c} differs from the model of the run in {} ({}): a resumed run keeps \
+                 its model (drop --config, or train into a new folder)",
+                ckpt.display(),
+                t.model_cfg.name
+            );
+        }
+        if let Some(lr) = args.lr
+            && lr != t.cfg.lr
+        {
+            eprintln!(
+                "note: --lr {lr:e} replaces the checkpoint's peak learning rate ({:e})",
+                t.cfg.lr
+            );
+            t.cfg.lr = lr;
+        }
         if args.max_steps.is_some() && args.max_steps != t.cfg.max_steps {
             eprintln!(
                 "note: --max-steps {} replaces the checkpoint's cap ({}); the schedule changes",
@@ -250,7 +362,8 @@ pub fn run(args: Args) -> Result<()> {
             },
         )
         .context("building the motion vocabulary")?;
-        let mut model_cfg = SmartConfig::preset(&args.config).context("unknown config")?;
+        let mut model_cfg = SmartConfig::preset(args.config.as_deref().unwrap_or(DEFAULT_CONFIG))
+            .context("unknown config")?;
         model_cfg.vocab_size = vocab.len();
         if args.no_dropout {
             model_cfg.dropout = 0.0;
@@ -258,7 +371,7 @@ pub fn run(args: Args) -> Result<()> {
         }
         let cfg = TrainConfig {
             loss,
-            lr: args.lr,
+            lr: args.lr.unwrap_or(DEFAULT_LR),
             batch_size: args.batch_size,
             epochs: args.epochs,
             max_steps: args.max_steps,
@@ -343,8 +456,14 @@ pub fn run(args: Args) -> Result<()> {
             100.0 * s.accuracy()
         ));
         if !s.loss.is_finite() {
-            trainer.save_checkpoint(&ckpt)?;
-            bail!("loss became {} at step {step}; checkpoint saved", s.loss);
+            // the parameters are already damaged: keep the last good checkpoint as it is
+            metrics.flush()?;
+            bail!(
+                "loss became {} at step {step}: training diverged and stopped without saving; \
+                 the last good checkpoint in {} is untouched (resume with a lower --lr)",
+                s.loss,
+                ckpt.display()
+            );
         }
         // validate after each epoch, and after the last step of a run capped mid-epoch
         let epoch_done = step % spe == 0 || step == total;
@@ -379,7 +498,7 @@ pub fn run(args: Args) -> Result<()> {
             metrics.flush()?;
             plot_curve(&args.out.join("loss.png"), &curve, &val_curve)?;
         }
-        if step % args.checkpoint_every.max(1) == 0 {
+        if step % args.checkpoint_every == 0 {
             metrics.flush()?;
             trainer.save_checkpoint(&ckpt)?;
         }
@@ -399,7 +518,7 @@ pub fn run(args: Args) -> Result<()> {
     trainer.save_checkpoint(&ckpt)?;
     plot_curve(&args.out.join("loss.png"), &curve, &val_curve)?;
     let model_dir = args.out.join("model");
-    trainer.bundle().save(&model_dir, false)?;
+    trainer.bundle().save_dir(&model_dir, false)?;
     eprintln!(
         "done: {} steps; model in {}, metrics in {}",
         trainer.state.step,

@@ -214,3 +214,168 @@ fn ctrl_c_saves_a_checkpoint() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+fn stderr(r: &std::process::Output) -> String {
+    String::from_utf8_lossy(&r.stderr).into_owned()
+}
+
+/// Every file of a checkpoint folder, by name.
+fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .expect("checkpoint dir")
+        .flatten()
+        .map(|e| {
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).expect("read"),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+/// A folder with a run is refused without --resume/--overwrite; --resume keeps its loss and
+/// model; a flipped byte is named; a diverged loss leaves the checkpoint as it was.
+#[test]
+fn a_run_folder_is_never_lost() {
+    let root = std::env::temp_dir().join(format!("stopgo-train-safe-{}", std::process::id()));
+    let data = root.join("data");
+    let out = root.join("run");
+    std::fs::create_dir_all(&data).expect("mkdir");
+    write_shards(&data);
+    let (d, o) = (data.to_str().expect("utf8"), out.to_str().expect("utf8"));
+    for (flag, value) in [
+        ("--batch-size", "0"),
+        ("--lr", "-1"),
+        ("--epochs", "0"),
+        ("--max-steps", "0"),
+    ] {
+        let r = stopgo(&nano_train(d, o, &[flag, value]));
+        assert!(!r.status.success(), "{flag} {value} accepted");
+        assert!(stderr(&r).contains(flag), "{flag}: {}", stderr(&r));
+        assert!(!out.join("metrics.csv").exists());
+    }
+    let first = nano_train(d, o, &["--max-steps", "2", "--checkpoint-every", "1000"]);
+    let r = stopgo(&first);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let ckpt = out.join("checkpoint");
+    assert!(ckpt.join("checksums.json").exists() && out.join("model/checksums.json").exists());
+    let before = snapshot(&ckpt);
+
+    // the same command again: refused, nothing touched
+    let r = stopgo(&first);
+    let e = stderr(&r);
+    assert!(!r.status.success(), "{e}");
+    assert!(
+        e.contains(o) && e.contains("--resume") && e.contains("--overwrite"),
+        "{e}"
+    );
+    assert_eq!(snapshot(&ckpt), before);
+
+    // --resume with another loss or model: an error naming both
+    let r = stopgo(&nano_train(d, o, &["--resume", "--loss", "ce"]));
+    let e = stderr(&r);
+    assert!(!r.status.success() && e.contains("--loss ce") && e.contains("(ls)"), "{e}");
+    let r = stopgo(&[
+        "train", "--data", d, "--out", o, "--resume", "--config", "tiny", "--quiet",
+    ]);
+    let e = stderr(&r);
+    assert!(!r.status.success() && e.contains("--config tiny") && e.contains("(nano)"), "{e}");
+
+    // one flipped byte in the optimizer state: named, not resumed
+    let optim = ckpt.join("optim.bpk");
+    let good = std::fs::read(&optim).expect("optim");
+    let mut bad = good.clone();
+    let mid = bad.len() / 2;
+    bad[mid] ^= 0x40;
+    std::fs::write(&optim, &bad).expect("write");
+    let r = stopgo(&nano_train(d, o, &["--resume", "--max-steps", "3"]));
+    let e = stderr(&r);
+    assert!(
+        !r.status.success() && e.contains("optim.bpk") && e.contains("checksum mismatch"),
+        "{e}"
+    );
+    std::fs::write(&optim, &good).expect("restore");
+
+    // a learning rate that overflows the parameters: the run stops on the non-finite loss
+    // and the last good checkpoint stays byte for byte
+    let r = stopgo(&nano_train(
+        d,
+        o,
+        &["--resume", "--lr", "1e38", "--max-steps", "12"],
+    ));
+    let e = stderr(&r);
+    assert!(!r.status.success(), "{e}");
+    assert!(e.contains("--lr 1e38 replaces"), "{e}");
+    assert!(
+        e.contains("training diverged") && e.contains("untouched"),
+        "{e}"
+    );
+    assert_eq!(snapshot(&ckpt), before, "checkpoint changed by a diverged run");
+
+    // --overwrite starts afresh
+    let r = stopgo(&nano_train(d, o, &["--max-steps", "1", "--overwrite"]));
+    assert!(r.status.success(), "{}", stderr(&r));
+    let rows = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics");
+    assert_eq!(rows.lines().count(), 2, "{rows}");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// `rollout` removes its temporaries when a later file fails; `eval --strict` refuses a
+/// submission that covers only some scenarios or has the wrong rollout count.
+#[test]
+fn rollout_cleans_up_and_strict_eval_refuses_partial_submissions() {
+    let root = std::env::temp_dir().join(format!("stopgo-rollout-safe-{}", std::process::id()));
+    let data = root.join("data");
+    std::fs::create_dir_all(&data).expect("mkdir");
+    let two: Vec<_> = (0..2)
+        .map(|s| stopgo_model::testdata::freeway(s, 2, 2))
+        .collect();
+    let a = data.join("a.tfrecord");
+    stopgo_core::io::write_scenarios(&a, &two).expect("a");
+    std::fs::write(data.join("b.tfrecord"), b"not a tfrecord at all, long enough").expect("b");
+    let subs = root.join("subs");
+    std::fs::create_dir_all(&subs).expect("mkdir");
+    let sub = subs.join("cv.binproto");
+    let s = sub.to_str().expect("utf8");
+    let r = stopgo(&[
+        "rollout", "--policy", "cv", "--data", data.to_str().expect("utf8"), "--out", s,
+        "--quiet",
+    ]);
+    assert!(!r.status.success(), "{}", stderr(&r));
+    let left: Vec<_> = std::fs::read_dir(&subs).expect("subs").flatten().collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+
+    let aa = a.to_str().expect("utf8");
+    let r = stopgo(&[
+        "rollout", "--policy", "cv", "--data", aa, "--out", s, "--max-scenarios", "1",
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let eval = |extra: &[&str]| {
+        let mut v = vec!["eval", "--scenarios", aa, "--submission", s, "--quiet"];
+        v.extend_from_slice(extra);
+        stopgo(&v)
+    };
+    assert!(eval(&[]).status.success(), "lenient eval scores the covered scenario");
+    let r = eval(&["--strict"]);
+    let e = stderr(&r);
+    assert!(!r.status.success(), "{e}");
+    assert!(
+        e.contains("1 scenario(s) without rollouts") && e.contains(&two[1].id),
+        "{e}"
+    );
+    let r = stopgo(&[
+        "rollout", "--policy", "cv", "--data", aa, "--out", s, "--rollouts", "31", "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let r = eval(&["--strict"]);
+    assert!(!r.status.success(), "31 rollouts pass --strict");
+    let r = stopgo(&[
+        "rollout", "--policy", "cv", "--data", aa, "--out", s, "--rollouts", "100000000",
+    ]);
+    let e = stderr(&r);
+    assert!(!r.status.success() && e.contains("--rollouts 100000000 is outside 1..=1024"), "{e}");
+    let _ = std::fs::remove_dir_all(&root);
+}
