@@ -21,3 +21,18 @@ CHROMEDRIVER="$(command -v chromedriver)" cargo test -p stopgo-web --target wasm
 echo "== explorer end to end (built page on localhost, Debian chromium via playwright-core)"
 scripts/build-web.sh
 ( cd tests/e2e && npm ci --no-audit --no-fund --silent && node explorer.test.mjs ../../web/dist )
+
+echo "== fuzz: each target for a fixed time (needs nightly and cargo-fuzz)"
+fuzz_seconds="${STOPGO_FUZZ_SECONDS:-60}"
+if rustup run nightly rustc --version >/dev/null 2>&1 && cargo +nightly fuzz --version >/dev/null 2>&1; then
+  (
+    cd fuzz
+    export CARGO_TARGET_DIR="$CARGO_TARGET_DIR/fuzz"
+    for t in $(cargo +nightly fuzz list); do
+      # libFuzzer ends with "Done N runs in S second(s)"; a crash fails this script
+      cargo +nightly fuzz run "$t" -- -max_total_time="$fuzz_seconds" 2>&1 | grep -E "^Done [0-9]+ runs|ERROR|panicked" | sed "s/^/fuzz $t: /"
+    done
+  )
+else
+  echo "notice: nightly toolchain or cargo-fuzz missing: fuzzing skipped (rustup toolchain install nightly; cargo install cargo-fuzz)"
+fi

@@ -121,9 +121,14 @@ pub struct ImportArgs {
     /// I-24 MOTION trajectory files (JSON arrays, plain or gzip).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
-    /// Output directory for the shards and summary.json.
+    /// Output directory for the shards and summary.json. One that already holds shards or a
+    /// summary is refused unless `--overwrite` replaces that set.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace the shards and summary.json already in `--out` (the new set is written aside
+    /// first and moved in only when complete).
+    #[arg(long)]
+    pub overwrite: bool,
     /// Seconds: longer gaps between samples stay invalid instead of being interpolated.
     #[arg(long, default_value_t = 0.5)]
     pub max_gap: f64,
@@ -187,8 +192,64 @@ pub fn write_splits(out: &Path, scen: &SplitScenarios, per_shard: usize) -> Resu
     Ok(paths)
 }
 
+/// The shard files and summary.json of a dataset folder.
+fn dataset_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    if !dir.exists() {
+        return Ok(vec![]);
+    }
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.contains(".tfrecord") || n == "summary.json")
+        })
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+/// Writes a complete dataset into `NAME.tmpPID` beside `out`, then swaps it for the old set.
+fn replace_dataset(
+    out: &Path,
+    old: &[PathBuf],
+    write: impl FnOnce(&Path) -> Result<Vec<PathBuf>>,
+) -> Result<Vec<PathBuf>> {
+    let tmp = io::sibling(out, &format!(".tmp{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let written = match write(&tmp) {
+        Ok(w) => w,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(e);
+        }
+    };
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    for f in old {
+        std::fs::remove_file(f).with_context(|| format!("--overwrite: removing {}", f.display()))?;
+    }
+    let mut moved = Vec::with_capacity(written.len());
+    for f in written {
+        let dest = out.join(f.file_name().context("file name")?);
+        std::fs::rename(&f, &dest).with_context(|| format!("moving {}", dest.display()))?;
+        moved.push(dest);
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(moved)
+}
+
 fn import_i24(a: ImportArgs) -> Result<()> {
     a.pipeline.check()?;
+    let old = dataset_files(&a.out)?;
+    if !old.is_empty() && !a.overwrite {
+        bail!(
+            "{} already holds a dataset ({} shard and summary files): pass --overwrite to \
+             replace it, or choose another --out",
+            a.out.display(),
+            old.len()
+        );
+    }
     if a.max_gap.is_nan() || a.max_gap <= 0.0 {
         bail!("--max-gap must be positive");
     }
@@ -227,8 +288,7 @@ fn import_i24(a: ImportArgs) -> Result<()> {
             }
         }
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let paths = write_splits(&a.out, &all, a.pipeline.per_shard)?;
+    let report_imported = total_import.trajectories_imported;
     println!("import\n{total_import}");
     if !total_import.skip_examples.is_empty() {
         println!("  first skips:");
@@ -237,6 +297,15 @@ fn import_i24(a: ImportArgs) -> Result<()> {
         }
     }
     println!("scenario pipeline\n{filters}");
+    let n_scenarios: usize = Split::ALL.iter().map(|s| all.get(*s).len()).sum();
+    if n_scenarios == 0 {
+        bail!(
+            "no scenarios: {} trajectories imported, but no {}-step window kept a vehicle (see \
+             the scenario pipeline counts above); nothing was written",
+            report_imported,
+            a.pipeline.steps
+        );
+    }
     let scenarios = Split::ALL
         .iter()
         .map(|s| (s.name().to_string(), all.get(*s).len()))
@@ -248,20 +317,31 @@ fn import_i24(a: ImportArgs) -> Result<()> {
             all.get(s).len()
         );
     }
-    let report = ImportReport {
+    let mut report = ImportReport {
         import: total_import,
         filters,
         scenarios,
-        shards: paths.iter().map(|p| p.display().to_string()).collect(),
+        shards: vec![],
         pipeline: pcfg,
         split: scfg,
     };
-    let summary = a.out.join("summary.json");
-    io::write_atomic(&summary, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    let mut shards = 0;
+    replace_dataset(&a.out, &old, |tmp| {
+        let mut paths = write_splits(tmp, &all, a.pipeline.per_shard)?;
+        shards = paths.len();
+        report.shards = paths
+            .iter()
+            .filter_map(|p| p.file_name())
+            .map(|n| a.out.join(n).display().to_string())
+            .collect();
+        let summary = tmp.join("summary.json");
+        io::write_atomic(&summary, serde_json::to_string_pretty(&report)?.as_bytes())?;
+        paths.push(summary);
+        Ok(paths)
+    })?;
     println!(
-        "wrote {} shard files and {} to {}",
-        paths.len(),
-        summary.display(),
+        "wrote {shards} shard files and {} to {}",
+        a.out.join("summary.json").display(),
         a.out.display()
     );
     Ok(())

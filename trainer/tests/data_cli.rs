@@ -72,21 +72,76 @@ fn import_inspect_and_stats() {
         assert!(bytes.len() > 2000, "{f}: {} bytes", bytes.len());
     }
 
-    // Bad input: a clear error, no panic.
-    let bad = dir.join("bad.json");
-    std::fs::write(&bad, "{\"not\": \"an array\"}").unwrap();
-    let (ok, _, stderr) = stopgo(&[
-        "data",
-        "import-i24",
-        bad.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    // Bad input: a clear error, no panic, and the dataset already there stays as it was.
+    let listing = || {
+        let mut v: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let before = listing();
+    let summary_before = std::fs::read(out.join("summary.json")).unwrap();
+    let (ok, _, stderr) = stopgo(&["data", "import-i24", json.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(!ok);
     assert!(
-        stderr.contains("bad.json") && stderr.contains("line 1"),
+        stderr.contains(out.to_str().unwrap()) && stderr.contains("--overwrite"),
         "{stderr}"
     );
-    assert!(!stderr.contains("panicked"), "{stderr}");
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, "{\"not\": \"an array\"}").unwrap();
+    let skipped = dir.join("skipped.json");
+    std::fs::write(&skipped, r#"[{"timestamp": [1, 2]}, {"timestamp": [0, 1e6], "x_position": [0, 9], "y_position": [1, 1], "direction": 1}]"#).unwrap();
+    for (file, want) in [
+        (&bad, "line 1"),
+        (&skipped, "none of its 2 trajectories"),
+    ] {
+        let (ok, _, stderr) = stopgo(&[
+            "data",
+            "import-i24",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--overwrite",
+        ]);
+        assert!(!ok);
+        assert!(stderr.contains(want), "{stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert_eq!(listing(), before);
+        assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), summary_before);
+    }
+    assert!(stopgo(&["data", "import-i24", skipped.to_str().unwrap(), "--out", out.to_str().unwrap(), "--overwrite"]).2.contains("more than the limit of 3600 s"));
+    // --overwrite replaces the whole set: no shard of the old one is left beside the new
+    let (ok, stdout, stderr) = stopgo(&[
+        "data",
+        "import-i24",
+        json.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--per-shard",
+        "2",
+        "--overwrite",
+    ]);
+    assert!(ok, "{stdout}\n{stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let mut listed: Vec<String> = summary["shards"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            std::path::Path::new(p.as_str().unwrap())
+                .file_name()
+                .unwrap()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    listed.push("summary.json".into());
+    listed.sort();
+    assert_eq!(listing(), listed);
+    assert!(!shard.exists(), "old shard left beside the new set");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -26,6 +26,25 @@ use std::path::Path;
 /// Feet → metres.
 pub const FT: f64 = 0.3048;
 
+/// Limits that keep a small absurd file from allocating gigabytes or looping for minutes.
+/// A trajectory outside one is skipped (the reason names value and limit); a file whose
+/// trajectories together exceed one is an error.
+pub mod limits {
+    /// Timestamps are epoch seconds: at most this far from 0 (year 2286).
+    pub const MAX_ABS_TIME_S: f64 = 1e10;
+    /// Seconds one trajectory may span.
+    pub const MAX_TRACK_SECONDS: f64 = 3600.0;
+    /// Feet a position may lie from the origin.
+    pub const MAX_ABS_POSITION_FT: f64 = 1e7;
+    /// Feet a vehicle box may measure (length, width, height).
+    pub const MAX_SIZE_FT: f64 = 500.0;
+    /// Seconds all trajectories of one direction may span together.
+    pub const MAX_SET_SECONDS: f64 = 86_400.0;
+    /// Feet of road all trajectories of one direction may span together (100 km).
+    pub const MAX_ROAD_FT: f64 = 328_084.0;
+}
+use limits::*;
+
 /// Options of the import.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ImportConfig {
@@ -543,6 +562,32 @@ fn convert(
     if keep.is_empty() {
         return Err("no sample with finite values".into());
     }
+    let (t0, t1) = (ts[keep[0]], ts[keep[keep.len() - 1]]);
+    if let Some(t) = [t0, t1].into_iter().find(|t| t.abs() > MAX_ABS_TIME_S) {
+        return Err(format!(
+            "timestamp {t:e} s is outside the limit of ±{MAX_ABS_TIME_S:e} s"
+        ));
+    }
+    if t1 - t0 > MAX_TRACK_SECONDS {
+        return Err(format!(
+            "spans {:.0} s, more than the limit of {MAX_TRACK_SECONDS} s per trajectory",
+            t1 - t0
+        ));
+    }
+    if let Some(&i) = keep
+        .iter()
+        .find(|&&i| xs[i].abs() > MAX_ABS_POSITION_FT || ys[i].abs() > MAX_ABS_POSITION_FT)
+    {
+        return Err(format!(
+            "position ({:e}, {:e}) ft is outside the limit of ±{MAX_ABS_POSITION_FT:e} ft",
+            xs[i], ys[i]
+        ));
+    }
+    for (name, d) in ["length", "width", "height"].iter().zip(&dims) {
+        if let Some(v) = d.as_ref().and_then(|d| keep.iter().map(|&i| d[i]).find(|v| *v > MAX_SIZE_FT)) {
+            return Err(format!("{name} {v:e} ft exceeds the limit of {MAX_SIZE_FT} ft"));
+        }
+    }
     let direction = match &t.direction {
         Field::Ok(NumOrList::Scalar(d)) if *d == 1.0 || *d == -1.0 => *d as i32,
         Field::Ok(NumOrList::Scalar(d)) => return Err(format!("direction {d} is not +1 or -1")),
@@ -872,6 +917,54 @@ pub fn read_i24(
             reason,
         });
     }
+    if sum.trajectories_imported == 0 {
+        let why = if sum.trajectories_read == 0 {
+            "the array holds no trajectories".to_string()
+        } else {
+            format!(
+                "none of its {} trajectories could be imported (first skips: {})",
+                sum.trajectories_read,
+                sum.skip_examples
+                    .iter()
+                    .take(3)
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            )
+        };
+        return Err(Error::invalid(source_name, why));
+    }
+    for (dir, a) in &acc {
+        let k0 = a.tracks.iter().map(|t| t.first_k).min().unwrap_or(0);
+        let k1 = a
+            .tracks
+            .iter()
+            .map(|t| t.first_k + t.states.len() as i64)
+            .max()
+            .unwrap_or(0);
+        let seconds = (k1 - k0) as f64 / 10.0;
+        if seconds > MAX_SET_SECONDS {
+            return Err(Error::invalid(
+                source_name,
+                format!(
+                    "{} trajectories span {seconds:.0} s, more than the limit of \
+                     {MAX_SET_SECONDS} s",
+                    dir_name(*dir)
+                ),
+            ));
+        }
+        let road = a.x_max_ft - a.x_min_ft;
+        if road > MAX_ROAD_FT {
+            return Err(Error::invalid(
+                source_name,
+                format!(
+                    "{} trajectories span {road:.0} ft of road, more than the limit of \
+                     {MAX_ROAD_FT} ft (100 km)",
+                    dir_name(*dir)
+                ),
+            ));
+        }
+    }
     let stem = Path::new(source_name)
         .file_name()
         .and_then(|n| n.to_str())
@@ -1195,6 +1288,40 @@ mod tests {
             .read_to_string(&mut out)
             .unwrap();
         assert_eq!(out, r#"[null, -1.5, null, "a\"NaN", null]"#);
+    }
+
+    #[test]
+    fn absurd_values_are_refused_naming_value_and_limit() {
+        let one = |t: &str, x: &str| {
+            format!(
+                r#"{{"timestamp": {t}, "x_position": {x}, "y_position": [1, 1], "length": 15, "width": 6, "height": 5, "direction": 1}}"#
+            )
+        };
+        // each alone: skipped with a reason, and a file of nothing but skips is an error
+        for (t, x, want) in [
+            ("[0, 1e6]", "[0, 10]", "more than the limit of 3600 s"),
+            ("[-1e300, 1e300]", "[0, 10]", "outside the limit of ±1e10 s"),
+            ("[1000, 1001]", "[0, 1e9]", "outside the limit of ±1e7 ft"),
+        ] {
+            let e = read(&format!("[{}]", one(t, x))).unwrap_err().to_string();
+            assert!(e.contains(want) && e.contains("none of its 1"), "{e}");
+        }
+        let e = read(&format!(
+            "[{}]",
+            one("[1000, 1000.5]", "[0, 10]").replace("\"length\": 15", "\"length\": 1e300")
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("length 1e300 ft exceeds the limit"), "{e}");
+        // together: two short trajectories a week or 1000 km apart
+        let far_time = format!("[{},{}]", one("[1000, 1001]", "[0, 10]"), one("[605800, 605801]", "[0, 10]"));
+        let e = read(&far_time).unwrap_err().to_string();
+        assert!(e.contains("eb trajectories span") && e.contains("86400"), "{e}");
+        let far_road = format!("[{},{}]", one("[1000, 1001]", "[0, 10]"), one("[1000, 1001]", "[3e6, 3e6]"));
+        let e = read(&far_road).unwrap_err().to_string();
+        assert!(e.contains("ft of road") && e.contains("328084"), "{e}");
+        let e = read("[]").unwrap_err().to_string();
+        assert!(e.contains("no trajectories"), "{e}");
     }
 
     #[test]
