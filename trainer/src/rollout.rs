@@ -79,8 +79,13 @@ pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>> {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    if args.rollouts == 0 || args.steps == 0 {
-        bail!("--rollouts and --steps must be at least 1");
+    for (name, v, max) in [
+        ("--rollouts", args.rollouts, rollout::MAX_ROLLOUTS),
+        ("--steps", args.steps, rollout::MAX_STEPS),
+    ] {
+        if v == 0 || v > max {
+            bail!("{name} {v} is outside 1..={max}");
+        }
     }
     if args.rollouts != rollout::DEFAULT_ROLLOUTS || args.steps != rollout::DEFAULT_STEPS {
         eprintln!(

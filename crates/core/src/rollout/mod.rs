@@ -16,6 +16,10 @@ use crate::submission::{JointScene, ScenarioRollouts, SimulatedTrajectory};
 /// WOSAC's rollout count and horizon.
 pub const DEFAULT_ROLLOUTS: usize = 32;
 pub const DEFAULT_STEPS: usize = 80;
+/// Most rollouts per scenario (all are held in memory at once).
+pub const MAX_ROLLOUTS: usize = 1024;
+/// Most simulated steps per rollout (10 minutes at 10 Hz).
+pub const MAX_STEPS: usize = 6000;
 
 /// How many rollouts of how many steps, from which base seed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -23,6 +27,24 @@ pub struct RolloutConfig {
     pub rollouts: usize,
     pub steps: usize,
     pub seed: u64,
+}
+
+impl RolloutConfig {
+    /// Rollouts and steps within 1..=[`MAX_ROLLOUTS`] and 1..=[`MAX_STEPS`].
+    pub fn validate(&self) -> Result<(), Error> {
+        for (name, v, max) in [
+            ("rollouts", self.rollouts, MAX_ROLLOUTS),
+            ("steps", self.steps, MAX_STEPS),
+        ] {
+            if v == 0 || v > max {
+                return Err(Error::invalid(
+                    "rollout config",
+                    format!("{name} = {v} is outside 1..={max}"),
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for RolloutConfig {
@@ -111,6 +133,7 @@ pub fn run_with_progress(
     cfg: &RolloutConfig,
     done: &(dyn Fn() + Sync),
 ) -> Result<Rollouts, Error> {
+    cfg.validate()?;
     if scenario.current_index >= scenario.num_steps() {
         return Err(Error::invalid(
             format!("scenario {}", scenario.id),
@@ -263,5 +286,11 @@ mod tests {
         assert!(e.contains("returned 3 poses for 2 agents"), "{e}");
         let e = run(&Broken(false), &sc, &cfg).unwrap_err().to_string();
         assert!(e.contains("non-finite pose for object 100"), "{e}");
+        let huge = RolloutConfig {
+            rollouts: 100_000_000,
+            ..cfg
+        };
+        let e = run(&Broken(false), &sc, &huge).unwrap_err().to_string();
+        assert!(e.contains("rollouts = 100000000 is outside 1..=1024"), "{e}");
     }
 }

@@ -8,7 +8,8 @@
 //! * `*.tfrecord` (or `.tfrecord.gz`): a TFRecord with one `ScenarioRollouts` per record, for
 //!   many scenarios and for our own evaluation; no metadata.
 //!
-//! Files are written under a temporary name and renamed by [`SubmissionWriter::finish`].
+//! Files are written under a temporary name and renamed by [`SubmissionWriter::finish`]; a
+//! writer dropped without a successful `finish` (any error path) removes its temporaries.
 
 use crate::error::Error;
 use crate::io::RecordWriter;
@@ -57,8 +58,19 @@ enum Sink {
 /// Writes scenario rollouts one at a time; see the module docs for the formats.
 pub struct SubmissionWriter {
     path: PathBuf,
-    sink: Sink,
+    sink: Option<Sink>,
     scenarios: usize,
+    /// Temporary files made so far (removed on drop unless renamed).
+    temps: Vec<PathBuf>,
+}
+
+impl Drop for SubmissionWriter {
+    fn drop(&mut self) {
+        self.sink = None; // close the files first
+        for t in &self.temps {
+            let _ = std::fs::remove_file(t);
+        }
+    }
 }
 
 const DEFAULT_SHARD_BYTES: u64 = 1_500_000_000;
@@ -75,6 +87,7 @@ impl SubmissionWriter {
         meta: &SubmissionMeta,
         shard_bytes: u64,
     ) -> Result<Self, Error> {
+        let mut temps = Vec::new();
         let sink = match SubmissionFormat::from_path(path)? {
             SubmissionFormat::Binproto => Sink::Binproto {
                 meta: pb::SimAgentsChallengeSubmission::from(&Submission {
@@ -89,6 +102,7 @@ impl SubmissionWriter {
             SubmissionFormat::TfRecord => {
                 let tmp = temp_path(path, 0);
                 let file = BufWriter::new(File::create(&tmp).map_err(|e| Error::io(&tmp, e))?);
+                temps.push(tmp.clone());
                 let w: Box<dyn Write> = if path.extension().is_some_and(|e| e == "gz") {
                     Box::new(flate2::write::GzEncoder::new(
                         file,
@@ -102,15 +116,22 @@ impl SubmissionWriter {
         };
         Ok(SubmissionWriter {
             path: path.to_path_buf(),
-            sink,
+            sink: Some(sink),
             scenarios: 0,
+            temps,
         })
     }
 
     /// Appends one scenario's rollouts.
     pub fn push(&mut self, rollouts: &ScenarioRollouts) -> Result<(), Error> {
         let bytes = pb::ScenarioRollouts::from(rollouts).encode_to_vec();
-        match &mut self.sink {
+        let Some(sink) = self.sink.as_mut() else {
+            return Err(Error::invalid(
+                self.path.display().to_string(),
+                "writer already finished",
+            ));
+        };
+        match sink {
             Sink::TfRecord(w, tmp) => w.write_record(&bytes).map_err(|e| Error::io(&*tmp, e))?,
             Sink::Binproto {
                 meta,
@@ -135,6 +156,7 @@ impl SubmissionWriter {
                 if current.is_none() {
                     let tmp = temp_path(&self.path, shards.len());
                     let f = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+                    self.temps.push(tmp.clone());
                     shards.push(tmp);
                     *current = Some((BufWriter::new(f), 0));
                 }
@@ -154,14 +176,23 @@ impl SubmissionWriter {
     }
 
     /// Flushes, renames into place and returns the files written.
-    pub fn finish(self) -> Result<Vec<PathBuf>, Error> {
-        match self.sink {
+    pub fn finish(mut self) -> Result<Vec<PathBuf>, Error> {
+        let out = self.finish_files()?;
+        self.temps.clear();
+        Ok(out)
+    }
+
+    fn finish_files(&mut self) -> Result<Vec<PathBuf>, Error> {
+        let Some(sink) = self.sink.take() else {
+            return Ok(vec![]);
+        };
+        match sink {
             Sink::TfRecord(w, tmp) => {
                 let mut inner = w.finish().map_err(|e| Error::io(&tmp, e))?;
                 inner.flush().map_err(|e| Error::io(&tmp, e))?;
                 drop(inner);
                 std::fs::rename(&tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
-                Ok(vec![self.path])
+                Ok(vec![self.path.clone()])
             }
             Sink::Binproto {
                 meta,
@@ -173,6 +204,7 @@ impl SubmissionWriter {
                     // No scenarios: still a valid (empty) submission with metadata.
                     let tmp = temp_path(&self.path, 0);
                     File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+                    self.temps.push(tmp.clone());
                     shards.push(tmp.clone());
                     current = Some((
                         BufWriter::new(
@@ -320,6 +352,20 @@ mod tests {
         w.finish().unwrap();
         assert_eq!(read_rollouts_tfrecord(&tf).unwrap(), vec![rollouts("x")]);
         assert!(SubmissionWriter::create(&d.join("sub.json"), &meta).is_err());
+        std::fs::remove_dir_all(d).ok();
+    }
+
+    #[test]
+    fn a_writer_dropped_on_an_error_path_leaves_no_temporaries() {
+        let d = tmp_dir("drop");
+        let meta = SubmissionMeta::for_method("cv", 0);
+        for name in ["sub.binproto", "sub.tfrecord"] {
+            let mut w = SubmissionWriter::create(&d.join(name), &meta).unwrap();
+            w.push(&rollouts("a")).unwrap();
+            drop(w); // e.g. `?` on a read error after some scenarios
+        }
+        let left: Vec<_> = std::fs::read_dir(&d).unwrap().flatten().map(|e| e.path()).collect();
+        assert!(left.is_empty(), "{left:?}");
         std::fs::remove_dir_all(d).ok();
     }
 }

@@ -68,6 +68,9 @@ impl Default for IdmParams {
     }
 }
 
+/// Shortest internal step (`stepping`) accepted: 100 sub-steps per 0.1 s step.
+pub const MIN_STEPPING: f64 = 1e-3;
+
 impl IdmParams {
     /// Checks every parameter is finite and in its physical range.
     pub fn validate(&self) -> Result<()> {
@@ -90,6 +93,17 @@ impl IdmParams {
                     format!("{name} = {value} is out of range (must be finite and positive)"),
                 ));
             }
+        }
+        if self.stepping < MIN_STEPPING {
+            return Err(Error::invalid(
+                "IDM parameters",
+                format!(
+                    "stepping = {} s is below the limit of {MIN_STEPPING} s (each 0.1 s step \
+                     would take {:.0} internal steps)",
+                    self.stepping,
+                    (0.1 / self.stepping).min(1e300)
+                ),
+            ));
         }
         Ok(())
     }
@@ -279,6 +293,9 @@ mod tests {
         let bad = IdmParams { a: -1.0, ..p };
         assert!(bad.validate().is_err());
         assert!(IdmParams { s0: f64::NAN, ..p }.validate().is_err());
+        // 1e-9 s would be 1e8 internal steps per step: a hang, refused naming value and limit
+        let e = IdmParams { stepping: 1e-9, ..p }.validate().unwrap_err().to_string();
+        assert!(e.contains("1e-9") && e.contains("limit of 0.001"), "{e}");
         assert_eq!(p.desired_speed(Some(20.0)), 20.0);
         assert_eq!(p.desired_speed(None), 28.0);
     }
