@@ -187,6 +187,19 @@ fn a_payload_that_is_not_a_scenario_is_a_decode_error_naming_the_record() {
 }
 
 #[test]
+fn a_track_with_fewer_states_than_timestamps_is_rejected() {
+    let Some(path) = fixture(SCENARIO) else {
+        return;
+    };
+    let s = io::read_scenarios(&path).unwrap().remove(0);
+    let mut p = proto::Scenario::from(&s);
+    p.tracks[3].states.truncate(5);
+    let bytes = io::tfrecord::encode_records([p.encode_to_vec().as_slice()]);
+    let err = first_error(&bytes).expect("rejected").to_string();
+    assert!(err.contains("has 5 states for 91 timestamps"), "{err}");
+}
+
+#[test]
 fn gzip_files_and_bytes_are_read_transparently() {
     let Some(path) = fixture(SCENARIO) else {
         return;

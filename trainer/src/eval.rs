@@ -112,14 +112,14 @@ pub fn run(args: Args) -> Result<()> {
         ValidationMode::Lenient
     };
     let (mut scores, mut scores_fw, mut failed) = (vec![], vec![], vec![]);
-    let mut unmatched_scenarios = 0;
+    let mut unmatched_ids: Vec<String> = vec![];
     let mut odd_counts = 0;
     for file in &files {
         let (reader, _) = io::open_scenarios(file)?;
         for scenario in reader {
             let scenario = scenario.with_context(|| format!("reading {}", file.display()))?;
             let Some(r) = rollouts.remove(&scenario.id) else {
-                unmatched_scenarios += 1;
+                unmatched_ids.push(scenario.id.clone());
                 continue;
             };
             if r.joint_scenes.len() != metrics::validate::CHALLENGE_ROLLOUTS {
@@ -146,6 +146,8 @@ pub fn run(args: Args) -> Result<()> {
     bar.finish_and_clear();
     let mut unmatched_rollouts: Vec<String> = rollouts.into_keys().collect();
     unmatched_rollouts.sort();
+    let unmatched_scenarios = unmatched_ids.len();
+    let mismatch = unmatched_note(&unmatched_ids, &unmatched_rollouts);
     if odd_counts > 0 && !args.json {
         eprintln!(
             "note: {odd_counts} scenario(s) have a rollout count other than 32; the numbers are not comparable with the challenge's (use --strict to refuse them)"
@@ -171,8 +173,12 @@ pub fn run(args: Args) -> Result<()> {
         eprintln!("error: scenario {}: {}", f.scenario_id, f.error);
     }
     if report.main.num_scenarios == 0 {
+        bail!("no scenario was scored: no scenario_id of the submission was found among the scenarios ({mismatch})");
+    }
+    if args.strict && !mismatch.is_empty() {
         bail!(
-            "no scenario was scored (no scenario_id of the submission was found among the scenarios)"
+            "--strict: the submission must cover exactly the given scenarios ({} scored; {mismatch})",
+            report.main.num_scenarios
         );
     }
     if !report.failed.is_empty() {
@@ -182,6 +188,33 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Both sides of an id mismatch, a few ids each; empty when every id matched.
+fn unmatched_note(scenarios: &[String], rollouts: &[String]) -> String {
+    let few = |v: &[String]| {
+        let mut s = v.iter().take(3).cloned().collect::<Vec<_>>().join(", ");
+        if v.len() > 3 {
+            s.push_str(&format!(" and {} more", v.len() - 3));
+        }
+        s
+    };
+    let mut parts = vec![];
+    if !scenarios.is_empty() {
+        parts.push(format!(
+            "{} scenario(s) without rollouts: {}",
+            scenarios.len(),
+            few(scenarios)
+        ));
+    }
+    if !rollouts.is_empty() {
+        parts.push(format!(
+            "{} rollout set(s) without a scenario: {}",
+            rollouts.len(),
+            few(rollouts)
+        ));
+    }
+    parts.join("; ")
 }
 
 fn print_tables(r: &Report, config: &MetricsConfig) {

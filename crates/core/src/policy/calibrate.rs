@@ -51,11 +51,12 @@ impl FollowingPair {
             ));
         }
         if all.iter().any(|v| v.iter().any(|x| !x.is_finite()))
-            || !(self.dt > 0.0 && self.leader_length.is_finite())
+            || !(self.dt > 0.0 && self.dt.is_finite())
+            || !(self.leader_length > 0.0 && self.leader_length.is_finite())
         {
             return Err(Error::invalid(
                 format!("following pair {}", self.name),
-                "non-finite value or non-positive step",
+                "non-finite value, non-positive step or non-positive leader length",
             ));
         }
         Ok(())
@@ -225,6 +226,26 @@ impl CostFunction for Problem<'_> {
     }
 }
 
+/// Fewest samples (all pairs together) a fit of five parameters accepts: 10 s at 10 Hz.
+pub const MIN_FIT_SAMPLES: usize = 100;
+
+/// Vehicle lengths accepted, m.
+pub const VEHICLE_LENGTH_M: std::ops::RangeInclusive<f64> = 1.0..=30.0;
+
+fn check_length(l: f64) -> Result<()> {
+    if !VEHICLE_LENGTH_M.contains(&l) {
+        return Err(Error::invalid(
+            "vehicle length",
+            format!(
+                "{l} m is outside {}..={} m",
+                VEHICLE_LENGTH_M.start(),
+                VEHICLE_LENGTH_M.end()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Fits v0, T, s0, a, b to the pairs by Nelder–Mead on the spacing RMSE.
 pub fn fit(pairs: &[FollowingPair], cfg: &FitConfig) -> Result<FitReport> {
     if pairs.is_empty() {
@@ -235,6 +256,17 @@ pub fn fit(pairs: &[FollowingPair], cfg: &FitConfig) -> Result<FitReport> {
     }
     for p in pairs {
         p.check()?;
+    }
+    let samples: usize = pairs.iter().map(FollowingPair::len).sum();
+    if samples < MIN_FIT_SAMPLES {
+        return Err(Error::invalid(
+            "calibration data",
+            format!(
+                "{samples} samples in {} pairs; a fit of 5 parameters needs at least \
+                 {MIN_FIT_SAMPLES}",
+                pairs.len()
+            ),
+        ));
     }
     cfg.initial.validate()?;
     let i = &cfg.initial;
@@ -287,6 +319,7 @@ pub fn fit(pairs: &[FollowingPair], cfg: &FitConfig) -> Result<FitReport> {
 /// speed m/s, acceleration, front-to-front spacing m`). In a platoon, order k follows k + 1; a
 /// pair ends where the spacing drops to zero (the leader left). Vehicle length is not in the file.
 pub fn pairs_from_ngsim_csv(path: &Path, vehicle_length: f64) -> Result<Vec<FollowingPair>> {
+    check_length(vehicle_length)?;
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let bad = |line: usize, why: String| Error::invalid(format!("{}:{line}", path.display()), why);
     let mut lines = text.lines().enumerate();
@@ -296,9 +329,13 @@ pub fn pairs_from_ngsim_csv(path: &Path, vehicle_length: f64) -> Result<Vec<Foll
         .unwrap_or_default();
     let col = |name: &str| {
         header.iter().position(|h| *h == name).ok_or_else(|| {
+            let shown: String = header.join(",").chars().take(120).collect();
             bad(
                 1,
-                format!("missing column {name:?} (header: {})", header.join(",")),
+                format!(
+                    "not an NGSIM platoon CSV: missing column {name:?} (header, first 120 \
+                     characters: {shown:?})"
+                ),
             )
         })
     };
@@ -543,20 +580,25 @@ mod tests {
         assert!(fit(&[p], &FitConfig::default()).is_err());
         let missing = std::env::temp_dir().join("stopgo-no-such.csv");
         assert!(pairs_from_ngsim_csv(&missing, 4.5).is_err());
+        // a negative length, a 5-sample pair, a large non-CSV file: short typed errors
+        let e = pairs_from_ngsim_csv(&missing, -4.5).unwrap_err().to_string();
+        assert!(e.contains("-4.5 m is outside"), "{e}");
+        let p = synthetic_pair("x", &IdmParams::default(), 0.1, &[10.0; 5], 20.0, 10.0);
+        let e = fit(&[p], &FitConfig::default()).unwrap_err().to_string();
+        assert!(e.contains("5 samples in 1 pairs") && e.contains("100"), "{e}");
+        let junk = std::env::temp_dir().join(format!("stopgo-junk-{}.csv", std::process::id()));
+        std::fs::write(&junk, "x".repeat(300_000)).unwrap();
+        let e = pairs_from_ngsim_csv(&junk, 4.5).unwrap_err().to_string();
+        assert!(e.contains("not an NGSIM platoon CSV") && e.len() < 400, "{e}");
+        std::fs::remove_file(&junk).ok();
     }
 
     #[test]
     fn ngsim_platoons_give_consistent_pairs() {
-        let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data/ngsim/ngsim_platoons_speed_acc_spacing.csv");
-        if !path.exists() {
-            assert!(
-                std::env::var("CI").map_or(true, |v| v != "true"),
-                "fixture missing in CI"
-            );
-            eprintln!("notice: {} missing, skipping", path.display());
+        let Some(path) = crate::fixture::fixture("ngsim/ngsim_platoons_speed_acc_spacing.csv")
+        else {
             return;
-        }
+        };
         let pairs = pairs_from_ngsim_csv(&path, 4.5).unwrap();
         assert_eq!(pairs.len(), 16, "4 lanes × 4 pairs");
         // The leader's replayed front matches its own integrated speed to within a metre:

@@ -269,6 +269,17 @@ impl TryFrom<pb::Scenario> for Scenario {
                     format!("unknown object type {ty}"),
                 )
             })?;
+            if t.states.len() != p.timestamps_seconds.len() {
+                return Err(Error::invalid(
+                    what(&format!("track {}", t.id())),
+                    format!(
+                        "has {} states for {} timestamps (one state per timestamp, as the \
+                         official reader requires)",
+                        t.states.len(),
+                        p.timestamps_seconds.len()
+                    ),
+                ));
+            }
             tracks.push(Track {
                 id: t.id(),
                 object_type,
