@@ -35,9 +35,23 @@ try {
   const page = await browser.newPage({ viewport: { width: 1400, height: 1100 } });
   const errors = [];
   page.on("pageerror", (e) => errors.push(String(e)));
+  // uncaught errors inside the worker reach only its Worker object: record them there
+  await page.addInitScript(() => {
+    const W = window.Worker;
+    window.__workerErrors = [];
+    window.Worker = class extends W {
+      constructor(...a) {
+        super(...a);
+        this.addEventListener("error", (e) => window.__workerErrors.push(e.message || "error event"));
+        this.addEventListener("messageerror", () => window.__workerErrors.push("messageerror"));
+      }
+    };
+  });
+  const workerErrors = async () => errors.push(...(await page.evaluate(() => window.__workerErrors)).map((m) => `worker: ${m}`));
   await page.goto(url);
   await page.waitForFunction(() => document.getElementById("status").textContent.startsWith("ready"), null, { timeout: 60000 });
-  check("page loads the wasm module", true);
+  const readyText = await page.locator("#status").textContent();
+  check("page loads the wasm module", readyText.startsWith("ready") && errors.length === 0, `(${readyText}${errors.length ? `; ${errors.join("; ")}` : ""})`);
 
   await page.click("#sample");
   await page.waitForFunction(() => document.querySelectorAll("#list tbody tr").length > 0, null, { timeout: 60000 });
@@ -100,7 +114,8 @@ try {
   const after = await page.locator("#list tbody tr").count();
   check("corrupt file shows an error", /corrupt\.tfrecord: record #\d+/.test(msg) && msg.includes("checksum"), `(${msg.slice(0, 120)})`);
   check("previous scene stays loaded", after === before, `(${before} → ${after})`);
-  check("no uncaught page errors", errors.length === 0, errors.join("; "));
+  await workerErrors();
+  check("no uncaught page or worker errors", errors.length === 0, errors.join("; "));
 
   // The same SMART rollout on burn-ndarray (?backend=ndarray), the design card's backend.
   await page.goto(url + "?backend=ndarray");
@@ -111,6 +126,8 @@ try {
   const nd = await runOne("smart");
   const status = await page.locator("#status").textContent();
   check("SMART runs on burn-ndarray with ?backend=ndarray", nd.err === "" && nd.row[0] === "smart" && Number(nd.row[2]) > 0 && /ndarray/.test(status), `(${nd.err || `realism ${nd.row[2]}, ${nd.row[7]} ms; ${status}`})`);
+  await workerErrors();
+  check("no uncaught page or worker errors after the ndarray reload", errors.length === 0, errors.join("; "));
   const timing = JSON.stringify({
     idm_32_rollouts_ms: ms, vehicles: counts[busiest], smart_1_rollout_ms: Number(smart.row[7]), smart_ndarray_1_rollout_ms: Number(nd.row[7]), idm_1_rollout_ms: Number(idm1.row[7]),
     ...download, total_download_gz: Object.values(download).reduce((a, b) => a + b, 0),

@@ -169,16 +169,36 @@ fn fewer_rollouts_still_score() {
     let Some((scenario, mut rollouts)) = load() else {
         return;
     };
-    rollouts.joint_scenes.truncate(1);
+    let cfg = MetricsConfig::challenge_2025();
+    rollouts.joint_scenes.truncate(8);
     assert!(metrics::validate_rollouts(&scenario, &rollouts).is_err());
-    let m = metrics::score_scenario(&scenario, &rollouts, &MetricsConfig::challenge_2025())
-        .expect("one rollout scores");
-    // Rollout 0 has the official minADE row? Its ADE equals its own minADE.
-    assert_eq!(
-        m.average_displacement_error,
-        m.min_average_displacement_error
+    let eight = metrics::score_scenario(&scenario, &rollouts, &cfg).expect("8 rollouts score");
+    // Each rollout scored alone: minADE of the eight is the least single ADE, their ADE the
+    // mean of the single ones (each rollout has the same number of valid object-steps).
+    let single: Vec<f32> = (0..8)
+        .map(|k| {
+            let one = stopgo_core::ScenarioRollouts {
+                scenario_id: rollouts.scenario_id.clone(),
+                joint_scenes: vec![rollouts.joint_scenes[k].clone()],
+            };
+            let m = metrics::score_scenario(&scenario, &one, &cfg).expect("one rollout scores");
+            assert!(m.metametric > 0.0 && m.metametric < 1.0, "{m:?}");
+            m.average_displacement_error
+        })
+        .collect();
+    let least = single.iter().copied().fold(f32::INFINITY, f32::min);
+    let mean = single.iter().sum::<f32>() / 8.0;
+    assert!(
+        (eight.min_average_displacement_error - least).abs() < 1e-5,
+        "minADE {} vs least single ADE {least} ({single:?})",
+        eight.min_average_displacement_error
     );
-    assert!(m.metametric > 0.0 && m.metametric < 1.0, "{m:?}");
+    assert!(
+        (eight.average_displacement_error - mean).abs() < 1e-4,
+        "ADE {} vs mean single ADE {mean}",
+        eight.average_displacement_error
+    );
+    assert!(single.iter().any(|a| (a - least).abs() > 1e-3), "{single:?}");
 }
 
 #[test]

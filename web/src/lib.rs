@@ -1,6 +1,7 @@
 //! The browser side of stopgo: a thin wasm-bindgen surface over `stopgo-core`.
 //! All computation happens in the page; JavaScript (`web/app.js`) only wires DOM events.
 
+pub mod panic_hook;
 pub mod render;
 pub mod scene;
 pub mod sim;
@@ -65,6 +66,9 @@ impl ScenarioSummary {
 
 /// Largest scenario file the page accepts, bytes.
 pub const MAX_FILE_BYTES: usize = 512 << 20;
+/// Most bytes a (gzip) file may inflate to, and the largest record accepted.
+pub const MAX_DECOMPRESSED_BYTES: u64 = 1 << 30;
+pub const MAX_RECORD_BYTES: u64 = 256 << 20;
 
 /// Decodes a TFRecord file's bytes (plain or gzip) into scenarios; any bad record fails the
 /// whole file with a message naming the file, record and offset.
@@ -76,8 +80,13 @@ pub fn decode_file(name: &str, bytes: &[u8]) -> Result<Vec<Scenario>, String> {
             MAX_FILE_BYTES >> 20
         ));
     }
-    let scenarios = stopgo_core::io::scenarios_from_bytes(name, bytes)
-        .collect::<Result<Vec<_>, _>>()
+    let scenarios = stopgo_core::io::scenarios_from_bytes_capped(
+        name,
+        bytes,
+        MAX_DECOMPRESSED_BYTES,
+        MAX_RECORD_BYTES,
+    )
+    .collect::<Result<Vec<_>, _>>()
         .map_err(|e| e.to_string())?;
     if scenarios.is_empty() {
         return Err(format!(
@@ -135,6 +144,7 @@ impl Explorer {
     /// An empty explorer drawing into the canvas with id `canvas_id`.
     #[wasm_bindgen(constructor)]
     pub fn new(canvas_id: &str) -> Explorer {
+        panic_hook::install();
         Explorer {
             scenarios: vec![],
             selected: 0,
@@ -376,6 +386,7 @@ impl SimRun {
         idm_json: &str,
         brake_json: &str,
     ) -> Result<SimRun, JsError> {
+        panic_hook::install();
         let scenario = Scenario::decode(scenario).map_err(|e| JsError::new(&e.to_string()))?;
         let brake = if brake_json.trim().is_empty() {
             None
@@ -422,6 +433,7 @@ pub fn load_smart(
     model: &[u8],
     backend: &str,
 ) -> Result<String, JsError> {
+    panic_hook::install();
     smart::load(config_json, vocab_json, model, backend).map_err(|e| JsError::new(&e))
 }
 

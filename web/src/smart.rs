@@ -144,8 +144,10 @@ mod tests {
     }
 
     /// Native logits of the bundled model on the first sample scenario equal the committed
-    /// fixture that the wasm test compares against (`STOPGO_BLESS=1` rewrites it after a new
-    /// export), on every CPU backend of this build.
+    /// fixture that the wasm test compares against, on every CPU backend of this build. The
+    /// fixture is a regression check recorded from this code's output (it catches drift between
+    /// backends, builds and the wasm target, not a wrong model); `STOPGO_BLESS=1` rewrites it
+    /// after a new export and returns without comparing.
     #[test]
     fn bundled_model_logits_match_the_parity_fixture() {
         let dir = web_dir().join("assets/smart");
@@ -155,6 +157,7 @@ mod tests {
             .expect("sample");
         let sc = &scenarios[0];
         let mut first: Option<Vec<f32>> = None;
+        assert!(!Backend::available().is_empty(), "no CPU backend compiled");
         for b in Backend::available() {
             if b == Backend::Wgpu {
                 continue;
@@ -163,9 +166,15 @@ mod tests {
             let bundle = Bundle::load(&dir, &device).expect("bundle");
             let logits = bundle.scenario_logits(sc, &device);
             assert!(logits.len() > 1000 && logits.iter().all(|v| v.is_finite()));
-            if std::env::var_os("STOPGO_BLESS").is_some() && first.is_none() {
+            if std::env::var_os("STOPGO_BLESS").is_some() {
                 let f = LogitsFixture::of(&model, &sc.id, &logits);
                 std::fs::write(&fixture_path, serde_json::to_string(&f).unwrap()).unwrap();
+                eprintln!(
+                    "blessed {} from {}; not compared",
+                    fixture_path.display(),
+                    b.name()
+                );
+                return;
             }
             let f: LogitsFixture =
                 serde_json::from_str(&std::fs::read_to_string(&fixture_path).expect("fixture"))

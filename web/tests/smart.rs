@@ -32,6 +32,7 @@ fn smart_logits_in_wasm_equal_native_ones() {
         .iter()
         .find(|s| s.id == fixture.scenario_id)
         .expect("fixture scenario in the sample");
+    assert!(!Backend::available().is_empty(), "no CPU backend compiled");
     for b in Backend::available() {
         let info = smart::load(CONFIG, VOCAB, MODEL, b.name()).expect("model loads");
         assert!(info.contains(b.name()), "{info}");
@@ -54,6 +55,7 @@ fn smart_logits_in_wasm_equal_native_ones() {
 fn smart_rollout_of_32_vehicles_runs_and_is_timed() {
     let scenario = stopgo_model::testdata::freeway(1000, 4, 8);
     assert_eq!(scenario.sim_agent_indices().len(), 32);
+    assert!(!Backend::available().is_empty(), "no CPU backend compiled");
     for b in Backend::available() {
         smart::load(CONFIG, VOCAB, MODEL, b.name()).expect("model loads");
         let policy = smart::policy(Default::default()).expect("policy");

@@ -463,6 +463,9 @@ pub fn aggregate(scenarios: &[ScenarioMetrics], config: &MetricsConfig) -> Datas
 
 /// Scores of [`demo::scenario`] with 1 and 32 [`demo::rollouts`] under the 2025 config, as
 /// computed natively (x86-64); the browser test in `web/tests/metrics.rs` checks the same values.
+/// A regression check, not a reference: recorded from this code's own output, so it catches
+/// changes (and native/wasm drift), not errors present when it was recorded; correctness
+/// against the official metrics is `tests/tests/wosac_parity.rs`.
 pub const DEMO_EXPECTED: [(usize, [f32; 16]); 2] = [
     (
         1,
