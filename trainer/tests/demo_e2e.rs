@@ -88,6 +88,44 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
     assert_eq!(sub.scenario_rollouts[0].joint_scenes.len(), 4);
     let params = parse_json(&out.join("idm_params.json"));
     assert!(params["v0"].as_f64().unwrap() > 0.0, "{params}");
+    // The table's IDM row is what `stopgo eval` computes from the written submission (the
+    // test shards hold more scenarios than were rolled out: those are skipped).
+    let tests: Vec<_> = std::fs::read_dir(out.join("data"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("test"))
+        .collect();
+    assert!(!tests.is_empty());
+    let eval = stopgo()
+        .args(["eval", "--json", "--quiet", "--scenarios"])
+        .args(&tests)
+        .arg("--submission")
+        .arg(out.join("submissions/idm.binproto"))
+        .output()
+        .expect("runs stopgo eval");
+    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+    let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let (t, e) = (
+        &table["IDM"]["challenge_2025"]["bucketed_metrics"],
+        &scored["bucketed_metrics"],
+    );
+    for k in ["realism_meta_metric", "kinematic_metrics", "min_ade"] {
+        let (a, b) = (t[k].as_f64().unwrap(), e[k].as_f64().unwrap());
+        assert!((a - b).abs() < 1e-5, "{k}: table {a}, eval {b}");
+    }
+    assert_eq!(
+        scored["num_scenarios"].as_u64(),
+        table["IDM"]["challenge_2025"]["num_scenarios"].as_u64()
+    );
+    // the report says which data the IDM fit used
+    let with_ngsim = std::env::var("STOPGO_DEMO_TEST_ARGS").is_ok_and(|a| a.contains("--ngsim"));
+    let fit_line = if with_ngsim {
+        "IDM fit: training split plus NGSIM"
+    } else {
+        "IDM fit: training split only"
+    };
+    assert!(report.contains(fit_line), "{report}");
 
     // Web assets: sample scenarios that decode, IDM parameters.
     let sample = stopgo_core::io::read_scenarios(&web.join("sample.tfrecord")).unwrap();

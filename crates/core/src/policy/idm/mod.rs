@@ -98,7 +98,7 @@ impl IdmParams {
             return Err(Error::invalid(
                 "IDM parameters",
                 format!(
-                    "stepping = {} s is below the limit of {MIN_STEPPING} s (each 0.1 s step \
+                    "stepping = {:e} s is below the limit of {MIN_STEPPING} s (each 0.1 s step \
                      would take {:.0} internal steps)",
                     self.stepping,
                     (0.1 / self.stepping).min(1e300)
