@@ -915,6 +915,7 @@ mod tests {
             seed: 1,
             web_assets: "w".into(),
             baselines_only: false,
+            ngsim: None,
             quiet: true,
         };
         let p1 = Plan::new(&a).unwrap();
