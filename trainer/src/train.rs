@@ -45,7 +45,7 @@ pub struct Args {
     #[arg(long, default_value_t = 8)]
     pub batch_size: usize,
     /// Peak learning rate (default 5e-4); given with --resume it replaces the saved one.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub lr: Option<f64>,
     #[arg(long, default_value_t = 817)]
     pub seed: u64,
