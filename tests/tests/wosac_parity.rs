@@ -198,7 +198,10 @@ fn fewer_rollouts_still_score() {
         "ADE {} vs mean single ADE {mean}",
         eight.average_displacement_error
     );
-    assert!(single.iter().any(|a| (a - least).abs() > 1e-3), "{single:?}");
+    assert!(
+        single.iter().any(|a| (a - least).abs() > 1e-3),
+        "{single:?}"
+    );
 }
 
 #[test]

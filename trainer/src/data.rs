@@ -227,7 +227,8 @@ fn replace_dataset(
     };
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     for f in old {
-        std::fs::remove_file(f).with_context(|| format!("--overwrite: removing {}", f.display()))?;
+        std::fs::remove_file(f)
+            .with_context(|| format!("--overwrite: removing {}", f.display()))?;
     }
     let mut moved = Vec::with_capacity(written.len());
     for f in written {

@@ -173,7 +173,9 @@ pub fn run(args: Args) -> Result<()> {
         eprintln!("error: scenario {}: {}", f.scenario_id, f.error);
     }
     if report.main.num_scenarios == 0 {
-        bail!("no scenario was scored: no scenario_id of the submission was found among the scenarios ({mismatch})");
+        bail!(
+            "no scenario was scored: no scenario_id of the submission was found among the scenarios ({mismatch})"
+        );
     }
     if args.strict && !mismatch.is_empty() {
         bail!(

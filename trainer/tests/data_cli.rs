@@ -84,7 +84,13 @@ fn import_inspect_and_stats() {
     };
     let before = listing();
     let summary_before = std::fs::read(out.join("summary.json")).unwrap();
-    let (ok, _, stderr) = stopgo(&["data", "import-i24", json.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let (ok, _, stderr) = stopgo(&[
+        "data",
+        "import-i24",
+        json.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(!ok);
     assert!(
         stderr.contains(out.to_str().unwrap()) && stderr.contains("--overwrite"),
@@ -94,10 +100,7 @@ fn import_inspect_and_stats() {
     std::fs::write(&bad, "{\"not\": \"an array\"}").unwrap();
     let skipped = dir.join("skipped.json");
     std::fs::write(&skipped, r#"[{"timestamp": [1, 2]}, {"timestamp": [0, 1e6], "x_position": [0, 9], "y_position": [1, 1], "direction": 1}]"#).unwrap();
-    for (file, want) in [
-        (&bad, "line 1"),
-        (&skipped, "none of its 2 trajectories"),
-    ] {
+    for (file, want) in [(&bad, "line 1"), (&skipped, "none of its 2 trajectories")] {
         let (ok, _, stderr) = stopgo(&[
             "data",
             "import-i24",
@@ -110,9 +113,23 @@ fn import_inspect_and_stats() {
         assert!(stderr.contains(want), "{stderr}");
         assert!(!stderr.contains("panicked"), "{stderr}");
         assert_eq!(listing(), before);
-        assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), summary_before);
+        assert_eq!(
+            std::fs::read(out.join("summary.json")).unwrap(),
+            summary_before
+        );
     }
-    assert!(stopgo(&["data", "import-i24", skipped.to_str().unwrap(), "--out", out.to_str().unwrap(), "--overwrite"]).2.contains("more than the limit of 3600 s"));
+    assert!(
+        stopgo(&[
+            "data",
+            "import-i24",
+            skipped.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--overwrite"
+        ])
+        .2
+        .contains("more than the limit of 3600 s")
+    );
     // --overwrite replaces the whole set: no shard of the old one is left beside the new
     let (ok, stdout, stderr) = stopgo(&[
         "data",

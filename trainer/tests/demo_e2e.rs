@@ -104,7 +104,11 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
         .arg(out.join("submissions/idm.binproto"))
         .output()
         .expect("runs stopgo eval");
-    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
     let scored: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
     let (t, e) = (
         &table["IDM"]["challenge_2025"]["bucketed_metrics"],

@@ -276,12 +276,18 @@ fn a_run_folder_is_never_lost() {
     // --resume with another loss or model: an error naming both
     let r = stopgo(&nano_train(d, o, &["--resume", "--loss", "ce"]));
     let e = stderr(&r);
-    assert!(!r.status.success() && e.contains("--loss ce") && e.contains("(ls)"), "{e}");
+    assert!(
+        !r.status.success() && e.contains("--loss ce") && e.contains("(ls)"),
+        "{e}"
+    );
     let r = stopgo(&[
         "train", "--data", d, "--out", o, "--resume", "--config", "tiny", "--quiet",
     ]);
     let e = stderr(&r);
-    assert!(!r.status.success() && e.contains("--config tiny") && e.contains("(nano)"), "{e}");
+    assert!(
+        !r.status.success() && e.contains("--config tiny") && e.contains("(nano)"),
+        "{e}"
+    );
 
     // one flipped byte in the optimizer state: named, not resumed
     let optim = ckpt.join("optim.bpk");
@@ -312,7 +318,11 @@ fn a_run_folder_is_never_lost() {
         e.contains("training diverged") && e.contains("untouched"),
         "{e}"
     );
-    assert_eq!(snapshot(&ckpt), before, "checkpoint changed by a diverged run");
+    assert_eq!(
+        snapshot(&ckpt),
+        before,
+        "checkpoint changed by a diverged run"
+    );
 
     // --overwrite starts afresh
     let r = stopgo(&nano_train(d, o, &["--max-steps", "1", "--overwrite"]));
@@ -334,13 +344,23 @@ fn rollout_cleans_up_and_strict_eval_refuses_partial_submissions() {
         .collect();
     let a = data.join("a.tfrecord");
     stopgo_core::io::write_scenarios(&a, &two).expect("a");
-    std::fs::write(data.join("b.tfrecord"), b"not a tfrecord at all, long enough").expect("b");
+    std::fs::write(
+        data.join("b.tfrecord"),
+        b"not a tfrecord at all, long enough",
+    )
+    .expect("b");
     let subs = root.join("subs");
     std::fs::create_dir_all(&subs).expect("mkdir");
     let sub = subs.join("cv.binproto");
     let s = sub.to_str().expect("utf8");
     let r = stopgo(&[
-        "rollout", "--policy", "cv", "--data", data.to_str().expect("utf8"), "--out", s,
+        "rollout",
+        "--policy",
+        "cv",
+        "--data",
+        data.to_str().expect("utf8"),
+        "--out",
+        s,
         "--quiet",
     ]);
     assert!(!r.status.success(), "{}", stderr(&r));
@@ -349,7 +369,15 @@ fn rollout_cleans_up_and_strict_eval_refuses_partial_submissions() {
 
     let aa = a.to_str().expect("utf8");
     let r = stopgo(&[
-        "rollout", "--policy", "cv", "--data", aa, "--out", s, "--max-scenarios", "1",
+        "rollout",
+        "--policy",
+        "cv",
+        "--data",
+        aa,
+        "--out",
+        s,
+        "--max-scenarios",
+        "1",
         "--quiet",
     ]);
     assert!(r.status.success(), "{}", stderr(&r));
@@ -358,7 +386,10 @@ fn rollout_cleans_up_and_strict_eval_refuses_partial_submissions() {
         v.extend_from_slice(extra);
         stopgo(&v)
     };
-    assert!(eval(&[]).status.success(), "lenient eval scores the covered scenario");
+    assert!(
+        eval(&[]).status.success(),
+        "lenient eval scores the covered scenario"
+    );
     let r = eval(&["--strict"]);
     let e = stderr(&r);
     assert!(!r.status.success(), "{e}");
@@ -367,15 +398,35 @@ fn rollout_cleans_up_and_strict_eval_refuses_partial_submissions() {
         "{e}"
     );
     let r = stopgo(&[
-        "rollout", "--policy", "cv", "--data", aa, "--out", s, "--rollouts", "31", "--quiet",
+        "rollout",
+        "--policy",
+        "cv",
+        "--data",
+        aa,
+        "--out",
+        s,
+        "--rollouts",
+        "31",
+        "--quiet",
     ]);
     assert!(r.status.success(), "{}", stderr(&r));
     let r = eval(&["--strict"]);
     assert!(!r.status.success(), "31 rollouts pass --strict");
     let r = stopgo(&[
-        "rollout", "--policy", "cv", "--data", aa, "--out", s, "--rollouts", "100000000",
+        "rollout",
+        "--policy",
+        "cv",
+        "--data",
+        aa,
+        "--out",
+        s,
+        "--rollouts",
+        "100000000",
     ]);
     let e = stderr(&r);
-    assert!(!r.status.success() && e.contains("--rollouts 100000000 is outside 1..=1024"), "{e}");
+    assert!(
+        !r.status.success() && e.contains("--rollouts 100000000 is outside 1..=1024"),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&root);
 }

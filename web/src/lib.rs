@@ -87,7 +87,7 @@ pub fn decode_file(name: &str, bytes: &[u8]) -> Result<Vec<Scenario>, String> {
         MAX_RECORD_BYTES,
     )
     .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| e.to_string())?;
+    .map_err(|e| e.to_string())?;
     if scenarios.is_empty() {
         return Err(format!(
             "{name}: no scenarios in this file (is it a TFRecord of Waymo Scenario protos?)"

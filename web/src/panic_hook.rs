@@ -37,6 +37,10 @@ mod tests {
         super::install();
         let r = std::panic::catch_unwind(|| panic!("boom {}", 42));
         assert!(r.is_err());
-        assert!(super::last_panic().contains("boom 42"), "{}", super::last_panic());
+        assert!(
+            super::last_panic().contains("boom 42"),
+            "{}",
+            super::last_panic()
+        );
     }
 }

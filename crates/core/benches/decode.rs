@@ -3,8 +3,8 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::path::PathBuf;
 
 fn fixture() -> Option<Vec<u8>> {
-    let p: PathBuf = stopgo_core::fixture::shared_dir()
-        .join("data/womd/motion_data_one_scenario.tfrecord");
+    let p: PathBuf =
+        stopgo_core::fixture::shared_dir().join("data/womd/motion_data_one_scenario.tfrecord");
     std::fs::read(p).ok()
 }
 

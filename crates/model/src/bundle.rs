@@ -248,10 +248,7 @@ pub fn load_model(
 ) -> Result<Smart, BundleError> {
     let fmt = |e: burn::store::RecordError| BundleError::Format {
         path: at.display().to_string(),
-        reason: format!(
-            "cannot load the parameters: {}",
-            one_line(&e.to_string())
-        ),
+        reason: format!("cannot load the parameters: {}", one_line(&e.to_string())),
     };
     let rec = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes))
         .map_err(fmt)?
@@ -444,7 +441,9 @@ mod tests {
         let at = bad.len() - 9;
         bad[at] ^= 0x10;
         std::fs::write(&model, &bad).expect("write");
-        let err = Bundle::load(&dir, &device).expect_err("corrupt").to_string();
+        let err = Bundle::load(&dir, &device)
+            .expect_err("corrupt")
+            .to_string();
         assert!(
             err.contains(MODEL_FILE) && err.contains("checksum mismatch"),
             "{err}"
@@ -461,7 +460,9 @@ mod tests {
             .expect("sums")
             .write(&dir)
             .expect("write sums");
-        let err = Bundle::load(&dir, &device).expect_err("num_heads 0").to_string();
+        let err = Bundle::load(&dir, &device)
+            .expect_err("num_heads 0")
+            .to_string();
         assert!(err.contains("num_heads") && err.len() < 200, "{err}");
         v["model"]["num_heads"] = 4.into();
         v["model"]["d_model"] = 7.into();
@@ -470,8 +471,14 @@ mod tests {
             .expect("sums")
             .write(&dir)
             .expect("write sums");
-        let err = Bundle::load(&dir, &device).expect_err("d_model 7").to_string();
-        assert!(err.len() < 500 && !err.contains('\n'), "{} bytes: {err}", err.len());
+        let err = Bundle::load(&dir, &device)
+            .expect_err("d_model 7")
+            .to_string();
+        assert!(
+            err.len() < 500 && !err.contains('\n'),
+            "{} bytes: {err}",
+            err.len()
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -165,7 +165,9 @@ impl SmartConfig {
             ("a2a_neighbours", self.a2a_neighbours, 1024),
         ] {
             if v > max {
-                return Err(format!("model config: {name} {v} exceeds the limit of {max}"));
+                return Err(format!(
+                    "model config: {name} {v} exceeds the limit of {max}"
+                ));
             }
         }
         if !(self.token_tables == 1 || self.token_tables == AGENT_TYPES) {
@@ -195,7 +197,9 @@ impl SmartConfig {
             ("a2a_radius", self.a2a_radius),
         ] {
             if !(r.is_finite() && r > 0.0) {
-                return Err(format!("model config: {name} must be a positive number, got {r}"));
+                return Err(format!(
+                    "model config: {name} must be a positive number, got {r}"
+                ));
             }
         }
         Ok(())
@@ -214,7 +218,10 @@ mod tests {
     #[test]
     fn presets_validate_and_bad_fields_get_one_line() {
         for name in ["paper", "tiny", "nano", "smart-tiny-7m"] {
-            SmartConfig::preset(name).expect("preset").validate().expect(name);
+            SmartConfig::preset(name)
+                .expect("preset")
+                .validate()
+                .expect(name);
         }
         let bad = |f: fn(&mut SmartConfig)| {
             let mut c = SmartConfig::nano();

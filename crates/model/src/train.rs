@@ -63,16 +63,28 @@ impl TrainConfig {
     /// One line naming the first setting that cannot train.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(format!("learning rate must be a positive number, got {}", self.lr));
+            return Err(format!(
+                "learning rate must be a positive number, got {}",
+                self.lr
+            ));
         }
         if !(self.min_lr_ratio.is_finite() && (0.0..=1.0).contains(&self.min_lr_ratio)) {
-            return Err(format!("min_lr_ratio must be in [0, 1], got {}", self.min_lr_ratio));
+            return Err(format!(
+                "min_lr_ratio must be in [0, 1], got {}",
+                self.min_lr_ratio
+            ));
         }
         if !(self.grad_clip.is_finite() && self.grad_clip > 0.0) {
-            return Err(format!("grad_clip must be positive, got {}", self.grad_clip));
+            return Err(format!(
+                "grad_clip must be positive, got {}",
+                self.grad_clip
+            ));
         }
         if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
-            return Err(format!("weight_decay must be non-negative, got {}", self.weight_decay));
+            return Err(format!(
+                "weight_decay must be non-negative, got {}",
+                self.weight_decay
+            ));
         }
         if self.batch_size == 0 {
             return Err("batch size must be at least 1".into());
@@ -452,7 +464,8 @@ impl Trainer {
             };
             let optim = self.optim.into_bytes().map_err(|e| fmt(e.to_string()))?;
             write_atomic(&tmp.join(OPTIM_FILE), &optim)?;
-            let state = serde_json::to_string_pretty(&self.state).map_err(|e| fmt(e.to_string()))?;
+            let state =
+                serde_json::to_string_pretty(&self.state).map_err(|e| fmt(e.to_string()))?;
             write_atomic(&tmp.join(STATE_FILE), state.as_bytes())?;
             let tc = serde_json::to_string_pretty(&self.cfg).map_err(|e| fmt(e.to_string()))?;
             write_atomic(&tmp.join(TRAIN_CONFIG_FILE), tc.as_bytes())?;

@@ -584,8 +584,13 @@ fn convert(
         ));
     }
     for (name, d) in ["length", "width", "height"].iter().zip(&dims) {
-        if let Some(v) = d.as_ref().and_then(|d| keep.iter().map(|&i| d[i]).find(|v| *v > MAX_SIZE_FT)) {
-            return Err(format!("{name} {v:e} ft exceeds the limit of {MAX_SIZE_FT} ft"));
+        if let Some(v) = d
+            .as_ref()
+            .and_then(|d| keep.iter().map(|&i| d[i]).find(|v| *v > MAX_SIZE_FT))
+        {
+            return Err(format!(
+                "{name} {v:e} ft exceeds the limit of {MAX_SIZE_FT} ft"
+            ));
         }
     }
     let direction = match &t.direction {
@@ -1314,10 +1319,21 @@ mod tests {
         .to_string();
         assert!(e.contains("length 1e300 ft exceeds the limit"), "{e}");
         // together: two short trajectories a week or 1000 km apart
-        let far_time = format!("[{},{}]", one("[1000, 1001]", "[0, 10]"), one("[605800, 605801]", "[0, 10]"));
+        let far_time = format!(
+            "[{},{}]",
+            one("[1000, 1001]", "[0, 10]"),
+            one("[605800, 605801]", "[0, 10]")
+        );
         let e = read(&far_time).unwrap_err().to_string();
-        assert!(e.contains("eb trajectories span") && e.contains("86400"), "{e}");
-        let far_road = format!("[{},{}]", one("[1000, 1001]", "[0, 10]"), one("[1000, 1001]", "[3e6, 3e6]"));
+        assert!(
+            e.contains("eb trajectories span") && e.contains("86400"),
+            "{e}"
+        );
+        let far_road = format!(
+            "[{},{}]",
+            one("[1000, 1001]", "[0, 10]"),
+            one("[1000, 1001]", "[3e6, 3e6]")
+        );
         let e = read(&far_road).unwrap_err().to_string();
         assert!(e.contains("ft of road") && e.contains("328084"), "{e}");
         let e = read("[]").unwrap_err().to_string();

@@ -116,7 +116,10 @@ mod tests {
         assert_eq!(read_checked(&d, "a.bin", Some(&m)).unwrap(), [1, 2, 3]);
         std::fs::write(d.join("a.bin"), [1u8, 2, 4]).unwrap();
         let e = read_checked(&d, "a.bin", Some(&m)).unwrap_err().to_string();
-        assert!(e.contains("a.bin") && e.contains("checksum mismatch"), "{e}");
+        assert!(
+            e.contains("a.bin") && e.contains("checksum mismatch"),
+            "{e}"
+        );
         let e = read_checked(&d, "b.json", Some(&Manifest::default()))
             .unwrap_err()
             .to_string();

@@ -581,15 +581,23 @@ mod tests {
         let missing = std::env::temp_dir().join("stopgo-no-such.csv");
         assert!(pairs_from_ngsim_csv(&missing, 4.5).is_err());
         // a negative length, a 5-sample pair, a large non-CSV file: short typed errors
-        let e = pairs_from_ngsim_csv(&missing, -4.5).unwrap_err().to_string();
+        let e = pairs_from_ngsim_csv(&missing, -4.5)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("-4.5 m is outside"), "{e}");
         let p = synthetic_pair("x", &IdmParams::default(), 0.1, &[10.0; 5], 20.0, 10.0);
         let e = fit(&[p], &FitConfig::default()).unwrap_err().to_string();
-        assert!(e.contains("5 samples in 1 pairs") && e.contains("100"), "{e}");
+        assert!(
+            e.contains("5 samples in 1 pairs") && e.contains("100"),
+            "{e}"
+        );
         let junk = std::env::temp_dir().join(format!("stopgo-junk-{}.csv", std::process::id()));
         std::fs::write(&junk, "x".repeat(300_000)).unwrap();
         let e = pairs_from_ngsim_csv(&junk, 4.5).unwrap_err().to_string();
-        assert!(e.contains("not an NGSIM platoon CSV") && e.len() < 400, "{e}");
+        assert!(
+            e.contains("not an NGSIM platoon CSV") && e.len() < 400,
+            "{e}"
+        );
         std::fs::remove_file(&junk).ok();
     }
 

@@ -291,6 +291,9 @@ mod tests {
             ..cfg
         };
         let e = run(&Broken(false), &sc, &huge).unwrap_err().to_string();
-        assert!(e.contains("rollouts = 100000000 is outside 1..=1024"), "{e}");
+        assert!(
+            e.contains("rollouts = 100000000 is outside 1..=1024"),
+            "{e}"
+        );
     }
 }

@@ -364,7 +364,11 @@ mod tests {
             w.push(&rollouts("a")).unwrap();
             drop(w); // e.g. `?` on a read error after some scenarios
         }
-        let left: Vec<_> = std::fs::read_dir(&d).unwrap().flatten().map(|e| e.path()).collect();
+        let left: Vec<_> = std::fs::read_dir(&d)
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .collect();
         assert!(left.is_empty(), "{left:?}");
         std::fs::remove_dir_all(d).ok();
     }

@@ -294,7 +294,13 @@ mod tests {
         assert!(bad.validate().is_err());
         assert!(IdmParams { s0: f64::NAN, ..p }.validate().is_err());
         // 1e-9 s would be 1e8 internal steps per step: a hang, refused naming value and limit
-        let e = IdmParams { stepping: 1e-9, ..p }.validate().unwrap_err().to_string();
+        let e = IdmParams {
+            stepping: 1e-9,
+            ..p
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("1e-9") && e.contains("limit of 0.001"), "{e}");
         assert_eq!(p.desired_speed(Some(20.0)), 20.0);
         assert_eq!(p.desired_speed(None), 28.0);
