@@ -31,7 +31,7 @@ struct IdmArgs {
     #[arg(long)]
     out: PathBuf,
     /// Vehicle length assumed for NGSIM leaders (the CSV has none), m.
-    #[arg(long, default_value_t = 4.5)]
+    #[arg(long, default_value_t = 4.5, allow_negative_numbers = true)]
     vehicle_length: f64,
     /// Shortest scenario pair kept, steps.
     #[arg(long, default_value_t = 30)]

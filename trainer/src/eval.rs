@@ -172,6 +172,12 @@ pub fn run(args: Args) -> Result<()> {
     for f in &report.failed {
         eprintln!("error: scenario {}: {}", f.scenario_id, f.error);
     }
+    if !report.failed.is_empty() {
+        bail!(
+            "{} scenario(s) could not be scored (see above)",
+            report.failed.len()
+        );
+    }
     if report.main.num_scenarios == 0 {
         bail!(
             "no scenario was scored: no scenario_id of the submission was found among the scenarios ({mismatch})"
@@ -181,12 +187,6 @@ pub fn run(args: Args) -> Result<()> {
         bail!(
             "--strict: the submission must cover exactly the given scenarios ({} scored; {mismatch})",
             report.main.num_scenarios
-        );
-    }
-    if !report.failed.is_empty() {
-        bail!(
-            "{} scenario(s) could not be scored (see above)",
-            report.failed.len()
         );
     }
     Ok(())

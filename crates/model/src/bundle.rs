@@ -22,7 +22,7 @@ pub enum BundleError {
     },
     #[error("{path}: {reason}")]
     Format { path: String, reason: String },
-    #[error("{0}")]
+    #[error(transparent)]
     Core(#[from] stopgo_core::Error),
 }
 
