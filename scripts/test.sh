@@ -27,3 +27,18 @@ echo "== the same page built by trunk (web/Trunk.toml), smoke-tested so that pat
 trunk_dist="$CARGO_TARGET_DIR/trunk-dist"
 ( cd web && trunk build --offline --dist "$trunk_dist" )
 ( cd tests/e2e && E2E_SMOKE=1 E2E_OUT=out/trunk node explorer.test.mjs "$trunk_dist" )
+
+echo "== fuzz: each target for a fixed time (needs nightly and cargo-fuzz)"
+fuzz_seconds="${STOPGO_FUZZ_SECONDS:-60}"
+if rustup run nightly rustc --version >/dev/null 2>&1 && cargo +nightly fuzz --version >/dev/null 2>&1; then
+  (
+    cd fuzz
+    export CARGO_TARGET_DIR="$CARGO_TARGET_DIR/fuzz"
+    for t in $(cargo +nightly fuzz list); do
+      # libFuzzer ends with "Done N runs in S second(s)"; a crash fails this script
+      cargo +nightly fuzz run "$t" -- -max_total_time="$fuzz_seconds" 2>&1 | grep -E "^Done [0-9]+ runs|ERROR|panicked" | sed "s/^/fuzz $t: /"
+    done
+  )
+else
+  echo "notice: nightly toolchain or cargo-fuzz missing: fuzzing skipped (rustup toolchain install nightly; cargo install cargo-fuzz)"
+fi

@@ -92,6 +92,20 @@ try {
     await page.waitForFunction(() => document.querySelectorAll("#list tbody tr").length > 0, null, { timeout: 60000 });
   };
   const ex = (expr) => page.evaluate(`(() => { const ex = window.stopgo.ex; return ${expr}; })()`);
+  // uncaught errors inside a worker reach only its Worker object: record them there
+  const recordWorkerErrors = (pg) => pg.addInitScript(() => {
+    const W = window.Worker;
+    window.__workerErrors = [];
+    window.Worker = class extends W {
+      constructor(...a) {
+        super(...a);
+        this.addEventListener("error", (e) => window.__workerErrors.push(e.message || "error event"));
+        this.addEventListener("messageerror", () => window.__workerErrors.push("messageerror"));
+      }
+    };
+  });
+  const workerErrors = async (pg) => errors.push(...(await pg.evaluate(() => window.__workerErrors || [])).map((m) => `worker: ${m}`));
+  await recordWorkerErrors(page);
   await page.goto(url);
   await ready();
   const cores = await page.evaluate(() => navigator.hardwareConcurrency);
@@ -350,10 +364,13 @@ try {
   check("2,000 more scenarios load; the list draws ≤ 200 rows", big.n > 2000 && drawn === 200, `(${big.n} scenarios in ${big.ms} ms, ${drawn} rows drawn)`);
   check("list sorts by vehicles (descending) quickly", sortMs < 1500 && vehSorted.every((v, i) => i === 0 || vehSorted[i - 1] >= v) && vehSorted[0] === vehMax, `(${sortMs} ms, first ${vehSorted[0]})`);
   check("list filters by vehicles and mean speed", filtered.length > 0 && filtered.every(([v, sp]) => v >= 4 && v <= 5 && sp < 40), `(${countText})`);
-  check("no uncaught page errors", errors.length === 0, errors.join("; "));
+  await workerErrors(page);
+  check("no uncaught page or worker errors", errors.length === 0, errors.join("; "));
 
   // --- a high-DPI screen: canvases at 2 device pixels per CSS pixel
   const hi = await browser.newPage({ viewport: { width: 1200, height: 900 }, deviceScaleFactor: 2 });
+  hi.on("pageerror", (e) => errors.push(`hi-dpi/ndarray page: ${e.message}`));
+  await recordWorkerErrors(hi);
   await hi.goto(url);
   await hi.waitForFunction(() => document.getElementById("status").textContent.startsWith("ready"), null, { timeout: 60000 });
   const g2 = await hi.evaluate(() => { const c = document.getElementById("scene"); return { css: c.clientWidth, px: c.width, dpr: devicePixelRatio }; });
@@ -372,6 +389,8 @@ try {
   const ndStatus = await hi.locator("#status").textContent();
   check("SMART runs on burn-ndarray with ?backend=ndarray", ndRow[0] === "smart" && Number(ndRow[2]) > 0 && /ndarray/.test(ndStatus), `(${ndRow.join(" ")}; ${ndStatus})`);
   timing.smart_ndarray_1_rollout_ms = Number(ndRow[7]);
+  await workerErrors(hi);
+  check("no uncaught page or worker errors after the ndarray reload", errors.length === 0, errors.join("; "));
   await hi.close();
 
   // Benchmark baseline: the same 32 SMART rollouts in one worker (?workers=1).

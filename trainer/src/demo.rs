@@ -72,6 +72,10 @@ pub struct Args {
     /// Top-k sampling of the token trigram.
     #[arg(long, default_value_t = 5)]
     pub ngram_top_k: usize,
+    /// NGSIM platoon CSV to fit IDM on as well as the training split (used only when given;
+    /// the report says which data the fit used).
+    #[arg(long)]
+    pub ngsim: Option<PathBuf>,
     #[arg(long)]
     pub quiet: bool,
 }
@@ -251,8 +255,8 @@ pub fn run(a: Args) -> Result<()> {
             "--max-scenarios".into(),
             "400".into(),
         ]);
-        if let Some(ngsim) = ngsim_fixture() {
-            words.extend(["--ngsim".into(), path_str(&ngsim)]);
+        if let Some(ngsim) = &a.ngsim {
+            words.extend(["--ngsim".into(), path_str(ngsim)]);
         }
         run_words(&words)
     })?;
@@ -530,12 +534,6 @@ pub(crate) fn smart_label(loss: &str) -> String {
     }
 }
 
-fn ngsim_fixture() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/ngsim/ngsim_platoons_speed_acc_spacing.csv");
-    p.exists().then_some(p)
-}
-
 /// Files of each split.
 #[derive(Debug, Default)]
 pub struct SplitFiles {
@@ -630,7 +628,7 @@ pub(crate) fn prepare_data(a: &Args, plan: &Plan, dir: &Path) -> Result<()> {
         let staging = dir.with_extension("imported");
         let mut words = vec!["data".to_string(), "import-i24".into()];
         words.extend(json.iter().map(|p| path_str(p)));
-        words.extend(["--out".into(), path_str(&staging)]);
+        words.extend(["--out".into(), path_str(&staging), "--overwrite".into()]);
         run_words(&words)?;
         tfrecords.extend(io::scenario_files(std::slice::from_ref(&staging))?);
     }
@@ -708,6 +706,8 @@ pub(crate) fn train(
         plan.epochs.to_string(),
         "--seed".into(),
         a.seed.to_string(),
+        // retrained only when the folder's model is stale
+        "--overwrite".into(),
     ];
     if let Some(s) = plan.train_steps {
         words.extend(["--max-steps".into(), s.to_string()]);
@@ -1078,6 +1078,13 @@ fn write_report(a: &Args, plan: &Plan, inp: &ReportInputs) -> Result<()> {
         test.len(),
         if a.full { ": all of them" } else { "" }
     ));
+    r.push_str(&match &a.ngsim {
+        Some(p) => format!(
+            "IDM fit: training split plus NGSIM platoons `{}` (`--ngsim`).\n\n",
+            p.display()
+        ),
+        None => "IDM fit: training split only (no `--ngsim`).\n\n".into(),
+    });
     r.push_str("## Table 2 (WOSAC 2025 config; last column: freeway variant)\n\n");
     r.push_str(
         "Reference rows: *log replay* is the metric's ceiling; *log via vocabulary* replays the \
@@ -1397,6 +1404,7 @@ mod tests {
             baselines_only: false,
             real_test: vec![],
             ngram_top_k: 5,
+            ngsim: None,
             quiet: true,
         };
         let p1 = Plan::new(&a).unwrap();

@@ -58,6 +58,7 @@ pub fn run(a: Args) -> Result<()> {
             baselines_only: false,
             real_test: vec![],
             ngram_top_k: 5,
+            ngsim: None,
             quiet: a.quiet,
         };
         let plan = Plan::new(&demo_args)?;

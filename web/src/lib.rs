@@ -3,6 +3,7 @@
 
 pub mod chart;
 pub mod lanes;
+pub mod panic_hook;
 pub mod render;
 pub mod scene;
 pub mod sim;
@@ -73,6 +74,9 @@ impl ScenarioSummary {
 
 /// Largest scenario file the page accepts, bytes.
 pub const MAX_FILE_BYTES: usize = 512 << 20;
+/// Most bytes a (gzip) file may inflate to, and the largest record accepted.
+pub const MAX_DECOMPRESSED_BYTES: u64 = 1 << 30;
+pub const MAX_RECORD_BYTES: u64 = 256 << 20;
 
 /// Decodes a TFRecord file's bytes (plain or gzip) into scenarios; any bad record fails the
 /// whole file with a message naming the file, record and offset.
@@ -84,9 +88,14 @@ pub fn decode_file(name: &str, bytes: &[u8]) -> Result<Vec<Scenario>, String> {
             MAX_FILE_BYTES >> 20
         ));
     }
-    let scenarios = stopgo_core::io::scenarios_from_bytes(name, bytes)
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| e.to_string())?;
+    let scenarios = stopgo_core::io::scenarios_from_bytes_capped(
+        name,
+        bytes,
+        MAX_DECOMPRESSED_BYTES,
+        MAX_RECORD_BYTES,
+    )
+    .collect::<Result<Vec<_>, _>>()
+    .map_err(|e| e.to_string())?;
     if scenarios.is_empty() {
         return Err(format!(
             "{name}: no scenarios in this file (is it a TFRecord of Waymo Scenario protos?)"
@@ -182,6 +191,7 @@ impl Explorer {
     /// An empty explorer drawing into the canvas with id `canvas_id`.
     #[wasm_bindgen(constructor)]
     pub fn new(canvas_id: &str) -> Explorer {
+        panic_hook::install();
         Explorer {
             scenarios: vec![],
             summaries: vec![],
@@ -971,6 +981,7 @@ impl SimRun {
         brake_json: &str,
         horizon_steps: usize,
     ) -> Result<SimRun, JsError> {
+        panic_hook::install();
         let scenario = Scenario::decode(scenario).map_err(|e| JsError::new(&e.to_string()))?;
         let brake = if brake_json.trim().is_empty() {
             None
@@ -1060,6 +1071,7 @@ pub fn load_smart(
     model: &[u8],
     backend: &str,
 ) -> Result<String, JsError> {
+    panic_hook::install();
     smart::load(config_json, vocab_json, model, backend).map_err(|e| JsError::new(&e))
 }
 
