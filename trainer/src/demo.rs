@@ -108,7 +108,7 @@ impl Plan {
             }
         } else {
             Plan {
-                // at least half an hour: 180 s blocks go to train/val/test, test needs ≥ 9 blocks
+                // at least half an hour: three cycles of ten 60 s blocks, so three test blocks
                 synth_hours: b.clamp(0.5, 100.0),
                 // flex trains nano at ≈ 1.3 scenes/s on 2 cores: 100 steps × 8 ≈ 10 min per loss
                 train_steps: Some(((100.0 * b).round() as u64).max(4)),
@@ -243,6 +243,36 @@ pub fn run(a: Args) -> Result<()> {
             scenarios,
         })
     };
+
+    // Driving and noise statistics: real data (if given) beside the truth and its observation.
+    stages.time("driving statistics", || {
+        let lane = 3.66;
+        let mut cols = Vec::new();
+        if let Some(r) = &real {
+            cols.push(crate::data_compare::column("real I-24", &r.scenarios, lane));
+        }
+        let train = read_limited(&splits.train, Some(400))?;
+        cols.push(crate::data_compare::column(
+            "train (as trained on)",
+            &train,
+            lane,
+        ));
+        for t in &targets {
+            cols.push(crate::data_compare::column(
+                &format!("test, {}", t.key),
+                &t.scenarios,
+                lane,
+            ));
+        }
+        let dir = a.out.join("driving_stats");
+        std::fs::create_dir_all(&dir)?;
+        crate::data_compare::histograms(&cols, &dir)?;
+        std::fs::write(
+            a.out.join("driving_stats.md"),
+            crate::data_compare::markdown(&cols),
+        )?;
+        Ok(())
+    })?;
 
     // 2. IDM calibration on the training split
     let idm_params = a.out.join("idm_params.json");
@@ -1160,6 +1190,14 @@ fn write_report(a: &Args, plan: &Plan, inp: &ReportInputs) -> Result<()> {
             }
         }
         Err(_) => r.push_str("(no summary.json: user data)\n"),
+    }
+    if let Ok(md) = std::fs::read_to_string(a.out.join("driving_stats.md")) {
+        r.push_str(
+            "\n## Driving and track-noise statistics (`stopgo data compare`)\n\n\
+             Finite differences of positions at 10 Hz over consecutive valid states; histograms \
+             in `driving_stats/`.\n\n",
+        );
+        r.push_str(&md);
     }
     r.push_str("\n## Training curves\n\n");
     for loss in &a.losses {

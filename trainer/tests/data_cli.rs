@@ -45,8 +45,13 @@ fn import_inspect_and_stats() {
     let (ok, stdout, stderr) = stopgo(&["inspect", "--json", out.to_str().unwrap()]);
     assert!(ok, "{stderr}");
     let rep: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-    assert_eq!(rep[0]["scenarios"].as_u64(), Some(n));
-    assert_eq!(rep[0]["steps"]["91"].as_u64(), Some(n));
+    // 60 s split blocks: the 68 s recording spreads over more than one split's shard.
+    let files = rep.as_array().unwrap();
+    let sum = |f: &dyn Fn(&serde_json::Value) -> Option<u64>| -> u64 {
+        files.iter().map(|r| f(r).unwrap_or(0)).sum()
+    };
+    assert_eq!(sum(&|r| r["scenarios"].as_u64()), n);
+    assert_eq!(sum(&|r| r["steps"]["91"].as_u64()), n);
 
     let plots = dir.join("plots");
     let (ok, stdout, stderr) = stopgo(&[

@@ -239,10 +239,19 @@ fn demo_runs_on_real_i24_json() {
         6,
         "3 references, 2 baselines, 1 SMART: {methods:?}"
     );
+    // The import's 60 s blocks give named train*/test* shards (else an 80/10/10 cut).
+    let test_files: Vec<_> = std::fs::read_dir(out.join("data"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("test"))
+        .collect();
+    assert!(!test_files.is_empty());
     assert!(
-        !stopgo_core::io::read_scenarios(&out.join("data/test.tfrecord"))
-            .unwrap()
-            .is_empty()
+        test_files
+            .iter()
+            .map(|f| stopgo_core::io::read_scenarios(f).unwrap().len())
+            .sum::<usize>()
+            > 0
     );
     std::fs::remove_dir_all(&out).ok();
 }
