@@ -231,54 +231,6 @@ where
     Ok(())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn speed_colours_run_red_to_green() {
-        assert_eq!(speed_color(0.0, 30.0), RGBColor(165, 0, 38));
-        assert_eq!(speed_color(30.0, 30.0), RGBColor(0, 104, 55));
-        assert_eq!(speed_color(99.0, 30.0), RGBColor(0, 104, 55));
-        let mid = speed_color(15.0, 30.0);
-        assert_eq!(mid, RGBColor(254, 224, 139));
-    }
-
-    #[test]
-    fn plots_are_written_as_png() {
-        let dir = std::env::temp_dir().join(format!("stopgo-plots-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let labels = Labels {
-            title: "t",
-            x: "x",
-            y: "y",
-        };
-        let bars = bar_chart(
-            &dir.join("b.png"),
-            (400, 300),
-            &labels,
-            &[(0.0, 1.0, 3.0), (1.0, 2.0, 5.0)],
-        );
-        assert!(bars.is_ok(), "{bars:?}");
-        let pts: Vec<(f64, f64, f64)> = (0..100)
-            .map(|i| (i as f64, (i as f64).sin(), i as f64 * 0.3))
-            .collect();
-        speed_scatter(
-            &dir.join("s.png"),
-            (500, 300),
-            &labels,
-            &pts,
-            &Scatter::default(),
-        )
-        .unwrap();
-        for f in ["b.png", "s.png"] {
-            let bytes = std::fs::read(dir.join(f)).unwrap();
-            assert_eq!(&bytes[1..4], b"PNG");
-        }
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
-}
-
 /// Line series `(name, points)` on shared axes with a legend, written as PNG (histograms of
 /// several datasets, learning curves).
 pub fn line_chart(
@@ -357,4 +309,52 @@ pub fn line_chart(
     }
     root.present().map_err(err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speed_colours_run_red_to_green() {
+        assert_eq!(speed_color(0.0, 30.0), RGBColor(165, 0, 38));
+        assert_eq!(speed_color(30.0, 30.0), RGBColor(0, 104, 55));
+        assert_eq!(speed_color(99.0, 30.0), RGBColor(0, 104, 55));
+        let mid = speed_color(15.0, 30.0);
+        assert_eq!(mid, RGBColor(254, 224, 139));
+    }
+
+    #[test]
+    fn plots_are_written_as_png() {
+        let dir = std::env::temp_dir().join(format!("stopgo-plots-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let labels = Labels {
+            title: "t",
+            x: "x",
+            y: "y",
+        };
+        let bars = bar_chart(
+            &dir.join("b.png"),
+            (400, 300),
+            &labels,
+            &[(0.0, 1.0, 3.0), (1.0, 2.0, 5.0)],
+        );
+        assert!(bars.is_ok(), "{bars:?}");
+        let pts: Vec<(f64, f64, f64)> = (0..100)
+            .map(|i| (i as f64, (i as f64).sin(), i as f64 * 0.3))
+            .collect();
+        speed_scatter(
+            &dir.join("s.png"),
+            (500, 300),
+            &labels,
+            &pts,
+            &Scatter::default(),
+        )
+        .unwrap();
+        for f in ["b.png", "s.png"] {
+            let bytes = std::fs::read(dir.join(f)).unwrap();
+            assert_eq!(&bytes[1..4], b"PNG");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
