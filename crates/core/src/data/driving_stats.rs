@@ -6,9 +6,9 @@
 //! found in road coordinates: arc length `s` and offset `d` along the scenario's longest lane
 //! centre (the mean direction of travel when the map has none).
 
-use crate::map::{EdgeIndex, Projection};
-use crate::scenario::{MapFeatureKind, STEP_SECONDS, Scenario};
-use glam::{DVec2, DVec3};
+use crate::map::RoadAxis;
+use crate::scenario::{STEP_SECONDS, Scenario};
+use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 /// Settings of [`DrivingStats::add`].
@@ -139,51 +139,6 @@ fn wrap(a: f64) -> f64 {
 /// offset, speed, length, direction sign.
 type Road = (f64, f64, f64, f64, f64);
 
-/// Along-road coordinates of one scenario.
-enum Axis {
-    Lane(EdgeIndex),
-    Direction(DVec2),
-}
-
-impl Axis {
-    fn new(s: &Scenario) -> Axis {
-        let len = |p: &[DVec3]| -> f64 {
-            p.windows(2)
-                .map(|w| (w[1] - w[0]).truncate().length())
-                .sum()
-        };
-        let longest = s
-            .map_features
-            .iter()
-            .filter_map(|f| match &f.kind {
-                MapFeatureKind::Lane(l) if l.polyline.len() >= 2 => Some(&l.polyline),
-                _ => None,
-            })
-            .max_by(|a, b| len(a).total_cmp(&len(b)));
-        if let Some(p) = longest {
-            return Axis::Lane(EdgeIndex::from_polylines([p.as_slice()]));
-        }
-        let v: DVec2 = s
-            .tracks
-            .iter()
-            .flat_map(|t| t.states.iter().filter(|x| x.valid))
-            .map(|x| x.velocity.as_dvec2())
-            .sum();
-        Axis::Direction(v.try_normalize().unwrap_or(DVec2::X))
-    }
-
-    fn project(&self, p: DVec2) -> Option<Projection> {
-        match self {
-            Axis::Lane(idx) => idx.project(p),
-            Axis::Direction(u) => Some(Projection {
-                s: p.dot(*u),
-                d: u.perp_dot(p),
-                direction: *u,
-            }),
-        }
-    }
-}
-
 impl DrivingStats {
     pub fn new() -> Self {
         DrivingStats {
@@ -240,7 +195,13 @@ impl DrivingStats {
         self.scenarios += 1;
         let dt = STEP_SECONDS;
         let n = sc.num_steps();
-        let axis = Axis::new(sc);
+        let axis = RoadAxis::new(
+            &sc.map_features,
+            sc.tracks
+                .iter()
+                .flat_map(|t| t.states.iter().filter(|x| x.valid))
+                .map(|x| x.velocity.as_dvec2()),
+        );
         let w = cfg.lane_width_m.max(0.5);
         // Per track and step: (s, d, speed, length) in road coordinates.
         let mut road: Vec<Vec<Option<Road>>> = Vec::with_capacity(sc.tracks.len());
@@ -457,7 +418,7 @@ pub struct StatRow {
 mod tests {
     use super::*;
     use crate::scenario::{ObjectState, ObjectType, Presence, Track};
-    use glam::{Vec2, Vec3};
+    use glam::{DVec3, Vec2, Vec3};
 
     /// A straight two-lane road along +x with vehicles given by `x(t)`, `y(t)`.
     fn scenario(paths: &[&dyn Fn(f64) -> (f64, f64)]) -> Scenario {

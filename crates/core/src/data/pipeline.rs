@@ -9,7 +9,7 @@
 
 use crate::data::{RawTrack, TrajectorySet};
 use crate::error::{Error, Result};
-use crate::map::{EdgeIndex, Projection};
+use crate::map::{EdgeIndex, Projection, RoadAxis};
 use crate::scenario::{
     BoundarySegment, Difficulty, LaneNeighbor, MapFeature, MapFeatureKind, ObjectState,
     RequiredPrediction, STEP_SECONDS, Scenario, SensorExtras, Track,
@@ -159,55 +159,24 @@ impl fmt::Display for FilterSummary {
     }
 }
 
-/// Along-road coordinates: the longest lane centre as the axis, or the mean direction of
-/// travel when the map has no lanes.
-enum RoadAxis {
-    Lane(EdgeIndex),
-    Direction(DVec2),
-}
-
-impl RoadAxis {
-    fn new(set: &TrajectorySet) -> RoadAxis {
-        let longest = set
-            .map_features
-            .iter()
-            .filter_map(|f| match &f.kind {
-                MapFeatureKind::Lane(l) if l.polyline.len() >= 2 => Some(&l.polyline),
-                _ => None,
-            })
-            .max_by(|a, b| polyline_length(a).total_cmp(&polyline_length(b)));
-        if let Some(p) = longest {
-            return RoadAxis::Lane(EdgeIndex::from_polylines([p.as_slice()]));
-        }
-        let v: DVec2 = set
-            .tracks
+/// Along-road coordinates of a trajectory set (see [`RoadAxis`]); the origin when the lane
+/// index finds nothing near a point.
+fn set_axis(set: &TrajectorySet) -> RoadAxis {
+    RoadAxis::new(
+        &set.map_features,
+        set.tracks
             .iter()
             .flat_map(|t| t.states.iter().filter(|s| s.valid))
-            .map(|s| s.velocity.as_dvec2())
-            .sum();
-        RoadAxis::Direction(v.try_normalize().unwrap_or(DVec2::X))
-    }
-
-    fn project(&self, p: DVec2) -> Projection {
-        match self {
-            RoadAxis::Lane(idx) => idx.project(p).unwrap_or(Projection {
-                s: 0.0,
-                d: 0.0,
-                direction: DVec2::X,
-            }),
-            RoadAxis::Direction(u) => Projection {
-                s: p.dot(*u),
-                d: u.perp_dot(p),
-                direction: *u,
-            },
-        }
-    }
+            .map(|s| s.velocity.as_dvec2()),
+    )
 }
 
-fn polyline_length(p: &[DVec3]) -> f64 {
-    p.windows(2)
-        .map(|w| (w[1] - w[0]).truncate().length())
-        .sum()
+fn project_or_origin(axis: &RoadAxis, p: DVec2) -> Projection {
+    axis.project(p).unwrap_or(Projection {
+        s: 0.0,
+        d: 0.0,
+        direction: DVec2::X,
+    })
 }
 
 /// Box corners of a state.
@@ -283,7 +252,7 @@ fn lateral_jump(t: &RawTrack, axis: &RoadAxis, cfg: &PipelineConfig) -> bool {
     let mut acc = 0.0;
     for s in t.states.iter().filter(|s| s.valid) {
         let p = s.center.truncate();
-        let pr = axis.project(p);
+        let pr = project_or_origin(axis, p);
         if let Some(q) = prev {
             acc += (p - q).dot(pr.direction).abs();
         }
@@ -461,7 +430,7 @@ pub fn build_scenarios_with(
     let steps = cfg.steps.max(1);
     let ci = cfg.current_index.min(steps - 1);
     let edges = EdgeIndex::from_features(&set.map_features);
-    let axis = RoadAxis::new(set);
+    let axis = set_axis(set);
 
     // Track filters.
     let mut kept: Vec<usize> = Vec::new();
@@ -523,7 +492,7 @@ pub fn build_scenarios_with(
             .iter()
             .filter_map(|&i| {
                 let s = set.tracks[i].state_at(w0 + ci)?;
-                Some((axis.project(s.center.truncate()).s, i))
+                Some((project_or_origin(&axis, s.center.truncate()).s, i))
             })
             .collect();
         by_s.sort_by(|a, b| a.0.total_cmp(&b.0));

@@ -1,8 +1,10 @@
 //! Freeway maps as Waymo map features, and geometry on polylines.
 
+pub mod axis;
 pub mod edges;
 pub mod freeway;
 
+pub use axis::RoadAxis;
 pub use edges::{EdgeIndex, Projection};
 pub use freeway::{Freeway, FreewaySpec, RampSpec};
 pub mod lanes;
