@@ -84,15 +84,7 @@ pub fn bar_chart(
         (0.0, 1.0)
     };
     let ymax = bars.iter().map(|b| b.2).fold(0.0, f64::max).max(1e-9) * 1.05;
-    let mut b = ChartBuilder::on(&root);
-    b.margin(12);
-    if text {
-        b.caption(labels.title, ("sans-serif", 22))
-            .x_label_area_size(42)
-            .y_label_area_size(64);
-    }
-    let mut chart = b.build_cartesian_2d(x0..x1, 0.0..ymax).map_err(err)?;
-    mesh(&mut chart, text, labels)?;
+    let mut chart = cartesian(&root, text, labels, x0..x1, 0.0..ymax)?;
     chart
         .draw_series(bars.iter().map(|&(lo, hi, h)| {
             Rectangle::new([(lo, 0.0), (hi, h)], RGBColor(49, 130, 189).filled())
@@ -100,6 +92,35 @@ pub fn bar_chart(
         .map_err(err)?;
     root.present().map_err(err)?;
     Ok(())
+}
+
+/// Axes over `x` × `y` with the title, labels and light grid (no text without a font).
+fn cartesian<'a, DB: DrawingBackend + 'a>(
+    area: &'a DrawingArea<DB, Shift>,
+    text: bool,
+    labels: &Labels,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> Result<
+    ChartContext<
+        'a,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+>
+where
+    DB::ErrorType: 'static,
+{
+    let mut b = ChartBuilder::on(area);
+    b.margin(12);
+    if text {
+        b.caption(labels.title, ("sans-serif", 22))
+            .x_label_area_size(42)
+            .y_label_area_size(64);
+    }
+    let mut chart = b.build_cartesian_2d(x, y).map_err(err)?;
+    mesh(&mut chart, text, labels)?;
+    Ok(chart)
 }
 
 fn mesh<DB: DrawingBackend>(
@@ -179,15 +200,7 @@ pub fn speed_scatter(
     };
     let (x0, x1) = x_range.unwrap_or_else(|| extent(|p| p.0));
     let (y0, y1) = y_range.unwrap_or_else(|| extent(|p| p.1));
-    let mut b = ChartBuilder::on(&plot);
-    b.margin(12);
-    if text {
-        b.caption(labels.title, ("sans-serif", 22))
-            .x_label_area_size(42)
-            .y_label_area_size(64);
-    }
-    let mut chart = b.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?;
-    mesh(&mut chart, text, labels)?;
+    let mut chart = cartesian(&plot, text, labels, x0..x1, y0..y1)?;
     chart
         .draw_series(
             points
@@ -265,15 +278,7 @@ pub fn line_chart(
     } else {
         (0.0, 1.0)
     };
-    let mut b = ChartBuilder::on(&root);
-    b.margin(12);
-    if text {
-        b.caption(labels.title, ("sans-serif", 22))
-            .x_label_area_size(42)
-            .y_label_area_size(64);
-    }
-    let mut chart = b.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?;
-    mesh(&mut chart, text, labels)?;
+    let mut chart = cartesian(&root, text, labels, x0..x1, y0..y1)?;
     let palette = [
         RGBColor(31, 119, 180),
         RGBColor(255, 127, 14),
