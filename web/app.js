@@ -18,7 +18,35 @@ const $ = (id) => document.getElementById(id);
 const wasm = await loadWasm();
 const ex = new wasm.Explorer("scene");
 let playing = false, rate = 1, last = 0;
-const errText = (e) => String(e?.message ?? e);
+// A trap inside wasm ("unreachable") carries the Rust panic message in lastPanic().
+const errText = (e) => {
+  const msg = String(e?.message ?? e);
+  const panic = e instanceof WebAssembly.RuntimeError && wasm.lastPanic ? wasm.lastPanic() : "";
+  return panic ? `internal error (the page keeps what it had loaded): ${panic}` : msg;
+};
+
+// Limits checked before a file is copied into wasm memory (the same as web/src/lib.rs).
+const MAX_FILE_BYTES = 512 * 2 ** 20;
+const MAX_UNPACKED_BYTES = 2 ** 30;
+
+// Reads a File, refusing one whose size, or gzip's recorded unpacked size, is over the limit.
+async function readChecked(f) {
+  const mib = (n) => `${(n / 2 ** 20).toFixed(0)} MiB`;
+  if (f.size > MAX_FILE_BYTES) throw new Error(`${f.name}: ${mib(f.size)} is over the ${mib(MAX_FILE_BYTES)} limit of the page`);
+  const head = new Uint8Array(await f.slice(0, 2).arrayBuffer());
+  if (f.size >= 18 && head[0] === 0x1f && head[1] === 0x8b) {
+    // ISIZE, the last 4 bytes: the unpacked size modulo 2^32 (the wasm side caps the rest).
+    const unpacked = new DataView(await f.slice(f.size - 4).arrayBuffer()).getUint32(0, true);
+    if (unpacked > MAX_UNPACKED_BYTES) throw new Error(`${f.name}: unpacks to ${mib(unpacked)}, over the ${mib(MAX_UNPACKED_BYTES)} limit of the page`);
+  }
+  return new Uint8Array(await f.arrayBuffer());
+}
+
+async function loadPicked(f) {
+  let bytes;
+  try { bytes = await readChecked(f); } catch (e) { return showError(errText(e)); }
+  await loadFile(f.name, bytes);
+}
 
 function showError(msg) {
   const e = $("error");
@@ -154,7 +182,7 @@ async function loadFile(name, bytes) {
 }
 
 $("file").onchange = async (ev) => {
-  for (const f of ev.target.files) await loadFile(f.name, new Uint8Array(await f.arrayBuffer()));
+  for (const f of ev.target.files) await loadPicked(f);
 };
 const drop = $("drop");
 for (const target of [drop, $("scene")]) {
@@ -163,7 +191,7 @@ for (const target of [drop, $("scene")]) {
   target.ondrop = async (e) => {
     e.preventDefault();
     drop.classList.remove("over");
-    for (const f of e.dataTransfer.files) await loadFile(f.name, new Uint8Array(await f.arrayBuffer()));
+    for (const f of e.dataTransfer.files) await loadPicked(f);
   };
 }
 $("sample").onclick = async () => {

@@ -344,6 +344,17 @@ try {
   const msg = await page.locator("#error").textContent();
   check("corrupt file shows an error", /corrupt\.tfrecord: record #\d+/.test(msg) && msg.includes("checksum"), `(${msg.slice(0, 120)})`);
   check("previous scenarios stay loaded", (await page.locator("#list-count").textContent()) === listBefore, listBefore);
+  // A gzip file whose trailer says it unpacks to ~4 GiB is refused before it is copied into wasm.
+  const bomb = join(out, "bomb.tfrecord.gz");
+  const bombBytes = Buffer.alloc(64);
+  bombBytes.set([0x1f, 0x8b, 0x08, 0x00]);
+  bombBytes.writeUInt32LE(0xfffffff0, bombBytes.length - 4);
+  await writeFile(bomb, bombBytes);
+  await page.setInputFiles("#file", bomb);
+  await page.waitForFunction(() => /bomb\.tfrecord\.gz/.test(document.getElementById("error").textContent), null, { timeout: 30000 }).catch(() => {});
+  const bmsg = await page.locator("#error").textContent();
+  check("a gzip that unpacks past the limit is refused before the copy", /unpacks to 4096 MiB, over the 1024 MiB limit/.test(bmsg), `(${bmsg.slice(0, 120)})`);
+  check("previous scenarios stay loaded after the refusal", (await page.locator("#list-count").textContent()) === listBefore, listBefore);
 
   // --- a whole shard's worth of scenarios: list stays fast, sort and filter work
   const shard = join(out, "shard.tfrecord");
