@@ -77,11 +77,17 @@ pub fn run(args: Args) -> Result<()> {
     println!("wrote {}", args.out.display());
     for (name, c) in &summary.splits {
         println!(
-            "  {name:<5} {:>6} scenarios in {} shards ({:.0} s of traffic, {})",
+            "  {name:<5} {:>6} scenarios in {} shards ({:.0} s of traffic, {}); truth {:.1} m/s \
+             (p10 / p50 / p90 {:.1} / {:.1} / {:.1}), {:.1} % below 3 m/s",
             c.scenarios,
             c.shards,
             c.seconds,
-            if c.noisy { "noisy" } else { "clean" }
+            if c.noisy { "noisy" } else { "clean" },
+            c.mean_speed_mps,
+            c.speed_p10_p50_p90_mps[0],
+            c.speed_p10_p50_p90_mps[1],
+            c.speed_p10_p50_p90_mps[2],
+            100.0 * c.share_below_3mps
         );
     }
     println!(

@@ -60,6 +60,45 @@ pub struct SplitCounts {
     /// Share of the truth's states below 3 m/s.
     #[serde(default)]
     pub share_below_3mps: f64,
+    /// Speed distribution of the truth's states: 10th, 50th and 90th percentile, m/s
+    /// (0.5 m/s resolution).
+    #[serde(default)]
+    pub speed_p10_p50_p90_mps: [f64; 3],
+}
+
+/// Speeds in 0.5 m/s bins; quantiles at the bin's upper edge.
+#[derive(Debug, Clone, Default)]
+struct SpeedHistogram(Vec<usize>);
+
+impl SpeedHistogram {
+    const BIN: f64 = 0.5;
+
+    fn add(&mut self, v: f64) {
+        let b = (v.max(0.0) / Self::BIN) as usize;
+        if b < 200 {
+            if self.0.len() <= b {
+                self.0.resize(b + 1, 0);
+            }
+            self.0[b] += 1;
+        }
+    }
+
+    fn quantile(&self, q: f64) -> f64 {
+        let total: usize = self.0.iter().sum();
+        let target = ((q * total as f64).ceil() as usize).max(1);
+        let mut seen = 0;
+        for (i, n) in self.0.iter().enumerate() {
+            seen += n;
+            if seen >= target {
+                return (i + 1) as f64 * Self::BIN;
+            }
+        }
+        self.0.len() as f64 * Self::BIN
+    }
+
+    fn p10_p50_p90(&self) -> [f64; 3] {
+        [0.1, 0.5, 0.9].map(|q| self.quantile(q))
+    }
 }
 
 /// Folder (inside the dataset folder) of the test split as the noisy observation ψ gives.
@@ -165,6 +204,7 @@ pub fn generate(
         .collect();
     let mut seconds = [0.0f64; 3];
     let (mut speed_sum, mut speed_n, mut slow) = ([0.0f64; 3], [0usize; 3], [0usize; 3]);
+    let mut hist: [SpeedHistogram; 3] = Default::default();
     let observed_dir = dir.join(OBSERVED_TEST_DIR);
     let mut observed = if cfg.noise.is_clean() {
         None
@@ -198,6 +238,7 @@ pub fn generate(
                             speed_sum[k] += v;
                             speed_n[k] += 1;
                             slow[k] += usize::from(v < 3.0);
+                            hist[k].add(v);
                         }
                     }
                 }
@@ -253,6 +294,7 @@ pub fn generate(
                 noisy: true,
                 mean_speed_mps: ratio(speed_sum[k], speed_n[k]),
                 share_below_3mps: ratio(slow[k] as f64, speed_n[k]),
+                speed_p10_p50_p90_mps: hist[k].p10_p50_p90(),
             },
         );
     }
@@ -269,6 +311,7 @@ pub fn generate(
                 noisy: split != Split::Test && !cfg.noise.is_clean(),
                 mean_speed_mps: ratio(speed_sum[k], speed_n[k]),
                 share_below_3mps: ratio(slow[k] as f64, speed_n[k]),
+                speed_p10_p50_p90_mps: hist[k].p10_p50_p90(),
             },
         );
     }
@@ -390,6 +433,11 @@ mod tests {
             let c = &summary.splits[split];
             assert!(c.mean_speed_mps > 1.0 && c.mean_speed_mps < 40.0, "{split}");
             assert!((0.0..=1.0).contains(&c.share_below_3mps));
+            let [p10, p50, p90] = c.speed_p10_p50_p90_mps;
+            assert!(
+                p10 <= p50 && p50 <= p90 && p90 < 45.0 && p10 >= 0.5,
+                "{split}: {p10} {p50} {p90}"
+            );
         }
         assert!(summary.vehicles > 100);
         assert!(
