@@ -310,20 +310,27 @@ function simulate(method, rollouts, seed, brake, horizon, onRollout = () => {}) 
     const parts = new Array(rollouts);
     let next = 0, done = 0, failed = false;
     const used = pool.slice(0, Math.min(pool.length, rollouts));
+    // SMART runs several rollouts as one batch through the network: a worker takes up to 8
+    // at a time (results still stream in as each batch lands); the other methods go singly.
+    const chunk = method === "smart" ? Math.max(1, Math.min(8, Math.ceil(rollouts / used.length))) : 1;
     handlers.set(id, (d, w) => {
       if (failed) return;
       if (d.error) { failed = true; handlers.delete(id); return reject(new Error(d.error)); }
       if (d.model) { $("status").textContent = `SMART ${d.model.name} loaded in each of ${used.length} workers: ${d.model.params} parameters, ${d.model.tokens} tokens, ${d.model.precision}, ${d.model.backend}`; return; }
       if (d.k !== undefined) {
-        parts[d.k] = d.rollout; done++;
+        parts[d.k] = d.rollout; done += d.n ?? 1;
         onRollout(d.k, d.rollout, done);
       }
       if (d.ready || d.k !== undefined) {
-        if (next < rollouts) w.postMessage({ job: id, k: next++ });
-        else if (done === rollouts) {
+        if (next < rollouts) {
+          const n = Math.min(chunk, rollouts - next);
+          w.postMessage({ job: id, k: next, n });
+          next += n;
+        }
+        else if (done >= rollouts) {
           handlers.delete(id);
           const ms = performance.now() - t0;
-          const all = concat(parts);
+          const all = concat(parts.filter(Boolean));
           scoreInWorker(setup.scenario, all, policyName(method, brake))
             .then((s) => resolve({ ms, rollouts: all, scores: s.scores, workers: used.length }), reject);
         }

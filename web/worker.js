@@ -1,9 +1,9 @@
 // One worker of the page's pool (one per core, each with its own wasm instance and SMART
 // model). Messages in:
 //   {job, setup: {scenario, method, rollouts, seed, idm, brake, horizon}}  prepare a batch
-//   {job, k}                                                              run rollout k of it
+//   {job, k, n}                                         run rollouts k..k+n of it (one batch)
 //   {job, score: {scenario, rollouts, method}}                            WOSAC scores
-// out: {job, model} (SMART loaded), {job, k, rollout, ms}, {job, scores, ms}, {job, error}.
+// out: {job, model} (SMART loaded), {job, k, n, rollout, ms}, {job, scores, ms}, {job, error}.
 import init, * as wasm from "./pkg/stopgo-web.js";
 import { ensureSmart } from "./smart.js";
 
@@ -26,8 +26,9 @@ onmessage = async (ev) => {
     } else if (m.k !== undefined) {
       if (!batch || batch.job !== m.job) throw new Error(`rollout ${m.k} of job ${m.job} before its setup`);
       const t0 = performance.now();
-      const rollout = batch.run.run_one(m.k);
-      postMessage({ job: m.job, k: m.k, rollout, ms: performance.now() - t0 }, [rollout.buffer]);
+      const n = m.n ?? 1;
+      const rollout = n > 1 ? batch.run.run_batch(m.k, n) : batch.run.run_one(m.k);
+      postMessage({ job: m.job, k: m.k, n, rollout, ms: performance.now() - t0 }, [rollout.buffer]);
     } else if (m.score) {
       const t0 = performance.now();
       const scores = wasm.scoreRollouts(m.score.scenario, m.score.rollouts, m.score.method);

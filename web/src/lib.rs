@@ -1012,6 +1012,19 @@ impl SimRun {
         Ok(stopgo_core::proto::ScenarioRollouts::from(&r).encode_to_vec())
     }
 
+    /// Rollouts `k..k + n` as one batch (one `ScenarioRollouts` with n joint scenes, each
+    /// the rollout `run_one` gives for its index).
+    pub fn run_batch(&self, k: usize, n: usize) -> Result<Vec<u8>, JsError> {
+        use prost::Message;
+        let r = self.0.run_batch(k, n).map_err(|e| JsError::new(&e))?;
+        Ok(stopgo_core::proto::ScenarioRollouts::from(&r).encode_to_vec())
+    }
+
+    /// Rollouts per batch the method runs best with (SMART: 32; the others 1).
+    pub fn preferred_batch(&self) -> usize {
+        self.0.preferred_batch()
+    }
+
     pub fn method(&self) -> String {
         self.0.method()
     }

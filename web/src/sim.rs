@@ -4,7 +4,7 @@
 use stopgo_core::metrics::{self, MetricsConfig};
 use stopgo_core::policy::whatif::{Braking, HardBrake};
 use stopgo_core::policy::{ConstantSpeed, IdmParams, IdmPolicy, LogReplay, Policy, Pose};
-use stopgo_core::rollout::{Rollouts, rollout_once, rollout_seed};
+use stopgo_core::rollout::{Rollouts, rollout_batch, rollout_once, rollout_seed};
 use stopgo_core::{Scenario, ScenarioRollouts};
 
 /// A policy the page can run by name.
@@ -172,6 +172,27 @@ impl Simulation {
     /// Rollout `k` alone as WOSAC's per-scenario message (one joint scene).
     pub fn run_one(&self, k: usize) -> Result<ScenarioRollouts, String> {
         Ok(self.package(vec![self.run(k)?]))
+    }
+
+    /// Rollouts `k..k + n` stepped as one batch (SMART evaluates them in one network pass
+    /// per token step), each seeded by its index as in [`Simulation::run`].
+    pub fn run_batch(&self, k: usize, n: usize) -> Result<ScenarioRollouts, String> {
+        let end = (k + n.max(1)).min(self.total.max(k + 1));
+        let seeds: Vec<u64> = (k..end).map(|i| rollout_seed(self.seed, i)).collect();
+        let poses = rollout_batch(
+            &self.policy,
+            &self.scenario,
+            &self.agents,
+            &seeds,
+            self.steps,
+        )
+        .map_err(|e| e.to_string())?;
+        Ok(self.package(poses))
+    }
+
+    /// Rollouts per batch this method runs best with (1 where batching gains nothing).
+    pub fn preferred_batch(&self) -> usize {
+        self.policy.preferred_batch()
     }
 
     fn package(&self, poses: Vec<Vec<Vec<Pose>>>) -> ScenarioRollouts {

@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;
 use stopgo_core::Scenario;
 use stopgo_core::error::Error;
-use stopgo_core::policy::{Controller, Policy, Pose, SimTrace};
+use stopgo_core::policy::{BatchController, Controller, Policy, Pose, SimTrace};
 use stopgo_core::tokenizer::{STEPS_PER_TOKEN, TokenPose, tokenize_agents, tokenize_map};
 
 /// How next tokens are drawn.
@@ -159,6 +159,7 @@ impl SmartPolicy {
     }
 }
 
+#[derive(Debug, Clone)]
 struct AgentState {
     /// Node poses of the last `time_span` token steps, newest last (`None` = invalid node).
     history: VecDeque<Option<Pose2>>,
@@ -171,18 +172,30 @@ struct AgentState {
     z: f64,
 }
 
+/// `rollouts` rollouts of one scene stepped together: node `r·A + a` is agent `a` of
+/// rollout `r`, every token step runs all of them as one batch through the network, the map is
+/// encoded once, and agents attend only to agents of their own rollout.
 struct SmartController<'a> {
     policy: &'a SmartPolicy,
     sample: SceneSample,
     cache: StepCache,
+    rollouts: usize,
+    /// `rollouts · A` states, rollout-major.
     agents: Vec<AgentState>,
-    /// Poses still to emit, per agent.
+    /// Poses still to emit, per node.
     pending: Vec<VecDeque<Pose2>>,
-    /// Next token of every agent (input of the next node).
+    /// Next token of every node (input of the next node step).
     next_token: Vec<u32>,
+    /// The pose each node emitted last (scene frame).
+    emitted: Vec<Option<Pose2>>,
     started: bool,
-    rng: ChaCha8Rng,
+    /// One stream per rollout, seeded by its seed.
+    rngs: Vec<ChaCha8Rng>,
 }
+
+/// Moves smaller than this between the pose a token ended at and the pose the rollout
+/// actually holds are float rounding; larger ones are overrides (a what-if).
+const OVERRIDE_TOLERANCE_M: f32 = 1e-3;
 
 impl Policy for SmartPolicy {
     fn name(&self) -> String {
@@ -195,6 +208,47 @@ impl Policy for SmartPolicy {
         agents: &[usize],
         seed: u64,
     ) -> Result<Box<dyn Controller + 'a>, Error> {
+        Ok(Box::new(OneRollout(self.controller(
+            scenario,
+            agents,
+            &[seed],
+        )?)))
+    }
+
+    /// 32 rollouts per batch: a batch evaluates in about the time of a few single rollouts.
+    fn preferred_batch(&self) -> usize {
+        32
+    }
+
+    fn begin_batch<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        seeds: &[u64],
+    ) -> Result<Box<dyn BatchController + 'a>, Error> {
+        Ok(Box::new(self.controller(scenario, agents, seeds)?))
+    }
+}
+
+/// [`SmartController`] of one rollout as a [`Controller`].
+struct OneRollout<'a>(SmartController<'a>);
+
+impl Controller for OneRollout<'_> {
+    fn step(&mut self, trace: &SimTrace) -> Vec<Pose> {
+        self.0
+            .step(std::slice::from_ref(trace))
+            .pop()
+            .unwrap_or_default()
+    }
+}
+
+impl SmartPolicy {
+    fn controller<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        seeds: &[u64],
+    ) -> Result<SmartController<'a>, Error> {
         let cur = scenario.current_index;
         if !cur.is_multiple_of(STEPS_PER_TOKEN) || cur < STEPS_PER_TOKEN {
             return Err(Error::invalid(
@@ -223,7 +277,7 @@ impl Policy for SmartPolicy {
         let map_in = map_cpu.tensors(cfg, &self.device);
         let map_feat = self.bundle.model.encode_map(&map_in);
         let cache = self.bundle.model.begin_steps(map_feat, cfg.time_span);
-        let agent_states = agents
+        let one: Vec<AgentState> = agents
             .iter()
             .zip(&sample.agents)
             .map(|(&a, s)| {
@@ -240,21 +294,32 @@ impl Policy for SmartPolicy {
                 }
             })
             .collect();
-        Ok(Box::new(SmartController {
+        let n = seeds.len() * one.len();
+        Ok(SmartController {
             policy: self,
-            pending: vec![VecDeque::new(); agents.len()],
-            next_token: vec![0; agents.len()],
+            pending: vec![VecDeque::new(); n],
+            next_token: vec![0; n],
+            emitted: vec![None; n],
             cache,
-            agents: agent_states,
+            rollouts: seeds.len(),
+            agents: (0..seeds.len()).flat_map(|_| one.iter().cloned()).collect(),
             sample,
             started: false,
-            rng: ChaCha8Rng::seed_from_u64(seed),
-        }))
+            rngs: seeds
+                .iter()
+                .map(|&s| ChaCha8Rng::seed_from_u64(s))
+                .collect(),
+        })
     }
 }
 
 impl SmartController<'_> {
-    /// Runs one node per agent: `tokens` (moving to `poses`, valid flags) and returns logits.
+    fn agents_per_rollout(&self) -> usize {
+        self.agents.len() / self.rollouts.max(1)
+    }
+
+    /// Runs one node per agent and rollout: `tokens` (moving to `poses`, valid flags) and
+    /// returns the logits `[rollouts·A·V]`.
     fn run_node(&mut self, tokens: &[u32], poses: &[Pose2], valid: &[bool]) -> Vec<f32> {
         let cfg = &self.policy.bundle.meta.model;
         let map_cpu = MapCpu::new(vec![&self.sample.map]);
@@ -285,7 +350,10 @@ impl SmartController<'_> {
                 },
             });
         }
-        let groups = vec![(0..nodes.len()).collect::<Vec<_>>()];
+        let a = self.agents_per_rollout();
+        let groups: Vec<Vec<usize>> = (0..self.rollouts)
+            .map(|r| (r * a..(r + 1) * a).collect())
+            .collect();
         let input = agent_input(
             &nodes,
             &temporal,
@@ -314,13 +382,17 @@ impl SmartController<'_> {
             .unwrap_or_default()
     }
 
-    /// Samples every agent's next token from `logits` `[A·V]` and queues its 5 poses.
+    /// Samples every node's next token from `logits` `[N·V]` and queues its 5 poses.
     fn sample_next(&mut self, logits: &[f32]) {
         let v = self.policy.bundle.meta.model.vocab_size;
         let vocab = &self.policy.bundle.vocab;
+        let a = self.agents_per_rollout().max(1);
         for i in 0..self.agents.len() {
-            let row = &logits[i * v..(i + 1) * v];
-            let tok = sample_top_k(row, self.policy.sampling, &mut self.rng).min(vocab.len() - 1);
+            let Some(row) = logits.get(i * v..(i + 1) * v) else {
+                break;
+            };
+            let rng = &mut self.rngs[i / a];
+            let tok = sample_top_k(row, self.policy.sampling, rng).min(vocab.len() - 1);
             self.next_token[i] = tok as u32;
             let p = self.agents[i].pose;
             let from = TokenPose::new(p.x, p.y, p.heading);
@@ -338,23 +410,23 @@ impl SmartController<'_> {
 
     /// History nodes 0 and 1 (tokens 0→1 and 1→2); the current node is forced valid.
     fn start(&mut self) -> Vec<f32> {
-        let n = self.agents.len();
         let cur = crate::batch::FIRST_TARGET;
         let agents = self.sample.agents.clone();
         let vocab = &self.policy.bundle.vocab;
-        for (st, a) in self.agents.iter_mut().zip(&agents) {
-            st.pose = a.poses[0];
+        let a = agents.len().max(1);
+        for (i, st) in self.agents.iter_mut().enumerate() {
+            st.pose = agents[i % a].poses[0];
         }
         let mut logits = Vec::new();
         for t in 0..cur {
             // Each history node starts from the logged pose, valid or not, as in training.
-            for (st, a) in self.agents.iter_mut().zip(&agents) {
-                st.pose = a.poses[t];
-                st.pose_valid = a.pose_valid[t];
+            for (i, st) in self.agents.iter_mut().enumerate() {
+                st.pose = agents[i % a].poses[t];
+                st.pose_valid = agents[i % a].pose_valid[t];
             }
-            let mut tokens = Vec::with_capacity(n);
-            let mut poses = Vec::with_capacity(n);
-            let mut valid = Vec::with_capacity(n);
+            let mut tokens = Vec::with_capacity(agents.len());
+            let mut poses = Vec::with_capacity(agents.len());
+            let mut valid = Vec::with_capacity(agents.len());
             for a in &agents {
                 let end = a.poses[t + 1];
                 let mut ok = a.token_valid[t] && a.pose_valid[t + 1];
@@ -372,54 +444,105 @@ impl SmartController<'_> {
                 poses.push(end);
                 valid.push(ok);
             }
-            logits = self.run_node(&tokens, &poses, &valid);
+            let r = self.rollouts;
+            logits = self.run_node(&tokens.repeat(r), &poses.repeat(r), &valid.repeat(r));
         }
         logits
     }
-}
 
-impl Controller for SmartController<'_> {
-    fn step(&mut self, _trace: &SimTrace) -> Vec<Pose> {
+    /// Next poses of every rollout. At a token boundary each node moves to where its token
+    /// ended, unless the trace says otherwise (a what-if override): then the node takes the
+    /// pose the trace holds and the vocabulary token closest to that motion.
+    fn step(&mut self, traces: &[SimTrace]) -> Vec<Vec<Pose>> {
+        let [ox, oy] = self.sample.origin;
+        let a = self.agents_per_rollout();
+        // an override between boundaries moves the rest of the token with the node
+        for i in 0..self.agents.len() {
+            let (Some(e), Some(h)) = (self.emitted[i], self.held(traces, i)) else {
+                continue;
+            };
+            if (h.x - e.x).hypot(h.y - e.y) > OVERRIDE_TOLERANCE_M {
+                let (c, sn) = ((h.heading - e.heading).cos(), (h.heading - e.heading).sin());
+                for q in self.pending[i].iter_mut() {
+                    let (dx, dy) = (q.x - e.x, q.y - e.y);
+                    *q = Pose2 {
+                        x: h.x + c * dx - sn * dy,
+                        y: h.y + sn * dx + c * dy,
+                        heading: q.heading + h.heading - e.heading,
+                    };
+                }
+            }
+        }
         if !self.started {
             self.started = true;
             let logits = self.start();
             self.sample_next(&logits);
         } else if self.pending.iter().all(VecDeque::is_empty) {
-            let n = self.agents.len();
-            let poses: Vec<Pose2> = (0..n)
+            let vocab = &self.policy.bundle.vocab;
+            let mut tokens = self.next_token.clone();
+            let poses: Vec<Pose2> = (0..self.agents.len())
                 .map(|i| {
                     let p = self.agents[i].pose;
-                    let tok = self.next_token[i] as usize;
-                    let e = self
-                        .policy
-                        .bundle
-                        .vocab
-                        .end_pose(tok, TokenPose::new(p.x, p.y, p.heading));
-                    Pose2 {
+                    let from = TokenPose::new(p.x, p.y, p.heading);
+                    let e = vocab.end_pose(self.next_token[i] as usize, from);
+                    let end = Pose2 {
                         x: e.x,
                         y: e.y,
                         heading: e.heading,
+                    };
+                    let Some(held) = self.held(traces, i) else {
+                        return end;
+                    };
+                    if (held.x - end.x).hypot(held.y - end.y) <= OVERRIDE_TOLERANCE_M {
+                        return end;
                     }
+                    let to = TokenPose::new(held.x, held.y, held.heading);
+                    tokens[i] = vocab.nearest_end(from, to) as u32;
+                    held
                 })
                 .collect();
-            let tokens = self.next_token.clone();
+            let n = self.agents.len();
             let logits = self.run_node(&tokens, &poses, &vec![true; n]);
             self.sample_next(&logits);
         }
-        let [ox, oy] = self.sample.origin;
-        (0..self.agents.len())
-            .map(|i| {
-                let p = self.pending[i].pop_front().unwrap_or(self.agents[i].pose);
-                Pose {
-                    position: DVec3::new(
-                        f64::from(p.x) + ox,
-                        f64::from(p.y) + oy,
-                        self.agents[i].z,
-                    ),
-                    heading: f64::from(p.heading),
-                }
+        (0..self.rollouts)
+            .map(|r| {
+                (r * a..(r + 1) * a)
+                    .map(|i| {
+                        let p = self.pending[i].pop_front().unwrap_or(self.agents[i].pose);
+                        self.emitted[i] = Some(p);
+                        Pose {
+                            position: DVec3::new(
+                                f64::from(p.x) + ox,
+                                f64::from(p.y) + oy,
+                                self.agents[i].z,
+                            ),
+                            heading: f64::from(p.heading),
+                        }
+                    })
+                    .collect()
             })
             .collect()
+    }
+}
+
+impl SmartController<'_> {
+    /// The newest pose of node `i` in its rollout's trace, in the scene frame.
+    fn held(&self, traces: &[SimTrace], i: usize) -> Option<Pose2> {
+        let a = self.agents_per_rollout().max(1);
+        let p = traces.get(i / a)?.poses.get(i % a)?.last()?;
+        let [ox, oy] = self.sample.origin;
+        Some(Pose2 {
+            x: (p.position.x - ox) as f32,
+            y: (p.position.y - oy) as f32,
+            heading: p.heading as f32,
+        })
+    }
+}
+
+impl BatchController for SmartController<'_> {
+    fn step(&mut self, traces: &[SimTrace]) -> Vec<Vec<Pose>> {
+        SmartController::step(self, traces)
     }
 }
 
@@ -564,6 +687,64 @@ mod tests {
                 prev = step[i].position;
             }
         }
+    }
+
+    #[test]
+    fn a_batch_of_rollouts_equals_the_rollouts_one_by_one() {
+        use stopgo_core::rollout::{rollout_batch, rollout_once};
+        let sc = freeway(5, 2, 3);
+        let p = untrained_policy(std::slice::from_ref(&sc));
+        let agents = sc.sim_agent_indices();
+        let seeds = [3u64, 11, 12, 40];
+        let batch = rollout_batch(&p, &sc, &agents, &seeds, 80).expect("batch");
+        assert_eq!(batch.len(), seeds.len());
+        for (r, &seed) in seeds.iter().enumerate() {
+            let one = rollout_once(&p, &sc, &agents, seed, 80).expect("one");
+            for (a, (x, y)) in one.iter().zip(&batch[r]).enumerate() {
+                for (k, (p1, p2)) in x.iter().zip(y).enumerate() {
+                    let d = (p1.position - p2.position).length();
+                    assert!(d < 1e-3, "rollout {r} agent {a} step {k}: {d} m apart");
+                }
+            }
+        }
+        assert_ne!(batch[0], batch[1], "rollouts of different seeds differ");
+    }
+
+    #[test]
+    fn a_what_if_override_is_what_smart_continues_from() {
+        use stopgo_core::policy::whatif::{Braking, HardBrake};
+        use stopgo_core::rollout::rollout_once;
+        let sc = freeway(6, 1, 3);
+        let p = untrained_policy(std::slice::from_ref(&sc));
+        let agents = sc.sim_agent_indices();
+        let lead = agents.len() - 1;
+        // the leader brakes at 6 m/s² from step 20 to a stop, waits 0.1 s, then SMART
+        // drives it again
+        let braking = Braking {
+            inner: &p,
+            brake: HardBrake {
+                object_id: sc.tracks[agents[lead]].id,
+                from_step: 20,
+                decel: 6.0,
+                hold_steps: 1,
+            },
+        };
+        let free = rollout_once(&p, &sc, &agents, 9, 80).expect("free");
+        let braked = rollout_once(&braking, &sc, &agents, 9, 80).expect("braked");
+        // continuity: no jump back to where its own tokens would have taken it
+        let max_step = p.bundle.vocab.max_speed() as f64 * 0.1 * 1.5 + 0.5;
+        let track = &braked[lead];
+        for k in 1..track.len() {
+            let d = (track[k].position - track[k - 1].position)
+                .truncate()
+                .length();
+            assert!(d <= max_step, "step {k}: jump of {d} m");
+        }
+        // the brake is seen: the braked rollout leaves the free one behind for good
+        let gap = (free[lead][79].position - track[79].position).length();
+        assert!(gap > 5.0, "{gap}");
+        // and the others get a different input, so a different rollout
+        assert!((0..lead).any(|a| free[a] != braked[a]));
     }
 
     #[test]

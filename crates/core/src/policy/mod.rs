@@ -121,6 +121,28 @@ pub trait Policy: Sync {
         agents: &[usize],
         seed: u64,
     ) -> Result<Box<dyn Controller + 'a>, Error>;
+
+    /// Rollouts this policy runs best as one batch (a network evaluates them in one pass);
+    /// 1 means each on its own.
+    fn preferred_batch(&self) -> usize {
+        1
+    }
+
+    /// Starts one rollout per seed, stepped together. Rollout r must be the rollout that
+    /// [`Policy::begin`] gives for `seeds[r]` (up to float rounding where a batch evaluates
+    /// differently); the default steps per-rollout controllers one after another.
+    fn begin_batch<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        seeds: &[u64],
+    ) -> Result<Box<dyn BatchController + 'a>, Error> {
+        let each = seeds
+            .iter()
+            .map(|&s| self.begin(scenario, agents, s))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Box::new(EachController(each)))
+    }
 }
 
 impl<P: Policy + ?Sized> Policy for Box<P> {
@@ -136,12 +158,72 @@ impl<P: Policy + ?Sized> Policy for Box<P> {
     ) -> Result<Box<dyn Controller + 'a>, Error> {
         (**self).begin(scenario, agents, seed)
     }
+
+    fn preferred_batch(&self) -> usize {
+        (**self).preferred_batch()
+    }
+
+    fn begin_batch<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        seeds: &[u64],
+    ) -> Result<Box<dyn BatchController + 'a>, Error> {
+        (**self).begin_batch(scenario, agents, seeds)
+    }
+}
+
+impl<P: Policy + ?Sized> Policy for &P {
+    fn name(&self) -> String {
+        (**self).name()
+    }
+
+    fn begin<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        seed: u64,
+    ) -> Result<Box<dyn Controller + 'a>, Error> {
+        (**self).begin(scenario, agents, seed)
+    }
+
+    fn preferred_batch(&self) -> usize {
+        (**self).preferred_batch()
+    }
+
+    fn begin_batch<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        seeds: &[u64],
+    ) -> Result<Box<dyn BatchController + 'a>, Error> {
+        (**self).begin_batch(scenario, agents, seeds)
+    }
 }
 
 /// Per-rollout driver handed out by a [`Policy`].
 pub trait Controller {
     /// Poses of every agent (in `trace.agents` order) for global step `trace.last_step() + 1`.
     fn step(&mut self, trace: &SimTrace) -> Vec<Pose>;
+}
+
+/// Driver of several rollouts stepped together ([`Policy::begin_batch`]).
+pub trait BatchController {
+    /// Next poses of every rollout: `traces[r]` is rollout r's trace, the result `[r][agent]`.
+    fn step(&mut self, traces: &[SimTrace]) -> Vec<Vec<Pose>>;
+}
+
+/// Per-rollout controllers stepped one after another (the default batch).
+pub struct EachController<'a>(pub Vec<Box<dyn Controller + 'a>>);
+
+impl BatchController for EachController<'_> {
+    fn step(&mut self, traces: &[SimTrace]) -> Vec<Vec<Pose>> {
+        self.0
+            .iter_mut()
+            .zip(traces)
+            .map(|(c, t)| c.step(t))
+            .collect()
+    }
 }
 
 pub mod whatif;

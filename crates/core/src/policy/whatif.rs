@@ -1,7 +1,7 @@
 //! What-if perturbations: wrap any policy and override one agent, e.g. brake hard at a chosen
 //! time; every other agent keeps reacting through the wrapped policy.
 
-use super::{Controller, Policy, Pose, SimTrace};
+use super::{BatchController, Controller, Policy, Pose, SimTrace};
 use crate::error::Error;
 use crate::scenario::Scenario;
 use serde::{Deserialize, Serialize};
@@ -33,6 +33,33 @@ impl<P: Policy> Policy for Braking<P> {
         agents: &[usize],
         seed: u64,
     ) -> Result<Box<dyn Controller + 'a>, Error> {
+        Ok(Box::new(BrakingController {
+            inner: self.inner.begin(scenario, agents, seed)?,
+            state: self.state(scenario, agents)?,
+        }))
+    }
+
+    fn preferred_batch(&self) -> usize {
+        self.inner.preferred_batch()
+    }
+
+    fn begin_batch<'a>(
+        &'a self,
+        scenario: &'a Scenario,
+        agents: &[usize],
+        seeds: &[u64],
+    ) -> Result<Box<dyn BatchController + 'a>, Error> {
+        let state = self.state(scenario, agents)?;
+        Ok(Box::new(BrakingBatch {
+            inner: self.inner.begin_batch(scenario, agents, seeds)?,
+            states: vec![state; seeds.len()],
+        }))
+    }
+}
+
+impl<P> Braking<P> {
+    /// The override's state at the start of a rollout, after checking the brake.
+    fn state(&self, scenario: &Scenario, agents: &[usize]) -> Result<BrakeState, Error> {
         let slot = agents
             .iter()
             .position(|&a| scenario.tracks[a].id == self.brake.object_id)
@@ -54,18 +81,18 @@ impl<P: Policy> Policy for Braking<P> {
                 ),
             ));
         }
-        Ok(Box::new(BrakingController {
-            inner: self.inner.begin(scenario, agents, seed)?,
+        Ok(BrakeState {
             brake: self.brake,
             slot,
             speed: None,
             stopped_at: None,
-        }))
+        })
     }
 }
 
-struct BrakingController<'a> {
-    inner: Box<dyn Controller + 'a>,
+/// One rollout's override.
+#[derive(Debug, Clone)]
+struct BrakeState {
     brake: HardBrake,
     slot: usize,
     /// Speed of the braking agent once the manoeuvre has started, m/s.
@@ -73,11 +100,39 @@ struct BrakingController<'a> {
     stopped_at: Option<usize>,
 }
 
+struct BrakingController<'a> {
+    inner: Box<dyn Controller + 'a>,
+    state: BrakeState,
+}
+
 impl Controller for BrakingController<'_> {
     fn step(&mut self, trace: &SimTrace) -> Vec<Pose> {
-        let mut next = self.inner.step(trace);
+        let next = self.inner.step(trace);
+        self.state.apply(trace, next)
+    }
+}
+
+struct BrakingBatch<'a> {
+    inner: Box<dyn BatchController + 'a>,
+    states: Vec<BrakeState>,
+}
+
+impl BatchController for BrakingBatch<'_> {
+    fn step(&mut self, traces: &[SimTrace]) -> Vec<Vec<Pose>> {
+        let next = self.inner.step(traces);
+        next.into_iter()
+            .zip(traces)
+            .zip(&mut self.states)
+            .map(|((n, t), s)| s.apply(t, n))
+            .collect()
+    }
+}
+
+impl BrakeState {
+    /// Replaces the braking agent's pose in `next` while the manoeuvre lasts.
+    fn apply(&mut self, trace: &SimTrace, mut next: Vec<Pose>) -> Vec<Pose> {
         let t = trace.last_step() + 1;
-        if t < self.brake.from_step {
+        if t < self.brake.from_step || self.slot >= next.len() {
             return next;
         }
         let released = self

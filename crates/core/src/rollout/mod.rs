@@ -145,6 +145,37 @@ pub fn run_with_progress(
         ));
     }
     let agents = scenario.sim_agent_indices();
+    let batch = policy.preferred_batch().max(1);
+    if batch > 1 {
+        // batches of at most `batch` rollouts, enough of them to keep every thread busy
+        #[cfg(feature = "parallel")]
+        let threads = rayon::current_num_threads().max(1);
+        #[cfg(not(feature = "parallel"))]
+        let threads = 1;
+        let size = batch.min(cfg.rollouts.div_ceil(threads)).max(1);
+        let starts: Vec<usize> = (0..cfg.rollouts).step_by(size).collect();
+        let chunk = |&start: &usize| {
+            let seeds: Vec<u64> = (start..(start + size).min(cfg.rollouts))
+                .map(|i| rollout_seed(cfg.seed, i))
+                .collect();
+            let r = rollout_batch(policy, scenario, &agents, &seeds, cfg.steps);
+            seeds.iter().for_each(|_| done());
+            r
+        };
+        #[cfg(feature = "parallel")]
+        let parts: Result<Vec<_>, Error> = {
+            use rayon::prelude::*;
+            starts.par_iter().map(chunk).collect()
+        };
+        #[cfg(not(feature = "parallel"))]
+        let parts: Result<Vec<_>, Error> = starts.iter().map(chunk).collect();
+        return Ok(Rollouts {
+            scenario_id: scenario.id.clone(),
+            object_ids: agents.iter().map(|&a| scenario.tracks[a].id).collect(),
+            agents,
+            poses: parts?.into_iter().flatten().collect(),
+        });
+    }
     let one = |i: usize| {
         let r = rollout_once(
             policy,
@@ -180,40 +211,95 @@ pub fn rollout_once(
     steps: usize,
 ) -> Result<Vec<Vec<Pose>>, Error> {
     let mut controller = policy.begin(scenario, agents, seed)?;
-    let mut trace = SimTrace::from_history(scenario, agents);
-    trace.poses.iter_mut().for_each(|p| p.reserve(steps));
-    trace.valid.iter_mut().for_each(|v| v.reserve(steps));
+    let mut trace = new_trace(scenario, agents, steps);
     for k in 0..steps {
         let next = controller.step(&trace);
-        if next.len() != agents.len() {
-            return Err(Error::invalid(
-                format!("policy {}", policy.name()),
-                format!("returned {} poses for {} agents", next.len(), agents.len()),
-            ));
-        }
-        if let Some((i, _)) = next
-            .iter()
-            .enumerate()
-            .find(|(_, p)| !(p.position.is_finite() && p.heading.is_finite()))
-        {
+        check_poses(policy, scenario, agents, &next, k)?;
+        trace.push(&next);
+    }
+    Ok(future_of(scenario, trace))
+}
+
+/// Rollouts of several seeds stepped together through [`Policy::begin_batch`]:
+/// `[rollout][agent][step]` future poses.
+pub fn rollout_batch(
+    policy: &dyn Policy,
+    scenario: &Scenario,
+    agents: &[usize],
+    seeds: &[u64],
+    steps: usize,
+) -> Result<Vec<Vec<Vec<Pose>>>, Error> {
+    let mut controller = policy.begin_batch(scenario, agents, seeds)?;
+    let mut traces: Vec<SimTrace> = seeds
+        .iter()
+        .map(|_| new_trace(scenario, agents, steps))
+        .collect();
+    for k in 0..steps {
+        let next = controller.step(&traces);
+        if next.len() != seeds.len() {
             return Err(Error::invalid(
                 format!("policy {}", policy.name()),
                 format!(
-                    "non-finite pose for object {} at future step {} of scenario {}",
-                    scenario.tracks[agents[i]].id,
-                    k + 1,
-                    scenario.id
+                    "stepped {} rollouts of a batch of {}",
+                    next.len(),
+                    seeds.len()
                 ),
             ));
         }
-        trace.push(&next);
+        for (trace, poses) in traces.iter_mut().zip(&next) {
+            check_poses(policy, scenario, agents, poses, k)?;
+            trace.push(poses);
+        }
     }
+    Ok(traces.into_iter().map(|t| future_of(scenario, t)).collect())
+}
+
+fn new_trace(scenario: &Scenario, agents: &[usize], steps: usize) -> SimTrace {
+    let mut trace = SimTrace::from_history(scenario, agents);
+    trace.poses.iter_mut().for_each(|p| p.reserve(steps));
+    trace.valid.iter_mut().for_each(|v| v.reserve(steps));
+    trace
+}
+
+fn future_of(scenario: &Scenario, trace: SimTrace) -> Vec<Vec<Pose>> {
     let from = scenario.current_index + 1;
-    Ok(trace
+    trace
         .poses
         .into_iter()
         .map(|p| p[from..].to_vec())
-        .collect())
+        .collect()
+}
+
+/// One pose per agent, all finite.
+fn check_poses(
+    policy: &dyn Policy,
+    scenario: &Scenario,
+    agents: &[usize],
+    next: &[Pose],
+    k: usize,
+) -> Result<(), Error> {
+    if next.len() != agents.len() {
+        return Err(Error::invalid(
+            format!("policy {}", policy.name()),
+            format!("returned {} poses for {} agents", next.len(), agents.len()),
+        ));
+    }
+    if let Some((i, _)) = next
+        .iter()
+        .enumerate()
+        .find(|(_, p)| !(p.position.is_finite() && p.heading.is_finite()))
+    {
+        return Err(Error::invalid(
+            format!("policy {}", policy.name()),
+            format!(
+                "non-finite pose for object {} at future step {} of scenario {}",
+                scenario.tracks[agents[i]].id,
+                k + 1,
+                scenario.id
+            ),
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
