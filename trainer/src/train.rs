@@ -65,10 +65,11 @@ pub struct Args {
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
     pub backend: String,
-    /// Data-parallel training on this many devices (wgpu: discrete GPUs 0..N); each step's
-    /// scenes are split across them and the gradients summed. CPU backends take 1.
-    #[arg(long, default_value_t = 1)]
-    pub devices: usize,
+    /// Data-parallel training: each step's scenes are split into this many shards, trained
+    /// at once and their gradients summed. wgpu: discrete GPUs 0..N; CPU backends: one thread
+    /// per shard (default: one per core).
+    #[arg(long)]
+    pub devices: Option<usize>,
     /// Use at most this many training scenarios.
     #[arg(long)]
     pub max_scenarios: Option<usize>,
@@ -174,6 +175,9 @@ fn bench(args: &Args) -> Result<()> {
         cfg.name,
         !cfg!(debug_assertions)
     );
+    if let Some(data) = &args.data {
+        return profile(args, cfg, data);
+    }
     for b in Backend::available() {
         if b == Backend::Wgpu {
             continue;
@@ -181,7 +185,7 @@ fn bench(args: &Args) -> Result<()> {
         let Some(dev) = device(b) else { continue };
         let r = stopgo_model::bench::run(&cfg, &dev, b.name(), args.bench_steps, 32);
         println!(
-            "{:8} {:6} params {:>9} | train {} scenes/s ({} GFLOP/s) | rollout step ({} agents) {:.2} ms ({:.2} GFLOP/s) | {} rollouts {:.2} s",
+            "{:8} {:6} params {:>9} | train {} scenes/s ({} GFLOP/s) | rollout step ({} agents) {:.2} ms ({:.2} GFLOP/s) | {} rollouts {:.2} s one by one, {:.2} s batched",
             r.backend,
             r.config,
             r.params,
@@ -192,9 +196,78 @@ fn bench(args: &Args) -> Result<()> {
             r.step_ms,
             r.step_gflops,
             r.rollouts,
-            r.rollouts_s
+            r.rollouts_s,
+            r.rollouts_batched_s
         );
     }
+    Ok(())
+}
+
+/// `--bench --data`: where a training step's time goes on real scenes.
+fn profile(args: &Args, mut cfg: SmartConfig, data: &Path) -> Result<()> {
+    let (train_files, _) = split_files(data)?;
+    let scenes = args.max_scenarios.unwrap_or(8 * args.bench_steps.max(1));
+    let sc = load_split(&train_files, "training", Some(scenes))?;
+    let vocab = MotionVocab::build(
+        &sc,
+        &VocabConfig {
+            size: args.vocab_size,
+            ..VocabConfig::default()
+        },
+    )
+    .context("building the motion vocabulary")?;
+    cfg.vocab_size = vocab.len();
+    let map_cfg = MapTokenConfig::default();
+    let samples = tokenize_all(&sc, &vocab, &map_cfg, "tokenize", args.quiet);
+    let backend = Backend::parse(&args.backend).context("unknown backend")?;
+    let dev = device(backend).context("backend not compiled in")?;
+    let p = stopgo_model::bench::profile_training(
+        &cfg,
+        &vocab,
+        &samples,
+        &dev,
+        args.batch_size,
+        args.bench_steps,
+    );
+    println!(
+        "profile: {} on {}, {} scenes in batches of {} from {}",
+        cfg.name,
+        backend.name(),
+        p.scenes,
+        p.batch_size,
+        data.display()
+    );
+    println!(
+        "  per scene: {:.1} agents, {:.0} agent nodes, {:.0} map tokens ({:.0} within reach of an agent)",
+        p.agents_per_scene, p.nodes_per_scene, p.map_tokens_per_scene, p.map_tokens_kept_per_scene
+    );
+    println!(
+        "  training FLOP per scene: {:.2} G with the whole map (map encoder {:.0} %), {:.2} G with the reachable map ({:.0} %)",
+        p.gflop_full,
+        100.0 * p.map_share_full,
+        p.gflop,
+        100.0 * p.map_share
+    );
+    println!(
+        "  ms per scene: batch building {:.1}, forward+backward {:.1} whole map / {:.1} reachable map, whole step {:.1}",
+        p.batch_ms, p.grad_ms_full, p.grad_ms, p.step_ms
+    );
+    println!(
+        "  achieved {:.2} GFLOP/s (whole map {:.2}); GEMM on the same backend: {:.1} GFLOP/s [4096×64·64×256], {:.1} GFLOP/s [1024³]",
+        p.gflop / (p.grad_ms * 1e-3),
+        p.gflop_full / (p.grad_ms_full * 1e-3),
+        p.gemm_small_gflops,
+        p.gemm_large_gflops
+    );
+    println!(
+        "  whole steps: one thread {:.1} ms per scene ({:.2} cores busy), {} threads {:.1} ms per scene ({:.2} cores busy): {:.2}×",
+        p.step_ms,
+        p.cores_used,
+        p.threads,
+        p.step_ms_threads,
+        p.cores_used_threads,
+        p.step_ms / p.step_ms_threads.max(1e-9)
+    );
     Ok(())
 }
 
@@ -299,7 +372,11 @@ pub fn run(args: Args) -> Result<()> {
     check_args(&args)?;
     claim_out(&args.out, args.resume, args.overwrite)?;
     let backend = Backend::parse(&args.backend).context("unknown backend")?;
-    let devs = devices(backend, args.devices).map_err(anyhow::Error::msg)?;
+    let shards = args.devices.unwrap_or(match backend {
+        Backend::Wgpu => 1,
+        _ => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    });
+    let devs = devices(backend, shards.min(args.batch_size.max(1))).map_err(anyhow::Error::msg)?;
     let dev = devs[0].clone();
     let loss_name = args.loss.as_deref().unwrap_or(DEFAULT_LOSS);
     let loss = Loss::parse(loss_name).context("unknown loss")?;

@@ -72,7 +72,8 @@ pub fn device(backend: Backend) -> Option<Device> {
 }
 
 /// `n` devices of `backend` for data-parallel training: wgpu takes discrete GPUs 0..n; a CPU
-/// backend is one device that already uses every core, so it only takes `n = 1`.
+/// backend gives its one device `n` times, and the trainer runs one shard per thread on it
+/// (burn's CPU kernels leave most of a second core idle at SMART's small matrix sizes).
 pub fn devices(backend: Backend, n: usize) -> Result<Vec<Device>, String> {
     let one =
         device(backend).ok_or_else(|| format!("this build has no {} backend", backend.name()))?;
@@ -88,9 +89,11 @@ pub fn devices(backend: Backend, n: usize) -> Result<Vec<Device>, String> {
                 })
             })
             .collect(),
+        (Backend::Flex | Backend::Ndarray, n) => Ok(vec![one; n]),
+        #[allow(unreachable_patterns)]
         (b, n) => Err(format!(
-            "{n} devices need a GPU backend (--backend wgpu, built with --features wgpu); {} is one \
-             CPU device that already uses every core",
+            "{n} devices need a GPU backend (--backend wgpu, built with --features wgpu); this \
+             build has no {}",
             b.name()
         )),
     }

@@ -3,7 +3,7 @@
 //! several into one teacher-forced forward with targets and loss mask.
 
 use crate::config::{AGENT_TYPES, MAP_SHAPE_POINTS, SmartConfig};
-use crate::graph::{Pose2, SlotBuilder, relative};
+use crate::graph::{Pose2, PoseGrid, SlotBuilder, relative};
 use crate::smart::{AgentInput, MapInput, TOKEN_FEATURES};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::Rng;
@@ -20,6 +20,62 @@ pub struct MapSample {
     /// `MAP_SHAPE_POINTS` points (x, y) per token, in the token's frame.
     pub shape: Vec<[f32; 2 * MAP_SHAPE_POINTS]>,
 }
+
+impl MapSample {
+    /// The tokens whose encoding can reach an agent node at `poses`: those in the nodes'
+    /// map→agent slots and, for each of the `map_layers` map layers, the map→map neighbours
+    /// of the tokens kept so far, in their original order. The logits of the nodes are the
+    /// same as with the whole map (every kept token that feeds them keeps its complete
+    /// neighbour list), at the cost of the part of the road the agents use.
+    pub fn reached(&self, poses: impl Iterator<Item = Pose2>, cfg: &SmartConfig) -> MapSample {
+        let grid = PoseGrid::new(&self.pose, MAP_GRID_CELL_M);
+        let mut keep = vec![false; self.pose.len()];
+        let nearest = |p: Pose2, k: usize, radius: f32| {
+            let mut near: Vec<(f32, usize)> = grid
+                .near(p, radius)
+                .into_iter()
+                .filter_map(|j| {
+                    let r = relative(p, self.pose[j]);
+                    (r[0] < radius).then_some((r[0], j))
+                })
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            near.truncate(k);
+            near.into_iter().map(|(_, j)| j)
+        };
+        let mut frontier = Vec::new();
+        for p in poses {
+            for j in nearest(p, cfg.pl2a_neighbours, cfg.pl2a_radius) {
+                if !keep[j] {
+                    keep[j] = true;
+                    frontier.push(j);
+                }
+            }
+        }
+        for _ in 0..cfg.map_layers {
+            let mut next = Vec::new();
+            for &i in &frontier {
+                // a token's own row excludes itself, so ask for one more and drop it
+                for j in nearest(self.pose[i], cfg.pl2pl_neighbours + 1, cfg.pl2pl_radius) {
+                    if j != i && !keep[j] {
+                        keep[j] = true;
+                        next.push(j);
+                    }
+                }
+            }
+            frontier = next;
+        }
+        let kept: Vec<usize> = (0..self.pose.len()).filter(|&i| keep[i]).collect();
+        MapSample {
+            pose: kept.iter().map(|&i| self.pose[i]).collect(),
+            kind: kept.iter().map(|&i| self.kind[i]).collect(),
+            shape: kept.iter().map(|&i| self.shape[i]).collect(),
+        }
+    }
+}
+
+/// Cell size of the map tokens' spatial grid (metres).
+pub const MAP_GRID_CELL_M: f32 = 10.0;
 
 /// One agent's token sequence.
 #[derive(Debug, Clone, PartialEq)]
@@ -211,6 +267,8 @@ pub fn motion_feature(from: Pose2, to: Pose2) -> [f32; 2] {
 pub struct MapCpu<'a> {
     pub scenes: Vec<&'a MapSample>,
     pub offsets: Vec<usize>,
+    /// Spatial grid of each scene's tokens (radius queries without scanning the scene).
+    pub grids: Vec<PoseGrid>,
 }
 
 impl<'a> MapCpu<'a> {
@@ -219,7 +277,15 @@ impl<'a> MapCpu<'a> {
         for s in &scenes {
             offsets.push(offsets.last().copied().unwrap_or(0) + s.pose.len());
         }
-        MapCpu { scenes, offsets }
+        let grids = scenes
+            .iter()
+            .map(|s| PoseGrid::new(&s.pose, MAP_GRID_CELL_M))
+            .collect();
+        MapCpu {
+            scenes,
+            offsets,
+            grids,
+        }
     }
 
     /// Total tokens; an empty map gets one dummy far-away token so shapes stay non-empty.
@@ -235,7 +301,9 @@ impl<'a> MapCpu<'a> {
                 let dst = s.pose[i];
                 nbr.push_nearest(
                     dst,
-                    (0..s.pose.len())
+                    self.grids[si]
+                        .near(dst, cfg.pl2pl_radius)
+                        .into_iter()
                         .filter(|&j| j != i)
                         .map(|j| (off + j, s.pose[j])),
                     cfg.pl2pl_radius,
@@ -277,7 +345,10 @@ pub fn agent_input(
         let off = map.offsets[nd.scene];
         pl2a.push_nearest(
             nd.pose,
-            s.pose.iter().enumerate().map(|(j, p)| (off + j, *p)),
+            map.grids[nd.scene]
+                .near(nd.pose, cfg.pl2a_radius)
+                .into_iter()
+                .map(|j| (off + j, s.pose[j])),
             cfg.pl2a_radius,
         );
     }
@@ -363,10 +434,21 @@ pub fn token_row(cfg: &SmartConfig, type_row: usize, token: u32) -> i64 {
 pub fn build_batch<R: Rng>(
     scenes: &[&SceneSample],
     cfg: &SmartConfig,
-    mut rng: Option<&mut R>,
+    rng: Option<&mut R>,
     device: &Device,
 ) -> Batch {
-    let map = MapCpu::new(scenes.iter().map(|s| &s.map).collect());
+    build_batch_with(scenes, cfg, rng, device, true)
+}
+
+/// [`build_batch`] encoding only the map tokens that reach some node ([`MapSample::reached`])
+/// when `prune_map`, else every map token.
+pub fn build_batch_with<R: Rng>(
+    scenes: &[&SceneSample],
+    cfg: &SmartConfig,
+    mut rng: Option<&mut R>,
+    device: &Device,
+    prune_map: bool,
+) -> Batch {
     let mut nodes = Vec::new();
     let mut targets = Vec::new();
     let mut mask = Vec::new();
@@ -429,6 +511,26 @@ pub fn build_batch<R: Rng>(
     }
     let n = nodes.len();
     let counted = mask.iter().filter(|m| **m > 0.0).count();
+    let reached: Vec<MapSample> = if prune_map {
+        scenes
+            .iter()
+            .enumerate()
+            .map(|(si, s)| {
+                let poses = nodes
+                    .iter()
+                    .filter(|nd| nd.scene == si && nd.valid)
+                    .map(|nd| nd.pose);
+                s.map.reached(poses, cfg)
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let map = if prune_map {
+        MapCpu::new(reached.iter().collect())
+    } else {
+        MapCpu::new(scenes.iter().map(|s| &s.map).collect())
+    };
     Batch {
         map: map.tensors(cfg, device),
         agents: agent_input(&nodes, &temporal, &groups, &map, cfg, device),
@@ -440,3 +542,71 @@ pub fn build_batch<R: Rng>(
 }
 /// Neighbour edges of one node: (source node, relative features).
 type EdgeRow = Vec<(usize, [f32; 4])>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::default_device;
+    use crate::loss::ScalarExt;
+    use crate::smart::Smart;
+    use crate::testdata::freeway;
+    use burn::tensor::Tolerance;
+    use rand_chacha::ChaCha8Rng;
+    use stopgo_core::tokenizer::VocabConfig;
+
+    #[test]
+    fn encoding_only_reachable_map_tokens_keeps_the_logits() {
+        let device = default_device().expect("backend");
+        let sc = freeway(3, 3, 4);
+        let vocab = MotionVocab::build(
+            std::slice::from_ref(&sc),
+            &VocabConfig {
+                size: 64,
+                ..VocabConfig::default()
+            },
+        )
+        .expect("vocab");
+        let mut sample = SceneSample::from_scenario(&sc, &vocab, &MapTokenConfig::default());
+        // two agents on a road laid out for twelve: much of the map is out of their reach
+        sample.agents.truncate(2);
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        let model = Smart::new(&cfg, &device);
+        let table = model.token_table(token_features(&vocab, &device));
+        let all = build_batch_with::<ChaCha8Rng>(&[&sample], &cfg, None, &device, false);
+        let near = build_batch::<ChaCha8Rng>(&[&sample], &cfg, None, &device);
+        let (m_all, m_near) = (all.map.kind.dims()[0], near.map.kind.dims()[0]);
+        println!("map tokens: {m_all} → {m_near}");
+        assert_eq!(m_all, sample.map.pose.len());
+        assert!(m_near * 3 < m_all * 2, "{m_near} of {m_all} kept");
+        let full = model.forward(model.encode_map(&all.map), &table, &all.agents);
+        let pruned = model.forward(model.encode_map(&near.map), &table, &near.agents);
+        pruned
+            .into_data()
+            .assert_approx_eq::<f32>(&full.into_data(), Tolerance::absolute(1e-4));
+        // one map layer fewer in the closure changes them: every hop is needed
+        let mut short = cfg.clone();
+        short.map_layers -= 1;
+        let mut cut = sample.clone();
+        cut.map = sample.map.reached(near_poses(&sample).into_iter(), &short);
+        assert!(cut.map.pose.len() < m_near);
+        let cut = build_batch_with::<ChaCha8Rng>(&[&cut], &cfg, None, &device, false);
+        let wrong = model.forward(model.encode_map(&cut.map), &table, &cut.agents);
+        let full = model.forward(model.encode_map(&all.map), &table, &all.agents);
+        let diff = (wrong - full).abs().max().into_scalar_f64();
+        assert!(diff > 1e-4, "{diff}");
+    }
+
+    /// Boundary poses of the valid nodes (what build_batch prunes for).
+    fn near_poses(s: &SceneSample) -> Vec<Pose2> {
+        let mut out = Vec::new();
+        for a in &s.agents {
+            for t in 0..a.tokens.len().saturating_sub(1) {
+                if a.token_valid[t] && a.pose_valid[t + 1] {
+                    out.push(a.poses[t + 1]);
+                }
+            }
+        }
+        out
+    }
+}

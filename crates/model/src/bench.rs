@@ -30,7 +30,10 @@ pub struct BenchReport {
     pub step_ms: f64,
     pub step_gflops: f64,
     pub rollouts: usize,
+    /// Wall time of the rollouts one after another on this thread.
     pub rollouts_s: f64,
+    /// Wall time of the same rollouts through the rollout engine (batched, every core).
+    pub rollouts_batched_s: f64,
 }
 
 /// Synthetic scenes with 32 vehicles (4 lanes × 8) and a vocabulary built from them.
@@ -98,6 +101,16 @@ pub fn run(
         }
     }
     let rollouts_s = t0.elapsed().as_secs_f64();
+    // the same rollouts through the rollout engine: batches of the policy's preferred size
+    let t0 = Instant::now();
+    let cfg_r = stopgo_core::rollout::RolloutConfig {
+        rollouts,
+        ..Default::default()
+    };
+    let batched =
+        stopgo_core::rollout::run(&policy, sc, &cfg_r).expect("synthetic scene rolls out");
+    let rollouts_batched_s = t0.elapsed().as_secs_f64();
+    assert_eq!(batched.len(), rollouts);
     // 16 token steps + 1 extra history node per rollout
     let token_steps = (future / 5 + 1) * rollouts;
     let step_ms = 1e3 * rollouts_s / token_steps.max(1) as f64;
@@ -121,6 +134,7 @@ pub fn run(
         step_gflops: step_flops / (step_ms * 1e-3) / 1e9,
         rollouts,
         rollouts_s,
+        rollouts_batched_s,
     }
 }
 
@@ -178,4 +192,181 @@ fn train_bench(
     _: usize,
 ) -> (Option<f64>, Option<f64>) {
     (None, None)
+}
+
+/// Where a training step's time goes on real scenes (`stopgo train --bench --data`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainProfile {
+    pub scenes: usize,
+    pub batch_size: usize,
+    pub agents_per_scene: f64,
+    pub nodes_per_scene: f64,
+    pub map_tokens_per_scene: f64,
+    /// Map tokens encoded per scene after keeping those within reach of an agent node.
+    pub map_tokens_kept_per_scene: f64,
+    /// Building the batch on the CPU (neighbour slots, tensors), ms per scene.
+    pub batch_ms: f64,
+    /// Forward + backward, whole map, ms per scene.
+    pub grad_ms_full: f64,
+    /// Forward + backward, reachable map only, ms per scene.
+    pub grad_ms: f64,
+    /// Analytic training FLOPs (3 × forward) per scene, whole map and reachable map.
+    pub gflop_full: f64,
+    pub gflop: f64,
+    /// Share of the forward FLOPs in the map encoder (whole map, reachable map).
+    pub map_share_full: f64,
+    pub map_share: f64,
+    /// Whole optimizer steps through [`crate::train::Trainer::train_step`] on one thread, ms
+    /// per scene.
+    pub step_ms: f64,
+    /// CPU time / wall time over those steps (2.0 = both of two cores busy).
+    pub cores_used: f64,
+    /// The same steps with one shard per core on as many threads.
+    pub threads: usize,
+    pub step_ms_threads: f64,
+    pub cores_used_threads: f64,
+    /// Same-backend matrix products: `[4096, 64] × [64, 256]` (SMART's feed-forward shape) and
+    /// `[1024, 1024]²`, GFLOP/s.
+    pub gemm_small_gflops: f64,
+    pub gemm_large_gflops: f64,
+}
+
+/// Process CPU time (user + system) in seconds, from /proc (0 where unavailable).
+pub fn process_cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    // fields after the parenthesised command name: state is field 3, utime 14, stime 15
+    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+        return 0.0;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
+/// GFLOP/s of `reps` products `[n, k] × [k, m]` on `device`.
+pub fn gemm_gflops(device: &Device, n: usize, k: usize, m: usize, reps: usize) -> f64 {
+    use burn::tensor::{Distribution, Tensor};
+    let a = Tensor::<2>::random([n, k], Distribution::Default, device);
+    let b = Tensor::<2>::random([k, m], Distribution::Default, device);
+    let _ = a.clone().matmul(b.clone()).into_data();
+    let t0 = Instant::now();
+    for _ in 0..reps {
+        let _ = a.clone().matmul(b.clone()).into_data();
+    }
+    2.0 * (n * k * m * reps) as f64 / t0.elapsed().as_secs_f64() / 1e9
+}
+
+/// Profiles training on `samples` (real tokenized scenes): `steps` optimizer steps of
+/// `batch_size` scenes, plus the same batches' gradients with and without map pruning.
+#[cfg(feature = "train")]
+pub fn profile_training(
+    cfg: &SmartConfig,
+    vocab: &MotionVocab,
+    samples: &[SceneSample],
+    device: &Device,
+    batch_size: usize,
+    steps: usize,
+) -> TrainProfile {
+    use crate::batch::build_batch_with;
+    use crate::train::{TrainConfig, Trainer};
+    let batch_size = batch_size.clamp(1, samples.len().max(1));
+    let tc = TrainConfig {
+        batch_size,
+        epochs: 1000,
+        ..TrainConfig::default()
+    };
+    let mut t = Trainer::new(
+        cfg.clone(),
+        tc,
+        vocab.clone(),
+        MapTokenConfig::default(),
+        device,
+    );
+    let groups: Vec<Vec<&SceneSample>> = samples
+        .chunks(batch_size)
+        .take(steps.max(1))
+        .map(|c| c.iter().collect())
+        .collect();
+    let scenes: usize = groups.iter().map(Vec::len).sum();
+    let mut agents = 0usize;
+    let mut nodes = 0usize;
+    let (mut m_full, mut m_kept) = (0usize, 0usize);
+    let (mut f_full, mut f_kept, mut map_full, mut map_kept) = (0.0, 0.0, 0.0, 0.0);
+    let mut batch_s = 0.0;
+    let (mut grad_full_s, mut grad_s) = (0.0, 0.0);
+    let shape = |b: &crate::batch::Batch| ForwardShape {
+        nodes: b.agents.token.dims()[0],
+        map_tokens: b.map.kind.dims()[0],
+        map_sources: b.map.kind.dims()[0],
+        token_rows: cfg.vocab_size * cfg.token_tables,
+    };
+    let map_only = |s: ForwardShape| {
+        forward_flops(cfg, s) - forward_flops(cfg, ForwardShape { map_tokens: 0, ..s })
+    };
+    // warm-up (allocator, kernels)
+    let _ = t.gradients(&[build_batch_with::<ChaCha8Rng>(
+        &groups[0], cfg, None, &t.device, true,
+    )]);
+    for g in &groups {
+        agents += g.iter().map(|s| s.agents.len()).sum::<usize>();
+        m_full += g.iter().map(|s| s.map.pose.len()).sum::<usize>();
+        let t0 = Instant::now();
+        let near = build_batch_with::<ChaCha8Rng>(g, cfg, None, &t.device, true);
+        batch_s += t0.elapsed().as_secs_f64();
+        let all = build_batch_with::<ChaCha8Rng>(g, cfg, None, &t.device, false);
+        nodes += near.agents.token.dims()[0];
+        m_kept += near.map.kind.dims()[0];
+        let (sn, sa) = (shape(&near), shape(&all));
+        f_kept += 3.0 * forward_flops(cfg, sn);
+        f_full += 3.0 * forward_flops(cfg, sa);
+        map_kept += map_only(sn);
+        map_full += map_only(sa);
+        let t0 = Instant::now();
+        let _ = t.gradients(std::slice::from_ref(&all));
+        grad_full_s += t0.elapsed().as_secs_f64();
+        let t0 = Instant::now();
+        let _ = t.gradients(std::slice::from_ref(&near));
+        grad_s += t0.elapsed().as_secs_f64();
+    }
+    let train: Vec<SceneSample> = groups.iter().flatten().map(|s| (*s).clone()).collect();
+    let timed = |t: &mut Trainer| {
+        let (w0, c0) = (Instant::now(), process_cpu_seconds());
+        for _ in 0..groups.len() {
+            t.train_step(&train);
+        }
+        (w0.elapsed().as_secs_f64(), process_cpu_seconds() - c0)
+    };
+    let (wall, cpu) = timed(&mut t);
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    t.set_data_parallel(&vec![device.clone(); threads]);
+    let (wall_threads, cpu_threads) = timed(&mut t);
+    let per = |x: f64| x / scenes.max(1) as f64;
+    TrainProfile {
+        scenes,
+        batch_size,
+        agents_per_scene: per(agents as f64),
+        nodes_per_scene: per(nodes as f64),
+        map_tokens_per_scene: per(m_full as f64),
+        map_tokens_kept_per_scene: per(m_kept as f64),
+        batch_ms: per(1e3 * batch_s),
+        grad_ms_full: per(1e3 * grad_full_s),
+        grad_ms: per(1e3 * grad_s),
+        gflop_full: per(f_full) / 1e9,
+        gflop: per(f_kept) / 1e9,
+        map_share_full: 3.0 * map_full / f_full.max(1.0),
+        map_share: 3.0 * map_kept / f_kept.max(1.0),
+        step_ms: per(1e3 * wall),
+        cores_used: if wall > 0.0 { cpu / wall } else { 0.0 },
+        threads,
+        step_ms_threads: per(1e3 * wall_threads),
+        cores_used_threads: if wall_threads > 0.0 {
+            cpu_threads / wall_threads
+        } else {
+            0.0
+        },
+        gemm_small_gflops: gemm_gflops(device, 4096, 64, 256, 20),
+        gemm_large_gflops: gemm_gflops(device, 1024, 1024, 1024, 3),
+    }
 }

@@ -125,9 +125,93 @@ impl SlotBuilder {
     }
 }
 
+/// A uniform grid over poses for radius queries: [`PoseGrid::near`] yields every pose within
+/// `radius` (and some a little farther), so `push_nearest` over it keeps exactly the rows a
+/// scan over all poses keeps, in time proportional to the neighbourhood instead of the scene.
+#[derive(Debug, Clone)]
+pub struct PoseGrid {
+    cell: f32,
+    cells: std::collections::HashMap<(i32, i32), Vec<usize>>,
+}
+
+impl PoseGrid {
+    pub fn new(poses: &[Pose2], cell: f32) -> Self {
+        let cell = if cell.is_finite() && cell > 0.0 {
+            cell
+        } else {
+            1.0
+        };
+        let mut cells: std::collections::HashMap<(i32, i32), Vec<usize>> = Default::default();
+        for (i, p) in poses.iter().enumerate() {
+            cells.entry(Self::key(cell, p)).or_default().push(i);
+        }
+        PoseGrid { cell, cells }
+    }
+
+    fn key(cell: f32, p: &Pose2) -> (i32, i32) {
+        // `as` saturates, so far-away or non-finite poses land in edge cells, never overflow
+        ((p.x / cell).floor() as i32, (p.y / cell).floor() as i32)
+    }
+
+    /// Indices of the poses in the cells within `radius` of `p` (a superset of the poses
+    /// within `radius`); every index when the radius spans too many cells.
+    pub fn near(&self, p: Pose2, radius: f32) -> Vec<usize> {
+        let reach = (radius / self.cell).ceil();
+        if !(reach.is_finite() && reach < 64.0) || self.cells.len() < 4 {
+            let mut all: Vec<usize> = self.cells.values().flatten().copied().collect();
+            all.sort_unstable();
+            return all;
+        }
+        let r = reach as i32;
+        let (cx, cy) = Self::key(self.cell, &p);
+        let mut out = Vec::new();
+        for dx in -r..=r {
+            for dy in -r..=r {
+                if let Some(v) = self
+                    .cells
+                    .get(&(cx.saturating_add(dx), cy.saturating_add(dy)))
+                {
+                    out.extend_from_slice(v);
+                }
+            }
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn grid_queries_keep_the_rows_of_a_full_scan() {
+        let mut poses = Vec::new();
+        let mut z = 17u64;
+        for _ in 0..400 {
+            z = z
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let x = (z >> 33) as f32 / (1u64 << 31) as f32 * 300.0 - 150.0;
+            z = z
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let y = (z >> 33) as f32 / (1u64 << 31) as f32 * 40.0 - 20.0;
+            poses.push(Pose2 { x, y, heading: 0.3 });
+        }
+        let grid = PoseGrid::new(&poses, 10.0);
+        for radius in [5.0f32, 10.0, 20.0, 1e9] {
+            let (mut a, mut b) = (SlotBuilder::new(8, 3), SlotBuilder::new(8, 3));
+            for d in poses.iter().step_by(7) {
+                let all = poses.iter().copied().enumerate();
+                a.push_nearest(*d, all, radius);
+                let near = grid.near(*d, radius).into_iter().map(|j| (j, poses[j]));
+                b.push_nearest(*d, near, radius);
+            }
+            assert_eq!(a.idx, b.idx, "radius {radius}");
+            assert_eq!(a.rel, b.rel);
+            assert!(a.mask.iter().any(|m| *m > 0.0));
+        }
+    }
 
     #[test]
     fn relative_features_match_hand_values() {

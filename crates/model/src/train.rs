@@ -12,6 +12,7 @@ use crate::bundle::{Bundle, BundleError, BundleMeta, load_model, write_atomic};
 use crate::config::SmartConfig;
 use crate::loss::{Loss, ScalarExt, token_accuracy};
 use crate::smart::Smart;
+use crate::smart::layers::with_dropout_seed;
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamWConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Bytes, Device, Tensor};
@@ -361,47 +362,97 @@ impl Trainer {
     /// Gradients of the batch made of `shards`, summed on the model's device. Each shard's
     /// masked mean loss is weighted by its share of the targets, so the sum is the gradient
     /// of the whole batch's masked mean, however the scenes were split.
+    ///
+    /// Two or more shards run at once, one thread each (one per device, or one per CPU core
+    /// on a CPU backend), so a CPU step uses every core. Dropout masks come from a stream
+    /// seeded by (seed, step, shard), so the result does not depend on the scheduling.
     pub fn gradients(&self, shards: &[Batch]) -> (GradientsParams, StepStats) {
         let total: usize = shards.iter().map(|b| b.targets_counted).sum();
+        let seed = |i: usize| mix(self.cfg.seed ^ 0xD809_0D7A, self.state.step * 64 + i as u64);
+        if shards.len() == 1 {
+            return with_dropout_seed(seed(0), || self.shard_gradients(&shards[0], 1.0, false));
+        }
+        let parts: Vec<(Option<GradientsParams>, StepStats)> = std::thread::scope(|sc| {
+            let handles: Vec<_> = shards
+                .iter()
+                .enumerate()
+                .map(|(i, b)| {
+                    sc.spawn(move || {
+                        if b.targets_counted == 0 {
+                            let stats = StepStats {
+                                scenes: b.scenes,
+                                ..StepStats::default()
+                            };
+                            return (None, stats);
+                        }
+                        let share = b.targets_counted as f64 / total.max(1) as f64;
+                        let (g, s) =
+                            with_dropout_seed(seed(i), || self.shard_gradients(b, share, true));
+                        (Some(g), s)
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+                .collect()
+        });
         let mut stats = StepStats::default();
         let mut sum = GradientsAccumulator::<Smart>::new();
-        for b in shards {
-            stats.scenes += b.scenes;
-            if b.targets_counted == 0 && shards.len() > 1 {
-                continue;
+        // summed in shard order, so the float sum is the same on every run
+        for (g, s) in parts {
+            stats.scenes += s.scenes;
+            stats.correct += s.correct;
+            stats.counted += s.counted;
+            stats.loss += s.loss;
+            if let Some(g) = g {
+                sum.accumulate(&self.model, g);
             }
-            let dev = b.mask.device();
-            let local = shards.len() == 1 || dev == self.device;
-            let model = if local {
-                self.model.clone()
-            } else {
-                self.model.clone().fork(&dev)
-            };
-            let table = model.token_table(self.token_feats.clone().to_device(&dev));
-            let map_feat = model.encode_map(&b.map);
-            let logits = model.forward(map_feat, &table, &b.agents);
-            let (c, n) = token_accuracy(logits.clone().detach(), b.targets.clone(), b.mask.clone());
-            stats.correct += c;
-            stats.counted += n;
-            let share = b.targets_counted as f64 / total.max(1) as f64;
-            let mut loss = self
-                .cfg
-                .loss
-                .masked_mean(logits, b.targets.clone(), b.mask.clone());
-            if shards.len() > 1 {
-                loss = loss * share;
-            }
-            stats.loss += loss.clone().detach().into_scalar_f64();
-            let mut g = GradientsParams::from_grads(loss.backward(), &model);
-            if !local {
-                g = g.to_device(&self.device, &model);
-            }
-            if shards.len() == 1 {
-                return (g, stats);
-            }
-            sum.accumulate(&self.model, g);
         }
         (sum.grads(), stats)
+    }
+
+    /// Forward and backward of one shard, its masked mean loss weighted by `share`; the
+    /// gradients are moved to the model's device.
+    fn shard_gradients(
+        &self,
+        b: &Batch,
+        share: f64,
+        weighted: bool,
+    ) -> (GradientsParams, StepStats) {
+        let dev = b.mask.device();
+        let local = dev == self.device;
+        // A shard of a threaded step works on its own fork (fresh autodiff leaves with the
+        // same parameter ids): burn's autodiff graph registry deadlocks when two threads build
+        // and run backward on graphs that share the parameter leaves.
+        let model = if local && !weighted {
+            self.model.clone()
+        } else {
+            self.model.clone().fork(&dev)
+        };
+        let table = model.token_table(self.token_feats.clone().to_device(&dev));
+        let map_feat = model.encode_map(&b.map);
+        let logits = model.forward(map_feat, &table, &b.agents);
+        let (correct, counted) =
+            token_accuracy(logits.clone().detach(), b.targets.clone(), b.mask.clone());
+        let mut loss = self
+            .cfg
+            .loss
+            .masked_mean(logits, b.targets.clone(), b.mask.clone());
+        if weighted {
+            loss = loss * share;
+        }
+        let stats = StepStats {
+            scenes: b.scenes,
+            correct,
+            counted,
+            loss: loss.clone().detach().into_scalar_f64(),
+        };
+        let mut g = GradientsParams::from_grads(loss.backward(), &model);
+        if !local {
+            g = g.to_device(&self.device, &model);
+        }
+        (g, stats)
     }
 
     /// Loss and accuracy over `scenes` without gradients (batches of `batch_size`).
@@ -825,6 +876,37 @@ mod tests {
         assert_eq!(s.scenes, 3);
         assert!(s.loss.is_finite() && s.loss > 0.0);
         assert_ne!(before, t.parameter_bytes(), "the step updates the model");
+    }
+
+    #[test]
+    fn threaded_shards_with_dropout_train_the_same_on_every_run() {
+        let (vocab, scenes) = data(4, 48);
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        assert!(cfg.dropout > 0.0 && cfg.hist_drop_prob > 0.0);
+        let device = default_device().expect("backend");
+        let run = |threads: usize| {
+            let mut t = Trainer::new(
+                cfg.clone(),
+                TrainConfig {
+                    batch_size: 4,
+                    ..TrainConfig::default()
+                },
+                vocab.clone(),
+                MapTokenConfig::default(),
+                &device,
+            );
+            t.set_data_parallel(&vec![device.clone(); threads]);
+            let losses: Vec<f64> = (0..2).map(|_| t.train_step(&scenes).loss).collect();
+            (losses, t.parameter_bytes())
+        };
+        let (la, pa) = run(2);
+        let (lb, pb) = run(2);
+        assert_eq!(la, lb, "losses of two threaded runs differ");
+        assert!(pa == pb, "parameters of two threaded runs differ");
+        // one thread draws other dropout masks over another batch split: a different run
+        let (_, p1) = run(1);
+        assert!(p1 != pa);
     }
 
     #[test]

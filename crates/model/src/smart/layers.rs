@@ -7,7 +7,57 @@ use burn::nn::{
     Linear, LinearConfig,
 };
 use burn::tensor::activation::{relu, sigmoid, softmax};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::{RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+thread_local! {
+    static DROPOUT_RNG: std::cell::RefCell<Option<ChaCha8Rng>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Runs `f` with the dropout masks of this thread drawn from a ChaCha8 stream seeded by
+/// `seed`, instead of the backend's process-wide RNG: shards trained on parallel threads then
+/// draw the same masks whatever the scheduling.
+pub fn with_dropout_seed<T>(seed: u64, f: impl FnOnce() -> T) -> T {
+    let old = DROPOUT_RNG.with_borrow_mut(|r| r.replace(ChaCha8Rng::seed_from_u64(seed)));
+    let out = f();
+    DROPOUT_RNG.with_borrow_mut(|r| *r = old);
+    out
+}
+
+/// Dropout as burn's [`Dropout`] applies it (training, autodiff device, p > 0), with the mask
+/// from [`with_dropout_seed`]'s stream when one is set.
+fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
+    if d.prob <= 0.0 || !x.device().is_autodiff() || !d.training.val().is_enabled() {
+        return x;
+    }
+    let dims = x.dims();
+    let keep = 1.0 - d.prob;
+    let mask = DROPOUT_RNG.with_borrow_mut(|r| {
+        r.as_mut().map(|rng| {
+            let threshold = (keep * 4_294_967_296.0).min(4_294_967_295.0) as u32;
+            let scale = (1.0 / keep) as f32;
+            let n: usize = dims.iter().product();
+            let m: Vec<f32> = (0..n)
+                .map(|_| {
+                    if rng.next_u32() < threshold {
+                        scale
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            TensorData::new(m, dims)
+        })
+    });
+    match mask {
+        Some(m) => {
+            let device = x.device();
+            x * Tensor::<D>::from_data(m, &device)
+        }
+        None => d.forward(x),
+    }
+}
 
 fn linear(d_in: usize, d_out: usize, bias: bool, device: &Device) -> Linear {
     LinearConfig::new(d_in, d_out)
@@ -253,7 +303,7 @@ impl AttentionLayer {
         let m = mask.reshape([n, k, 1]);
         let scores = scores + (m.clone() - 1.0) * 1e9;
         let att = softmax(scores, 1) * m;
-        let att = self.attn_drop.forward(att);
+        let att = dropout(&self.attn_drop, att);
         let agg = (att.reshape([n, k, h, 1]) * val).sum_dim(1).reshape([n, w]);
         let g = sigmoid(
             self.to_g
@@ -261,10 +311,10 @@ impl AttentionLayer {
         );
         let upd = agg.clone() + g * (self.to_s.forward(xd) - agg);
         let x = x_dst + self.ln_post.forward(self.to_out.forward(upd));
-        let ff = self.ff2.forward(
-            self.ff_drop
-                .forward(relu(self.ff1.forward(self.ff_pre.forward(x.clone())))),
-        );
+        let ff = self.ff2.forward(dropout(
+            &self.ff_drop,
+            relu(self.ff1.forward(self.ff_pre.forward(x.clone()))),
+        ));
         x.clone() + self.ff_post.forward(ff)
     }
 }
