@@ -39,20 +39,25 @@ pub struct Args {
     /// it or `--overwrite` replaces it.
     #[arg(long, default_value = "runs/smart")]
     pub out: PathBuf,
-    #[arg(long, default_value_t = 32)]
-    pub epochs: usize,
-    /// Scenes per optimizer step.
-    #[arg(long, default_value_t = 8)]
-    pub batch_size: usize,
+    /// Passes over the training data (default 32). Given with --resume it replaces the saved
+    /// count: the run, and its cosine schedule, then end at the new total.
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Scenes per optimizer step (default 8). A resumed run keeps its batch size.
+    #[arg(long)]
+    pub batch_size: Option<usize>,
     /// Peak learning rate (default 5e-4); given with --resume it replaces the saved one.
     #[arg(long, allow_negative_numbers = true)]
     pub lr: Option<f64>,
-    #[arg(long, default_value_t = 817)]
-    pub seed: u64,
-    /// Motion vocabulary size (built from the training data).
-    #[arg(long, default_value_t = 512)]
-    pub vocab_size: usize,
-    /// Steps between checkpoints.
+    /// Seed of the initialisation, the epoch shuffles and dropout (default 817). A resumed run
+    /// keeps its seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Motion vocabulary size (default 512; built from the training data). A resumed run
+    /// keeps its vocabulary.
+    #[arg(long)]
+    pub vocab_size: Option<usize>,
+    /// Steps between checkpoints (may change on --resume: it does not change the run).
     #[arg(long, default_value_t = 500)]
     pub checkpoint_every: u64,
     /// Continue from OUT/checkpoint (bit-identical to an uninterrupted run).
@@ -69,7 +74,8 @@ pub struct Args {
     /// scenes are split across them and the gradients summed. CPU backends take 1.
     #[arg(long, default_value_t = 1)]
     pub devices: usize,
-    /// Use at most this many training scenarios.
+    /// Use at most this many training scenarios. A resumed run must see the training set it
+    /// started with (same --data and --max-scenarios).
     #[arg(long)]
     pub max_scenarios: Option<usize>,
     /// Train for at most this many optimizer steps; the cosine schedule spans them, and the
@@ -77,7 +83,7 @@ pub struct Args {
     /// replaces the saved cap (changing the schedule from there on).
     #[arg(long)]
     pub max_steps: Option<u64>,
-    /// Disable dropout (and history dropout), e.g. to overfit.
+    /// Disable dropout (and history dropout), e.g. to overfit. A resumed run keeps its dropout.
     #[arg(long)]
     pub no_dropout: bool,
     #[arg(long)]
@@ -94,6 +100,10 @@ pub struct Args {
 const DEFAULT_LOSS: &str = "ls";
 const DEFAULT_CONFIG: &str = "tiny";
 const DEFAULT_LR: f64 = 5e-4;
+const DEFAULT_EPOCHS: usize = 32;
+const DEFAULT_BATCH_SIZE: usize = 8;
+const DEFAULT_SEED: u64 = 817;
+const DEFAULT_VOCAB_SIZE: usize = 512;
 
 /// Files and folders of a run in OUT (what `--overwrite` deletes).
 const RUN_FILES: [&str; 10] = [
@@ -141,10 +151,10 @@ fn claim_out(out: &Path, resume: bool, overwrite: bool) -> Result<()> {
 
 /// The argument checks that need no data.
 fn check_args(args: &Args) -> Result<()> {
-    if args.batch_size == 0 {
+    if args.batch_size == Some(0) {
         bail!("--batch-size must be at least 1");
     }
-    if args.epochs == 0 {
+    if args.epochs == Some(0) {
         bail!("--epochs must be at least 1");
     }
     if args.max_steps == Some(0) {
@@ -153,8 +163,10 @@ fn check_args(args: &Args) -> Result<()> {
     if args.checkpoint_every == 0 {
         bail!("--checkpoint-every must be at least 1");
     }
-    if args.vocab_size < 2 {
-        bail!("--vocab-size must be at least 2, got {}", args.vocab_size);
+    if let Some(v) = args.vocab_size
+        && v < 2
+    {
+        bail!("--vocab-size must be at least 2, got {v}");
     }
     if let Some(lr) = args.lr
         && !(lr.is_finite() && lr > 0.0)
@@ -164,10 +176,172 @@ fn check_args(args: &Args) -> Result<()> {
     Ok(())
 }
 
+/// The error for a flag given with `--resume` whose value differs from the run's: it would
+/// change the run's trajectory, so a resumed run keeps the saved value.
+fn kept(flag: &str, given: &str, what: &str, saved: &str, ckpt: &Path) -> anyhow::Error {
+    anyhow::anyhow!(
+        "{flag}{given} differs from the {what} of the run in {} ({saved}): a resumed run keeps \
+         its {what} (drop {flag}, or train into a new folder)",
+        ckpt.display()
+    )
+}
+
+/// Applies the flags given with `--resume` to the loaded run: those that would change what
+/// has been trained (loss, model, batch size, seed, vocabulary, dropout) are refused unless they
+/// equal the saved values; --lr, --epochs and --max-steps take effect with a line saying so and
+/// how the learning-rate schedule moves. --checkpoint-every, --backend, --devices and --quiet
+/// are not saved and simply apply; the training set is checked after loading it.
+fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
+    if let Some(l) = &args.loss
+        && l != t.cfg.loss.name()
+    {
+        return Err(kept(
+            "--loss",
+            &format!(" {l}"),
+            "loss",
+            t.cfg.loss.name(),
+            ckpt,
+        ));
+    }
+    if let Some(c) = &args.config
+        && *c != t.model_cfg.name
+    {
+        return Err(kept(
+            "--config",
+            &format!(" {c}"),
+            "model",
+            &t.model_cfg.name,
+            ckpt,
+        ));
+    }
+    if let Some(b) = args.batch_size
+        && b != t.cfg.batch_size
+    {
+        let saved = t.cfg.batch_size.to_string();
+        return Err(kept(
+            "--batch-size",
+            &format!(" {b}"),
+            "batch size",
+            &saved,
+            ckpt,
+        ));
+    }
+    if let Some(seed) = args.seed
+        && seed != t.cfg.seed
+    {
+        let saved = t.cfg.seed.to_string();
+        return Err(kept("--seed", &format!(" {seed}"), "seed", &saved, ckpt));
+    }
+    if let Some(v) = args.vocab_size
+        && v != t.vocab.config.size
+    {
+        let saved = format!("{}, {} tokens built", t.vocab.config.size, t.vocab.len());
+        return Err(kept(
+            "--vocab-size",
+            &format!(" {v}"),
+            "vocabulary size",
+            &saved,
+            ckpt,
+        ));
+    }
+    if args.no_dropout && (t.model_cfg.dropout != 0.0 || t.model_cfg.hist_drop_prob != 0.0) {
+        let saved = format!(
+            "dropout {}, history dropout {}",
+            t.model_cfg.dropout, t.model_cfg.hist_drop_prob
+        );
+        return Err(kept("--no-dropout", "", "dropout", &saved, ckpt));
+    }
+    let step = t.state.step;
+    let (old_total, old_lr) = (t.total_steps(), t.lr_at(step, t.total_steps()));
+    let mut notes = Vec::new();
+    if let Some(lr) = args.lr
+        && lr != t.cfg.lr
+    {
+        notes.push(format!(
+            "--lr {lr:e} replaces the checkpoint's peak learning rate ({:e})",
+            t.cfg.lr
+        ));
+        t.cfg.lr = lr;
+    }
+    let mut length = Vec::new();
+    if let Some(e) = args.epochs
+        && e != t.cfg.epochs
+    {
+        notes.push(format!(
+            "--epochs {e} replaces the checkpoint's {}",
+            t.cfg.epochs
+        ));
+        t.cfg.epochs = e;
+        length.push(format!("--epochs {e}"));
+    }
+    if let Some(m) = args.max_steps
+        && Some(m) != t.cfg.max_steps
+    {
+        notes.push(format!(
+            "--max-steps {m} replaces the checkpoint's cap ({})",
+            t.cfg.max_steps.map_or("none".into(), |c| c.to_string())
+        ));
+        t.cfg.max_steps = Some(m);
+        length.push(format!("--max-steps {m}"));
+    }
+    if t.state.steps_per_epoch > 0 {
+        let total = t.total_steps();
+        if !length.is_empty() && total <= step && total != old_total {
+            bail!(
+                "{} ends the run at step {total}, but the checkpoint in {} is already at step \
+                 {step} (of {old_total}): give a later end, or drop the flag",
+                length.join(" "),
+                ckpt.display()
+            );
+        }
+        let lr = t.lr_at(step, total);
+        if total != old_total || lr != old_lr {
+            notes.push(format!(
+                "the run now ends at step {total} (was {old_total}); the learning rate at step \
+                 {step} goes from {old_lr:.3e} to {lr:.3e} (the schedule spans the new total)"
+            ));
+        }
+    }
+    for n in notes {
+        eprintln!("note: {n}");
+    }
+    Ok(())
+}
+
+/// A resumed run must see the training set it started with: another set (other --data or
+/// --max-scenarios) would silently change the epochs' scene order.
+fn check_resumed_data(args: &Args, t: &Trainer, n_train: usize, ckpt: &Path) -> Result<()> {
+    let spe = t.state.steps_per_epoch;
+    let differs = match t.state.train_scenes {
+        Some(n) => n != n_train,
+        // a checkpoint from before the scene count was saved: its steps per epoch
+        None => spe != 0 && t.steps_for(n_train) != spe,
+    };
+    if differs {
+        let saved = t.state.train_scenes.map_or_else(
+            || format!("{spe} steps per epoch of {}", t.cfg.batch_size),
+            |n| format!("{n} scenes"),
+        );
+        let data = args.data.as_deref().unwrap_or(Path::new("")).display();
+        let given = match args.max_scenarios {
+            Some(m) => format!("--data {data} --max-scenarios {m}"),
+            None => format!("--data {data}"),
+        };
+        bail!(
+            "{given} gives {n_train} training scenes ({} steps per epoch), but the run in {} was \
+             trained on {saved}: a resumed run keeps its training set (the same --data and \
+             --max-scenarios)",
+            t.steps_for(n_train),
+            ckpt.display()
+        );
+    }
+    Ok(())
+}
+
 fn bench(args: &Args) -> Result<()> {
     let name = args.config.as_deref().unwrap_or(DEFAULT_CONFIG);
     let mut cfg = SmartConfig::preset(name).context("unknown config")?;
-    cfg.vocab_size = args.vocab_size;
+    cfg.vocab_size = args.vocab_size.unwrap_or(DEFAULT_VOCAB_SIZE);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     eprintln!(
         "bench: config {}, {threads} hardware threads, release={}",
@@ -315,49 +489,13 @@ pub fn run(args: Args) -> Result<()> {
     let mut trainer = if args.resume {
         let mut t = Trainer::load_checkpoint(&ckpt, &dev)
             .with_context(|| format!("resuming from {}", ckpt.display()))?;
-        if let Some(l) = &args.loss
-            && l != t.cfg.loss.name()
-        {
-            bail!(
-                "--loss {l} differs from the loss of the run in {} ({}): a resumed run keeps \
-                 its loss (drop --loss, or train into a new folder)",
-                ckpt.display(),
-                t.cfg.loss.name()
-            );
-        }
-        if let Some(c) = &args.config
-            && *c != t.model_cfg.name
-        {
-            bail!(
-                "--config {c} differs from the model of the run in {} ({}): a resumed run keeps \
-                 its model (drop --config, or train into a new folder)",
-                ckpt.display(),
-                t.model_cfg.name
-            );
-        }
-        if let Some(lr) = args.lr
-            && lr != t.cfg.lr
-        {
-            eprintln!(
-                "note: --lr {lr:e} replaces the checkpoint's peak learning rate ({:e})",
-                t.cfg.lr
-            );
-            t.cfg.lr = lr;
-        }
-        if args.max_steps.is_some() && args.max_steps != t.cfg.max_steps {
-            eprintln!(
-                "note: --max-steps {} replaces the checkpoint's cap ({}); the schedule changes",
-                args.max_steps.unwrap_or_default(),
-                t.cfg.max_steps.map_or("none".into(), |m| m.to_string())
-            );
-            t.cfg.max_steps = args.max_steps;
-        }
+        apply_resume_flags(&args, &mut t, &ckpt)?;
         t
     } else {
         let vocab = MotionVocab::build(
             &train_sc,
             &VocabConfig {
-                size: args.vocab_size,
+                size: args.vocab_size.unwrap_or(DEFAULT_VOCAB_SIZE),
                 ..VocabConfig::default()
             },
         )
@@ -372,10 +510,10 @@ pub fn run(args: Args) -> Result<()> {
         let cfg = TrainConfig {
             loss,
             lr: args.lr.unwrap_or(DEFAULT_LR),
-            batch_size: args.batch_size,
-            epochs: args.epochs,
+            batch_size: args.batch_size.unwrap_or(DEFAULT_BATCH_SIZE),
+            epochs: args.epochs.unwrap_or(DEFAULT_EPOCHS),
             max_steps: args.max_steps,
-            seed: args.seed,
+            seed: args.seed.unwrap_or(DEFAULT_SEED),
             ..TrainConfig::default()
         };
         Trainer::new(model_cfg, cfg, vocab, MapTokenConfig::default(), &dev)
@@ -401,9 +539,13 @@ pub fn run(args: Args) -> Result<()> {
     );
     drop(train_sc);
     drop(val_sc);
+    if args.resume {
+        check_resumed_data(&args, &trainer, train.len(), &ckpt)?;
+    }
     if trainer.state.steps_per_epoch == 0 {
         trainer.state.steps_per_epoch = trainer.steps_for(train.len());
     }
+    trainer.state.train_scenes.get_or_insert(train.len());
     let total = trainer.total_steps();
 
     let interrupted = interrupt_flag()?;

@@ -430,3 +430,82 @@ fn rollout_cleans_up_and_strict_eval_refuses_partial_submissions() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Every `train` flag given with `--resume` takes effect with a printed line or is refused
+/// with the flag and the saved value; the refused ones leave the checkpoint as it was.
+#[test]
+fn resume_applies_or_refuses_every_flag() {
+    let root = std::env::temp_dir().join(format!("stopgo-train-resume-{}", std::process::id()));
+    let data = root.join("data");
+    let out = root.join("run");
+    std::fs::create_dir_all(&data).expect("mkdir");
+    write_shards(&data);
+    let (d, o) = (data.to_str().expect("utf8"), out.to_str().expect("utf8"));
+    // 4 training scenes in batches of 2: 2 steps per epoch; 2 epochs, capped at 2 steps
+    let first = nano_train(d, o, &["--epochs", "2", "--max-steps", "2", "--seed", "3"]);
+    let r = stopgo(&first);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let ckpt = out.join("checkpoint");
+    let before = snapshot(&ckpt);
+    let resume = |extra: &[&str]| {
+        let mut v = vec!["train", "--data", d, "--out", o, "--resume", "--quiet"];
+        v.extend_from_slice(extra);
+        stopgo(&v)
+    };
+    for (args, saved) in [
+        (&["--batch-size", "4"][..], "(2)"),
+        (&["--seed", "5"][..], "(3)"),
+        (&["--vocab-size", "16"][..], "(32, "),
+        (&["--no-dropout"][..], "dropout"),
+        (&["--max-scenarios", "2"][..], "4 scenes"),
+        (&["--max-steps", "1"][..], "step 2"),
+    ] {
+        let r = resume(args);
+        let e = stderr(&r);
+        assert!(!r.status.success(), "{args:?} accepted: {e}");
+        // one error line naming the flag and the saved value, and no note of a change
+        let last = e.trim().lines().last().unwrap_or_default();
+        assert!(
+            last.starts_with("error: ") && last.contains(&args.join(" ")) && last.contains(saved),
+            "{args:?}: {e}"
+        );
+        assert!(!e.contains("note:"), "{args:?}: {e}");
+        assert_eq!(snapshot(&ckpt), before, "{args:?} changed the checkpoint");
+    }
+    // the saved values given again are fine, and so is another --checkpoint-every
+    let r = resume(&[
+        "--batch-size",
+        "2",
+        "--seed",
+        "3",
+        "--vocab-size",
+        "32",
+        "--epochs",
+        "2",
+        "--max-steps",
+        "2",
+        "--checkpoint-every",
+        "40",
+    ]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(!stderr(&r).contains("note:"), "{}", stderr(&r));
+    // more epochs and a higher cap extend the run, saying so (and how the schedule moves)
+    let r = resume(&["--epochs", "3", "--max-steps", "6"]);
+    let e = stderr(&r);
+    assert!(r.status.success(), "{e}");
+    assert!(
+        e.contains("--epochs 3 replaces the checkpoint's 2")
+            && e.contains("--max-steps 6 replaces the checkpoint's cap (2)")
+            && e.contains("now ends at step 6 (was 2)")
+            && e.contains("learning rate at step 2"),
+        "{e}"
+    );
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics");
+    assert_eq!(metrics.lines().count(), 1 + 6, "{metrics}");
+    let tc = std::fs::read_to_string(ckpt.join("train_config.json")).expect("train config");
+    assert!(
+        tc.contains("\"epochs\": 3") && tc.contains("\"max_steps\": 6"),
+        "{tc}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

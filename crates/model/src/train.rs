@@ -110,6 +110,10 @@ pub struct TrainState {
     pub step: u64,
     /// Steps per epoch for the training set the run started with.
     pub steps_per_epoch: u64,
+    /// Scenes of that training set (checkpoints before this field: unknown), so that a resume
+    /// on other data is refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub train_scenes: Option<usize>,
 }
 
 /// Statistics of one step or one evaluation pass.
@@ -315,6 +319,7 @@ impl Trainer {
     pub fn train_step(&mut self, train: &[SceneSample]) -> StepStats {
         if self.state.steps_per_epoch == 0 {
             self.state.steps_per_epoch = self.steps_for(train.len());
+            self.state.train_scenes = Some(train.len());
         }
         let step = self.state.step;
         let idx = self.batch_indices(step, train.len());
