@@ -1,12 +1,15 @@
 //! `stopgo export`: a trained model for the browser (burnpack record, vocabulary, config).
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 use stopgo_model::backend::default_device;
 use stopgo_model::bundle::{Bundle, CONFIG_FILE, MODEL_FILE, VOCAB_FILE};
+use stopgo_model::train::{OPTIM_FILE, STATE_FILE};
 
 /// Export a checkpoint (or a `model/` bundle) for the web explorer: writes `model.bpk`
-/// (burnpack, f32 or with `--half` f16), `vocab.json` and `config.json` into `--out`.
+/// (burnpack, f32 or with `--half` f16), `vocab.json`, `config.json` and their
+/// `checksums.json` into `--out` (which may be the input folder, e.g. to add checksums to a
+/// model saved before they existed; never a checkpoint folder).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Checkpoint directory (OUT/checkpoint or OUT/model of `stopgo train`).
@@ -21,6 +24,17 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    // a model bundle's files and checksums written into a checkpoint would leave its optimizer
+    // state unlisted (and its weights from another run): never export into one
+    for f in [OPTIM_FILE, STATE_FILE] {
+        if args.out.join(f).exists() {
+            bail!(
+                "{} holds a training checkpoint ({f}): exporting into it would break it; \
+                 choose another --out",
+                args.out.display()
+            );
+        }
+    }
     let device = default_device().context("this build has no CPU backend")?;
     let bundle = Bundle::load(&args.checkpoint, &device)
         .with_context(|| format!("loading {}", args.checkpoint.display()))?;

@@ -145,6 +145,34 @@ fn train_resume_export() {
             .iter()
             .all(|t| t.x.len() == 80 && t.x.iter().all(|v| v.is_finite()))
     );
+    // a model folder saved before checksums existed: rolls out after a warning naming it,
+    // and an export in place writes its checksums (an export into a checkpoint is refused)
+    std::fs::remove_file(web.join("checksums.json")).expect("remove checksums");
+    let r = stopgo(&[
+        "rollout",
+        "--policy",
+        &spec,
+        "--data",
+        data.join("val-00000.tfrecord").to_str().expect("utf8"),
+        "--rollouts",
+        "2",
+        "--out",
+        root.join("smart2.binproto").to_str().expect("utf8"),
+        "--quiet",
+    ]);
+    let e = stderr(&r);
+    assert!(r.status.success(), "{e}");
+    assert!(
+        e.contains(&format!("warning: {w} has no checksums.json")) && e.contains("unchecked"),
+        "{e}"
+    );
+    let r = stopgo(&["export", "--checkpoint", w, "--out", w, "--half"]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(web.join("checksums.json").exists());
+    let ckd = out.join("checkpoint");
+    let ckd = ckd.to_str().expect("utf8");
+    let r = stopgo(&["export", "--checkpoint", w, "--out", ckd]);
+    assert!(!r.status.success() && stderr(&r).contains("holds a training checkpoint"));
     let r = stopgo(&[
         "rollout",
         "--policy",

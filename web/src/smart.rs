@@ -18,14 +18,48 @@ thread_local! {
     static MODEL: RefCell<Option<Loaded>> = const { RefCell::new(None) };
 }
 
+/// Where the page fetches the model from (names files in errors).
+pub const ASSET_DIR: &str = "assets/smart";
+
+/// Checks the three files against the export's `checksums.json` text; empty (an export from
+/// before checksums) passes unchecked, and the result says whether the files were checked.
+pub fn check_files(
+    checksums_json: &str,
+    config_json: &str,
+    vocab_json: &str,
+    model: &[u8],
+) -> Result<bool, String> {
+    use stopgo_core::io::manifest::{MANIFEST_FILE, Manifest};
+    use stopgo_model::bundle::{CONFIG_FILE, MODEL_FILE, VOCAB_FILE};
+    if checksums_json.trim().is_empty() {
+        return Ok(false);
+    }
+    let m: Manifest = serde_json::from_str(checksums_json)
+        .map_err(|e| format!("SMART model: {ASSET_DIR}/{MANIFEST_FILE}: {e}"))?;
+    let dir = std::path::Path::new(ASSET_DIR);
+    for (name, bytes) in [
+        (CONFIG_FILE, config_json.as_bytes()),
+        (VOCAB_FILE, vocab_json.as_bytes()),
+        (MODEL_FILE, model),
+    ] {
+        m.check(dir, name, bytes)
+            .map_err(|e| format!("SMART model: {e}"))?;
+    }
+    Ok(true)
+}
+
 /// Loads the exported model on `backend` (`flex`, `ndarray` or empty for this build's
-/// default); replaces any model loaded before only when the new one loads.
+/// default), its files checked against `checksums_json` (the export's `checksums.json`;
+/// empty: unchecked, said in the summary as `"checked": false`); replaces any model loaded
+/// before only when the new one loads.
 pub fn load(
     config_json: &str,
     vocab_json: &str,
     model: &[u8],
     backend_name: &str,
+    checksums_json: &str,
 ) -> Result<String, String> {
+    let checked = check_files(checksums_json, config_json, vocab_json, model)?;
     let backend = if backend_name.is_empty() {
         Backend::default_available().ok_or("this build has no CPU backend")?
     } else {
@@ -42,6 +76,7 @@ pub fn load(
         "tokens": bundle.vocab.len(),
         "precision": bundle.meta.precision,
         "backend": backend.name(),
+        "checked": checked,
     })
     .to_string();
     MODEL.with(|m| {
@@ -141,6 +176,34 @@ mod tests {
 
     fn web_dir() -> PathBuf {
         PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    }
+
+    /// The shipped export carries its checksums (native loads check them, and so does the
+    /// page through `check_files`); a flipped byte is an error naming the file.
+    #[test]
+    fn shipped_model_carries_checksums_and_a_flipped_byte_is_named() {
+        let dir = web_dir().join("assets/smart");
+        let read = |f: &str| std::fs::read(dir.join(f)).expect(f);
+        let sums =
+            String::from_utf8(read("checksums.json")).expect("web/assets/smart/checksums.json");
+        let (config, vocab) = (read("config.json"), read("vocab.json"));
+        let (config, vocab) = (
+            std::str::from_utf8(&config).unwrap(),
+            std::str::from_utf8(&vocab).unwrap(),
+        );
+        let mut model = read("model.bpk");
+        assert_eq!(check_files(&sums, config, vocab, &model), Ok(true));
+        assert_eq!(check_files("", config, vocab, &model), Ok(false));
+        model[1000] ^= 1;
+        let e = check_files(&sums, config, vocab, &model).unwrap_err();
+        assert!(
+            e.contains("assets/smart/model.bpk") && e.contains("checksum mismatch"),
+            "{e}"
+        );
+        let e = load(config, vocab, &model, "", &sums).unwrap_err();
+        assert!(e.contains("model.bpk"), "{e}");
+        let e = check_files("{", config, vocab, &model).unwrap_err();
+        assert!(e.contains("checksums.json"), "{e}");
     }
 
     /// Native logits of the bundled model on the first sample scenario equal the committed

@@ -14,6 +14,7 @@ wasm_bindgen_test_configure!(run_in_browser);
 const CONFIG: &str = include_str!("../assets/smart/config.json");
 const VOCAB: &str = include_str!("../assets/smart/vocab.json");
 const MODEL: &[u8] = include_bytes!("../assets/smart/model.bpk");
+const SUMS: &str = include_str!("../assets/smart/checksums.json");
 const SAMPLE: &[u8] = include_bytes!("../assets/sample.tfrecord");
 const FIXTURE: &str = include_str!("data/smart_logits.json");
 
@@ -34,8 +35,11 @@ fn smart_logits_in_wasm_equal_native_ones() {
         .expect("fixture scenario in the sample");
     assert!(!Backend::available().is_empty(), "no CPU backend compiled");
     for b in Backend::available() {
-        let info = smart::load(CONFIG, VOCAB, MODEL, b.name()).expect("model loads");
-        assert!(info.contains(b.name()), "{info}");
+        let info = smart::load(CONFIG, VOCAB, MODEL, b.name(), SUMS).expect("model loads");
+        assert!(
+            info.contains(b.name()) && info.contains("\"checked\":true"),
+            "{info}"
+        );
         let logits = smart::logits(sc).expect("logits");
         let d = fixture.max_abs_diff(&logits).expect("same shape");
         console_log!(
@@ -57,7 +61,7 @@ fn smart_rollout_of_32_vehicles_runs_and_is_timed() {
     assert_eq!(scenario.sim_agent_indices().len(), 32);
     assert!(!Backend::available().is_empty(), "no CPU backend compiled");
     for b in Backend::available() {
-        smart::load(CONFIG, VOCAB, MODEL, b.name()).expect("model loads");
+        smart::load(CONFIG, VOCAB, MODEL, b.name(), SUMS).expect("model loads");
         let policy = smart::policy(Default::default()).expect("policy");
         assert!(policy.name().starts_with("smart"));
         let mut sim = Simulation::new(scenario.clone(), policy, 1, 3, None).expect("simulation");

@@ -125,9 +125,10 @@ impl Bundle {
     }
 
     /// Loads a bundle saved by [`Bundle::save`] onto `device` (f16 records are widened to f32),
-    /// checking each file against `checksums.json` when the folder has one.
+    /// checking each file against `checksums.json` (a folder saved before checksums existed
+    /// loads unchecked, after a warning on stderr).
     pub fn load(dir: &Path, device: &Device) -> Result<Self, BundleError> {
-        let sums = Manifest::read(dir)?;
+        let sums = stopgo_core::io::manifest::read_or_warn(dir)?;
         let cfg_path = dir.join(CONFIG_FILE);
         let text = read_checked(dir, CONFIG_FILE, sums.as_ref())?;
         let meta = parse_meta(&text, &cfg_path)?;

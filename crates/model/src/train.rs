@@ -500,7 +500,7 @@ impl Trainer {
             stopgo_core::io::sibling(dir, ".old")
         };
         let device = device.clone().autodiff();
-        let sums = Manifest::read(&dir)?;
+        let sums = stopgo_core::io::manifest::read_or_warn(&dir)?;
         let read = |name: &str| read_checked(&dir, name, sums.as_ref());
         let fmt = |name: &str, e: String| BundleError::Format {
             path: dir.join(name).display().to_string(),

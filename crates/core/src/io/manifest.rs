@@ -1,6 +1,11 @@
 //! `checksums.json` in a model or checkpoint folder: size and CRC32C of each file, written last
 //! and checked on load, so a flipped byte or a half-copied folder is an error naming the file.
-//! A folder without the file (saved before checksums existed) loads unchecked.
+//!
+//! A folder without the file (saved before checksums existed) still loads, unchecked, after a
+//! warning naming it ([`read_or_warn`]): refusing would strand every model and checkpoint saved
+//! by earlier versions (a checkpoint gains the file with the next save of a resumed run, a model
+//! folder with `stopgo export`). Nothing refuses a missing manifest; a manifest that is there
+//! but does not list a file, or lists other bytes, is always an error.
 
 use crate::error::Error;
 use serde::{Deserialize, Serialize};
@@ -87,6 +92,30 @@ impl Manifest {
     }
 }
 
+/// The warning for a folder without checksums (see the module notes).
+pub fn missing_warning(dir: &Path) -> String {
+    format!(
+        "warning: {} has no {MANIFEST_FILE} (saved before checksums existed): its files load \
+         unchecked; saving the folder again writes one",
+        dir.display()
+    )
+}
+
+/// [`Manifest::read`], printing [`missing_warning`] on stderr (once per folder and process)
+/// when the folder has no manifest.
+pub fn read_or_warn(dir: &Path) -> Result<Option<Manifest>, Error> {
+    static WARNED: std::sync::Mutex<Vec<std::path::PathBuf>> = std::sync::Mutex::new(Vec::new());
+    let m = Manifest::read(dir)?;
+    if m.is_none()
+        && let Ok(mut w) = WARNED.lock()
+        && !w.iter().any(|d| d == dir)
+    {
+        w.push(dir.to_path_buf());
+        eprintln!("{}", missing_warning(dir));
+    }
+    Ok(m)
+}
+
 /// Reads `dir/name`, checked against `manifest` when there is one.
 pub fn read_checked(dir: &Path, name: &str, manifest: Option<&Manifest>) -> Result<Vec<u8>, Error> {
     let p = dir.join(name);
@@ -108,6 +137,15 @@ mod tests {
         std::fs::write(d.join("a.bin"), [1u8, 2, 3]).unwrap();
         std::fs::write(d.join("b.json"), b"{}").unwrap();
         assert_eq!(Manifest::read(&d).unwrap(), None);
+        assert_eq!(read_or_warn(&d).unwrap(), None);
+        let w = missing_warning(&d);
+        assert!(
+            w.starts_with("warning: ")
+                && w.contains(&d.display().to_string())
+                && w.contains("checksums.json")
+                && w.contains("unchecked"),
+            "{w}"
+        );
         Manifest::of_files(&d, &["a.bin", "b.json"])
             .unwrap()
             .write(&d)
