@@ -1,9 +1,11 @@
 // stopgo explorer: wires DOM events to the wasm Explorer; every computation happens in wasm
 // (rollouts and scores in a pool of Web Workers, one per core).
 // The bindings live in pkg/ in both builds (scripts/build-web.sh and trunk, web/Trunk.toml).
-async function loadWasm() {
+// `tag` (a query string) gives a fresh module instance, with its own wasm memory: the page
+// starts one after a Rust panic (see recoverAfterPanic).
+async function loadWasm(tag = "") {
   try {
-    const m = await import("./pkg/stopgo-web.js");
+    const m = await import(`./pkg/stopgo-web.js${tag}`);
     await m.default();
     return m;
   } catch (e) {
@@ -15,15 +17,55 @@ async function loadWasm() {
 import { ensureSmart } from "./smart.js";
 
 const $ = (id) => document.getElementById(id);
-const wasm = await loadWasm();
-const ex = new wasm.Explorer("scene");
+let wasm = await loadWasm();
+let ex = new wasm.Explorer("scene");
 let playing = false, rate = 1, last = 0;
-// A trap inside wasm ("unreachable") carries the Rust panic message in lastPanic().
+// A trap inside wasm ("unreachable") carries the Rust panic message in lastPanic(). The
+// trapped instance cannot be trusted afterwards (a method stopped half-way, its object stays
+// borrowed), so the page starts a fresh one and loads its files into it again.
 const errText = (e) => {
   const msg = String(e?.message ?? e);
-  const panic = e instanceof WebAssembly.RuntimeError && wasm.lastPanic ? wasm.lastPanic() : "";
-  return panic ? `internal error (the page keeps what it had loaded): ${panic}` : msg;
+  if (!(e instanceof WebAssembly.RuntimeError)) return msg;
+  const panic = (wasm.lastPanic && wasm.lastPanic()) || `wasm trap: ${msg}`;
+  const text = `internal error: ${panic}`;
+  recoverAfterPanic(text);
+  return `${text} (restarting the page's wasm module)`;
 };
+addEventListener("error", (ev) => { if (ev.error instanceof WebAssembly.RuntimeError) showError(errText(ev.error)); });
+addEventListener("unhandledrejection", (ev) => { if (ev.reason instanceof WebAssembly.RuntimeError) showError(errText(ev.reason)); });
+
+// The scenario files loaded so far ({name, source: File or bytes}: a File is read again from
+// disk, not kept in memory) and the view as of the last good redraw: what a new instance gets.
+const loaded = [];
+let view = null, recovering = null, recoveries = 0;
+function recoverAfterPanic(text) {
+  if (recovering) return recovering;
+  playing = false; $("play").textContent = "play";
+  const keep = view, files = loaded.slice(), rollouts = lastRollouts;
+  recovering = (async () => {
+    try {
+      wasm = await loadWasm(`?instance=${++recoveries}`);
+      ex = new wasm.Explorer("scene");
+      for (const f of files) ex.load(f.name, f.source instanceof Blob ? new Uint8Array(await f.source.arrayBuffer()) : f.source);
+      if (keep && keep.selected < ex.count()) ex.select(keep.selected);
+      if (files.length) refreshList(ex.list());
+      fillLanes(); sizeCanvases();
+      if (keep) {
+        ex.set_mode(keep.mode); ex.set_ts_lane(keep.lane);
+        if (rollouts) { try { ex.show_rollout(rollouts, Number($("rollout").value)); } catch { lastRollouts = null; } }
+        ex.set_step(keep.step);
+        if (keep.following >= 0) ex.follow(keep.following);
+      }
+      sync();
+      showError(`${text} — the page restarted its wasm module and loaded its ${files.length} file(s) again`);
+    } catch (e) {
+      showError(`${text}; restarting the wasm module failed too (${e?.message ?? e}): reload the page`);
+    } finally {
+      recovering = null;
+    }
+  })();
+  return recovering;
+}
 
 // Limits checked before a file is copied into wasm memory (the same as web/src/lib.rs).
 const MAX_FILE_BYTES = 512 * 2 ** 20;
@@ -45,7 +87,7 @@ async function readChecked(f) {
 async function loadPicked(f) {
   let bytes;
   try { bytes = await readChecked(f); } catch (e) { return showError(errText(e)); }
-  await loadFile(f.name, bytes);
+  await loadFile(f.name, bytes, f);
 }
 
 function showError(msg) {
@@ -162,13 +204,16 @@ function sync() {
   ex.draw();
   ex.draw_timespace("ts-log", "ts-sim");
   ex.draw_vehicle_chart("chart");
+  view = { selected: ex.selected(), step: ex.step(), following: f, lane: ex.ts_lane(), mode: $("mode").value };
 }
 
-async function loadFile(name, bytes) {
+// `source` is what a restarted instance loads again (the File, or the bytes themselves).
+async function loadFile(name, bytes, source = bytes) {
   try {
     if (/\.binproto/.test(name)) return await loadSubmission(name, bytes);
     try {
       refreshList(ex.load(name, bytes));
+      loaded.push({ name, source });
     } catch (e) {
       // a TFRecord of ScenarioRollouts (`stopgo rollout --out x.tfrecord`) is a submission
       try { return await loadSubmission(name, bytes); } catch { throw e; }
@@ -264,12 +309,23 @@ requestAnimationFrame(frame);
 // --- worker pool: one worker per core, each with its own wasm instance (and SMART model)
 // `?workers=N` overrides the pool size (e.g. 1 to compare with a single worker).
 const poolSize = Math.max(1, Math.min(Number(new URLSearchParams(location.search).get("workers")) || navigator.hardwareConcurrency || 1, 16));
+// A worker whose wasm trapped (a Rust panic) answers with the message and is replaced by a
+// fresh one; its job fails with that message, the others run on.
 const pool = [];
-try {
-  for (let i = 0; i < poolSize; i++) pool.push(new Worker("worker.js" + location.search, { type: "module" }));
-} catch { pool.length = 0; }
 const handlers = new Map();
-for (const w of pool) w.onmessage = (ev) => handlers.get(ev.data.job)?.(ev.data, w);
+let workerRestarts = 0;
+function startWorker() {
+  const w = new Worker("worker.js" + location.search, { type: "module" });
+  w.onmessage = (ev) => {
+    handlers.get(ev.data.job)?.(ev.data, w);
+    const i = ev.data.panic ? pool.indexOf(w) : -1;
+    if (i >= 0) { w.terminate(); pool[i] = startWorker(); workerRestarts++; }
+  };
+  return w;
+}
+try {
+  for (let i = 0; i < poolSize; i++) pool.push(startWorker());
+} catch { pool.length = 0; }
 let job = 0, lastRollouts = null, lastJob = null, idmParams = "";
 fetch("assets/idm_params.json").then((r) => (r.ok ? r.text() : "")).then((t) => { idmParams = t; });
 
@@ -470,5 +526,23 @@ sizeCanvases();
 new ResizeObserver(() => { sizeCanvases(); sync(); }).observe($("stage"));
 matchMedia(`(resolution: ${window.devicePixelRatio}dppx)`).addEventListener?.("change", () => { sizeCanvases(); sync(); });
 
-window.stopgo = { ex, wasm, loadFile, simulate, poolSize: pool.length, firstRolloutAt: null, lastWave: null, get lastJob() { return lastJob; } };
+window.stopgo = {
+  get ex() { return ex; }, get wasm() { return wasm; }, loadFile, simulate, poolSize: pool.length, firstRolloutAt: null, lastWave: null,
+  get lastJob() { return lastJob; }, get recoveries() { return recoveries; }, get workerRestarts() { return workerRestarts; },
+  // Test hooks (tests/e2e): a real Rust panic, through the page's own error paths.
+  testHooks: {
+    // inside an Explorer method (its object stays borrowed, as after a bug); resolves when
+    // the page has restarted its wasm instance
+    panic(text) { try { ex.test_hook_panic(text); } catch (e) { showError(errText(e)); } return recovering; },
+    // in worker 0 of the pool; resolves with the message the page shows
+    workerPanic(text) {
+      if (!pool.length) return Promise.resolve("no workers");
+      return new Promise((resolve) => {
+        const id = ++job;
+        handlers.set(id, (d) => { handlers.delete(id); showError(d.error); resolve(d.error); });
+        pool[0].postMessage({ job: id, testHookPanic: text });
+      });
+    },
+  },
+};
 $("status").textContent = `ready: open a file or load the bundled sample (${pool.length} workers)`;

@@ -3,7 +3,10 @@
 //   {job, setup: {scenario, method, rollouts, seed, idm, brake, horizon}}  prepare a batch
 //   {job, k}                                                              run rollout k of it
 //   {job, score: {scenario, rollouts, method}}                            WOSAC scores
-// out: {job, model} (SMART loaded), {job, k, rollout, ms}, {job, scores, ms}, {job, error}.
+//   {job, testHookPanic: text}                                            panic in Rust (tests/e2e)
+// out: {job, model} (SMART loaded), {job, k, rollout, ms}, {job, scores, ms}, {job, error};
+// a Rust panic (a wasm trap) answers {job, error, panic: true} with the panic message, after
+// which the page replaces this worker: the trapped instance's state cannot be trusted.
 import init, * as wasm from "./pkg/stopgo-web.js";
 import { ensureSmart } from "./smart.js";
 
@@ -32,8 +35,11 @@ onmessage = async (ev) => {
       const t0 = performance.now();
       const scores = wasm.scoreRollouts(m.score.scenario, m.score.rollouts, m.score.method);
       postMessage({ job: m.job, scores, ms: performance.now() - t0 });
+    } else if (m.testHookPanic !== undefined) {
+      wasm.testHookPanic(m.testHookPanic);
     }
   } catch (e) {
-    postMessage({ job: m.job, error: String(e.message ?? e) });
+    const panic = e instanceof WebAssembly.RuntimeError ? wasm.lastPanic() : "";
+    postMessage({ job: m.job, error: panic ? `internal error in a worker (it is restarted): ${panic}` : String(e.message ?? e), panic: !!panic });
   }
 };

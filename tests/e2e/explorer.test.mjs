@@ -1,10 +1,11 @@
 // End-to-end: the built page (web/dist) on localhost, driven in Debian's Chromium.
 // Viewing (default zoom, buttons, pan, fit road, follow by click, hover, lanes, resize, DPR),
 // the worker pool (IDM and 32 SMART rollouts, timed), a what-if wave over a 20 s horizon, the
-// score table, a WOSAC submission scored on its scenario, a large scenario list, bad input.
+// score table, a WOSAC submission scored on its scenario, a large scenario list, bad input,
+// and a Rust panic in the page and in a worker (message shown, the scene stays usable).
 // Usage: node explorer.test.mjs [DIST_DIR] (default ../../web/dist); screenshots go to
 // $E2E_OUT (default tests/e2e/out); prints a `timing {...}` line and "N passed, N failed".
-// E2E_SMOKE=1 runs only the first checks (page, sample, viewing, IDM pool).
+// E2E_SMOKE=1 runs only the first checks (page, sample, viewing, IDM pool, panics).
 import { chromium } from "playwright-core";
 import { createServer } from "node:http";
 import { readFile, writeFile, mkdir, access } from "node:fs/promises";
@@ -231,6 +232,27 @@ try {
   check("first IDM rollout visible ≤ 1 s after simulate", idm.first > 0 && idm.first <= 1000, `(${idm.first.toFixed(0)} ms)`);
   timing.idm_first_rollout_ms = Math.round(idm.first);
   timing.idm_32_rollouts_ms = Math.round(idm.ms);
+
+  // --- a real Rust panic (test hooks of web/src/lib.rs, through the page's own error paths):
+  // its message is shown, and the scene stays usable in a fresh wasm instance
+  const sceneState = () => page.evaluate(() => { const ex = window.stopgo.ex; return { id: ex.scenario_id(), n: ex.count(), selected: ex.selected(), step: ex.step(), lane: ex.ts_lane() }; });
+  const s0 = await sceneState();
+  await page.evaluate(() => { window.__trapped = window.stopgo.ex; });
+  await page.evaluate(() => window.stopgo.testHooks.panic("e2e: a forced panic in the explorer"));
+  const pmsg = await page.locator("#error").textContent();
+  check("a Rust panic in the page shows its message", (await page.locator("#error").isVisible()) && /^internal error: stopgo panicked: panicked at web\/src\/lib\.rs:\d+:\d+:\s+e2e: a forced panic in the explorer/.test(pmsg) && /restarted its wasm module/.test(pmsg), `(${pmsg.slice(0, 240)})`);
+  const stale = await page.evaluate(() => { try { window.__trapped.selected(); return "still answers"; } catch (e) { return String(e.message ?? e); } });
+  console.log(`info the trapped instance's explorer afterwards: ${stale.slice(0, 120)}`);
+  const s1 = await sceneState();
+  check("after the panic a fresh wasm instance has the same scene, step and lane", (await page.evaluate(() => window.stopgo.recoveries)) === 1 && JSON.stringify(s1) === JSON.stringify(s0) && (await page.locator("#list tbody tr").count()) === rows, `(${JSON.stringify(s1)})`);
+  const afterPanic = await runTimed("idm", 8);
+  check("IDM rollouts run and are scored after the page's panic", afterPanic.err === "" && afterPanic.progress === "8/8 rollouts", `(${afterPanic.err || afterPanic.progress})`);
+  const wmsg = await page.evaluate(() => window.stopgo.testHooks.workerPanic("e2e: a forced panic in a worker"));
+  check("a Rust panic in a worker shows its message", /^internal error in a worker \(it is restarted\): stopgo panicked: panicked at web\/src\/lib\.rs:\d+:\d+:\s+e2e: a forced panic in a worker/.test(wmsg) && (await page.locator("#error").textContent()) === wmsg, `(${wmsg.slice(0, 240)})`);
+  const nAll = poolSize <= 8 ? 8 : 32; // the page's choices; enough to keep every worker busy
+  const afterWorker = await runTimed("idm", nAll);
+  const restarts = await page.evaluate(() => window.stopgo.workerRestarts);
+  check("the worker is replaced and the whole pool runs rollouts again", afterWorker.err === "" && afterWorker.progress === `${nAll}/${nAll} rollouts` && afterWorker.workers === poolSize && restarts === 1, `(${afterWorker.err || `${afterWorker.workers} workers, ${restarts} restart`})`);
 
   // E2E_SMOKE=1 (the trunk-built page in scripts/test.sh) stops here.
   full: {

@@ -214,6 +214,14 @@ impl Explorer {
         }
     }
 
+    /// Test hook (tests/e2e/explorer.test.mjs): panics with `msg` half-way through changing
+    /// the explorer, as a bug would, so the test can check that the page shows the Rust
+    /// message and restarts its wasm instance with the scene it had. Not used by the page.
+    pub fn test_hook_panic(&mut self, msg: &str) {
+        self.step = f64::NAN;
+        panic!("{msg}");
+    }
+
     /// Device pixel ratio of the canvases (their pixel size is CSS size × `dpr`).
     pub fn set_dpr(&mut self, dpr: f64) {
         self.dpr = if dpr.is_finite() && dpr > 0.0 {
@@ -1063,16 +1071,27 @@ pub fn speed_max() -> f64 {
 
 /// Loads the exported SMART model (`config.json`, `vocab.json`, `model.bpk` of
 /// `stopgo export`) for rollouts with method `smart`; `backend` is `flex`, `ndarray` or empty
-/// (this build's default). Returns a JSON summary (name, params, tokens, precision, backend).
+/// (this build's default); `checksums_json` is the export's `checksums.json` (empty: the files
+/// load unchecked). Returns a JSON summary (name, params, tokens, precision, backend, checked).
 #[wasm_bindgen(js_name = loadSmart)]
 pub fn load_smart(
     config_json: &str,
     vocab_json: &str,
     model: &[u8],
     backend: &str,
+    checksums_json: &str,
 ) -> Result<String, JsError> {
     panic_hook::install();
-    smart::load(config_json, vocab_json, model, backend).map_err(|e| JsError::new(&e))
+    smart::load(config_json, vocab_json, model, backend, checksums_json)
+        .map_err(|e| JsError::new(&e))
+}
+
+/// Test hook (tests/e2e/explorer.test.mjs, through a worker): panics with `msg`, so the test
+/// can check that a worker's panic reaches the page and the worker is replaced.
+#[wasm_bindgen(js_name = testHookPanic)]
+pub fn test_hook_panic(msg: &str) {
+    panic_hook::install();
+    panic!("{msg}");
 }
 
 /// Whether a SMART model is loaded in this wasm instance.

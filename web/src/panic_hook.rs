@@ -1,6 +1,8 @@
 //! A Rust panic in the page or the worker: its message goes to the console and stays
 //! readable through `lastPanic()`, instead of only "unreachable executed". Installed by the
-//! entry points (`Explorer`, `SimRun`, `loadSmart`), so no JavaScript change is needed.
+//! entry points (`Explorer`, `SimRun`, `loadSmart`). A trap leaves the instance's state
+//! untrustworthy, so the page (web/app.js) then starts a fresh instance with the files it had
+//! loaded, and replaces a worker whose instance trapped (web/worker.js).
 
 use std::sync::{Mutex, Once};
 use wasm_bindgen::prelude::*;
