@@ -67,7 +67,7 @@ fn main() -> std::process::ExitCode {
     match dispatch(cli.command) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_line(&e));
             std::process::ExitCode::FAILURE
         }
     }
@@ -99,5 +99,33 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Data(a) => data::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Sweep(a) => sweep::run(a),
+    }
+}
+
+/// The error and its causes on one line, `: `-separated, leaving out a cause whose text the
+/// line already ends with (errors such as `PATH: CAUSE` that also return CAUSE as their source
+/// would otherwise print it twice).
+fn error_line(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let s = cause.to_string();
+        if !out.is_empty() && out.ends_with(&s) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&s);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_error_line_names_each_cause_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = anyhow::Error::new(stopgo_core::Error::io("/x.csv", io)).context("reading NGSIM");
+        assert_eq!(super::error_line(&e), "reading NGSIM: /x.csv: no such file");
     }
 }
