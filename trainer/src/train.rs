@@ -319,7 +319,7 @@ fn check_resumed_data(args: &Args, t: &Trainer, n_train: usize, ckpt: &Path) -> 
     };
     if differs {
         let saved = t.state.train_scenes.map_or_else(
-            || format!("{spe} steps per epoch of {}", t.cfg.batch_size),
+            || format!("{spe} steps per epoch of {} scenes", t.cfg.batch_size),
             |n| format!("{n} scenes"),
         );
         let data = args.data.as_deref().unwrap_or(Path::new("")).display();

@@ -535,5 +535,40 @@ fn resume_applies_or_refuses_every_flag() {
         tc.contains("\"epochs\": 3") && tc.contains("\"max_steps\": 6"),
         "{tc}"
     );
+
+    // a checkpoint saved before checksums and the scene count (like runs/nano-ls-long at step
+    // 120): resumes after a warning, the training set checked through its steps per epoch
+    let st = ckpt.join("train_state.json");
+    let state: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&st).expect("state")).expect("state json");
+    assert_eq!(state["train_scenes"], 4, "{state}");
+    let old =
+        serde_json::json!({"step": state["step"], "steps_per_epoch": state["steps_per_epoch"]});
+    std::fs::write(&st, old.to_string()).expect("old state");
+    std::fs::remove_file(ckpt.join("checksums.json")).expect("remove checksums");
+    let r = resume(&["--max-scenarios", "2"]);
+    let e = stderr(&r);
+    assert!(
+        !r.status.success() && e.contains("--max-scenarios 2") && e.contains("2 steps per epoch"),
+        "{e}"
+    );
+    let r = resume(&[
+        "--epochs",
+        "4",
+        "--max-steps",
+        "7",
+        "--checkpoint-every",
+        "40",
+    ]);
+    let e = stderr(&r);
+    assert!(r.status.success(), "{e}");
+    assert!(
+        e.contains("has no checksums.json") && e.contains("unchecked"),
+        "{e}"
+    );
+    assert!(
+        ckpt.join("checksums.json").exists(),
+        "the next save writes the checksums"
+    );
     let _ = std::fs::remove_dir_all(&root);
 }
