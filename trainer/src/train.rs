@@ -296,9 +296,14 @@ fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
         }
         let lr = t.lr_at(step, total);
         if total != old_total || lr != old_lr {
+            let end = if total == old_total {
+                format!("the run still ends at step {total}")
+            } else {
+                format!("the run now ends at step {total} (was {old_total})")
+            };
             notes.push(format!(
-                "the run now ends at step {total} (was {old_total}); the learning rate at step \
-                 {step} goes from {old_lr:.3e} to {lr:.3e} (the schedule spans the new total)"
+                "{end}; the learning rate at step {step} goes from {old_lr:.3e} to {lr:.3e} (the \
+                 schedule spans the new total)"
             ));
         }
     }
