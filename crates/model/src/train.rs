@@ -111,6 +111,10 @@ pub struct TrainState {
     pub step: u64,
     /// Steps per epoch for the training set the run started with.
     pub steps_per_epoch: u64,
+    /// Scenes of that training set (checkpoints before this field: unknown), so that a resume
+    /// on other data is refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub train_scenes: Option<usize>,
 }
 
 /// Statistics of one step or one evaluation pass.
@@ -316,6 +320,7 @@ impl Trainer {
     pub fn train_step(&mut self, train: &[SceneSample]) -> StepStats {
         if self.state.steps_per_epoch == 0 {
             self.state.steps_per_epoch = self.steps_for(train.len());
+            self.state.train_scenes = Some(train.len());
         }
         let step = self.state.step;
         let idx = self.batch_indices(step, train.len());
@@ -546,7 +551,7 @@ impl Trainer {
             stopgo_core::io::sibling(dir, ".old")
         };
         let device = device.clone().autodiff();
-        let sums = Manifest::read(&dir)?;
+        let sums = stopgo_core::io::manifest::read_or_warn(&dir)?;
         let read = |name: &str| read_checked(&dir, name, sums.as_ref());
         let fmt = |name: &str, e: String| BundleError::Format {
             path: dir.join(name).display().to_string(),
