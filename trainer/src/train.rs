@@ -71,8 +71,9 @@ pub struct Args {
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
     pub backend: String,
     /// Data-parallel training: each step's scenes are split into this many shards, trained
-    /// at once and their gradients summed. wgpu: discrete GPUs 0..N; CPU backends: one thread
-    /// per shard (default: one per core).
+    /// at once and their gradients summed (default 1). wgpu: discrete GPUs 0..N; CPU
+    /// backends: one thread per shard (measured 0.66× on 2 cores: burn's autodiff serialises
+    /// the threads; see `--bench --data`).
     #[arg(long)]
     pub devices: Option<usize>,
     /// Use at most this many training scenarios. A resumed run must see the training set it
@@ -390,7 +391,7 @@ fn profile(args: &Args, mut cfg: SmartConfig, data: &Path) -> Result<()> {
     let vocab = MotionVocab::build(
         &sc,
         &VocabConfig {
-            size: args.vocab_size,
+            size: args.vocab_size.unwrap_or(DEFAULT_VOCAB_SIZE),
             ..VocabConfig::default()
         },
     )
@@ -405,7 +406,7 @@ fn profile(args: &Args, mut cfg: SmartConfig, data: &Path) -> Result<()> {
         &vocab,
         &samples,
         &dev,
-        args.batch_size,
+        args.batch_size.unwrap_or(DEFAULT_BATCH_SIZE),
         args.bench_steps,
     );
     println!(
@@ -551,11 +552,10 @@ pub fn run(args: Args) -> Result<()> {
     check_args(&args)?;
     claim_out(&args.out, args.resume, args.overwrite)?;
     let backend = Backend::parse(&args.backend).context("unknown backend")?;
-    let shards = args.devices.unwrap_or(match backend {
-        Backend::Wgpu => 1,
-        _ => std::thread::available_parallelism().map_or(1, |n| n.get()),
-    });
-    let devs = devices(backend, shards.min(args.batch_size.max(1))).map_err(anyhow::Error::msg)?;
+    // One shard by default: threaded shards on a CPU backend measured slower here (burn's
+    // autodiff registers every operation under one process-wide lock; `--bench --data`).
+    let shards = args.devices.unwrap_or(1);
+    let devs = devices(backend, shards).map_err(anyhow::Error::msg)?;
     let dev = devs[0].clone();
     let loss_name = args.loss.as_deref().unwrap_or(DEFAULT_LOSS);
     let loss = Loss::parse(loss_name).context("unknown loss")?;
