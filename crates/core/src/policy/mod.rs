@@ -145,61 +145,40 @@ pub trait Policy: Sync {
     }
 }
 
-impl<P: Policy + ?Sized> Policy for Box<P> {
-    fn name(&self) -> String {
-        (**self).name()
-    }
+/// A box of, or a reference to, a policy is that policy.
+macro_rules! forward_policy {
+    ($($wrapper:ty),*) => {$(
+        impl<P: Policy + ?Sized> Policy for $wrapper {
+            fn name(&self) -> String {
+                (**self).name()
+            }
 
-    fn begin<'a>(
-        &'a self,
-        scenario: &'a Scenario,
-        agents: &[usize],
-        seed: u64,
-    ) -> Result<Box<dyn Controller + 'a>, Error> {
-        (**self).begin(scenario, agents, seed)
-    }
+            fn begin<'a>(
+                &'a self,
+                scenario: &'a Scenario,
+                agents: &[usize],
+                seed: u64,
+            ) -> Result<Box<dyn Controller + 'a>, Error> {
+                (**self).begin(scenario, agents, seed)
+            }
 
-    fn preferred_batch(&self) -> usize {
-        (**self).preferred_batch()
-    }
+            fn preferred_batch(&self) -> usize {
+                (**self).preferred_batch()
+            }
 
-    fn begin_batch<'a>(
-        &'a self,
-        scenario: &'a Scenario,
-        agents: &[usize],
-        seeds: &[u64],
-    ) -> Result<Box<dyn BatchController + 'a>, Error> {
-        (**self).begin_batch(scenario, agents, seeds)
-    }
+            fn begin_batch<'a>(
+                &'a self,
+                scenario: &'a Scenario,
+                agents: &[usize],
+                seeds: &[u64],
+            ) -> Result<Box<dyn BatchController + 'a>, Error> {
+                (**self).begin_batch(scenario, agents, seeds)
+            }
+        }
+    )*};
 }
 
-impl<P: Policy + ?Sized> Policy for &P {
-    fn name(&self) -> String {
-        (**self).name()
-    }
-
-    fn begin<'a>(
-        &'a self,
-        scenario: &'a Scenario,
-        agents: &[usize],
-        seed: u64,
-    ) -> Result<Box<dyn Controller + 'a>, Error> {
-        (**self).begin(scenario, agents, seed)
-    }
-
-    fn preferred_batch(&self) -> usize {
-        (**self).preferred_batch()
-    }
-
-    fn begin_batch<'a>(
-        &'a self,
-        scenario: &'a Scenario,
-        agents: &[usize],
-        seeds: &[u64],
-    ) -> Result<Box<dyn BatchController + 'a>, Error> {
-        (**self).begin_batch(scenario, agents, seeds)
-    }
-}
+forward_policy!(Box<P>, &P);
 
 /// Per-rollout driver handed out by a [`Policy`].
 pub trait Controller {
