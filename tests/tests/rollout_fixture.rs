@@ -24,7 +24,7 @@ fn write_and_read(policy: &dyn Policy, sc: &Scenario, tag: &str) -> Submission {
         SubmissionWriter::create(&path, &SubmissionMeta::for_method(&policy.name(), 0)).unwrap();
     w.push(&r.to_scenario_rollouts()).unwrap();
     assert_eq!(w.finish().unwrap(), vec![path.clone()]);
-    let sub = Submission::read_binproto(&path).unwrap();
+    let sub = io::read_submission(&path).unwrap();
     std::fs::remove_dir_all(&dir).ok();
     sub
 }

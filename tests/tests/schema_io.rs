@@ -4,7 +4,7 @@
 use prost::Message;
 use stopgo_core::error::{Error, RecordFault};
 use stopgo_core::io::{self, RecordReader};
-use stopgo_core::{ObjectType, Scenario, Submission, proto};
+use stopgo_core::{ObjectType, Scenario, proto};
 use stopgo_tests::fixture;
 
 const SCENARIO: &str = "womd/motion_data_one_scenario.tfrecord";
@@ -49,7 +49,7 @@ fn fixture_submission_has_32_scenes_of_50_agents_by_80_steps() {
     let Some(path) = fixture(SUBMISSION) else {
         return;
     };
-    let sub = Submission::read_binproto(&path).unwrap();
+    let sub = io::read_submission(&path).unwrap();
     assert_eq!(sub.meta.submission_type, Some(1));
     assert_eq!(sub.scenario_rollouts.len(), 1);
     let r = &sub.scenario_rollouts[0];

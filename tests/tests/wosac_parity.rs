@@ -1,7 +1,6 @@
 //! WOSAC metrics against the official package's numbers on the Waymo test scenario and
 //! submission (wosac_golden_*.{json,txt}, wosac.md §12.1): every field within 1e-4.
 
-use stopgo_core::Submission;
 use stopgo_core::metrics::{self, MetricsConfig, ScenarioMetrics};
 use stopgo_tests::fixture;
 
@@ -11,7 +10,7 @@ fn load() -> Option<(stopgo_core::Scenario, stopgo_core::ScenarioRollouts)> {
     let scen = fixture("womd/motion_data_one_scenario.tfrecord")?;
     let sub = fixture("womd/test_submission.binproto")?;
     let mut scenarios = stopgo_core::io::read_scenarios(&scen).expect("scenario decodes");
-    let mut submission = Submission::read_binproto(&sub).expect("submission decodes");
+    let mut submission = stopgo_core::io::read_submission(&sub).expect("submission decodes");
     Some((scenarios.remove(0), submission.scenario_rollouts.remove(0)))
 }
 
@@ -140,13 +139,14 @@ fn official_submission_passes_strict_validation_and_broken_ones_fail() {
     let Some((scenario, rollouts)) = load() else {
         return;
     };
-    metrics::validate_rollouts(&scenario, &rollouts).expect("official test submission is valid");
+    stopgo_core::submission::validate_rollouts(&scenario, &rollouts)
+        .expect("official test submission is valid");
     let mut bad = rollouts.clone();
     bad.joint_scenes.truncate(31);
     bad.joint_scenes[0].trajectories.pop();
     bad.joint_scenes[1].trajectories[3].x.pop();
     bad.joint_scenes[2].trajectories[0].heading[5] = f32::NAN;
-    let err = metrics::validate_rollouts(&scenario, &bad).unwrap_err();
+    let err = stopgo_core::submission::validate_rollouts(&scenario, &bad).unwrap_err();
     let text = err.to_string();
     assert_eq!(err.problems.len(), 4, "{text}");
     for needle in [
@@ -171,7 +171,7 @@ fn fewer_rollouts_still_score() {
     };
     let cfg = MetricsConfig::challenge_2025();
     rollouts.joint_scenes.truncate(8);
-    assert!(metrics::validate_rollouts(&scenario, &rollouts).is_err());
+    assert!(stopgo_core::submission::validate_rollouts(&scenario, &rollouts).is_err());
     let eight = metrics::score_scenario(&scenario, &rollouts, &cfg).expect("8 rollouts score");
     // Each rollout scored alone: minADE of the eight is the least single ADE, their ADE the
     // mean of the single ones (each rollout has the same number of valid object-steps).

@@ -981,20 +981,15 @@ fn timespace_points(tracks: &[(Vec<Option<DVec2>>, bool)], axis: DVec2) -> Vec<(
 }
 
 fn travel_axis(s: &Scenario) -> DVec2 {
-    let mut sum = DVec2::ZERO;
-    for t in &s.tracks {
-        let v: Vec<DVec2> = t
+    stopgo_core::geometry::travel_axis(s.tracks.iter().filter_map(|t| {
+        let mut valid = t
             .states
             .iter()
             .filter(|x| x.valid)
-            .map(|x| x.center.truncate())
-            .collect();
-        if let (Some(a), Some(b)) = (v.first(), v.last()) {
-            let d = *b - *a;
-            sum += if d.dot(sum) < 0.0 { -d } else { d };
-        }
-    }
-    sum.try_normalize().unwrap_or(DVec2::X)
+            .map(|x| x.center.truncate());
+        let first = valid.next()?;
+        Some((first, valid.next_back().unwrap_or(first)))
+    }))
 }
 
 /// Time-space PNGs of one test scenario: the log and rollout 0 of each method (same axes).

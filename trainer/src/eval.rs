@@ -6,8 +6,9 @@ use serde::Serialize;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use stopgo_core::metrics::bootstrap::{self, BucketIntervals};
-use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics, ValidationMode};
-use stopgo_core::{ScenarioRollouts, Submission, io};
+use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics};
+use stopgo_core::submission::{CHALLENGE_ROLLOUTS, ValidationMode, validate_rollouts_with};
+use stopgo_core::{ScenarioRollouts, io};
 
 /// Score simulated rollouts against logged scenarios with the Waymo Sim Agents metrics.
 ///
@@ -89,7 +90,7 @@ fn load_config(spec: &str) -> Result<MetricsConfig> {
 fn load_rollouts(files: &[PathBuf]) -> Result<HashMap<String, ScenarioRollouts>> {
     let mut by_id = HashMap::new();
     for f in files {
-        let sub = Submission::read_binproto(f)?;
+        let sub = io::read_submission(f)?;
         for r in sub.scenario_rollouts {
             if r.scenario_id.is_empty() {
                 bail!("{}: a ScenarioRollouts has no scenario_id", f.display());
@@ -134,10 +135,10 @@ pub fn run(args: Args) -> Result<()> {
                 unmatched_ids.push(scenario.id.clone());
                 continue;
             };
-            if r.joint_scenes.len() != metrics::validate::CHALLENGE_ROLLOUTS {
+            if r.joint_scenes.len() != CHALLENGE_ROLLOUTS {
                 odd_counts += 1;
             }
-            let result = metrics::validate_rollouts_with(&scenario, &r, mode)
+            let result = validate_rollouts_with(&scenario, &r, mode)
                 .map_err(stopgo_core::Error::from)
                 .and_then(|()| metrics::scenario_features(&scenario, &r, true));
             match result {

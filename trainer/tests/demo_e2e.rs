@@ -85,8 +85,7 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
     assert!(stages["stages"].as_array().unwrap().len() >= 5);
     let summary = parse_json(&out.join("data/summary.json"));
     assert!(summary["splits"]["test"]["scenarios"].as_u64().unwrap() > 0);
-    let sub =
-        stopgo_core::Submission::read_binproto(&out.join("submissions/idm.binproto")).unwrap();
+    let sub = stopgo_core::io::read_submission(&out.join("submissions/idm.binproto")).unwrap();
     assert!(!sub.scenario_rollouts.is_empty());
     assert_eq!(sub.scenario_rollouts[0].joint_scenes.len(), 4);
     let params = parse_json(&out.join("idm_params.json"));

@@ -135,7 +135,7 @@ fn train_resume_export() {
         "--quiet",
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    let sub = stopgo_core::Submission::read_binproto(&sub).expect("submission decodes");
+    let sub = stopgo_core::io::read_submission(&sub).expect("submission decodes");
     assert_eq!(sub.scenario_rollouts.len(), 2);
     let scene = &sub.scenario_rollouts[0].joint_scenes[1];
     assert_eq!(scene.trajectories.len(), 4);

@@ -45,7 +45,7 @@ fn main() {
     let scenario = stopgo_core::io::read_scenarios(&scen)
         .expect("scenario")
         .remove(0);
-    let rollouts = stopgo_core::Submission::read_binproto(&sub)
+    let rollouts = stopgo_core::io::read_submission(&sub)
         .expect("submission")
         .scenario_rollouts
         .remove(0);

@@ -21,7 +21,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         out.join("scenario.tfrecord"),
         stopgo_core::io::tfrecord::encode_records([payload.as_slice(), payload.as_slice()]),
     )?;
-    let mut sub = stopgo_core::Submission::read_binproto(submission)?;
+    let mut sub = stopgo_core::io::read_submission(submission)?;
     for r in &mut sub.scenario_rollouts {
         r.joint_scenes.truncate(2);
         for j in &mut r.joint_scenes {

@@ -8,12 +8,14 @@
 pub mod data;
 pub mod error;
 pub mod fixture;
+pub mod geometry;
 pub mod io;
 pub mod map;
 pub mod metrics;
 pub mod noise;
 pub mod policy;
 pub mod proto;
+pub mod rng;
 pub mod rollout;
 pub mod scenario;
 pub mod submission;

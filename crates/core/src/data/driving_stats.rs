@@ -6,6 +6,7 @@
 //! found in road coordinates: arc length `s` and offset `d` along the scenario's longest lane
 //! centre (the mean direction of travel when the map has none).
 
+use crate::geometry::wrap_angle_f64;
 use crate::map::RoadAxis;
 use crate::scenario::{STEP_SECONDS, Scenario};
 use glam::DVec2;
@@ -131,10 +132,6 @@ const SG11: [f64; 11] = [
 ];
 const SG11_NORM: f64 = 429.0;
 
-fn wrap(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
-}
-
 /// A vehicle at one step in its own direction's road coordinates: forward position, lateral
 /// offset, speed, length, direction sign.
 type Road = (f64, f64, f64, f64, f64);
@@ -239,7 +236,8 @@ impl DrivingStats {
                 self.speed_states += 1;
                 self.slow_states += usize::from(v < 3.0);
                 self.vehicle_km += step.length() / 1000.0;
-                let yaw = wrap(f64::from(st[i + 1].heading) - f64::from(st[i].heading)) / dt;
+                let yaw =
+                    wrap_angle_f64(f64::from(st[i + 1].heading) - f64::from(st[i].heading)) / dt;
                 self.q("yaw_rate").push(yaw.abs());
                 if i > 0 && valid(i - 1) {
                     let (p0, p1, p2) = (pos(i - 1), pos(i), pos(i + 1));
@@ -257,7 +255,7 @@ impl DrivingStats {
                     if v > 5.0 {
                         let motion = (p2 - p0).to_angle();
                         self.q("heading_vs_motion")
-                            .push(wrap(f64::from(st[i].heading) - motion).abs());
+                            .push(wrap_angle_f64(f64::from(st[i].heading) - motion).abs());
                     }
                 }
             }
@@ -272,7 +270,7 @@ impl DrivingStats {
                 for (k, c) in SG11.iter().enumerate() {
                     let j = i + k - 5;
                     smooth += pos(j) * *c;
-                    dh += wrap(f64::from(st[j].heading) - h0) * c;
+                    dh += wrap_angle_f64(f64::from(st[j].heading) - h0) * c;
                 }
                 let r = pos(i) - smooth / SG11_NORM;
                 let u = DVec2::from_angle(h0);
@@ -524,5 +522,69 @@ mod tests {
         assert!(r > 0.03 && r < 0.06, "{r}");
         // Second differences amplify it ×100 / dt²: metres per second squared.
         assert!(st.get("lat_acc").unwrap().quantile(0.5) > 5.0);
+    }
+
+    // The noise model measured with these statistics (here, above the noise module's floor).
+    mod noise_smoothness {
+        use super::*;
+        use crate::noise::tests::{clean_set, scenario_of, state_pairs};
+        use crate::noise::{Component, NoiseConfig, apply_to_set};
+
+        /// Noise-only kinematics of constant-speed tracks (the truth has zero acceleration).
+        fn noise_kinematics(cfg: &NoiseConfig) -> DrivingStats {
+            let mut only_jitter = *cfg;
+            for c in [
+                Component::DroppedFrames,
+                Component::Occlusion,
+                Component::Fragmentation,
+                Component::Ghosts,
+            ] {
+                only_jitter.set_intensity(c, 0.0);
+            }
+            let set = clean_set();
+            let out = apply_to_set(&set, &only_jitter, 21).unwrap();
+            let mut st = DrivingStats::new();
+            st.add(&scenario_of(&out), &Default::default());
+            st
+        }
+
+        #[test]
+        fn i24_like_is_as_smooth_as_real_i24_reconstructions() {
+            // Real I-24 fixtures (REC_ii_Bhat + REC_i_RT_LINEAR_ST30, imported), p50 / p99 of the
+            // whole signal (truth + error): longitudinal acceleration 0.21 / 2.1 m/s², lateral
+            // 0.04 / 0.38 m/s², jerk 0.2 / 1.6 m/s³, yaw rate 0.003 / 0.14 rad/s. The error alone
+            // must stay well inside those.
+            let st = noise_kinematics(&NoiseConfig::i24_like());
+            let q = |k: &str, p: f64| st.get(k).unwrap().quantile(p);
+            assert!(
+                q("lon_acc", 0.5) < 0.15,
+                "lon acc p50 {}",
+                q("lon_acc", 0.5)
+            );
+            assert!(
+                q("lon_acc", 0.99) < 1.0,
+                "lon acc p99 {}",
+                q("lon_acc", 0.99)
+            );
+            assert!(q("lat_acc", 0.5) < 0.1, "lat acc p50 {}", q("lat_acc", 0.5));
+            assert!(q("jerk", 0.5) < 2.0, "jerk p50 {}", q("jerk", 0.5));
+            assert!(q("yaw_rate", 0.5) < 0.02, "yaw p50 {}", q("yaw_rate", 0.5));
+            // Yet the position is off by decimetres (a reconstruction's error, not a perfect track).
+            let set = clean_set();
+            let noisy =
+                apply_to_set(&set, &NoiseConfig::only(Component::PositionJitter, 0.3), 21).unwrap();
+            let (mut sq, mut n) = (0.0, 0);
+            for (a, b) in state_pairs(&set, &noisy) {
+                if a.valid {
+                    sq += (a.center - b.center).length_squared();
+                    n += 1;
+                }
+            }
+            let rms = (sq / n as f64).sqrt();
+            assert!((0.15..0.5).contains(&rms), "rms {rms}");
+            // `heavy` is far rougher: camera-level frame jitter.
+            let heavy = noise_kinematics(&NoiseConfig::heavy());
+            assert!(heavy.get("lon_acc").unwrap().quantile(0.5) > 10.0 * q("lon_acc", 0.5));
+        }
     }
 }

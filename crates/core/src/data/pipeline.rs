@@ -7,12 +7,12 @@
 //! into connected stretches of at most `max_agents`; overlapping pairs drop the later-listed
 //! vehicle; the map is cropped around the vehicles and densified.
 
-use crate::data::{RawTrack, TrajectorySet};
 use crate::error::{Error, Result};
+use crate::geometry::{box_corners, boxes_overlap};
 use crate::map::{EdgeIndex, Projection, RoadAxis};
 use crate::scenario::{
-    BoundarySegment, Difficulty, LaneNeighbor, MapFeature, MapFeatureKind, ObjectState,
-    RequiredPrediction, STEP_SECONDS, Scenario, SensorExtras, Track,
+    BoundarySegment, Difficulty, LaneNeighbor, MapFeature, MapFeatureKind, RawTrack,
+    RequiredPrediction, STEP_SECONDS, Scenario, SensorExtras, Track, TrajectorySet,
 };
 use glam::{DVec2, DVec3};
 use serde::{Deserialize, Serialize};
@@ -179,49 +179,6 @@ fn project_or_origin(axis: &RoadAxis, p: DVec2) -> Projection {
     })
 }
 
-/// Box corners of a state.
-fn corners(s: &ObjectState) -> [DVec2; 4] {
-    let c = s.center.truncate();
-    let (sin, cos) = f64::from(s.heading).sin_cos();
-    let f = DVec2::new(cos, sin) * f64::from(s.length()) / 2.0;
-    let l = DVec2::new(-sin, cos) * f64::from(s.width()) / 2.0;
-    [c + f + l, c + f - l, c - f - l, c - f + l]
-}
-
-/// Whether two oriented boxes intersect (separating axis theorem).
-pub fn boxes_overlap(a: &ObjectState, b: &ObjectState) -> bool {
-    let reach = (f64::from(a.length())
-        + f64::from(a.width())
-        + f64::from(b.length())
-        + f64::from(b.width()))
-        / 2.0;
-    if (a.center.truncate() - b.center.truncate()).length() > reach {
-        return false;
-    }
-    let (ca, cb) = (corners(a), corners(b));
-    for poly in [&ca, &cb] {
-        for i in 0..2 {
-            let axis = (poly[i + 1] - poly[i]).perp();
-            let (mut amin, mut amax) = (f64::INFINITY, f64::NEG_INFINITY);
-            for p in &ca {
-                let v = p.dot(axis);
-                amin = amin.min(v);
-                amax = amax.max(v);
-            }
-            let (mut bmin, mut bmax) = (f64::INFINITY, f64::NEG_INFINITY);
-            for p in &cb {
-                let v = p.dot(axis);
-                bmin = bmin.min(v);
-                bmax = bmax.max(v);
-            }
-            if amax <= bmin || bmax <= amin {
-                return false;
-            }
-        }
-    }
-    true
-}
-
 fn entirely_off_road(t: &RawTrack, edges: &EdgeIndex) -> bool {
     let mut any = false;
     for s in t.states.iter().filter(|s| s.valid) {
@@ -232,7 +189,7 @@ fn entirely_off_road(t: &RawTrack, edges: &EdgeIndex) -> bool {
         {
             return false;
         }
-        if corners(s)
+        if box_corners(s)
             .iter()
             .any(|c| edges.signed_distance(*c).is_some_and(|d| d <= 0.0))
         {
@@ -545,26 +502,22 @@ fn build_one(
 ) -> Option<Scenario> {
     let steps = cfg.steps.max(1);
     let ci = cfg.current_index.min(steps - 1);
-    let window = |t: &RawTrack| -> Vec<ObjectState> {
-        (w0..w0 + steps)
-            .map(|st| t.state_at(st).copied().unwrap_or_else(ObjectState::invalid))
-            .collect()
-    };
     // Overlap filter in listing order: keep a vehicle unless it overlaps a kept one.
     group.sort_by_key(|&(_, i)| i);
-    let mut kept: Vec<(f64, usize, Vec<ObjectState>)> = Vec::new();
+    let mut kept: Vec<(f64, Track)> = Vec::new();
     for (s, i) in group {
-        let states = window(&set.tracks[i]);
-        let clash = kept.iter().any(|(_, _, other)| {
-            states
+        let track = set.tracks[i].window(w0..w0 + steps);
+        let clash = kept.iter().any(|(_, other)| {
+            track
+                .states
                 .iter()
-                .zip(other)
+                .zip(&other.states)
                 .any(|(a, b)| a.valid && b.valid && boxes_overlap(a, b))
         });
         if clash {
             sum.overlapping += 1;
         } else {
-            kept.push((s, i, states));
+            kept.push((s, track));
         }
     }
     if kept.len() < cfg.min_agents.max(1) {
@@ -577,14 +530,15 @@ fn build_one(
         ss.sort_by(f64::total_cmp);
         ss[ss.len() / 2]
     };
-    let valid = |st: &[ObjectState]| st.iter().filter(|s| s.valid).count();
     let sdc = (0..kept.len()).max_by(|&a, &b| {
-        valid(&kept[a].2)
-            .cmp(&valid(&kept[b].2))
+        kept[a]
+            .1
+            .valid_steps()
+            .cmp(&kept[b].1.valid_steps())
             .then((kept[b].0 - mid).abs().total_cmp(&(kept[a].0 - mid).abs()))
     })?;
     let mut predict: Vec<usize> = (0..kept.len())
-        .filter(|&i| i != sdc && kept[i].2[ci..].iter().all(|s| s.valid))
+        .filter(|&i| i != sdc && kept[i].1.states[ci..].iter().all(|s| s.valid))
         .collect();
     predict.sort_by(|&a, &b| {
         (kept[a].0 - kept[sdc].0)
@@ -596,8 +550,8 @@ fn build_one(
 
     // Map around every valid state of the scenario.
     let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
-    for (_, _, st) in &kept {
-        for s in st.iter().filter(|s| s.valid) {
+    for (_, t) in &kept {
+        for s in t.states.iter().filter(|s| s.valid) {
             lo = lo.min(s.center.truncate());
             hi = hi.max(s.center.truncate());
         }
@@ -605,14 +559,7 @@ fn build_one(
     let m = DVec2::splat(cfg.map_margin);
     let map_features = local_map(&set.map_features, lo - m, hi + m, cfg.densify);
 
-    let tracks: Vec<Track> = kept
-        .into_iter()
-        .map(|(_, i, states)| Track {
-            id: set.tracks[i].id,
-            object_type: set.tracks[i].object_type,
-            states,
-        })
-        .collect();
+    let tracks: Vec<Track> = kept.into_iter().map(|(_, t)| t).collect();
     Some(Scenario {
         id: format!("{}-{}-{}", set.name, w0, k),
         timestamps: (0..steps).map(|s| s as f64 * STEP_SECONDS).collect(),
@@ -731,11 +678,9 @@ impl SplitConfig {
         }
         let cycle = block.div_euclid(SPLIT_CYCLE_BLOCKS as i64);
         let pos = block.rem_euclid(SPLIT_CYCLE_BLOCKS as i64) as usize;
-        let mut h = crate::noise::rng::mix64(
-            self.offset.to_bits() ^ crate::noise::rng::mix64(cycle as u64),
-        );
+        let mut h = crate::rng::mix64(self.offset.to_bits() ^ crate::rng::mix64(cycle as u64));
         for i in (1..slots.len()).rev() {
-            h = crate::noise::rng::mix64(h);
+            h = crate::rng::mix64(h);
             slots.swap(i, (h % (i as u64 + 1)) as usize);
         }
         slots[pos]

@@ -11,10 +11,10 @@
 //! road edge is the left yellow line found from the data (12 ft lanes).
 
 use super::{ByteCounter, Counting, GZIP_MAGIC};
-use crate::data::{RawTrack, TrajectorySet};
 use crate::error::{Error, Result};
 use crate::map::{Freeway, FreewaySpec};
 use crate::scenario::{ObjectState, ObjectType, Presence};
+use crate::scenario::{RawTrack, TrajectorySet};
 use glam::{DVec2, DVec3, Vec2, Vec3};
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};

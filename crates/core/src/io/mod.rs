@@ -8,6 +8,7 @@ pub use tfrecord::{Record, RecordReader, RecordWriter, masked_crc32c};
 
 use crate::error::Error;
 use crate::scenario::Scenario;
+use crate::submission::Submission;
 use flate2::read::MultiGzDecoder;
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
@@ -118,6 +119,16 @@ pub fn scenarios_from_bytes_capped<'a>(
         })
     };
     ScenarioReader::new(RecordReader::new(src, name).with_max_record_bytes(max_record))
+}
+
+/// Reads a submission `.binproto` file (optionally gzip-compressed).
+pub fn read_submission(path: &Path) -> Result<Submission, Error> {
+    let bytes = read_maybe_gzip(path)?;
+    Submission::decode(&bytes).map_err(|f| Error::Decode {
+        source_name: path.display().to_string(),
+        message: "SimAgentsChallengeSubmission",
+        reason: f.to_string(),
+    })
 }
 
 /// Reads a whole file, gunzipping it if it is gzip-compressed.

@@ -7,6 +7,7 @@
 //! An on-ramp adds a merge (auxiliary) lane with index `lanes` to the right of the mainline; an
 //! off-ramp adds a diverge lane with the same index along its own stretch.
 
+use crate::geometry::wrap_angle_incl_pi_shifted;
 use crate::scenario::{
     BoundarySegment, Lane, LaneNeighbor, LaneType, MapFeature, MapFeatureKind, RoadEdge,
     RoadEdgeType, RoadLine, RoadLineType,
@@ -88,12 +89,6 @@ fn smoothstep(t: f64) -> f64 {
     t * t * (3.0 - 2.0 * t)
 }
 
-/// Wraps an angle to (-π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let r = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if r <= -PI { r + 2.0 * PI } else { r }
-}
-
 /// Samples `[a, b]` at about `spacing`, both ends included.
 fn samples(a: f64, b: f64, spacing: f64) -> Vec<f64> {
     let n = (((b - a) / spacing.max(1e-3)).ceil() as usize).max(1);
@@ -147,7 +142,7 @@ impl Freeway {
         } else {
             self.spec.origin + DVec2::new(theta.sin() - h0.sin(), -(theta.cos() - h0.cos())) / k
         };
-        (base + d * normal, wrap_angle(theta))
+        (base + d * normal, wrap_angle_incl_pi_shifted(theta))
     }
 
     /// Scenario xy → road coordinates `(s, d)` (the inverse of [`Freeway::to_xy`] for points
@@ -171,7 +166,7 @@ impl Freeway {
         let theta = (-n.x).atan2(n.y);
         // Unwrap around the middle of the road so the whole length maps continuously.
         let mid = k * self.spec.length / 2.0;
-        let dtheta = wrap_angle(theta - h0 - mid) + mid;
+        let dtheta = wrap_angle_incl_pi_shifted(theta - h0 - mid) + mid;
         (dtheta / k, 1.0 / k - sgn * dist)
     }
 
@@ -801,7 +796,7 @@ mod tests {
                         "({s}, {d}) -> ({s2}, {d2})"
                     );
                     let expect = f.spec.heading + f.spec.curvature * s;
-                    assert!(wrap_angle(h - expect).abs() < 1e-12);
+                    assert!(wrap_angle_incl_pi_shifted(h - expect).abs() < 1e-12);
                 }
             }
         }

@@ -2,6 +2,7 @@
 //! heading, and travel along successor lanes (`exit_lanes`). A uniform grid over segment samples
 //! is built once per map, so a query touches only nearby segments.
 
+use crate::geometry::wrap_angle_incl_pi;
 use crate::scenario::{Lane, LaneType, MapFeatureKind, Scenario};
 use glam::{DVec2, DVec3};
 use std::collections::HashMap;
@@ -93,17 +94,7 @@ impl LaneGeometry {
 
 /// Rotates `from` towards `to` by fraction `w` along the shorter arc.
 fn blend(from: f64, to: f64, w: f64) -> f64 {
-    from + w * wrap_angle(to - from)
-}
-
-/// Wraps an angle to (−π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let r = a.rem_euclid(std::f64::consts::TAU);
-    if r > std::f64::consts::PI {
-        r - std::f64::consts::TAU
-    } else {
-        r
-    }
+    from + w * wrap_angle_incl_pi(to - from)
 }
 
 /// Where a point lies relative to a lane.
@@ -256,7 +247,7 @@ impl LaneIndex {
                         continue;
                     }
                     if let Some((h, max)) = heading
-                        && wrap_angle(g.segment_heading(si) - h).abs() > max
+                        && wrap_angle_incl_pi(g.segment_heading(si) - h).abs() > max
                     {
                         continue;
                     }
@@ -280,8 +271,8 @@ impl LaneIndex {
         let g = &self.lanes[lane];
         let end = g.segment_heading(g.segments() - 1);
         g.exits.iter().copied().min_by(|&a, &b| {
-            let ha = wrap_angle(self.lanes[a].segment_heading(0) - end).abs();
-            let hb = wrap_angle(self.lanes[b].segment_heading(0) - end).abs();
+            let ha = wrap_angle_incl_pi(self.lanes[a].segment_heading(0) - end).abs();
+            let hb = wrap_angle_incl_pi(self.lanes[b].segment_heading(0) - end).abs();
             ha.total_cmp(&hb)
         })
     }

@@ -3,7 +3,6 @@
 //! Where things are:
 //! * [`config`] — `SimAgentMetricsConfig` as [`MetricsConfig`]: built-in 2025 / 2024 / freeway
 //!   configs, text-format loading.
-//! * [`validate`] — submission rules ([`validate_rollouts`]).
 //! * [`scene`] — the float32 trajectory tensors of the log and of each rollout.
 //! * [`features`] — `kinematic.rs` (speeds, accelerations), `interaction.rs` (distance to
 //!   nearest object, collision, time to collision), `map.rs` (distance to road edge, offroad),
@@ -20,12 +19,12 @@ pub mod demo;
 pub mod estimators;
 pub mod features;
 pub mod scene;
-pub mod validate;
 
+/// Old paths of the submission checks, which moved to [`crate::submission::validate`] and
+/// [`crate::error`]; kept for callers not yet moved (to be removed).
+pub use crate::error::{SubmissionErrors, SubmissionProblem};
+pub use crate::submission::validate::{ValidationMode, validate_rollouts, validate_rollouts_with};
 pub use config::{Bucket, Estimator, Feature, FeatureConfig, MetricsConfig};
-pub use validate::{
-    SubmissionErrors, SubmissionProblem, ValidationMode, validate_rollouts, validate_rollouts_with,
-};
 
 use crate::error::Result;
 use crate::proto as pb;

@@ -1,9 +1,9 @@
 //! Calibration drift: camera poles along the road whose tilt error wanders slowly. A pitch error
 //! δθ of a camera at height h moves a ground point at distance d radially by (h² + d²)/h · δθ.
 
-use super::rng::{normal, stream};
 use super::{Component, NoiseConfig};
-use crate::data::RawTrack;
+use crate::rng::{normal, stream};
+use crate::scenario::RawTrack;
 use crate::scenario::{MapFeature, MapFeatureKind, STEP_SECONDS};
 use glam::{DVec2, DVec3};
 use std::collections::HashMap;

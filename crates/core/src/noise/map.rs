@@ -1,7 +1,7 @@
 //! Map misalignment: one rigid offset and rotation (about the map's centre) of every map point.
 
-use super::rng::{normal, stream};
 use super::{Component, NoiseConfig};
+use crate::rng::{normal, stream};
 use crate::scenario::{MapFeature, MapFeatureKind};
 use glam::{DVec2, DVec3};
 

@@ -8,15 +8,14 @@
 
 mod drift;
 mod map;
-pub(crate) mod rng;
 mod states;
 
 pub(crate) use states::smooth_error;
 mod tracks;
 
-use crate::data::{RawTrack, TrajectorySet};
 use crate::error::{Error, Result};
-use crate::scenario::{ObjectState, Scenario, Track};
+use crate::rng;
+use crate::scenario::{ObjectState, RawTrack, Scenario, Track, TrajectorySet};
 use serde::{Deserialize, Serialize};
 
 /// Position error of a reconstructed track, split along and across the vehicle's heading: a
@@ -533,4 +532,4 @@ pub fn apply_to_scenario(scenario: &Scenario, cfg: &NoiseConfig, seed: u64) -> R
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -2,9 +2,9 @@
 //! frames and occlusion bursts. Each touches only the fields it names.
 
 use super::drift::Poles;
-use super::rng::{exponential, normal, poisson, stream};
 use super::{Component, NoiseConfig};
-use crate::data::RawTrack;
+use crate::rng::{exponential, normal, poisson, stream};
+use crate::scenario::RawTrack;
 use crate::scenario::STEP_SECONDS;
 use rand::Rng;
 

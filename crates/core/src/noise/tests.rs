@@ -3,7 +3,7 @@ use crate::scenario::{Lane, LaneType, MapFeature, MapFeatureKind, ObjectType};
 use glam::{DVec3, Vec2, Vec3};
 
 /// Eight vehicles on two straight lanes along +x for 60 s, some starting late.
-fn clean_set() -> TrajectorySet {
+pub(crate) fn clean_set() -> TrajectorySet {
     let lanes = [0.0, 3.66];
     let map_features = lanes
         .iter()
@@ -53,7 +53,7 @@ fn clean_set() -> TrajectorySet {
 }
 
 /// One 91-step scenario holding every track of the set (steps 100..191).
-fn scenario_of(set: &TrajectorySet) -> Scenario {
+pub(crate) fn scenario_of(set: &TrajectorySet) -> Scenario {
     let steps = 100usize..191;
     Scenario {
         id: "unit-0".into(),
@@ -86,7 +86,7 @@ fn scenario_of(set: &TrajectorySet) -> Scenario {
 }
 
 /// Pairs of (original, corrupted) states for tracks that keep their id and extent.
-fn state_pairs<'a>(
+pub(crate) fn state_pairs<'a>(
     a: &'a TrajectorySet,
     b: &'a TrajectorySet,
 ) -> impl Iterator<Item = (&'a ObjectState, &'a ObjectState)> {
@@ -388,60 +388,4 @@ fn scenario_keeps_indices_and_grid() {
     assert!(out.tracks.iter().all(|t| t.states.len() == 91));
     assert_eq!(out.timestamps, scn.timestamps);
     assert_eq!(out.sdc_track_index, scn.sdc_track_index);
-}
-
-/// Noise-only kinematics of constant-speed tracks (the truth has zero acceleration).
-fn noise_kinematics(cfg: &NoiseConfig) -> crate::data::driving_stats::DrivingStats {
-    let mut only_jitter = *cfg;
-    for c in [
-        Component::DroppedFrames,
-        Component::Occlusion,
-        Component::Fragmentation,
-        Component::Ghosts,
-    ] {
-        only_jitter.set_intensity(c, 0.0);
-    }
-    let set = clean_set();
-    let out = apply_to_set(&set, &only_jitter, 21).unwrap();
-    let mut st = crate::data::driving_stats::DrivingStats::new();
-    st.add(&scenario_of(&out), &Default::default());
-    st
-}
-
-#[test]
-fn i24_like_is_as_smooth_as_real_i24_reconstructions() {
-    // Real I-24 fixtures (REC_ii_Bhat + REC_i_RT_LINEAR_ST30, imported), p50 / p99 of the
-    // whole signal (truth + error): longitudinal acceleration 0.21 / 2.1 m/s², lateral
-    // 0.04 / 0.38 m/s², jerk 0.2 / 1.6 m/s³, yaw rate 0.003 / 0.14 rad/s. The error alone
-    // must stay well inside those.
-    let st = noise_kinematics(&NoiseConfig::i24_like());
-    let q = |k: &str, p: f64| st.get(k).unwrap().quantile(p);
-    assert!(
-        q("lon_acc", 0.5) < 0.15,
-        "lon acc p50 {}",
-        q("lon_acc", 0.5)
-    );
-    assert!(
-        q("lon_acc", 0.99) < 1.0,
-        "lon acc p99 {}",
-        q("lon_acc", 0.99)
-    );
-    assert!(q("lat_acc", 0.5) < 0.1, "lat acc p50 {}", q("lat_acc", 0.5));
-    assert!(q("jerk", 0.5) < 2.0, "jerk p50 {}", q("jerk", 0.5));
-    assert!(q("yaw_rate", 0.5) < 0.02, "yaw p50 {}", q("yaw_rate", 0.5));
-    // Yet the position is off by decimetres (a reconstruction's error, not a perfect track).
-    let set = clean_set();
-    let noisy = apply_to_set(&set, &NoiseConfig::only(Component::PositionJitter, 0.3), 21).unwrap();
-    let (mut sq, mut n) = (0.0, 0);
-    for (a, b) in state_pairs(&set, &noisy) {
-        if a.valid {
-            sq += (a.center - b.center).length_squared();
-            n += 1;
-        }
-    }
-    let rms = (sq / n as f64).sqrt();
-    assert!((0.15..0.5).contains(&rms), "rms {rms}");
-    // `heavy` is far rougher: camera-level frame jitter.
-    let heavy = noise_kinematics(&NoiseConfig::heavy());
-    assert!(heavy.get("lon_acc").unwrap().quantile(0.5) > 10.0 * q("lon_acc", 0.5));
 }

@@ -2,10 +2,10 @@
 //! every original state value; new ids are assigned after all draws, ordered by (track id,
 //! piece), so they do not depend on processing order.
 
-use super::rng::{exponential, normal, poisson, stream};
 use super::states::track_key;
 use super::{Component, NoiseConfig};
-use crate::data::RawTrack;
+use crate::rng::{exponential, normal, poisson, stream};
+use crate::scenario::RawTrack;
 use crate::scenario::STEP_SECONDS;
 use glam::DVec3;
 use rand::Rng;

@@ -435,7 +435,7 @@ pub fn pairs_from_scenario(scenario: &Scenario, min_steps: usize) -> Vec<Followi
         let a = scenario.tracks[f].valid_state(t)?;
         let b = scenario.tracks[l].valid_state(t)?;
         let h = f64::from(a.heading);
-        if crate::map::lanes::wrap_angle(f64::from(b.heading) - h).abs() > 0.5 {
+        if crate::geometry::wrap_angle_incl_pi(f64::from(b.heading) - h).abs() > 0.5 {
             return None;
         }
         let d = (b.center - a.center).truncate();

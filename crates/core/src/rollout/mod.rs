@@ -57,12 +57,9 @@ impl Default for RolloutConfig {
     }
 }
 
-/// Seed of rollout `index` (SplitMix64 of base and index: distinct, well-mixed streams).
+/// Seed of rollout `index` ([`crate::rng::nth_seed`]: distinct, well-mixed streams).
 pub fn rollout_seed(base: u64, index: usize) -> u64 {
-    let mut z = base.wrapping_add((index as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    crate::rng::nth_seed(base, index as u64)
 }
 
 /// The simulated futures of one scenario.
@@ -106,7 +103,7 @@ impl Rollouts {
                             z: steps.iter().map(|p| p.position.z as f32).collect(),
                             heading: steps
                                 .iter()
-                                .map(|p| crate::map::lanes::wrap_angle(p.heading) as f32)
+                                .map(|p| crate::geometry::wrap_angle_incl_pi(p.heading) as f32)
                                 .collect(),
                             ..Default::default()
                         })

@@ -315,7 +315,7 @@ mod tests {
         w.push(&rollouts("a")).unwrap();
         w.push(&rollouts("b")).unwrap();
         assert_eq!(w.finish().unwrap(), vec![path.clone()]);
-        let sub = Submission::read_binproto(&path).unwrap();
+        let sub = crate::io::read_submission(&path).unwrap();
         assert_eq!(sub.meta, meta);
         assert_eq!(sub.scenario_rollouts, vec![rollouts("a"), rollouts("b")]);
         std::fs::remove_dir_all(d).ok();
@@ -340,8 +340,8 @@ mod tests {
                 .to_string_lossy()
                 .ends_with("sub.binproto-00001-of-00002")
         );
-        let first = Submission::read_binproto(&files[0]).unwrap();
-        let second = Submission::read_binproto(&files[1]).unwrap();
+        let first = crate::io::read_submission(&files[0]).unwrap();
+        let second = crate::io::read_submission(&files[1]).unwrap();
         assert_eq!(first.scenario_rollouts.len(), 2);
         assert_eq!(second.scenario_rollouts[0].scenario_id, "c");
         assert_eq!(second.meta, meta);

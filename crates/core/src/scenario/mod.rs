@@ -5,11 +5,13 @@
 
 mod convert;
 pub mod map;
+pub mod track_set;
 
 pub use map::{
     BoundarySegment, Lane, LaneNeighbor, LaneType, MapFeature, MapFeatureKind, RoadEdge,
     RoadEdgeType, RoadLine, RoadLineType, SignalState, StopSign, TrafficSignal,
 };
+pub use track_set::{RawTrack, TrajectorySet};
 
 use glam::{DVec3, Vec2, Vec3};
 use serde::{Deserialize, Serialize};

@@ -368,7 +368,7 @@ mod tests {
         ];
         for (h, e) in headings.iter().zip(expect) {
             assert!(
-                crate::tokenizer::wrap_angle(h - e).abs() < 1e-5,
+                crate::geometry::wrap_angle(h - e).abs() < 1e-5,
                 "{headings:?}"
             );
         }

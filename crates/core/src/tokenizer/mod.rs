@@ -8,15 +8,18 @@
 
 pub mod agent;
 pub mod map;
+pub mod prepare;
 pub mod report;
 pub mod synthetic;
 pub mod vocab;
 
 pub use agent::{AgentTokens, detokenize, tokenize_agents, vehicle_agents};
 pub use map::{MapTokenConfig, MapTokenKind, MapTokens, tokenize_map};
+pub use prepare::TokenizeOptions;
 pub use report::{ReconstructionReport, reconstruction_error};
 pub use vocab::{MotionToken, MotionVocab, VocabConfig};
 
+use crate::geometry::wrap_angle;
 use serde::{Deserialize, Serialize};
 
 /// Raw steps per motion token: 0.5 s at 10 Hz.
@@ -79,12 +82,6 @@ impl TokenPose {
     pub fn is_finite(self) -> bool {
         self.x.is_finite() && self.y.is_finite() && self.heading.is_finite()
     }
-}
-
-/// Wraps an angle to [−π, π).
-pub fn wrap_angle(a: f32) -> f32 {
-    use std::f32::consts::PI;
-    -PI + (a + PI).rem_euclid(2.0 * PI)
 }
 
 /// Sum of corner distances between two contours (smart.md §1).

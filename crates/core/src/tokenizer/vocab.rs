@@ -13,9 +13,10 @@
 //! without, 0.07 m with). A grid over the end positions keeps each disk query local: a build is
 //! O(samples + tokens · disk) per radius tried, not O(samples · tokens).
 
-use super::agent::{TokenizeOptions, prepare_track};
-use super::{STEPS_PER_TOKEN, TOKEN_SECONDS, TokenPose, VEHICLE_BOX, wrap_angle};
+use super::prepare::{TokenizeOptions, prepare_track};
+use super::{STEPS_PER_TOKEN, TOKEN_SECONDS, TokenPose, VEHICLE_BOX};
 use crate::error::{Error, Result};
+use crate::geometry::wrap_angle;
 use crate::scenario::{ObjectType, Scenario};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -1,6 +1,6 @@
 use super::*;
 use crate::map::{Freeway, FreewaySpec};
-use crate::scenario::{ObjectType, Presence};
+use crate::scenario::{ObjectState, ObjectType, Presence};
 use glam::{Vec2, Vec3};
 
 fn road() -> Freeway {

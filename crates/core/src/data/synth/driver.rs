@@ -6,7 +6,7 @@
 //! does not own the generator: a share of drivers follow another law, and none of them
 //! re-plans every step.
 
-use crate::noise::rng::normal;
+use crate::rng::normal;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 

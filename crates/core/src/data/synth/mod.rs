@@ -10,10 +10,10 @@ pub mod driver;
 pub mod sim;
 
 use super::waves::SpeedField;
-use super::{RawTrack, TrajectorySet};
 use crate::error::{Error, Result};
 use crate::map::freeway::{Freeway, FreewaySpec, RampSpec};
 use crate::scenario::{ObjectState, ObjectType, Presence, STEP_SECONDS};
+use crate::scenario::{RawTrack, TrajectorySet};
 use demand::Demand;
 use driver::DriverMix;
 use glam::{DVec2, DVec3, Vec2, Vec3};
@@ -152,7 +152,7 @@ fn to_set(
             // Lane keeping is not perfect: a smooth wander about the lane centre, drawn per
             // vehicle from its own stream (it does not feed back into the dynamics).
             let mix = &cfg.drivers;
-            let mut rng = crate::noise::rng::stream(cfg.seed, 0x1a7e, u64::from(r.id as u32));
+            let mut rng = crate::rng::stream(cfg.seed, 0x1a7e, u64::from(r.id as u32));
             let len = r.samples.len();
             let wander = if mix.lane_wander_m > 0.0 {
                 crate::noise::smooth_error(
@@ -187,7 +187,7 @@ fn to_set(
                     ObjectState {
                         center: DVec3::new(p.x, p.y, 0.5 * drv.height),
                         size: Vec3::new(drv.length as f32, drv.width as f32, drv.height as f32),
-                        heading: crate::map::freeway::wrap_angle(theta + yaw) as f32,
+                        heading: crate::geometry::wrap_angle_incl_pi_shifted(theta + yaw) as f32,
                         velocity: Vec2::new(vel.x as f32, vel.y as f32),
                         valid: true,
                         present: Presence::ALL,
@@ -403,7 +403,7 @@ mod tests {
     #[test]
     fn drivers_are_heterogeneous() {
         let mix = DriverMix::default();
-        let mut rng = crate::noise::rng::stream(1, 2, 3);
+        let mut rng = crate::rng::stream(1, 2, 3);
         let d: Vec<_> = (0..2000).map(|_| mix.sample(&mut rng, 0.1, 15)).collect();
         let sd = |f: &dyn Fn(&driver::Driver) -> f64| {
             let m = d.iter().map(f).sum::<f64>() / d.len() as f64;

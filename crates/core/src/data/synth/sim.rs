@@ -5,7 +5,7 @@
 use super::SynthConfig;
 use super::demand::Demand;
 use super::driver::{Driver, DriverMix, MAX_BRAKE};
-use crate::noise::rng::{normal, stream};
+use crate::rng::{normal, stream};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 

@@ -1,6 +1,8 @@
 //! Kinematic features (wosac.md §4.1–4.4): linear speed and acceleration, angular speed and
 //! acceleration, by central differences over the whole trajectory, plus their validity masks.
 
+use crate::geometry::wrap_angle;
+
 /// Seconds per step of WOSAC scenarios.
 pub const DT: f32 = 0.1;
 
@@ -30,19 +32,6 @@ pub fn central_and(v: &[bool], pad: bool) -> Vec<bool> {
             }
         })
         .collect()
-}
-
-/// `((a + π) floormod 2π) − π` in float32, as TensorFlow computes it (wrap(π) = −π).
-pub fn wrap_angle(a: f32) -> f32 {
-    let two_pi = 2.0 * std::f32::consts::PI;
-    let x = a + std::f32::consts::PI;
-    let m = x % two_pi;
-    let m = if m != 0.0 && (m < 0.0) != (two_pi < 0.0) {
-        m + two_pi
-    } else {
-        m
-    };
-    m - std::f32::consts::PI
 }
 
 /// Per-step kinematics of one object over its full trajectory (NaN where undefined).

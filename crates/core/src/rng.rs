@@ -1,26 +1,42 @@
-//! Seeding: one independent ChaCha stream per (seed, component, key), so results do not depend
-//! on the order in which tracks, poles or scenarios are processed.
+//! Random numbers of the crate: SplitMix64 mixing, one independent ChaCha stream per
+//! (seed, component, key) so results do not depend on the order in which tracks, poles,
+//! scenarios or rollouts are processed, and the three samplers the noise model and the
+//! synthetic generator draw from.
+//!
+//! The samplers are hand-written on purpose: `rand_distr`'s `StandardNormal`, `Exp` and
+//! `Poisson` use other algorithms (ziggurat, PTRS) and would change every sampled number, so
+//! every synthetic and noised dataset for a given seed (and the demo's tables with it).
+//! `crates/model/src/train.rs` still has its own SplitMix64 copy (to be moved onto [`mix64`]).
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 /// SplitMix64 finaliser: a bijective 64-bit mix.
-pub(crate) fn mix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+pub fn mix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(GOLDEN);
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
 }
 
 /// FNV-1a over bytes (stable across platforms and releases, unlike `DefaultHasher`).
-pub(crate) fn hash_str(s: &str) -> u64 {
+pub fn hash_str(s: &str) -> u64 {
     s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
     })
 }
 
+/// Golden-ratio increment of SplitMix64.
+const GOLDEN: u64 = 0x9e37_79b9_7f4a_7c15;
+
+/// Seed of the `index`-th of a run of streams from `base` (the `index + 1`-th SplitMix64
+/// output after `base`): distinct, well-mixed seeds.
+pub fn nth_seed(base: u64, index: u64) -> u64 {
+    mix64(base.wrapping_add(index.wrapping_mul(GOLDEN)))
+}
+
 /// The random stream of one component for one key (track id, pole index, ...).
-pub(crate) fn stream(seed: u64, component: u64, key: u64) -> ChaCha8Rng {
+pub fn stream(seed: u64, component: u64, key: u64) -> ChaCha8Rng {
     let a = mix64(seed ^ mix64(component.wrapping_add(0x5157)));
     let b = mix64(a ^ mix64(key.wrapping_mul(0x2545_f491_4f6c_dd1d)));
     let mut bytes = [0u8; 32];
@@ -31,14 +47,14 @@ pub(crate) fn stream(seed: u64, component: u64, key: u64) -> ChaCha8Rng {
 }
 
 /// A standard normal sample (Box–Muller; avoids a distribution object per call site).
-pub(crate) fn normal(rng: &mut impl rand::Rng) -> f64 {
+pub fn normal(rng: &mut impl rand::Rng) -> f64 {
     let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
     let u2: f64 = rng.random();
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 /// A Poisson sample with mean `lambda` (Knuth's method for small means, normal approx above 30).
-pub(crate) fn poisson(rng: &mut impl rand::Rng, lambda: f64) -> usize {
+pub fn poisson(rng: &mut impl rand::Rng, lambda: f64) -> usize {
     if lambda <= 0.0 || !lambda.is_finite() {
         return 0;
     }
@@ -58,7 +74,7 @@ pub(crate) fn poisson(rng: &mut impl rand::Rng, lambda: f64) -> usize {
 }
 
 /// An exponential sample with the given mean.
-pub(crate) fn exponential(rng: &mut impl rand::Rng, mean: f64) -> f64 {
+pub fn exponential(rng: &mut impl rand::Rng, mean: f64) -> f64 {
     -mean * (1.0 - rng.random::<f64>()).ln()
 }
 
@@ -76,6 +92,22 @@ mod tests {
         assert_eq!(a, b);
         assert_ne!(a, c);
         assert_ne!(a, d);
+    }
+
+    #[test]
+    fn nth_seed_is_the_splitmix64_sequence() {
+        // SplitMix64 written out: the state advances by GOLDEN before each output.
+        let splitmix = |base: u64, index: u64| {
+            let mut z = base.wrapping_add((index + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        };
+        for base in [0, 1, 42, u64::MAX] {
+            for index in [0, 1, 3, 999, u64::MAX - 1] {
+                assert_eq!(nth_seed(base, index), splitmix(base, index));
+            }
+        }
     }
 
     #[test]

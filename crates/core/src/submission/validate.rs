@@ -1,9 +1,9 @@
 //! Submission checks (wosac.md §2, the official `submission_specs` rules): every problem of a
 //! scenario's rollouts is listed, not just the first.
 
+use super::ScenarioRollouts;
+use crate::error::{SubmissionErrors, SubmissionProblem};
 use crate::scenario::Scenario;
-use crate::submission::ScenarioRollouts;
-use std::fmt;
 
 /// Number of joint rollouts the challenge requires per scenario.
 pub const CHALLENGE_ROLLOUTS: usize = 32;
@@ -17,123 +17,6 @@ pub enum ValidationMode {
     /// Any number of joint scenes ≥ 1 (quick evaluations, the browser).
     Lenient,
 }
-
-/// One thing wrong with a submission. `scene` is the joint-scene index.
-#[derive(Debug, Clone, PartialEq)]
-pub enum SubmissionProblem {
-    MissingScenarioId,
-    ScenarioIdMismatch {
-        expected: String,
-        found: String,
-    },
-    WrongRolloutCount {
-        expected: String,
-        found: usize,
-    },
-    WrongStepCount {
-        scene: usize,
-        object_id: i32,
-        field: &'static str,
-        expected: usize,
-        found: usize,
-    },
-    NotASimAgent {
-        scene: usize,
-        object_id: i32,
-    },
-    MissingAgent {
-        scene: usize,
-        object_id: i32,
-    },
-    DuplicateAgent {
-        scene: usize,
-        object_id: i32,
-    },
-    NonFinite {
-        scene: usize,
-        object_id: i32,
-        field: &'static str,
-        step: usize,
-        value: f32,
-    },
-}
-
-impl fmt::Display for SubmissionProblem {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        use SubmissionProblem::*;
-        match self {
-            MissingScenarioId => write!(f, "scenario_id is not set"),
-            ScenarioIdMismatch { expected, found } => {
-                write!(f, "scenario_id is {found:?}, the scenario is {expected:?}")
-            }
-            WrongRolloutCount { expected, found } => {
-                write!(f, "{found} joint scenes, expected {expected}")
-            }
-            WrongStepCount {
-                scene,
-                object_id,
-                field,
-                expected,
-                found,
-            } => write!(
-                f,
-                "joint scene {scene}, object {object_id}: {field} has {found} steps, expected {expected}"
-            ),
-            NotASimAgent { scene, object_id } => write!(
-                f,
-                "joint scene {scene}: object {object_id} is not a sim agent (not valid at the current step)"
-            ),
-            MissingAgent { scene, object_id } => {
-                write!(f, "joint scene {scene}: sim agent {object_id} is missing")
-            }
-            DuplicateAgent { scene, object_id } => {
-                write!(
-                    f,
-                    "joint scene {scene}: object {object_id} appears more than once"
-                )
-            }
-            NonFinite {
-                scene,
-                object_id,
-                field,
-                step,
-                value,
-            } => write!(
-                f,
-                "joint scene {scene}, object {object_id}: {field}[{step}] is {value}"
-            ),
-        }
-    }
-}
-
-/// Every problem found in one scenario's rollouts.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SubmissionErrors {
-    pub scenario_id: String,
-    pub problems: Vec<SubmissionProblem>,
-}
-
-impl fmt::Display for SubmissionErrors {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        const SHOWN: usize = 20;
-        write!(
-            f,
-            "rollouts for scenario {:?} break the submission rules ({} problem{}):",
-            self.scenario_id,
-            self.problems.len(),
-            if self.problems.len() == 1 { "" } else { "s" }
-        )?;
-        for p in self.problems.iter().take(SHOWN) {
-            write!(f, "\n  - {p}")?;
-        }
-        if self.problems.len() > SHOWN {
-            write!(f, "\n  ... and {} more", self.problems.len() - SHOWN)?;
-        }
-        Ok(())
-    }
-}
-
-impl std::error::Error for SubmissionErrors {}
 
 /// Checks rollouts against the official rules ([`ValidationMode::Strict`]).
 pub fn validate_rollouts(

@@ -1,7 +1,11 @@
 //! WOSAC submissions as typed values: 32 joint scenes per scenario, one simulated trajectory
 //! per sim agent, 80 future steps each (wosac.md §1.3, §2). Values are float32 as on the wire.
 
-use crate::error::{Error, RecordFault};
+pub mod validate;
+
+pub use validate::{CHALLENGE_ROLLOUTS, ValidationMode, validate_rollouts, validate_rollouts_with};
+
+use crate::error::RecordFault;
 use crate::proto as pb;
 use glam::Vec3;
 use prost::Message;
@@ -127,16 +131,6 @@ impl Submission {
                 message: "waymo.open_dataset.SimAgentsChallengeSubmission",
                 reason: e.to_string(),
             })
-    }
-
-    /// Reads a `.binproto` file (optionally gzip-compressed).
-    pub fn read_binproto(path: &std::path::Path) -> Result<Self, Error> {
-        let bytes = crate::io::read_maybe_gzip(path)?;
-        Self::decode(&bytes).map_err(|f| Error::Decode {
-            source_name: path.display().to_string(),
-            message: "SimAgentsChallengeSubmission",
-            reason: f.to_string(),
-        })
     }
 
     /// Serializes to a `SimAgentsChallengeSubmission`.

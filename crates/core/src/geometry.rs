@@ -1,0 +1,143 @@
+//! Plane geometry shared across the crate: angle wrapping, oriented boxes, travel direction.
+//!
+//! Angles are radians, lengths metres. Two wrapping conventions exist on purpose:
+//! [`wrap_angle`] is the float32 one TensorFlow computes (`wrap(π) = −π`, range [−π, π)),
+//! which the WOSAC metrics and the tokenizer need bit for bit; [`wrap_angle_incl_pi`] maps to
+//! (−π, π] in float64 for map and policy geometry.
+
+use crate::scenario::ObjectState;
+use glam::DVec2;
+
+/// `((a + π) floormod 2π) − π` in float32, as TensorFlow computes it (wrap(π) = −π).
+pub fn wrap_angle(a: f32) -> f32 {
+    let two_pi = 2.0 * std::f32::consts::PI;
+    let x = a + std::f32::consts::PI;
+    let m = x % two_pi;
+    let m = if m != 0.0 && (m < 0.0) != (two_pi < 0.0) {
+        m + two_pi
+    } else {
+        m
+    };
+    m - std::f32::consts::PI
+}
+
+/// [`wrap_angle`]'s convention, [−π, π), in float64.
+pub fn wrap_angle_f64(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+/// Wraps an angle to (−π, π] (π stays π), float64.
+pub fn wrap_angle_incl_pi(a: f64) -> f64 {
+    let r = a.rem_euclid(std::f64::consts::TAU);
+    if r > std::f64::consts::PI {
+        r - std::f64::consts::TAU
+    } else {
+        r
+    }
+}
+
+/// [`wrap_angle_incl_pi`] computed as `(a + π) mod 2π − π`, which rounds small angles
+/// differently (by about 1e-16). The synthetic freeway map and generator use it so that their
+/// output stays the same bit for bit; fold it into [`wrap_angle_incl_pi`] when the synthetic
+/// fixtures are next regenerated.
+pub fn wrap_angle_incl_pi_shifted(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    let r = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if r <= -PI { r + 2.0 * PI } else { r }
+}
+
+/// Box corners of a state in the ground plane, metres: front-left, front-right, rear-right,
+/// rear-left.
+pub fn box_corners(s: &ObjectState) -> [DVec2; 4] {
+    let c = s.center.truncate();
+    let (sin, cos) = f64::from(s.heading).sin_cos();
+    let f = DVec2::new(cos, sin) * f64::from(s.length()) / 2.0;
+    let l = DVec2::new(-sin, cos) * f64::from(s.width()) / 2.0;
+    [c + f + l, c + f - l, c - f - l, c - f + l]
+}
+
+/// Whether two oriented boxes intersect (separating axis theorem).
+pub fn boxes_overlap(a: &ObjectState, b: &ObjectState) -> bool {
+    let reach = (f64::from(a.length())
+        + f64::from(a.width())
+        + f64::from(b.length())
+        + f64::from(b.width()))
+        / 2.0;
+    if (a.center.truncate() - b.center.truncate()).length() > reach {
+        return false;
+    }
+    let (ca, cb) = (box_corners(a), box_corners(b));
+    for poly in [&ca, &cb] {
+        for i in 0..2 {
+            let axis = (poly[i + 1] - poly[i]).perp();
+            let (mut amin, mut amax) = (f64::INFINITY, f64::NEG_INFINITY);
+            for p in &ca {
+                let v = p.dot(axis);
+                amin = amin.min(v);
+                amax = amax.max(v);
+            }
+            let (mut bmin, mut bmax) = (f64::INFINITY, f64::NEG_INFINITY);
+            for p in &cb {
+                let v = p.dot(axis);
+                bmin = bmin.min(v);
+                bmax = bmax.max(v);
+            }
+            if amax <= bmin || bmax <= amin {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// Unit vector of the dominant direction of travel, from each track's (first, last) valid
+/// position; opposite directions fold onto one axis (both carriageways count). +x when
+/// nothing moves.
+pub fn travel_axis(spans: impl IntoIterator<Item = (DVec2, DVec2)>) -> DVec2 {
+    let mut sum = DVec2::ZERO;
+    for (a, b) in spans {
+        let d = b - a;
+        sum += if d.dot(sum) < 0.0 { -d } else { d };
+    }
+    sum.try_normalize().unwrap_or(DVec2::X)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_two_conventions_differ_only_at_pi() {
+        use std::f64::consts::PI;
+        assert_eq!(wrap_angle(std::f32::consts::PI), -std::f32::consts::PI);
+        assert_eq!(wrap_angle_f64(PI), -PI);
+        assert_eq!(wrap_angle_incl_pi(PI), PI);
+        assert_eq!(wrap_angle_incl_pi(-PI), PI);
+        for a in [0.3, -2.0, 3.0 * PI / 2.0, -7.0] {
+            assert!(
+                (wrap_angle_f64(a) - wrap_angle_incl_pi(a)).abs() < 1e-12,
+                "{a}"
+            );
+            assert!((f64::from(wrap_angle(a as f32)) - wrap_angle_f64(a)).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn the_f32_wrap_matches_rem_euclid_bit_for_bit() {
+        use std::f32::consts::PI;
+        for k in -2000..2000 {
+            let a = k as f32 * 0.00731;
+            assert_eq!(wrap_angle(a), -PI + (a + PI).rem_euclid(2.0 * PI), "{a}");
+        }
+    }
+
+    #[test]
+    fn travel_axis_folds_both_directions() {
+        let spans = [
+            (DVec2::ZERO, DVec2::new(10.0, 0.0)),
+            (DVec2::new(50.0, 4.0), DVec2::new(30.0, 4.0)),
+        ];
+        assert_eq!(travel_axis(spans), DVec2::X);
+        assert_eq!(travel_axis([]), DVec2::X);
+    }
+}
