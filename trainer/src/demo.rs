@@ -16,6 +16,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use stopgo_core::Scenario;
+use stopgo_core::data::Split;
 use stopgo_core::io;
 use stopgo_core::metrics::bootstrap::{self, BucketIntervals};
 use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics};
@@ -433,11 +434,7 @@ fn observed_test_files(data_dir: &Path) -> Result<Vec<PathBuf>> {
     }
     Ok(io::scenario_files(&[dir])?
         .into_iter()
-        .filter(|f| {
-            f.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("test"))
-        })
+        .filter(|f| Split::of_path(f) == Some(Split::Test))
         .collect())
 }
 
@@ -576,13 +573,11 @@ pub struct SplitFiles {
 pub fn split_files(dir: &Path) -> Result<SplitFiles> {
     let mut s = SplitFiles::default();
     for f in io::scenario_files(&[dir.to_path_buf()])? {
-        let name = f.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        if name.starts_with("train") {
-            s.train.push(f);
-        } else if name.starts_with("val") {
-            s.val.push(f);
-        } else if name.starts_with("test") {
-            s.test.push(f);
+        match Split::of_path(&f) {
+            Some(Split::Train) => s.train.push(f),
+            Some(Split::Val) => s.val.push(f),
+            Some(Split::Test) => s.test.push(f),
+            None => {}
         }
     }
     if s.train.is_empty() || s.test.is_empty() {
@@ -666,14 +661,8 @@ pub(crate) fn prepare_data(a: &Args, plan: &Plan, dir: &Path) -> Result<()> {
         bail!("--data names no I-24 JSON or scenario TFRecord files");
     }
     std::fs::create_dir_all(dir)?;
-    let named = |prefix: &str| {
-        tfrecords.iter().any(|f| {
-            f.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with(prefix))
-        })
-    };
-    if named("train") && named("test") {
+    let named = |split: Split| tfrecords.iter().any(|f| Split::of_path(f) == Some(split));
+    if named(Split::Train) && named(Split::Test) {
         for f in &tfrecords {
             let target = dir.join(f.file_name().context("file name")?);
             std::fs::copy(f, &target).with_context(|| format!("copying {}", f.display()))?;

@@ -1,7 +1,11 @@
 use super::*;
+use crate::geometry::boxes_overlap;
+use crate::map::crop::{densify, local_map};
 use crate::map::{Freeway, FreewaySpec};
-use crate::scenario::{ObjectState, ObjectType, Presence};
-use glam::{Vec2, Vec3};
+use crate::scenario::{
+    MapFeatureKind, ObjectState, ObjectType, Presence, RawTrack, Scenario, TrajectorySet,
+};
+use glam::{DVec2, DVec3, Vec2, Vec3};
 
 fn road() -> Freeway {
     Freeway::build(FreewaySpec {
@@ -339,4 +343,17 @@ fn splits_interleave_in_cycles_of_ten_blocks() {
     };
     assert_eq!(odd.blocks_per_cycle().iter().sum::<usize>(), 10);
     assert_eq!(odd.blocks_per_cycle()[0], 7);
+}
+
+#[test]
+fn shards_are_found_by_the_split_prefix_they_are_written_with() {
+    for s in Split::ALL {
+        let name = format!("{}.tfrecord-00000-of-00001", s.name());
+        assert_eq!(Split::of_file_name(&name), Some(s));
+        assert_eq!(
+            Split::of_path(&std::path::Path::new("d").join(&name)),
+            Some(s)
+        );
+    }
+    assert_eq!(Split::of_file_name("summary.json"), None);
 }
