@@ -7,6 +7,7 @@ mod data_compare;
 mod data_synth;
 mod demo;
 mod eval;
+mod experiment;
 mod export;
 mod inspect;
 mod plots;

@@ -4,11 +4,13 @@
 //! and every model is scored on the clean test split. Writes `sweep.json`, `sweep.md` and
 //! `sweep.png` (realism against noise level, one line per loss).
 
-use crate::demo::{self, MethodScores, Plan};
+use crate::demo::{self, MethodScores};
+use crate::experiment::{Experiment, Plan, parse_loss, smart_label};
 use crate::plots;
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
+use stopgo_model::loss::Loss;
 
 /// Train each loss on clean / i24-like / heavy observations and score on the clean test split.
 #[derive(clap::Args, Debug, Clone)]
@@ -18,8 +20,8 @@ pub struct Args {
     /// Noise presets, in increasing intensity.
     #[arg(long, default_value = "clean,i24-like,heavy", value_delimiter = ',')]
     pub noise: Vec<String>,
-    #[arg(long, default_value = "ce,ls,focal,sce", value_delimiter = ',')]
-    pub losses: Vec<String>,
+    #[arg(long, default_value = "ce,ls,focal,sce", value_delimiter = ',', value_parser = parse_loss)]
+    pub losses: Vec<Loss>,
     /// Same meaning as for `stopgo demo`.
     #[arg(long, default_value_t = 1.0)]
     pub budget: f64,
@@ -44,52 +46,32 @@ pub fn run(a: Args) -> Result<()> {
     std::fs::create_dir_all(&a.out)?;
     let mut cells = Vec::new();
     for noise in &a.noise {
-        let demo_args = demo::Args {
+        let exp = Experiment {
             out: a.out.join(noise),
             data: vec![],
-            budget: a.budget,
-            full: false,
-            losses: a.losses.clone(),
-            config: a.config.clone(),
             noise: noise.clone(),
-            rollouts: a.rollouts,
             seed: a.seed,
-            web_assets: a.out.join(noise).join("web"),
-            baselines_only: false,
-            real_test: vec![],
-            ngram_top_k: 5,
-            ngsim: None,
+            rollouts: a.rollouts,
             quiet: a.quiet,
+            plan: Plan::new(a.budget, false, a.config.as_deref())?,
         };
-        let plan = Plan::new(&demo_args)?;
-        let data = demo_args.out.join("data");
+        let data = exp.data_dir();
         eprintln!("== noise {noise}: data");
-        demo::prepare_data(&demo_args, &plan, &data)?;
+        demo::prepare_data(&exp, &data)?;
         let splits = demo::split_files(&data)?;
-        let test = demo::sample_scenarios(&splits.test, plan.eval_scenarios, a.seed)?;
-        for loss in &a.losses {
-            eprintln!("== noise {noise}: train {loss}");
-            let dir = demo_args
-                .out
-                .join("models")
-                .join(format!("{loss}-{}", plan.config));
-            demo::train(&demo_args, &plan, &data, loss, &plan.config, &dir)?;
+        let test = demo::sample_scenarios(&splits.test, exp.plan.eval_scenarios, a.seed)?;
+        for &loss in &a.losses {
+            eprintln!("== noise {noise}: train {}", loss.name());
+            let dir = exp.model_dir(loss, &exp.plan.config);
+            demo::train(&exp, loss, &exp.plan.config, &dir)?;
             let spec = format!("smart:{}", dir.join("model").display());
-            let subs = demo_args.out.join("submissions");
+            let subs = exp.out.join("submissions");
             std::fs::create_dir_all(&subs)?;
-            let scores = demo::evaluate(
-                &demo::smart_label(loss),
-                &spec,
-                &test,
-                a.rollouts,
-                a.seed,
-                &subs,
-                a.quiet,
-            )
-            .with_context(|| format!("scoring {loss} trained on {noise}"))?;
+            let scores = demo::evaluate(&exp, &smart_label(loss), &spec, &test, &subs)
+                .with_context(|| format!("scoring {} trained on {noise}", loss.name()))?;
             cells.push(Cell {
                 noise: noise.clone(),
-                loss: loss.clone(),
+                loss: loss.name().to_string(),
                 scores,
             });
         }
@@ -103,10 +85,10 @@ pub fn run(a: Args) -> Result<()> {
         a.noise.join(" | "),
         "---|".repeat(a.noise.len())
     );
-    for loss in &a.losses {
-        md.push_str(&format!("| {} |", demo::smart_label(loss)));
+    for &loss in &a.losses {
+        md.push_str(&format!("| {} |", smart_label(loss)));
         for noise in &a.noise {
-            let r = realism(&cells, noise, loss);
+            let r = realism(&cells, noise, loss.name());
             md.push_str(&format!(
                 " {} |",
                 r.map_or("-".into(), |r| format!("{r:.4}"))
@@ -176,13 +158,13 @@ fn plot(path: &Path, a: &Args, cells: &[Cell]) -> Result<()> {
         RGBColor(217, 95, 2),
         RGBColor(178, 24, 43),
     ];
-    for (k, loss) in a.losses.iter().enumerate() {
+    for (k, &loss) in a.losses.iter().enumerate() {
         let color = colors[k % colors.len()];
         let pts: Vec<(f64, f64)> = a
             .noise
             .iter()
             .enumerate()
-            .filter_map(|(i, nz)| realism(cells, nz, loss).map(|r| (i as f64, r as f64)))
+            .filter_map(|(i, nz)| realism(cells, nz, loss.name()).map(|r| (i as f64, r as f64)))
             .collect();
         chart
             .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
@@ -191,7 +173,7 @@ fn plot(path: &Path, a: &Args, cells: &[Cell]) -> Result<()> {
             .draw_series(LineSeries::new(pts, color.stroke_width(2)))
             .map_err(|x| e(&x))?;
         if text {
-            s.label(demo::smart_label(loss)).legend(move |(x, y)| {
+            s.label(smart_label(loss)).legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2))
             });
         }

@@ -1,0 +1,125 @@
+//! Methods on a test target: SMART training runs, rollouts and WOSAC scores of one method.
+
+use super::*;
+use crate::{progress, run_words};
+use anyhow::Result;
+use serde::Serialize;
+use std::path::Path;
+use stopgo_core::Scenario;
+use stopgo_core::metrics::bootstrap::{self, BucketIntervals};
+use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics};
+use stopgo_core::rollout::{self, RolloutConfig, SubmissionWriter};
+use stopgo_core::submission::SubmissionMeta;
+
+/// One method's scores on a test target.
+#[derive(Debug, Clone, Serialize)]
+pub struct MethodScores {
+    pub method: String,
+    pub challenge_2025: DatasetMetrics,
+    /// Freeway variant (speed histogram to 40 m/s), reported beside the standard numbers.
+    pub freeway: DatasetMetrics,
+    /// 95 % bootstrap intervals over scenarios (2025 config, then the freeway variant).
+    pub intervals: BucketIntervals,
+    pub freeway_intervals: BucketIntervals,
+}
+
+/// Scenarios every method is scored on, with where they come from.
+pub(crate) struct Target {
+    /// JSON key and submission folder: `clean`, `observed`, `real_i24`.
+    pub key: &'static str,
+    pub title: String,
+    pub scenarios: Vec<Scenario>,
+}
+
+/// Trains SMART with `loss` at size `config` on the experiment's data into `out`.
+pub(crate) fn train(exp: &Experiment, loss: Loss, config: &str, out: &Path) -> Result<()> {
+    let plan = &exp.plan;
+    let mut words = vec![
+        "train".to_string(),
+        "--data".into(),
+        path_str(&exp.data_dir()),
+        "--loss".into(),
+        loss.name().into(),
+        "--config".into(),
+        config.into(),
+        "--out".into(),
+        path_str(out),
+        "--epochs".into(),
+        plan.epochs.to_string(),
+        "--seed".into(),
+        exp.seed.to_string(),
+        // retrained only when the folder's model is stale
+        "--overwrite".into(),
+    ];
+    if let Some(s) = plan.train_steps {
+        words.extend(["--max-steps".into(), s.to_string()]);
+    }
+    if let Some(n) = plan.train_scenarios {
+        words.extend(["--max-scenarios".into(), n.to_string()]);
+    }
+    if exp.quiet {
+        words.push("--quiet".into());
+    }
+    run_words(&words)
+}
+
+/// Rollouts of the method `spec` on `test` into `sub_dir/{slug}.binproto`, and its scores.
+pub(crate) fn evaluate(
+    exp: &Experiment,
+    label: &str,
+    spec: &str,
+    test: &[Scenario],
+    sub_dir: &Path,
+) -> Result<MethodScores> {
+    let (rollouts, seed, quiet) = (exp.rollouts, exp.seed, exp.quiet);
+    let policy = crate::rollout::policy_from_spec(spec)?;
+    let file = sub_dir.join(format!("{}.binproto", slug(label)));
+    let mut writer = SubmissionWriter::create(&file, &SubmissionMeta::for_method(label, 0))?;
+    let cfg = RolloutConfig {
+        rollouts,
+        seed,
+        ..RolloutConfig::default()
+    };
+    let bar = progress::items(test.len() as u64, "scenarios");
+    if quiet {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let (std_cfg, fw_cfg) = (MetricsConfig::challenge_2025(), MetricsConfig::freeway());
+    let mut standard: Vec<ScenarioMetrics> = Vec::new();
+    let mut freeway: Vec<ScenarioMetrics> = Vec::new();
+    for s in test {
+        let r = rollout::run(policy.as_ref(), s, &cfg)?.to_scenario_rollouts();
+        writer.push(&r)?;
+        let features = metrics::scenario_features(s, &r, true)?;
+        standard.push(metrics::score_features(&s.id, &features, &std_cfg));
+        freeway.push(metrics::score_features(&s.id, &features, &fw_cfg));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    writer.finish()?;
+    let resamples = bootstrap::DEFAULT_RESAMPLES;
+    Ok(MethodScores {
+        method: label.to_string(),
+        challenge_2025: metrics::aggregate(&standard, &std_cfg),
+        freeway: metrics::aggregate(&freeway, &fw_cfg),
+        intervals: bootstrap::bucket_intervals(&standard, &std_cfg, resamples, seed),
+        freeway_intervals: bootstrap::bucket_intervals(&freeway, &fw_cfg, resamples, seed),
+    })
+}
+
+pub(crate) fn slug(label: &str) -> String {
+    let s: String = label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    s.split('-')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("-")
+}

@@ -1,0 +1,404 @@
+//! `stopgo demo`: the paper's experiment end to end, on the built-in data or on user data.
+//!
+//! Stages: data → IDM calibration → SMART with each loss → motion vocabulary and token trigram
+//! → 32 × 80 rollouts of every method (with the reference rows log replay, the log through the
+//! vocabulary and the trigram) on a seeded sample of the clean test split, on its noisy
+//! observation (`data/observed/`, when present) and on real I-24 data (`--real-test`) → WOSAC
+//! scores with bootstrap intervals → Table 2 (markdown, JSON, PNG) and a report → web assets
+//! (exported `nano` model, sample scenarios, IDM parameters). Each stage runs the same code as
+//! its own subcommand, in process.
+
+mod data;
+mod evaluate;
+mod report;
+mod web_assets;
+
+pub(crate) use data::*;
+pub(crate) use evaluate::*;
+pub(crate) use report::*;
+pub(crate) use web_assets::*;
+
+use crate::experiment::{Experiment, Plan, parse_loss, smart_label, trained_already};
+use crate::run_words;
+use anyhow::{Context, Result, bail};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use stopgo_model::loss::Loss;
+
+/// Run the whole experiment into one output folder and print how to open the explorer.
+///
+/// The default budget fits about an hour on 2 cores; `--budget` scales data, training and
+/// evaluation; `--full` uses the paper's settings (paper-size model, all test scenarios).
+#[derive(clap::Args, Debug, Clone)]
+pub struct Args {
+    /// Output folder (created). A rerun into the same folder keeps the data and the trained
+    /// models when they were made with the same settings, and redoes the rest.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// User data instead of the built-in set: a directory or files of I24-MSD / WOMD scenario
+    /// TFRecords (split by file name train*/val*/test*, else 80/10/10 in order) or I-24 MOTION
+    /// JSON trajectory files.
+    #[arg(long, num_args = 1..)]
+    pub data: Vec<PathBuf>,
+    /// Scale of data size, training steps and evaluated scenarios (1.0 ≈ one hour on 2 cores).
+    #[arg(long, default_value_t = 1.0)]
+    pub budget: f64,
+    /// The paper's settings: `paper` model (≈ 8 M parameters), full epochs, every test scenario.
+    #[arg(long)]
+    pub full: bool,
+    /// Losses to train, comma separated.
+    #[arg(long, default_value = "ce,ls,focal,sce", value_delimiter = ',', value_parser = parse_loss)]
+    pub losses: Vec<Loss>,
+    /// SMART size for the table (default: nano, or paper with --full).
+    #[arg(long)]
+    pub config: Option<String>,
+    /// Noise preset of the built-in train/val splits (test stays clean).
+    #[arg(long, default_value = "i24-like")]
+    pub noise: String,
+    /// Rollouts per scenario.
+    #[arg(long, default_value_t = 32)]
+    pub rollouts: usize,
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Where the browser assets go.
+    #[arg(long, default_value = "web/assets")]
+    pub web_assets: PathBuf,
+    /// Skip SMART: compare the baselines and reference rows only (minutes instead of an hour).
+    #[arg(long)]
+    pub baselines_only: bool,
+    /// Also score every method on real data, as a separate table (`table2_real_i24.md/json`):
+    /// I-24 MOTION JSON files (imported, every scenario a test scenario) or scenario TFRecords.
+    /// Models, IDM and the trigram stay fitted on the training data.
+    #[arg(long, num_args = 1..)]
+    pub real_test: Vec<PathBuf>,
+    /// Top-k sampling of the token trigram.
+    #[arg(long, default_value_t = 5)]
+    pub ngram_top_k: usize,
+    /// NGSIM platoon CSV to fit IDM on as well as the training split (used only when given;
+    /// the report says which data the fit used).
+    #[arg(long)]
+    pub ngsim: Option<PathBuf>,
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl Args {
+    /// The run these arguments describe.
+    pub(crate) fn experiment(&self) -> Result<Experiment> {
+        Ok(Experiment {
+            out: self.out.clone(),
+            data: self.data.clone(),
+            noise: self.noise.clone(),
+            seed: self.seed,
+            rollouts: self.rollouts,
+            quiet: self.quiet,
+            plan: Plan::new(self.budget, self.full, self.config.as_deref())?,
+        })
+    }
+}
+
+#[derive(Debug, Default, Serialize)]
+pub(crate) struct Stages(pub(crate) Vec<(String, f64)>);
+
+impl Stages {
+    fn time<T>(&mut self, name: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
+        eprintln!("== {name}");
+        let t = Instant::now();
+        let r = f().with_context(|| format!("stage `{name}`"))?;
+        let s = t.elapsed().as_secs_f64();
+        eprintln!("   {name}: {s:.1} s");
+        self.0.push((name.to_string(), s));
+        Ok(r)
+    }
+}
+
+pub(crate) fn path_str(p: &Path) -> String {
+    p.display().to_string()
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let exp = a.experiment()?;
+    let plan = exp.plan.clone();
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut stages = Stages::default();
+    let data_dir = exp.data_dir();
+
+    // 1. data (kept from an earlier run into the same folder when made the same way)
+    let data_key = serde_json::json!({
+        "data": a.data, "hours": plan.synth_hours, "seed": a.seed, "noise": a.noise,
+    });
+    let key_file = data_dir.join("demo_data.json");
+    let same_data = std::fs::read_to_string(&key_file)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|k| k == data_key);
+    if same_data {
+        eprintln!(
+            "== data: reusing {} (same source, hours, seed, noise)",
+            data_dir.display()
+        );
+    } else {
+        stages.time("data", || prepare_data(&exp, &data_dir))?;
+        std::fs::write(&key_file, data_key.to_string())?;
+    }
+    let splits = split_files(&data_dir)?;
+    let test = sample_scenarios(&splits.test, plan.eval_scenarios, a.seed)?;
+    if test.is_empty() {
+        bail!("the test split of {} has no scenarios", data_dir.display());
+    }
+    let mut targets = vec![Target {
+        key: "clean",
+        title: format!(
+            "clean test split (truth): {} of {} scenarios",
+            test.len(),
+            count_scenarios(&splits.test)?
+        ),
+        scenarios: test.clone(),
+    }];
+    let observed_files = observed_test_files(&data_dir)?;
+    if !observed_files.is_empty() {
+        let sample = sample_scenarios(&observed_files, plan.eval_scenarios, a.seed)?;
+        let (observed, dropped) = evaluable_in_observation(sample);
+        if observed.is_empty() {
+            bail!("no observed test scenario has an evaluated object observed at its current step");
+        }
+        targets.push(Target {
+            key: "observed",
+            title: format!(
+                "observed test split (ψ {} applied to the test blocks; the paper's setting): {} of {} scenarios{}",
+                a.noise,
+                observed.len(),
+                count_scenarios(&observed_files)?,
+                if dropped > 0 {
+                    format!(
+                        "; {dropped} evaluated objects unobserved at the current step left out"
+                    )
+                } else {
+                    String::new()
+                }
+            ),
+            scenarios: observed,
+        });
+    }
+    let real = if a.real_test.is_empty() {
+        None
+    } else {
+        let files = stages.time("real test data", || prepare_real_test(&a, &a.out))?;
+        // Real data is scarce: every scenario is scored, whatever the budget.
+        let scenarios = read_limited(&files, None)?;
+        if scenarios.is_empty() {
+            bail!("--real-test holds no scenarios");
+        }
+        Some(Target {
+            key: "real_i24",
+            title: format!(
+                "real I-24 data (--real-test, imported): {} of {} scenarios",
+                scenarios.len(),
+                count_scenarios(&files)?
+            ),
+            scenarios,
+        })
+    };
+
+    // Driving and noise statistics: real data (if given) beside the truth and its observation.
+    stages.time("driving statistics", || {
+        let lane = 3.66;
+        let mut cols = Vec::new();
+        if let Some(r) = &real {
+            cols.push(crate::data_compare::column("real I-24", &r.scenarios, lane));
+        }
+        let train = read_limited(&splits.train, Some(400))?;
+        cols.push(crate::data_compare::column(
+            "train (as trained on)",
+            &train,
+            lane,
+        ));
+        for t in &targets {
+            cols.push(crate::data_compare::column(
+                &format!("test, {}", t.key),
+                &t.scenarios,
+                lane,
+            ));
+        }
+        let dir = a.out.join("driving_stats");
+        std::fs::create_dir_all(&dir)?;
+        crate::data_compare::histograms(&cols, &dir)?;
+        std::fs::write(
+            a.out.join("driving_stats.md"),
+            crate::data_compare::markdown(&cols),
+        )?;
+        Ok(())
+    })?;
+
+    // 2. IDM calibration on the training split
+    let idm_params = a.out.join("idm_params.json");
+    stages.time("calibrate IDM", || {
+        let mut words = vec!["calibrate".to_string(), "idm".into()];
+        words.extend(splits.train.iter().map(|p| path_str(p)));
+        words.extend([
+            "--out".into(),
+            path_str(&idm_params),
+            "--max-scenarios".into(),
+            "400".into(),
+        ]);
+        if let Some(ngsim) = &a.ngsim {
+            words.extend(["--ngsim".into(), path_str(ngsim)]);
+        }
+        run_words(&words)
+    })?;
+
+    // 3. SMART, one model per loss
+    let mut smart_methods: Vec<(String, String)> = vec![];
+    let mut run_vocab: Option<PathBuf> = None;
+    if !a.baselines_only {
+        for &loss in &a.losses {
+            let dir = exp.model_dir(loss, &plan.config);
+            if same_data && trained_already(&dir, loss, &plan) {
+                eprintln!(
+                    "== train SMART ({}): reusing {}",
+                    loss.name(),
+                    dir.display()
+                );
+            } else {
+                stages.time(&format!("train SMART ({})", loss.name()), || {
+                    train(&exp, loss, &plan.config, &dir)
+                })?;
+            }
+            smart_methods.push((
+                smart_label(loss),
+                format!("smart:{}", dir.join("model").display()),
+            ));
+            run_vocab.get_or_insert(dir.join("model").join("vocab.json"));
+        }
+    }
+
+    // 3b. the run's motion vocabulary (the models' own, else built like theirs) and the trigram
+    let vocab_file = match run_vocab {
+        Some(v) => v,
+        None => stages.time("motion vocabulary", || {
+            build_vocab(&splits.train, plan.train_scenarios, &a.out)
+        })?,
+    };
+    let ngram_file = a.out.join("ngram.json");
+    let ngram = stages.time("token trigram", || {
+        crate::vocab::fit_ngram(&crate::vocab::NgramArgs {
+            vocab: vocab_file.clone(),
+            data: splits.train.clone(),
+            val: splits.val.clone(),
+            top_k: a.ngram_top_k,
+            max_scenarios: plan.train_scenarios,
+            out: ngram_file.clone(),
+            json: false,
+        })
+    })?;
+    std::fs::write(
+        a.out.join("ngram_summary.json"),
+        serde_json::to_string_pretty(&ngram)?,
+    )?;
+    let mut methods: Vec<(String, String)> = vec![
+        (LOG_REPLAY.into(), "log".into()),
+        (
+            LOG_VIA_VOCAB.into(),
+            format!("log-via-vocab:{}", vocab_file.display()),
+        ),
+        ("constant speed".into(), "cv".into()),
+        ("IDM".into(), format!("idm:{}", idm_params.display())),
+        (TRIGRAM.into(), format!("ngram:{}", ngram_file.display())),
+    ];
+    methods.extend(smart_methods);
+
+    // 4. rollouts + 5. scores, on every target
+    let mut scores: Vec<Vec<MethodScores>> = Vec::new();
+    let all_targets: Vec<&Target> = targets.iter().chain(real.as_ref()).collect();
+    for t in &all_targets {
+        let sub_dir = if t.key == "clean" {
+            a.out.join("submissions")
+        } else {
+            a.out.join("submissions").join(t.key)
+        };
+        std::fs::create_dir_all(&sub_dir)?;
+        let mut rows = Vec::new();
+        for (label, spec) in &methods {
+            let s = stages.time(&format!("rollouts + WOSAC ({label}, {})", t.key), || {
+                evaluate(&exp, label, spec, &t.scenarios, &sub_dir)
+            })?;
+            rows.push(s);
+        }
+        scores.push(rows);
+    }
+    let synthetic: Vec<(&Target, &[MethodScores])> = targets
+        .iter()
+        .zip(&scores)
+        .map(|(t, s)| (t, s.as_slice()))
+        .collect();
+    let real_table: Option<(&Target, &[MethodScores])> =
+        real.as_ref().map(|t| (t, scores[targets.len()].as_slice()));
+
+    // 6. table, chart, report (the report lists the stage times so far)
+    eprintln!("== table + report");
+    let started = Instant::now();
+    write_table(&a.out, "table2", &synthetic)?;
+    if let Some(r) = real_table {
+        write_table(&a.out, "table2_real_i24", &[r])?;
+    }
+    let report = ReportInputs {
+        data_dir: &data_dir,
+        test: &test,
+        methods: &methods,
+        synthetic: &synthetic,
+        real: real_table,
+        ngram: &ngram,
+        stages: &stages,
+    };
+    write_report(&a, &plan, &report)?;
+    stages
+        .0
+        .push(("table + report".into(), started.elapsed().as_secs_f64()));
+
+    // 7. browser assets
+    if !a.baselines_only {
+        stages.time("export nano + web assets", || {
+            export_web(&a, &exp, &test, &idm_params)
+        })?;
+    } else {
+        stages.time("web assets", || write_web_samples(&a, &test, &idm_params))?;
+    }
+
+    std::fs::write(
+        a.out.join("stages.json"),
+        serde_json::to_string_pretty(&serde_json::json!({ "plan": plan, "stages": stages }))?,
+    )?;
+    print_summary(&a, &scores[0], &stages);
+    Ok(())
+}
+
+/// Labels of the reference rows.
+pub(crate) const LOG_REPLAY: &str = "log replay";
+pub(crate) const LOG_VIA_VOCAB: &str = "log via vocabulary";
+pub(crate) const TRIGRAM: &str = "token trigram";
+
+pub(crate) fn print_summary(a: &Args, scores: &[MethodScores], stages: &Stages) {
+    println!("\nTable 2 (WOSAC 2025 config):\n");
+    if let Ok(md) = std::fs::read_to_string(a.out.join("table2.md")) {
+        println!("{md}");
+    }
+    if let Ok(md) = std::fs::read_to_string(a.out.join("table2_real_i24.md")) {
+        println!("Table 2 on real I-24 data (separate):\n\n{md}");
+    }
+    print!("{}", ordering_verdict(scores));
+    println!("\nstage wall times:");
+    for (name, s) in &stages.0 {
+        println!("  {name:<40} {s:>8.1} s");
+    }
+    println!(
+        "\nartefacts in {}: table2.md/json/png, report.md, submissions/, models/, data/",
+        a.out.display()
+    );
+    println!(
+        "open the explorer: scripts/build-web.sh && python3 -m http.server 8000 -d web/dist  →  http://127.0.0.1:8000/\n(or, with trunk installed by scripts/tools.sh --trunk: cd web && trunk serve)"
+    );
+}
+
+#[cfg(test)]
+mod tests;

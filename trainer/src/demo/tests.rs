@@ -1,0 +1,80 @@
+use super::*;
+use stopgo_core::{Scenario, io};
+
+#[test]
+fn slugs_are_file_names() {
+    assert_eq!(
+        slug("SMART (CE + label smoothing)"),
+        "smart-ce-label-smoothing"
+    );
+    assert_eq!(slug("constant speed"), "constant-speed");
+}
+
+#[test]
+fn test_scenarios_are_a_seeded_sample_over_every_file() {
+    let dir = std::env::temp_dir().join(format!("stopgo-sample-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut files = Vec::new();
+    for f in 0..2 {
+        let scenarios: Vec<Scenario> = (0..10)
+            .map(|i| {
+                let mut s = stopgo_core::tokenizer::synthetic::freeway_scenario(i, 2, (20.0, 25.0));
+                s.id = format!("{f}-{i:02}");
+                s
+            })
+            .collect();
+        let p = dir.join(format!("test.tfrecord-0000{f}-of-00002"));
+        io::write_scenarios(&p, &scenarios).unwrap();
+        files.push(p);
+    }
+    let ids = |seed: u64| -> Vec<String> {
+        sample_scenarios(&files, Some(5), seed)
+            .unwrap()
+            .into_iter()
+            .map(|s| s.id)
+            .collect()
+    };
+    let a = ids(7);
+    assert_eq!(a.len(), 5);
+    assert_eq!(a, ids(7));
+    assert_ne!(a, ids(8));
+    let mut sorted = a.clone();
+    sorted.sort();
+    assert_eq!(a, sorted, "kept in file order");
+    assert_ne!(
+        a,
+        ["0-00", "0-01", "0-02", "0-03", "0-04"],
+        "not the first five"
+    );
+    assert!(a.iter().any(|id| id.starts_with("1-")), "both files: {a:?}");
+    assert_eq!(sample_scenarios(&files, None, 7).unwrap().len(), 20);
+    assert_eq!(sample_scenarios(&files, Some(50), 7).unwrap().len(), 20);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn unobserved_evaluated_objects_are_left_out() {
+    use stopgo_core::scenario::{Difficulty, RequiredPrediction};
+    let mut s = stopgo_core::tokenizer::synthetic::freeway_scenario(1, 3, (20.0, 25.0));
+    s.sdc_track_index = Some(0);
+    s.tracks_to_predict = [1, 2]
+        .map(|i| RequiredPrediction {
+            track_index: i,
+            difficulty: Difficulty::None,
+        })
+        .to_vec();
+    s.tracks[1].states[s.current_index].valid = false;
+    let mut lost = s.clone();
+    for t in &mut lost.tracks {
+        t.states[lost.current_index].valid = false;
+    }
+    let (kept, dropped) = evaluable_in_observation(vec![s, lost]);
+    assert_eq!((kept.len(), dropped), (1, 4));
+    assert_eq!(kept[0].sdc_track_index, Some(0));
+    let left: Vec<usize> = kept[0]
+        .tracks_to_predict
+        .iter()
+        .map(|r| r.track_index)
+        .collect();
+    assert_eq!(left, [2]);
+}
