@@ -1,9 +1,23 @@
 //! stopgo core: everything that is not a neural network.
 //!
-//! The modules read as the data flow: [`proto`] (Waymo wire types) → [`scenario`] and
-//! [`submission`] (typed domain model) → [`io`] (TFRecord, gzip) → later: maps, noise, data
-//! pipeline, tokenizer, policies, rollouts and metrics. Nothing here depends on Burn, and the
-//! crate builds for `wasm32-unknown-unknown`.
+//! The modules read as the data flow, ground floor first:
+//! * [`proto`] (Waymo wire types) → [`scenario`] (typed scenarios, long trajectory sets and the
+//!   cut between them) and [`submission`] (typed rollouts and the submission rules);
+//!   [`error`], [`rng`] (seeded streams, samplers), [`geometry`] (angles, boxes, travel axis).
+//! * [`io`] (TFRecord, gzip, I-24 MOTION JSON) and [`noise`] (the observation model ψ), which
+//!   import nothing from the floors above (held by `tests/layering.rs`).
+//! * [`map`] (freeway maps, lane geometry, map crop, lane fitting), [`data`] (synthetic
+//!   generator, the I24-MSD scenario pipeline, driving statistics), [`tokenizer`] (motion and
+//!   map tokens), [`policy`] (constant speed, IDM, n-gram, replays), [`rollout`] (the rollout
+//!   engine, submission files) and [`metrics`] (WOSAC features, estimators, scores).
+//!
+//! Nothing here depends on Burn, and the crate builds for `wasm32-unknown-unknown`.
+//!
+//! References: doc comments cite `wosac.md`, `smart.md` and `data.md` by section. These are the
+//! project's fact sheets (kept beside the repository in `../shared/specs/`, not in it): WOSAC's
+//! wire format, submission rules and metrics as the official `waymo-open-dataset` package
+//! computes them; SMART / CAT-K tokenization and training; the I-24 MOTION JSON, SUMO's IDM and
+//! the I24-MSD processing steps.
 
 pub mod data;
 pub mod error;

@@ -1,12 +1,12 @@
 //! Displacement errors (wosac.md §4.10, §7): ADE per rollout and evaluated object, and minADE
 //! over whole joint rollouts. Not part of the meta-metric.
 
-use super::scene::Scene;
+use super::scene::SceneTensors;
 
 /// ADE of each evaluated object in one simulated scene against the log: 3D error summed over
 /// the log-valid steps, divided by the number of log-valid steps over **all** steps (history
 /// included, where the error is 0), as the reference does.
-pub fn average_displacement_errors(sim: &Scene, log: &Scene) -> Vec<f32> {
+pub fn average_displacement_errors(sim: &SceneTensors, log: &SceneTensors) -> Vec<f32> {
     (0..log.n_eval)
         .map(|o| {
             let (mut sum, mut n) = (0.0f32, 0u32);
@@ -50,7 +50,7 @@ mod tests {
     #[test]
     fn denominator_counts_history_steps() {
         // 4 steps, current index 1: history steps 0, 1; future 2, 3 with errors 3 and 5 (3-4-5).
-        let log = Scene {
+        let log = SceneTensors {
             n_objects: 1,
             n_steps: 4,
             n_eval: 1,

@@ -3,19 +3,26 @@
 //! Where things are:
 //! * [`config`] — `SimAgentMetricsConfig` as [`MetricsConfig`]: built-in 2025 / 2024 / freeway
 //!   configs, text-format loading.
-//! * [`scene`] — the float32 trajectory tensors of the log and of each rollout.
+//! * [`scene`] — [`scene::SceneTensors`], the float32 trajectory tensors of the log and of
+//!   each rollout.
 //! * [`features`] — `kinematic.rs` (speeds, accelerations), `interaction.rs` (distance to
 //!   nearest object, collision, time to collision), `map.rs` (distance to road edge, offroad),
 //!   `traffic_light.rs` (red-light violation).
 //! * [`estimators`] — histogram / Bernoulli / KDE likelihoods.
 //! * [`ade`] — ADE and minADE.
 //! * [`bootstrap`] — percentile-bootstrap intervals of scenario means.
+//! * [`fixture`] — a small hand-built scenario with rollouts and its recorded scores
+//!   ([`DEMO_EXPECTED`]), for tests in Rust and in wasm.
+//! * submission rules are in [`crate::submission::validate`], angle wrapping in
+//!   [`crate::geometry`].
 //! * this file — per-scenario scores ([`score_scenario`]) and dataset aggregation ([`aggregate`]).
 
 pub mod ade;
 pub mod bootstrap;
 pub mod config;
-pub mod demo;
+pub mod fixture;
+/// Old name of [`fixture`] (web/tests/metrics.rs imports it; to be removed).
+pub use fixture as demo;
 pub mod estimators;
 pub mod features;
 pub mod scene;
@@ -32,7 +39,7 @@ use crate::scenario::Scenario;
 use crate::submission::ScenarioRollouts;
 use estimators::{Layout, log_likelihoods, masked_mean_exp};
 use features::{MapContext, SceneFeatures};
-use scene::Scene;
+use scene::SceneTensors;
 use serde::{Deserialize, Serialize};
 
 /// Scores of one scenario (`SimAgentMetrics`, official field names).
@@ -221,10 +228,10 @@ pub fn scenario_features(
     parallel: bool,
 ) -> Result<ScenarioFeatures> {
     validate_rollouts_with(scenario, rollouts, ValidationMode::Lenient)?;
-    let log = Scene::logged(scenario)?;
+    let log = SceneTensors::logged(scenario)?;
     let map = MapContext::new(scenario)?;
     let one = |j: &crate::submission::JointScene| -> Result<(SceneFeatures, Vec<f32>)> {
-        let sim = Scene::simulated(&log, j)?;
+        let sim = SceneTensors::simulated(&log, j)?;
         Ok((
             SceneFeatures::compute(&sim, &map),
             ade::average_displacement_errors(&sim, &log),
@@ -462,7 +469,7 @@ pub fn aggregate(scenarios: &[ScenarioMetrics], config: &MetricsConfig) -> Datas
     }
 }
 
-/// Scores of [`demo::scenario`] with 1 and 32 [`demo::rollouts`] under the 2025 config, as
+/// Scores of [`fixture::scenario`] with 1 and 32 [`fixture::rollouts`] under the 2025 config, as
 /// computed natively (x86-64); the browser test in `web/tests/metrics.rs` checks the same values.
 /// A regression check, not a reference: recorded from this code's own output, so it catches
 /// changes (and native/wasm drift), not errors present when it was recorded; correctness
@@ -491,10 +498,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn demo_scenario_scores_are_the_recorded_constants() {
-        let s = demo::scenario();
+    fn fixture_scenario_scores_are_the_recorded_constants() {
+        let s = fixture::scenario();
         for (n, want) in DEMO_EXPECTED {
-            let r = demo::rollouts(n);
+            let r = fixture::rollouts(n);
             let m =
                 score_scenario_single_threaded(&s, &r, &MetricsConfig::challenge_2025()).unwrap();
             let got: Vec<f32> = m.fields().iter().map(|(_, v)| *v).collect();
@@ -539,8 +546,8 @@ mod tests {
 
     #[test]
     fn malformed_rollouts_are_listed() {
-        let s = demo::scenario();
-        let mut r = demo::rollouts(2);
+        let s = fixture::scenario();
+        let mut r = fixture::rollouts(2);
         r.scenario_id.clear();
         r.joint_scenes[0].trajectories.remove(1);
         r.joint_scenes[0].trajectories[0].object_id = 99;
@@ -585,10 +592,10 @@ mod tests {
         // Strict mode adds the rollout count; an empty rollout set fails even leniently.
         let strict = validate_rollouts(&s, &r).unwrap_err();
         assert_eq!(strict.problems.len(), 8);
-        let mut none = demo::rollouts(1);
+        let mut none = fixture::rollouts(1);
         none.joint_scenes.clear();
         assert!(validate_rollouts_with(&s, &none, ValidationMode::Lenient).is_err());
-        let mut wrong = demo::rollouts(1);
+        let mut wrong = fixture::rollouts(1);
         wrong.scenario_id = "other".into();
         let msg = score_scenario(&s, &wrong, &MetricsConfig::challenge_2025())
             .unwrap_err()
@@ -598,10 +605,10 @@ mod tests {
 
     #[test]
     fn scenario_without_road_edges_is_a_clear_error() {
-        let mut s = demo::scenario();
+        let mut s = fixture::scenario();
         s.map_features
             .retain(|f| !matches!(f.kind, crate::scenario::MapFeatureKind::RoadEdge(_)));
-        let e = score_scenario(&s, &demo::rollouts(1), &MetricsConfig::challenge_2025())
+        let e = score_scenario(&s, &fixture::rollouts(1), &MetricsConfig::challenge_2025())
             .unwrap_err()
             .to_string();
         assert!(e.contains("no road edges"), "{e}");

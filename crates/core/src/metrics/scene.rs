@@ -8,7 +8,7 @@ use crate::submission::JointScene;
 
 /// All sim agents of one joint scene over all `n_steps` steps; index `o * n_steps + t`.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Scene {
+pub struct SceneTensors {
     pub n_objects: usize,
     pub n_steps: usize,
     /// Number of evaluated objects (the first ones).
@@ -28,7 +28,7 @@ pub struct Scene {
     pub height: Vec<f32>,
 }
 
-impl Scene {
+impl SceneTensors {
     /// Number of future (simulated) steps.
     pub fn n_future(&self) -> usize {
         self.n_steps - self.current_index - 1
@@ -66,7 +66,7 @@ impl Scene {
     }
 
     /// The logged scene: every sim agent's logged states at all steps, placeholders included.
-    pub fn logged(scenario: &Scenario) -> Result<Scene> {
+    pub fn logged(scenario: &Scenario) -> Result<SceneTensors> {
         let ct = scenario.current_index;
         let n_steps = scenario.num_steps();
         if ct + 1 >= n_steps {
@@ -98,7 +98,7 @@ impl Scene {
                 .filter(|i| !eval_ids.contains(&scenario.tracks[*i].id)),
         );
         let n = order.len();
-        let mut s = Scene {
+        let mut s = SceneTensors {
             n_objects: n,
             n_steps,
             n_eval: eval_ids.len(),
@@ -141,7 +141,7 @@ impl Scene {
 
     /// A simulated scene: the log up to the current step, the joint scene's poses after it,
     /// valid at every future step. The joint scene must have passed validation.
-    pub fn simulated(log: &Scene, joint: &JointScene) -> Result<Scene> {
+    pub fn simulated(log: &SceneTensors, joint: &JointScene) -> Result<SceneTensors> {
         let mut s = log.clone();
         let start = log.future_start();
         let nf = log.n_future();

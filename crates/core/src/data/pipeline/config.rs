@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::ops::Range;
 
-/// Options of [`build_scenarios`].
+/// Options of [`super::build_scenarios`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PipelineConfig {
     /// Steps per scenario (91 = 9.1 s at 10 Hz).

@@ -18,7 +18,7 @@ use demand::Demand;
 use driver::DriverMix;
 use glam::{DVec2, DVec3, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
-use sim::{Layout, Simulation, TrackRecord};
+use sim::{Layout, TrackRecord, TrafficSimulation};
 
 /// Everything that defines a synthetic run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -218,7 +218,7 @@ pub fn run(
 ) -> Result<SynthOutcome> {
     cfg.validate()?;
     let freeway = Freeway::build(cfg.road.clone());
-    let mut sim = Simulation::new(cfg);
+    let mut sim = TrafficSimulation::new(cfg);
     let dt = sim::DT;
     let warm = (cfg.warmup_s / dt).round() as u64;
     let total = warm + (cfg.duration_s / dt).round() as u64;
@@ -385,7 +385,7 @@ mod tests {
     #[test]
     fn no_two_vehicles_overlap_in_a_lane() {
         let cfg = short_congested(8, 8.0);
-        let mut sim = Simulation::new(&cfg);
+        let mut sim = TrafficSimulation::new(&cfg);
         let mut min_gap = f64::INFINITY;
         for _ in 0..((cfg.total_s() / sim::DT) as usize) {
             sim.advance();

@@ -132,7 +132,7 @@ impl Vehicle {
 }
 
 /// The running simulation.
-pub struct Simulation {
+pub struct TrafficSimulation {
     pub layout: Layout,
     mix: DriverMix,
     demand: Demand,
@@ -156,10 +156,10 @@ pub struct Simulation {
 /// (gap, leader speed) ahead of position `s` in a lane, from slot `ahead` if any.
 type Ahead = Option<(f64, f64)>;
 
-impl Simulation {
+impl TrafficSimulation {
     pub fn new(cfg: &SynthConfig) -> Self {
         let layout = cfg.layout();
-        Simulation {
+        TrafficSimulation {
             layout,
             mix: cfg.drivers,
             demand: cfg.demand.clone(),

@@ -7,11 +7,11 @@
 //!
 //! Scenario frame per direction (right-handed, lanes to the right of travel):
 //! westbound `(x, y) = (x_ft, y_ft) · 0.3048`, travelling towards −x; eastbound
-//! `(x, y) = (x_ft, −y_ft) · 0.3048`, travelling towards +x. The map is a [`Freeway`] whose left
+//! `(x, y) = (x_ft, −y_ft) · 0.3048`, travelling towards +x. The map is a [`crate::map::Freeway`] whose left
 //! road edge is the left yellow line found from the data (12 ft lanes).
 //!
-//! Files: [`json`] (lenient JSON fields, the streaming visitor), [`non_finite`] (`NaN` as
-//! `null`), [`resample`] (one trajectory onto the 10 Hz grid), [`summary`] (what was read and
+//! Files: `json.rs` (lenient JSON fields, the streaming visitor), `non_finite.rs` (`NaN` as
+//! `null`), `resample.rs` (one trajectory onto the 10 Hz grid), `summary.rs` (what was read and
 //! skipped); the lane grid and the road are fitted in [`crate::map::lane_fit`].
 
 mod json;

@@ -2,7 +2,7 @@
 //! rectangles), collision indication, and time to collision with the vehicle in front.
 
 use super::kinematic::planar_speed;
-use crate::metrics::scene::Scene;
+use crate::metrics::scene::SceneTensors;
 use crate::scenario::ObjectType;
 
 /// Distance given to invalid and self pairs, metres.
@@ -120,7 +120,7 @@ pub fn rounded_box_distance(a: &Box2, b: &Box2, factor: f32) -> f32 {
     box_distance(&a.shrunk(ra), &b.shrunk(rb)) - ra - rb
 }
 
-fn box_at(s: &Scene, o: usize, t: usize) -> Box2 {
+fn box_at(s: &SceneTensors, o: usize, t: usize) -> Box2 {
     let i = s.at(o, t);
     Box2 {
         cx: s.x[i],
@@ -133,7 +133,7 @@ fn box_at(s: &Scene, o: usize, t: usize) -> Box2 {
 
 /// Distance from each evaluated object to its nearest other sim agent at every future step,
 /// `[e · n_future + f]`; `1e10` where the object is invalid or nothing else is valid.
-pub fn distance_to_nearest_object(s: &Scene) -> Vec<f32> {
+pub fn distance_to_nearest_object(s: &SceneTensors) -> Vec<f32> {
     let nf = s.n_future();
     let start = s.future_start();
     let mut out = vec![EXTREMELY_LARGE_DISTANCE; s.n_eval * nf];
@@ -179,7 +179,7 @@ pub fn collision_per_step(distances: &[f32]) -> Vec<bool> {
 /// Time to collision with the object in front, per evaluated object and future step
 /// `[e · n_future + f]`, capped at 5 s. Headings are compared unwrapped, speeds are 2D central
 /// differences, only the other object's validity is checked.
-pub fn time_to_collision(s: &Scene) -> Vec<f32> {
+pub fn time_to_collision(s: &SceneTensors) -> Vec<f32> {
     let nf = s.n_future();
     let start = s.future_start();
     let speeds: Vec<Vec<f32>> = (0..s.n_objects)
@@ -232,7 +232,7 @@ pub fn time_to_collision(s: &Scene) -> Vec<f32> {
 }
 
 /// Whether each evaluated object is a vehicle (the TTC and traffic-light masks).
-pub fn is_vehicle(s: &Scene) -> Vec<bool> {
+pub fn is_vehicle(s: &SceneTensors) -> Vec<bool> {
     s.object_type[..s.n_eval]
         .iter()
         .map(|t| *t == ObjectType::Vehicle)
@@ -293,11 +293,11 @@ mod tests {
         assert!(box_distance(&a, &c) < 0.0);
     }
 
-    fn scene(boxes: &[(f32, f32, f32, f32, f32)], speeds: &[f32], n_eval: usize) -> Scene {
+    fn scene(boxes: &[(f32, f32, f32, f32, f32)], speeds: &[f32], n_eval: usize) -> SceneTensors {
         // Each object moves along its heading at the given speed; 3 steps, current step 0.
         let n = boxes.len();
         let n_steps = 3;
-        let mut s = Scene {
+        let mut s = SceneTensors {
             n_objects: n,
             n_steps,
             n_eval,

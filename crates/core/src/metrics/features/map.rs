@@ -3,7 +3,7 @@
 
 use super::grid::Grid;
 use crate::error::{Error, Result};
-use crate::metrics::scene::Scene;
+use crate::metrics::scene::SceneTensors;
 use crate::scenario::{MapFeatureKind, Scenario};
 
 /// A distance below this is on the road.
@@ -182,7 +182,7 @@ impl RoadEdges {
 
 /// Distance to road edge per evaluated object and future step `[e · n_future + f]`: the
 /// largest signed distance of the four bottom corners; `-1e10` where the object is invalid.
-pub fn distance_to_road_edge(s: &Scene, edges: &RoadEdges) -> Vec<f32> {
+pub fn distance_to_road_edge(s: &SceneTensors, edges: &RoadEdges) -> Vec<f32> {
     let nf = s.n_future();
     let start = s.future_start();
     let mut out = vec![INVALID_ROAD_EDGE_DISTANCE; s.n_eval * nf];
@@ -273,7 +273,7 @@ mod tests {
         use crate::scenario::ObjectType;
         // Edge along +x at y = 0, road above it. A 4×2 box centred at y = 0.5 pokes 0.5 m out.
         let e = edges(&[&[[-50.0, 0.0], [50.0, 0.0]]]);
-        let s = Scene {
+        let s = SceneTensors {
             n_objects: 1,
             n_steps: 3,
             n_eval: 1,

@@ -9,7 +9,7 @@ pub mod kinematic;
 pub mod map;
 pub mod traffic_light;
 
-use super::scene::Scene;
+use super::scene::SceneTensors;
 use map::RoadEdges;
 use traffic_light::TrafficLights;
 
@@ -46,7 +46,7 @@ pub struct SceneFeatures {
 
 impl SceneFeatures {
     /// Computes all features of a scene (logged or simulated).
-    pub fn compute(s: &Scene, map: &MapContext) -> SceneFeatures {
+    pub fn compute(s: &SceneTensors, map: &MapContext) -> SceneFeatures {
         let (start, nf) = (s.future_start(), s.n_future());
         let mut k = [vec![], vec![], vec![], vec![]];
         for e in 0..s.n_eval {

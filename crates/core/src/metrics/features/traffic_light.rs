@@ -6,7 +6,7 @@
 //! keep one extra segment from their last point to the padding point (0, 0).
 
 use super::grid::Grid;
-use crate::metrics::scene::Scene;
+use crate::metrics::scene::SceneTensors;
 use crate::scenario::{LaneType, MapFeatureKind, Scenario, SignalState};
 
 /// Surface-street lanes as padded segments, with a grid over segment start points.
@@ -190,7 +190,7 @@ impl TrafficLights {
     }
 
     /// Violation per evaluated object and future step `[e · n_future + f]`.
-    pub fn violations(&self, s: &Scene) -> Vec<bool> {
+    pub fn violations(&self, s: &SceneTensors) -> Vec<bool> {
         let nf = s.n_future();
         let start = s.future_start();
         let mut out = vec![false; s.n_eval * nf];
@@ -286,7 +286,7 @@ mod tests {
     #[test]
     fn running_a_red_light_is_a_violation_at_the_crossing_step() {
         let sc = scenario(SignalState::Stop, 10.0);
-        let scene = Scene::logged(&sc).unwrap();
+        let scene = SceneTensors::logged(&sc).unwrap();
         let v = TrafficLights::new(&sc).violations(&scene);
         // x = 40.5 + t: crosses x = 50 between global steps 9 and 10 → future index 7.
         let hits: Vec<usize> = v
@@ -307,7 +307,7 @@ mod tests {
             (SignalState::Stop, 0.0),
         ] {
             let sc = scenario(state, speed);
-            let scene = Scene::logged(&sc).unwrap();
+            let scene = SceneTensors::logged(&sc).unwrap();
             assert!(
                 !TrafficLights::new(&sc)
                     .violations(&scene)
@@ -317,7 +317,7 @@ mod tests {
             );
         }
         let sc = scenario(SignalState::ArrowStop, 10.0);
-        let scene = Scene::logged(&sc).unwrap();
+        let scene = SceneTensors::logged(&sc).unwrap();
         assert!(
             TrafficLights::new(&sc)
                 .violations(&scene)
