@@ -72,8 +72,8 @@ pub struct Args {
     pub backend: String,
     /// Data-parallel training: each step's scenes are split into this many shards, trained
     /// at once and their gradients summed (default 1). wgpu: discrete GPUs 0..N; CPU
-    /// backends: one thread per shard (measured 0.66× on 2 cores: burn's autodiff serialises
-    /// the threads; see `--bench --data`).
+    /// backends: one thread per shard (measured 0.66–1.15× on 2 cores: burn's autodiff
+    /// serialises much of the threads' work; see `--bench --data`).
     #[arg(long)]
     pub devices: Option<usize>,
     /// Use at most this many training scenarios. A resumed run must see the training set it
@@ -429,6 +429,10 @@ fn profile(args: &Args, mut cfg: SmartConfig, data: &Path) -> Result<()> {
         100.0 * p.map_share
     );
     println!(
+        "  largest logit difference, whole vs reachable map: {:.2e}",
+        p.max_logit_gap
+    );
+    println!(
         "  ms per scene: batch building {:.1}, forward+backward {:.1} whole map / {:.1} reachable map, whole step {:.1}",
         p.batch_ms, p.grad_ms_full, p.grad_ms, p.step_ms
     );
@@ -552,7 +556,7 @@ pub fn run(args: Args) -> Result<()> {
     check_args(&args)?;
     claim_out(&args.out, args.resume, args.overwrite)?;
     let backend = Backend::parse(&args.backend).context("unknown backend")?;
-    // One shard by default: threaded shards on a CPU backend measured slower here (burn's
+    // One shard by default: threaded shards on a CPU backend measured 0.66–1.15× here (burn's
     // autodiff registers every operation under one process-wide lock; `--bench --data`).
     let shards = args.devices.unwrap_or(1);
     let devs = devices(backend, shards).map_err(anyhow::Error::msg)?;

@@ -225,6 +225,8 @@ pub struct TrainProfile {
     pub threads: usize,
     pub step_ms_threads: f64,
     pub cores_used_threads: f64,
+    /// Largest |logit| difference between the whole and the reachable map (no dropout).
+    pub max_logit_gap: f64,
     /// Same-backend matrix products: `[4096, 64] × [64, 256]` (SMART's feed-forward shape) and
     /// `[1024, 1024]²`, GFLOP/s.
     pub gemm_small_gflops: f64,
@@ -270,7 +272,9 @@ pub fn profile_training(
     steps: usize,
 ) -> TrainProfile {
     use crate::batch::build_batch_with;
+    use crate::loss::ScalarExt;
     use crate::train::{TrainConfig, Trainer};
+    use burn::module::Module;
     let batch_size = batch_size.clamp(1, samples.len().max(1));
     let tc = TrainConfig {
         batch_size,
@@ -296,6 +300,7 @@ pub fn profile_training(
     let (mut f_full, mut f_kept, mut map_full, mut map_kept) = (0.0, 0.0, 0.0, 0.0);
     let mut batch_s = 0.0;
     let (mut grad_full_s, mut grad_s) = (0.0, 0.0);
+    let mut max_logit_gap = 0.0f64;
     let shape = |b: &crate::batch::Batch| ForwardShape {
         nodes: b.agents.token.dims()[0],
         map_tokens: b.map.kind.dims()[0],
@@ -323,6 +328,16 @@ pub fn profile_training(
         f_full += 3.0 * forward_flops(cfg, sa);
         map_kept += map_only(sn);
         map_full += map_only(sa);
+        // the same logits either way (no dropout): the pruning is exact on real scenes too
+        let valid = t.model.valid();
+        let device = t.device.clone().without_autodiff();
+        let table = valid.token_table(crate::batch::token_features(vocab, &device));
+        let logits = |prune: bool| {
+            let b = build_batch_with::<ChaCha8Rng>(g, cfg, None, &device, prune);
+            valid.forward(valid.encode_map(&b.map), &table, &b.agents)
+        };
+        let gap = (logits(false) - logits(true)).abs().max().into_scalar_f64();
+        max_logit_gap = max_logit_gap.max(gap);
         let t0 = Instant::now();
         let _ = t.gradients(std::slice::from_ref(&all));
         grad_full_s += t0.elapsed().as_secs_f64();
@@ -366,6 +381,7 @@ pub fn profile_training(
         } else {
             0.0
         },
+        max_logit_gap,
         gemm_small_gflops: gemm_gflops(device, 4096, 64, 256, 20),
         gemm_large_gflops: gemm_gflops(device, 1024, 1024, 1024, 3),
     }

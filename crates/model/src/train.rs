@@ -369,13 +369,15 @@ impl Trainer {
     /// of the whole batch's masked mean, however the scenes were split.
     ///
     /// Two or more shards run at once, one thread each (one per device, or one per CPU core
-    /// on a CPU backend), so a CPU step uses every core. Dropout masks come from a stream
-    /// seeded by (seed, step, shard), so the result does not depend on the scheduling.
+    /// on a CPU backend). Their dropout masks come from a stream seeded by (seed, step,
+    /// shard), so the result does not depend on the scheduling; one shard keeps the backend
+    /// RNG seeded per step.
     pub fn gradients(&self, shards: &[Batch]) -> (GradientsParams, StepStats) {
         let total: usize = shards.iter().map(|b| b.targets_counted).sum();
         let seed = |i: usize| mix(self.cfg.seed ^ 0xD809_0D7A, self.state.step * 64 + i as u64);
         if shards.len() == 1 {
-            return with_dropout_seed(seed(0), || self.shard_gradients(&shards[0], 1.0, false));
+            // one shard: dropout from the backend RNG seeded for this step, as before threads
+            return self.shard_gradients(&shards[0], 1.0, false);
         }
         let parts: Vec<(Option<GradientsParams>, StepStats)> = std::thread::scope(|sc| {
             let handles: Vec<_> = shards
