@@ -138,6 +138,29 @@ pub fn run(
     }
 }
 
+/// A fresh trainer for timing: `batch_size` scenes per step, a schedule that never ends.
+#[cfg(feature = "train")]
+fn bench_trainer(
+    cfg: &SmartConfig,
+    vocab: &MotionVocab,
+    batch_size: usize,
+    device: &Device,
+) -> crate::train::Trainer {
+    use crate::train::{TrainConfig, Trainer};
+    let tc = TrainConfig {
+        batch_size,
+        epochs: 1000,
+        ..TrainConfig::default()
+    };
+    Trainer::new(
+        cfg.clone(),
+        tc,
+        vocab.clone(),
+        MapTokenConfig::default(),
+        device,
+    )
+}
+
 #[cfg(feature = "train")]
 fn train_bench(
     cfg: &SmartConfig,
@@ -146,22 +169,10 @@ fn train_bench(
     device: &Device,
     steps: usize,
 ) -> (Option<f64>, Option<f64>) {
-    use crate::train::{TrainConfig, Trainer};
     if steps == 0 {
         return (None, None);
     }
-    let tc = TrainConfig {
-        batch_size: samples.len(),
-        epochs: 1000,
-        ..TrainConfig::default()
-    };
-    let mut t = Trainer::new(
-        cfg.clone(),
-        tc,
-        vocab.clone(),
-        MapTokenConfig::default(),
-        device,
-    );
+    let mut t = bench_trainer(cfg, vocab, samples.len(), device);
     t.train_step(samples); // warm-up
     let t0 = Instant::now();
     for _ in 0..steps {
@@ -273,21 +284,10 @@ pub fn profile_training(
 ) -> TrainProfile {
     use crate::batch::build_batch_with;
     use crate::loss::ScalarExt;
-    use crate::train::{TrainConfig, Trainer};
+    use crate::train::Trainer;
     use burn::module::Module;
     let batch_size = batch_size.clamp(1, samples.len().max(1));
-    let tc = TrainConfig {
-        batch_size,
-        epochs: 1000,
-        ..TrainConfig::default()
-    };
-    let mut t = Trainer::new(
-        cfg.clone(),
-        tc,
-        vocab.clone(),
-        MapTokenConfig::default(),
-        device,
-    );
+    let mut t = bench_trainer(cfg, vocab, batch_size, device);
     let groups: Vec<Vec<&SceneSample>> = samples
         .chunks(batch_size)
         .take(steps.max(1))
