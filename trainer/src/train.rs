@@ -94,6 +94,11 @@ pub struct Args {
     /// training scenes/s, rollout ms per token step, 32 rollouts' wall time, GFLOP/s.
     #[arg(long)]
     pub bench: bool,
+    /// Train nothing: load OUT/checkpoint and print its validation loss, plain cross-entropy
+    /// (comparable with `stopgo vocab ngram`'s held-out trigram) and token accuracy over the
+    /// `val*` shards of --data. Writes no file, so it may run beside the training of OUT.
+    #[arg(long, conflicts_with_all = ["resume", "overwrite", "bench"])]
+    pub validate: bool,
     /// Optimizer steps timed by --bench.
     #[arg(long, default_value_t = 5)]
     pub bench_steps: usize,
@@ -535,6 +540,47 @@ fn tokenize_all(
     out
 }
 
+/// `--validate`: the validation pass of the checkpoint in OUT, printed; trains and writes
+/// nothing.
+fn validate_only(args: &Args, data: &Path) -> Result<()> {
+    let backend = Backend::parse(&args.backend).context("unknown backend")?;
+    let dev = devices(backend, 1).map_err(anyhow::Error::msg)?[0].clone();
+    let ckpt = args.out.join("checkpoint");
+    let trainer = Trainer::load_checkpoint(&ckpt, &dev)
+        .with_context(|| format!("validating the run in {}", args.out.display()))?;
+    let (_, val_files) = split_files(data)?;
+    let val_sc = load_split(&val_files, "validation", None)?;
+    if val_sc.is_empty() {
+        bail!(
+            "no validation scenarios (val* shards) in {}",
+            data.display()
+        );
+    }
+    let map_cfg = trainer.map_tokens.clone();
+    let val = tokenize_all(
+        &val_sc,
+        &trainer.vocab,
+        &map_cfg,
+        "tokenize val",
+        args.quiet,
+    );
+    let t0 = Instant::now();
+    let v = trainer.evaluate(&val);
+    println!(
+        "step {}: val {} loss {:.4}, cross-entropy {:.4} nats/token, accuracy {:.1}% over {} \
+         targets of {} scenarios ({:.0} s)",
+        trainer.state.step,
+        trainer.cfg.loss.name(),
+        v.loss,
+        v.ce,
+        100.0 * v.accuracy(),
+        v.counted,
+        v.scenes,
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
 /// Set by Ctrl-C; the handler is installed once per process (the demo trains several models).
 fn interrupt_flag() -> Result<Arc<AtomicBool>> {
     static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
@@ -554,6 +600,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     let data = args.data.clone().context("--data is required")?;
     check_args(&args)?;
+    if args.validate {
+        return validate_only(&args, &data);
+    }
     claim_out(&args.out, args.resume, args.overwrite)?;
     let backend = Backend::parse(&args.backend).context("unknown backend")?;
     // One shard by default: threaded shards on a CPU backend measured 0.66–1.15× here (burn's
@@ -645,7 +694,7 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     let mut val_csv = csv_appender(
         &val_path,
-        "epoch,step,val_loss,val_accuracy,train_loss,train_accuracy",
+        "epoch,step,val_loss,val_accuracy,train_loss,train_accuracy,val_ce",
         trainer.state.step,
     )?;
 
@@ -704,20 +753,22 @@ pub fn run(args: Args) -> Result<()> {
             let tl = epoch_loss_sum / epoch_stats.counted.max(1.0);
             writeln!(
                 val_csv,
-                "{},{step},{:.6},{:.6},{tl:.6},{:.6}",
+                "{},{step},{:.6},{:.6},{tl:.6},{:.6},{:.6}",
                 epoch + 1,
                 v.loss,
                 v.accuracy(),
-                epoch_stats.accuracy()
+                epoch_stats.accuracy(),
+                v.ce
             )?;
             val_csv.flush()?;
             if !val.is_empty() {
                 val_curve.push((step as f64, v.loss));
                 pb.println(format!(
-                    "epoch {}: train loss {tl:.4} acc {:.1}% | val loss {:.4} acc {:.1}%",
+                    "epoch {}: train loss {tl:.4} acc {:.1}% | val loss {:.4} (CE {:.4}) acc {:.1}%",
                     epoch + 1,
                     100.0 * epoch_stats.accuracy(),
                     v.loss,
+                    v.ce,
                     100.0 * v.accuracy()
                 ));
             }
@@ -780,7 +831,12 @@ fn csv_appender(
                 .and_then(|s| s.parse().ok())
                 .unwrap_or(u64::MAX);
             if step <= from_step {
-                kept.push(line.to_string());
+                // rows written before a column was added get an empty value for it
+                let missing = header
+                    .split(',')
+                    .count()
+                    .saturating_sub(line.split(',').count());
+                kept.push(format!("{line}{}", ",".repeat(missing)));
             }
         }
     }

@@ -103,6 +103,42 @@ fn train_resume_export() {
     assert_eq!(val.lines().count(), 4, "{val}");
     assert!(std::fs::metadata(out.join("loss.png")).expect("png").len() > 100);
     assert!(out.join("model/config.json").exists());
+    // --validate reports the checkpoint's plain cross-entropy, the number val.csv's last row
+    // (the pass at step 4) recorded, and writes nothing
+    let before = snapshot(&out);
+    let r = stopgo(&["train", "--data", d, "--out", o, "--validate", "--quiet"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let line = String::from_utf8_lossy(&r.stdout).to_string();
+    assert!(line.starts_with("step 4: val sce loss "), "{line}");
+    let number_after = |key: &str| -> f64 {
+        let rest = &line[line.find(key).expect(key) + key.len()..];
+        let end = rest.find([',', ' ']).unwrap_or(rest.len());
+        rest[..end].parse().expect("number")
+    };
+    let (loss, ce) = (number_after("loss "), number_after("cross-entropy "));
+    let last: Vec<f64> = val
+        .lines()
+        .last()
+        .expect("row")
+        .split(',')
+        .map(|c| c.parse().unwrap_or(f64::NAN))
+        .collect();
+    assert_eq!(last.len(), 7, "{val}");
+    assert!(
+        (last[6] - ce).abs() < 1e-3,
+        "val.csv CE {} vs --validate {ce}",
+        last[6]
+    );
+    assert!(
+        (last[2] - loss).abs() < 1e-3,
+        "val.csv loss {} vs {loss}",
+        last[2]
+    );
+    assert!(
+        ce > 0.0 && (ce - loss).abs() > 1e-3,
+        "sce loss {loss} vs CE {ce}"
+    );
+    assert!(snapshot(&out) == before, "--validate wrote into the run");
 
     let w = web.to_str().expect("utf8");
     let ck = out.join("model");
@@ -118,6 +154,14 @@ fn train_resume_export() {
     let cfg = std::fs::read_to_string(web.join("config.json")).expect("config");
     assert!(cfg.contains("\"f16\""), "{cfg}");
     assert!(web.join("vocab.json").exists() && web.join("model.bpk").exists());
+    // the run's records travel with the exported model
+    for f in ["metrics.csv", "val.csv", "loss.png"] {
+        let (a, b) = (std::fs::read(out.join(f)), std::fs::read(web.join(f)));
+        assert!(
+            a.is_ok() && a.ok() == b.ok(),
+            "{f} not copied beside the model"
+        );
+    }
 
     // The trained model drives `stopgo rollout` like the baselines, from the export too.
     let sub = root.join("smart.binproto");

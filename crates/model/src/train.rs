@@ -120,7 +120,12 @@ pub struct TrainState {
 /// Statistics of one step or one evaluation pass.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StepStats {
+    /// Masked mean of the run's loss (nats per target token).
     pub loss: f64,
+    /// Plain cross-entropy (nats per target token), whatever the run's loss: filled by
+    /// [`Trainer::evaluate`], so every loss is compared on one scale (and with the token
+    /// trigram's held-out cross-entropy).
+    pub ce: f64,
     pub correct: f64,
     pub counted: f64,
     pub scenes: usize,
@@ -454,6 +459,7 @@ impl Trainer {
             correct,
             counted,
             loss: loss.clone().detach().into_scalar_f64(),
+            ce: 0.0,
         };
         let mut g = GradientsParams::from_grads(loss.backward(), &model);
         if !local {
@@ -469,13 +475,17 @@ impl Trainer {
         let feats = token_features(&self.vocab, &device);
         let table = model.token_table(feats);
         let mut total = StepStats::default();
-        let mut weighted = 0.0;
+        let (mut weighted, mut weighted_ce) = (0.0, 0.0);
         for chunk in scenes.chunks(self.cfg.batch_size.max(1)) {
             let refs: Vec<&SceneSample> = chunk.iter().collect();
             let b = build_batch::<ChaCha8Rng>(&refs, &self.model_cfg, None, &device);
             let map_feat = model.encode_map(&b.map);
             let logits = model.forward(map_feat, &table, &b.agents);
             let (c, n) = token_accuracy(logits.clone(), b.targets.clone(), b.mask.clone());
+            let ce = Loss::Ce
+                .masked_mean(logits.clone(), b.targets.clone(), b.mask.clone())
+                .into_scalar_f64();
+            weighted_ce += ce * n;
             let l = self
                 .cfg
                 .loss
@@ -486,11 +496,10 @@ impl Trainer {
             total.counted += n;
             total.scenes += chunk.len();
         }
-        total.loss = if total.counted > 0.0 {
-            weighted / total.counted
-        } else {
-            0.0
-        };
+        if total.counted > 0.0 {
+            total.loss = weighted / total.counted;
+            total.ce = weighted_ce / total.counted;
+        }
         total
     }
 
@@ -673,6 +682,52 @@ mod tests {
             .map(|s| SceneSample::from_scenario(s, &vocab, &m))
             .collect();
         (vocab, s)
+    }
+
+    /// The validation pass reports plain cross-entropy on one scale for every loss: the
+    /// same parameters give the same CE under a CE run and a focal run, while the focal loss
+    /// itself differs.
+    #[test]
+    fn evaluation_reports_plain_cross_entropy_for_every_loss() {
+        let (vocab, scenes) = data(2, 48);
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        let device = default_device().expect("backend");
+        let trainer = |loss: Loss| {
+            let tc = TrainConfig {
+                loss,
+                batch_size: 2,
+                ..TrainConfig::default()
+            };
+            Trainer::new(
+                cfg.clone(),
+                tc,
+                vocab.clone(),
+                MapTokenConfig::default(),
+                &device,
+            )
+        };
+        let ce = trainer(Loss::Ce).evaluate(&scenes);
+        let focal = trainer(Loss::Focal { gamma: 2.0 }).evaluate(&scenes);
+        assert!(ce.counted > 0.0 && ce.ce > 1.0, "{ce:?}");
+        assert!(
+            (ce.ce - ce.loss).abs() < 1e-9,
+            "a CE run: ce {} loss {}",
+            ce.ce,
+            ce.loss
+        );
+        assert!(
+            (focal.ce - ce.ce).abs() < 1e-6 * ce.ce,
+            "{} vs {}",
+            focal.ce,
+            ce.ce
+        );
+        assert!(
+            focal.loss < ce.ce - 0.05,
+            "focal {} ce {}",
+            focal.loss,
+            focal.ce
+        );
     }
 
     /// Memorises 8 scenes (6 vehicles each, 768 targets). The model is nano with 16 Fourier

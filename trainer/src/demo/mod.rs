@@ -64,6 +64,15 @@ pub struct Args {
     /// Where the browser assets go.
     #[arg(long, default_value = "web/assets")]
     pub web_assets: PathBuf,
+    /// Evaluate shipped models instead of training: DIR/<loss>/ (default `models/`) holds each
+    /// loss's exported SMART (`stopgo export` of a run: config.json, vocab.json, model.bpk,
+    /// with the run's metrics.csv, val.csv and RUN.md naming its command, commit and data
+    /// seed). Losses without a folder there are left out with a notice. The models were
+    /// trained on the built-in data of `--budget 1 --seed 7`; other data or seeds are
+    /// evaluated but warned about.
+    #[arg(long, value_name = "DIR", num_args = 0..=1, default_missing_value = "models",
+          conflicts_with = "baselines_only")]
+    pub pretrained: Option<PathBuf>,
     /// Skip SMART: compare the baselines and reference rows only (minutes instead of an hour).
     #[arg(long)]
     pub baselines_only: bool,
@@ -251,7 +260,19 @@ pub fn run(a: Args) -> Result<()> {
     // 3. SMART, one model per loss
     let mut smart_methods: Vec<(String, String)> = vec![];
     let mut run_vocab: Option<PathBuf> = None;
-    if !a.baselines_only {
+    if let Some(shipped) = &a.pretrained {
+        if !a.data.is_empty() || a.seed != 7 || plan.synth_hours != 1.0 || a.noise != "i24-like" {
+            eprintln!(
+                "warning: the models in {} were trained on the built-in data of --budget 1 \
+                 --seed 7 --noise i24-like; this run's test split comes from other data",
+                shipped.display()
+            );
+        }
+        for (loss, dir) in pretrained_models(shipped, &a.losses)? {
+            smart_methods.push((smart_label(loss), format!("smart:{}", dir.display())));
+            run_vocab.get_or_insert(dir.join("vocab.json"));
+        }
+    } else if !a.baselines_only {
         for &loss in &a.losses {
             let dir = exp.model_dir(loss, &plan.config);
             if same_data && trained_already(&dir, loss, &plan) {
@@ -357,7 +378,14 @@ pub fn run(a: Args) -> Result<()> {
         .push(("table + report".into(), started.elapsed().as_secs_f64()));
 
     // 7. browser assets
-    if !a.baselines_only {
+    if let Some(shipped) = &a.pretrained {
+        stages.time("web assets", || write_web_samples(&a, &test, &idm_params))?;
+        eprintln!(
+            "   the page keeps its model ({}); {} is not copied into it",
+            a.web_assets.join("smart").display(),
+            shipped.display()
+        );
+    } else if !a.baselines_only {
         stages.time("export nano + web assets", || {
             export_web(&a, &exp, &test, &idm_params)
         })?;
@@ -371,6 +399,60 @@ pub fn run(a: Args) -> Result<()> {
     )?;
     print_summary(&a, &scores[0], &stages);
     Ok(())
+}
+
+/// The shipped model of each loss in `losses` found in `dir` (`DIR/<loss>/config.json`),
+/// with a notice for each one missing; an error when none is there.
+pub(crate) fn pretrained_models(dir: &Path, losses: &[Loss]) -> Result<Vec<(Loss, PathBuf)>> {
+    let mut found = Vec::new();
+    for &loss in losses {
+        let d = dir.join(loss.name());
+        let cfg = d.join(stopgo_model::bundle::CONFIG_FILE);
+        match std::fs::read(&cfg) {
+            Ok(bytes) => {
+                let meta = stopgo_model::bundle::parse_meta(&bytes, &cfg)?;
+                if Loss::parse(&meta.loss) != Some(loss) {
+                    bail!(
+                        "{} holds a model trained with loss {:?}, not {}",
+                        d.display(),
+                        meta.loss,
+                        loss.name()
+                    );
+                }
+                eprintln!(
+                    "== SMART ({}): shipped model {} ({}, {} optimizer steps, {})",
+                    loss.name(),
+                    d.display(),
+                    meta.model.name,
+                    meta.steps,
+                    meta.precision
+                );
+                found.push((loss, d));
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                eprintln!(
+                    "notice: no shipped {} model ({} is missing): its row is left out",
+                    loss.name(),
+                    cfg.display()
+                );
+            }
+            Err(e) => return Err(e).with_context(|| format!("reading {}", cfg.display())),
+        }
+    }
+    if found.is_empty() {
+        bail!(
+            "--pretrained: {} holds no model of the losses asked for ({}); ship one with \
+             `stopgo export --checkpoint RUN/checkpoint --out {}/<loss> --half`",
+            dir.display(),
+            losses
+                .iter()
+                .map(|l| l.name())
+                .collect::<Vec<_>>()
+                .join(", "),
+            dir.display()
+        );
+    }
+    Ok(found)
 }
 
 /// Labels of the reference rows.

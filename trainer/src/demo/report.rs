@@ -305,6 +305,14 @@ pub(crate) fn write_report(a: &Args, plan: &Plan, inp: &ReportInputs) -> Result<
         test.len(),
         if a.full { ": all of them" } else { "" }
     ));
+    if let Some(p) = &a.pretrained {
+        r.push_str(&format!(
+            "SMART rows evaluate the shipped models in `{}` (`--pretrained`), not models \
+             trained by this run; each model's folder holds its RUN.md (command, commit, data \
+             seed), metrics.csv and val.csv.\n\n",
+            p.display()
+        ));
+    }
     r.push_str(&match &a.ngsim {
         Some(p) => format!(
             "IDM fit: training split plus NGSIM platoons `{}` (`--ngsim`).\n\n",

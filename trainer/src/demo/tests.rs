@@ -78,3 +78,54 @@ fn unobserved_evaluated_objects_are_left_out() {
         .collect();
     assert_eq!(left, [2]);
 }
+
+/// `--pretrained DIR` takes each loss's exported model from DIR/<loss>, skips a missing loss,
+/// refuses a folder whose model has another loss, and names the export command when DIR
+/// holds none.
+#[test]
+fn pretrained_models_are_found_per_loss() {
+    use stopgo_model::config::SmartConfig;
+    use stopgo_model::train::{TrainConfig, Trainer};
+    let dir = std::env::temp_dir().join(format!("stopgo-pretrained-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let all = [Loss::Ce, Loss::parse("ls").unwrap()];
+    let err = pretrained_models(&dir, &all).unwrap_err().to_string();
+    assert!(
+        err.contains("holds no model") && err.contains("stopgo export"),
+        "{err}"
+    );
+
+    let sc = [stopgo_core::tokenizer::synthetic::freeway_scenario(
+        1,
+        2,
+        (20.0, 25.0),
+    )];
+    let vocab = stopgo_core::tokenizer::MotionVocab::build(
+        &sc,
+        &stopgo_core::tokenizer::VocabConfig {
+            size: 16,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut cfg = SmartConfig::nano();
+    cfg.vocab_size = vocab.len();
+    let device = stopgo_model::backend::default_device().unwrap();
+    let save = |loss: Loss, folder: &str| {
+        let tc = TrainConfig {
+            loss,
+            ..TrainConfig::default()
+        };
+        let t = Trainer::new(cfg.clone(), tc, vocab.clone(), Default::default(), &device);
+        t.bundle().save(&dir.join(folder), true).unwrap();
+    };
+    save(Loss::parse("ls").unwrap(), "ls");
+    let found = pretrained_models(&dir, &all).unwrap();
+    assert_eq!(found.len(), 1, "only ls is shipped");
+    assert_eq!((found[0].0, found[0].1.clone()), (all[1], dir.join("ls")));
+    save(Loss::parse("sce").unwrap(), "ce");
+    let err = pretrained_models(&dir, &all).unwrap_err().to_string();
+    assert!(err.contains("\"sce\", not ce"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -318,3 +318,55 @@ impl AttentionLayer {
         x.clone() + self.ff_post.forward(ff)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::default_device;
+
+    fn zero_share_and_kept_values(y: Tensor<2>) -> (f64, Vec<f32>) {
+        let v: Vec<f32> = y.into_data().convert::<f32>().iter::<f32>().collect();
+        let zeros = v.iter().filter(|x| **x == 0.0).count();
+        let mut kept: Vec<f32> = v.into_iter().filter(|x| *x != 0.0).collect();
+        kept.dedup();
+        (zeros as f64 / 20_000.0, kept)
+    }
+
+    /// The seeded masks of threaded shards drop what burn's `Dropout` drops: the same share
+    /// of units, the survivors scaled by 1/(1 − p) so the mean is kept, the gradient passing
+    /// through the mask alone; one seed gives one stream, whose successive masks differ.
+    #[test]
+    fn seeded_dropout_matches_burns_dropout() {
+        let device = default_device().expect("backend").autodiff();
+        let d = DropoutConfig::new(0.25).init();
+        let ones = || Tensor::<2>::ones([200, 100], &device);
+        let (burn_share, burn_kept) = zero_share_and_kept_values(d.forward(ones()));
+        let (a, b) = with_dropout_seed(11, || (dropout(&d, ones()), dropout(&d, ones())));
+        let again = with_dropout_seed(11, || dropout(&d, ones()));
+        let (share, kept) = zero_share_and_kept_values(a.clone());
+        for s in [burn_share, share] {
+            assert!(
+                (s - 0.25).abs() < 0.015,
+                "dropped share {s} (burn {burn_share})"
+            );
+        }
+        assert_eq!(kept, [1.0 / 0.75f32]);
+        assert_eq!(kept, burn_kept);
+        let bits =
+            |t: Tensor<2>| -> Vec<f32> { t.into_data().convert::<f32>().iter::<f32>().collect() };
+        assert_eq!(bits(a.clone()), bits(again), "one seed, one mask");
+        assert_ne!(bits(a.clone()), bits(b), "successive masks differ");
+
+        let x = ones().require_grad();
+        let y = with_dropout_seed(11, || dropout(&d, x.clone()));
+        let grads = y.clone().sum().backward();
+        let g = x.grad(&grads).expect("gradient");
+        assert_eq!(bits(g), bits(y.detach()), "d(sum y)/dx is the scaled mask");
+        // outside training or with p = 0 it is the identity, as burn's
+        let plain = ones().detach();
+        assert_eq!(
+            bits(dropout(&DropoutConfig::new(0.0).init(), ones())),
+            bits(plain)
+        );
+    }
+}
