@@ -840,13 +840,20 @@ fn csv_appender(
             }
         }
     }
-    let mut f = std::io::BufWriter::new(
-        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
-    );
-    for l in kept {
-        writeln!(f, "{l}")?;
-    }
-    Ok(f)
+    // the kept rows reach the disk before training goes on (a temporary file renamed over the
+    // old one), so a run killed before its next flush loses no row it had
+    let tmp = path.with_extension("csv.tmp");
+    std::fs::write(
+        &tmp,
+        kept.iter().map(|l| format!("{l}\n")).collect::<String>(),
+    )
+    .with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("replacing {}", path.display()))?;
+    let f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    Ok(std::io::BufWriter::new(f))
 }
 
 fn read_curve(path: &Path) -> Vec<(f64, f64)> {
@@ -918,6 +925,26 @@ pub fn plot_curve(path: &Path, train: &[(f64, f64)], val: &[(f64, f64)]) -> Resu
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A resumed run keeps the rows up to its checkpoint's step, on disk before anything is
+    /// appended (a run killed before its next flush loses none), padded when a column was
+    /// added since.
+    #[test]
+    fn resumed_csv_keeps_its_rows_on_disk_at_once() {
+        let dir = std::env::temp_dir().join(format!("stopgo-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("val.csv");
+        std::fs::write(&path, "epoch,step,loss\n1,10,3.5\n2,20,3.2\n3,30,3.1\n").unwrap();
+        let mut w = csv_appender(&path, "epoch,step,loss,ce", 20).unwrap();
+        let on_disk = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(on_disk, "epoch,step,loss,ce\n1,10,3.5,\n2,20,3.2,\n");
+        writeln!(w, "3,30,3.0,2.9").unwrap();
+        drop(w);
+        let after = std::fs::read_to_string(&path).unwrap();
+        assert!(after.ends_with("2,20,3.2,\n3,30,3.0,2.9\n"), "{after}");
+        assert!(!path.with_extension("csv.tmp").exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn test_shards_are_never_training_data() {

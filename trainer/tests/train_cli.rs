@@ -105,7 +105,11 @@ fn train_resume_export() {
     assert!(out.join("model/config.json").exists());
     // --validate reports the checkpoint's plain cross-entropy, the number val.csv's last row
     // (the pass at step 4) recorded, and writes nothing
-    let before = snapshot(&out);
+    let records = || {
+        let files = ["metrics.csv", "val.csv", "loss.png"].map(|f| std::fs::read(out.join(f)).ok());
+        (snapshot(&out.join("checkpoint")), files)
+    };
+    let before = records();
     let r = stopgo(&["train", "--data", d, "--out", o, "--validate", "--quiet"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let line = String::from_utf8_lossy(&r.stdout).to_string();
@@ -138,7 +142,7 @@ fn train_resume_export() {
         ce > 0.0 && (ce - loss).abs() > 1e-3,
         "sce loss {loss} vs CE {ce}"
     );
-    assert!(snapshot(&out) == before, "--validate wrote into the run");
+    assert!(records() == before, "--validate wrote into the run");
 
     let w = web.to_str().expect("utf8");
     let ck = out.join("model");
