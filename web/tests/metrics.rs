@@ -1,16 +1,16 @@
 //! WOSAC metrics in the browser build: the demo scenario must score exactly as natively.
 //! `cargo test -p stopgo-web --target wasm32-unknown-unknown` (headless Chromium).
 
-use stopgo_core::metrics::{self, DEMO_EXPECTED, MetricsConfig, demo};
+use stopgo_core::metrics::{self, DEMO_EXPECTED, MetricsConfig, fixture};
 use wasm_bindgen_test::*;
 
 wasm_bindgen_test_configure!(run_in_browser);
 
 #[wasm_bindgen_test]
 fn demo_scenario_scores_match_native_numbers() {
-    let scenario = demo::scenario();
+    let scenario = fixture::scenario();
     for (n, want) in DEMO_EXPECTED {
-        let rollouts = demo::rollouts(n);
+        let rollouts = fixture::rollouts(n);
         let m = metrics::score_scenario(&scenario, &rollouts, &MetricsConfig::challenge_2025())
             .expect("demo scores");
         for ((name, got), want) in m.fields().iter().zip(want) {

@@ -13,9 +13,5 @@ pub use pipeline::{
 };
 pub use stats::{DatasetStats, shifted_trajectory};
 
-/// Moved to [`crate::scenario`]; re-exported here for the old path (to be removed once callers
-/// import from `scenario`).
-pub use crate::scenario::{RawTrack, TrajectorySet};
-
 pub mod synth;
 pub mod waves;

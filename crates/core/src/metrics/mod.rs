@@ -20,23 +20,18 @@
 pub mod ade;
 pub mod bootstrap;
 pub mod config;
-pub mod fixture;
-/// Old name of [`fixture`] (web/tests/metrics.rs imports it; to be removed).
-pub use fixture as demo;
 pub mod estimators;
 pub mod features;
+pub mod fixture;
 pub mod scene;
 
-/// Old paths of the submission checks, which moved to [`crate::submission::validate`] and
-/// [`crate::error`]; kept for callers not yet moved (to be removed).
-pub use crate::error::{SubmissionErrors, SubmissionProblem};
-pub use crate::submission::validate::{ValidationMode, validate_rollouts, validate_rollouts_with};
 pub use config::{Bucket, Estimator, Feature, FeatureConfig, MetricsConfig};
 
 use crate::error::Result;
 use crate::proto as pb;
 use crate::scenario::Scenario;
 use crate::submission::ScenarioRollouts;
+use crate::submission::validate::{ValidationMode, validate_rollouts_with};
 use estimators::{Layout, log_likelihoods, masked_mean_exp};
 use features::{MapContext, SceneFeatures};
 use scene::SceneTensors;
@@ -546,6 +541,8 @@ mod tests {
 
     #[test]
     fn malformed_rollouts_are_listed() {
+        use crate::error::SubmissionProblem::*;
+        use crate::submission::validate::validate_rollouts;
         let s = fixture::scenario();
         let mut r = fixture::rollouts(2);
         r.scenario_id.clear();
@@ -556,7 +553,6 @@ mod tests {
         let dup = r.joint_scenes[1].trajectories[1].clone();
         r.joint_scenes[1].trajectories.push(dup);
         let e = validate_rollouts_with(&s, &r, ValidationMode::Lenient).unwrap_err();
-        use SubmissionProblem::*;
         assert_eq!(e.problems[0], MissingScenarioId);
         assert!(e.problems.contains(&NotASimAgent {
             scene: 0,
