@@ -1,7 +1,7 @@
 //! `stopgo calibrate idm [DATA...] [--ngsim CSV] --out params.json`
 
 use anyhow::{Result, bail};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use stopgo_core::io;
 use stopgo_core::policy::calibrate::{self, FitConfig, FollowingPair};
 
@@ -31,17 +31,40 @@ struct IdmArgs {
     #[arg(long)]
     out: PathBuf,
     /// Vehicle length assumed for NGSIM leaders (the CSV has none), m.
-    #[arg(long, default_value_t = 4.5, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = IdmFit::DEFAULT.vehicle_length, allow_negative_numbers = true)]
     vehicle_length: f64,
     /// Shortest scenario pair kept, steps.
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = IdmFit::DEFAULT.min_steps)]
     min_steps: usize,
     /// Stop after this many scenarios.
     #[arg(long)]
     max_scenarios: Option<usize>,
     /// Nelder–Mead iteration budget.
-    #[arg(long, default_value_t = 3000)]
+    #[arg(long, default_value_t = IdmFit::DEFAULT.max_iters)]
     max_iters: u64,
+}
+
+/// How [`fit_idm`] finds and fits the pairs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IdmFit {
+    /// Vehicle length assumed for NGSIM leaders, m.
+    pub vehicle_length: f64,
+    /// Shortest scenario pair kept, steps.
+    pub min_steps: usize,
+    /// Scenarios read at most.
+    pub max_scenarios: Option<usize>,
+    /// Nelder–Mead iteration budget.
+    pub max_iters: u64,
+}
+
+impl IdmFit {
+    /// The command line's defaults.
+    pub const DEFAULT: IdmFit = IdmFit {
+        vehicle_length: 4.5,
+        min_steps: 30,
+        max_scenarios: None,
+        max_iters: 3000,
+    };
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -51,18 +74,35 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn run_idm(args: IdmArgs) -> Result<()> {
-    if args.data.is_empty() && args.ngsim.is_none() {
+    fit_idm(&args.data, args.ngsim.as_deref(), &args.out, &args.fit())
+}
+
+impl IdmArgs {
+    fn fit(&self) -> IdmFit {
+        IdmFit {
+            vehicle_length: self.vehicle_length,
+            min_steps: self.min_steps,
+            max_scenarios: self.max_scenarios,
+            max_iters: self.max_iters,
+        }
+    }
+}
+
+/// Fits IDM to the car following in `data` (scenario files or folders) and the NGSIM platoons
+/// of `ngsim`, and writes the parameters to `out` (JSON).
+pub fn fit_idm(data: &[PathBuf], ngsim: Option<&Path>, out: &Path, opts: &IdmFit) -> Result<()> {
+    if data.is_empty() && ngsim.is_none() {
         bail!("give scenario files/directories and/or --ngsim CSV");
     }
     let mut pairs: Vec<FollowingPair> = Vec::new();
-    if !args.data.is_empty() {
+    if !data.is_empty() {
         let mut scenarios = 0usize;
-        'files: for f in io::scenario_files(&args.data)? {
+        'files: for f in io::scenario_files(data)? {
             for sc in io::open_scenarios(&f)?.0 {
-                if args.max_scenarios.is_some_and(|m| scenarios >= m) {
+                if opts.max_scenarios.is_some_and(|m| scenarios >= m) {
                     break 'files;
                 }
-                pairs.extend(calibrate::pairs_from_scenario(&sc?, args.min_steps));
+                pairs.extend(calibrate::pairs_from_scenario(&sc?, opts.min_steps));
                 scenarios += 1;
             }
         }
@@ -71,13 +111,13 @@ fn run_idm(args: IdmArgs) -> Result<()> {
             pairs.len()
         );
     }
-    if let Some(csv) = &args.ngsim {
-        let n = calibrate::pairs_from_ngsim_csv(csv, args.vehicle_length)?;
+    if let Some(csv) = ngsim {
+        let n = calibrate::pairs_from_ngsim_csv(csv, opts.vehicle_length)?;
         println!("{}: {} platoon pairs", csv.display(), n.len());
         pairs.extend(n);
     }
     let cfg = FitConfig {
-        max_iters: args.max_iters,
+        max_iters: opts.max_iters,
         ..FitConfig::default()
     };
     let fit = calibrate::fit(&pairs, &cfg)?;
@@ -94,7 +134,24 @@ fn run_idm(args: IdmArgs) -> Result<()> {
         "  spacing RMSE {:.3} m (start {:.3} m), speed RMSE {:.3} m/s",
         fit.rmse_spacing, fit.initial_rmse_spacing, fit.rmse_speed
     );
-    io::write_atomic(&args.out, serde_json::to_string_pretty(p)?.as_bytes())?;
-    println!("wrote {}", args.out.display());
+    io::write_atomic(out, serde_json::to_string_pretty(p)?.as_bytes())?;
+    println!("wrote {}", out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_typed_defaults_are_the_command_lines() {
+        let words = ["calibrate", "idm", "d", "--out", "o"];
+        let crate::Command::Calibrate(Args {
+            model: Model::Idm(a),
+        }) = crate::parse_words(&words)
+        else {
+            unreachable!()
+        };
+        assert_eq!(a.fit(), IdmFit::DEFAULT);
+    }
 }

@@ -68,7 +68,7 @@ pub struct PipelineArgs {
     #[arg(long, default_value_t = 60.0)]
     pub block_seconds: f64,
     /// Scenarios per shard file.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = Import::PER_SHARD)]
     pub per_shard: usize,
 }
 
@@ -103,20 +103,6 @@ impl PipelineArgs {
             block_seconds: self.block_seconds,
             ..Default::default()
         }
-    }
-
-    fn check(&self) -> Result<()> {
-        if self.current_index >= self.steps {
-            bail!(
-                "--current-index {} must be below --steps {}",
-                self.current_index,
-                self.steps
-            );
-        }
-        if self.max_agents == 0 || self.stride == 0 || self.per_shard == 0 {
-            bail!("--max-agents, --stride and --per-shard must be positive");
-        }
-        Ok(())
     }
 }
 
@@ -171,7 +157,7 @@ pub struct StatsArgs {
 
 pub fn run(args: Args) -> Result<()> {
     match args.command {
-        DataCommand::ImportI24(a) => import_i24(a),
+        DataCommand::ImportI24(a) => import_i24(&a.import()),
         DataCommand::Stats(a) => stats(a),
         DataCommand::Compare(a) => crate::data_compare::run(a),
         DataCommand::Synth(a) => crate::data_synth::run(a),
@@ -245,38 +231,102 @@ fn replace_dataset(
     Ok(moved)
 }
 
-fn import_i24(a: ImportArgs) -> Result<()> {
-    a.pipeline.check()?;
-    let old = dataset_files(&a.out)?;
-    if !old.is_empty() && !a.overwrite {
+/// One I-24 MOTION import: trajectory files into the scenario shards of `out`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Import {
+    pub files: Vec<PathBuf>,
+    pub out: PathBuf,
+    /// Replace a dataset already in `out`.
+    pub overwrite: bool,
+    pub import: ImportConfig,
+    pub pipeline: PipelineConfig,
+    pub split: SplitConfig,
+    /// Scenarios per shard file.
+    pub per_shard: usize,
+}
+
+impl Import {
+    /// Scenarios per shard file by default.
+    pub const PER_SHARD: usize = 1000;
+
+    /// An import with the command line's defaults.
+    pub fn new(files: Vec<PathBuf>, out: PathBuf) -> Self {
+        Import {
+            files,
+            out,
+            overwrite: false,
+            import: ImportConfig::default(),
+            pipeline: PipelineConfig::default(),
+            split: SplitConfig::default(),
+            per_shard: Self::PER_SHARD,
+        }
+    }
+
+    fn check(&self) -> Result<()> {
+        let p = &self.pipeline;
+        if p.current_index >= p.steps {
+            bail!(
+                "--current-index {} must be below --steps {}",
+                p.current_index,
+                p.steps
+            );
+        }
+        if p.max_agents == 0 || p.window_stride == 0 || self.per_shard == 0 {
+            bail!("--max-agents, --stride and --per-shard must be positive");
+        }
+        Ok(())
+    }
+}
+
+impl ImportArgs {
+    /// The import these arguments describe.
+    pub fn import(&self) -> Import {
+        Import {
+            files: self.files.clone(),
+            out: self.out.clone(),
+            overwrite: self.overwrite,
+            import: ImportConfig {
+                max_gap_s: self.max_gap,
+                direction: match self.direction {
+                    Direction::Both => None,
+                    Direction::Wb => Some(-1),
+                    Direction::Eb => Some(1),
+                },
+                ..Default::default()
+            },
+            pipeline: self.pipeline.pipeline(),
+            split: self.pipeline.split_config(),
+            per_shard: self.pipeline.per_shard,
+        }
+    }
+}
+
+/// Imports `job.files` and writes their scenarios as split shards with a `summary.json`.
+pub fn import_i24(job: &Import) -> Result<()> {
+    job.check()?;
+    let old = dataset_files(&job.out)?;
+    if !old.is_empty() && !job.overwrite {
         bail!(
             "{} already holds a dataset ({} shard and summary files): pass --overwrite to \
              replace it, or choose another --out",
-            a.out.display(),
+            job.out.display(),
             old.len()
         );
     }
-    if a.max_gap.is_nan() || a.max_gap <= 0.0 {
+    let max_gap = job.import.max_gap_s;
+    if max_gap.is_nan() || max_gap <= 0.0 {
         bail!("--max-gap must be positive");
     }
-    let cfg = ImportConfig {
-        max_gap_s: a.max_gap,
-        direction: match a.direction {
-            Direction::Both => None,
-            Direction::Wb => Some(-1),
-            Direction::Eb => Some(1),
-        },
-        ..Default::default()
-    };
-    let pcfg = a.pipeline.pipeline();
-    let scfg = a.pipeline.split_config();
+    let cfg = &job.import;
+    let pcfg = job.pipeline.clone();
+    let scfg = job.split.clone();
     let mut total_import = ImportSummary::default();
     let mut filters = FilterSummary::default();
     let mut all = SplitScenarios::default();
-    for f in &a.files {
+    for f in &job.files {
         let size = std::fs::metadata(f).map(|m| m.len()).unwrap_or(0);
         let pb = progress::bytes(size, "importing");
-        let (sets, sum) = import_i24_file(f, &cfg, &mut |read, _| pb.set_position(read))
+        let (sets, sum) = import_i24_file(f, cfg, &mut |read, _| pb.set_position(read))
             .with_context(|| format!("importing {}", f.display()))?;
         pb.finish_and_clear();
         eprintln!(
@@ -309,7 +359,7 @@ fn import_i24(a: ImportArgs) -> Result<()> {
             "no scenarios: {} trajectories imported, but no {}-step window kept a vehicle (see \
              the scenario pipeline counts above); nothing was written",
             report_imported,
-            a.pipeline.steps
+            job.pipeline.steps
         );
     }
     let scenarios = Split::ALL
@@ -332,13 +382,13 @@ fn import_i24(a: ImportArgs) -> Result<()> {
         split: scfg,
     };
     let mut shards = 0;
-    replace_dataset(&a.out, &old, |tmp| {
-        let mut paths = write_splits(tmp, &all, a.pipeline.per_shard)?;
+    replace_dataset(&job.out, &old, |tmp| {
+        let mut paths = write_splits(tmp, &all, job.per_shard)?;
         shards = paths.len();
         report.shards = paths
             .iter()
             .filter_map(|p| p.file_name())
-            .map(|n| a.out.join(n).display().to_string())
+            .map(|n| job.out.join(n).display().to_string())
             .collect();
         let summary = tmp.join("summary.json");
         io::write_atomic(&summary, serde_json::to_string_pretty(&report)?.as_bytes())?;
@@ -347,8 +397,8 @@ fn import_i24(a: ImportArgs) -> Result<()> {
     })?;
     println!(
         "wrote {shards} shard files and {} to {}",
-        a.out.join("summary.json").display(),
-        a.out.display()
+        job.out.join("summary.json").display(),
+        job.out.display()
     );
     Ok(())
 }
@@ -502,4 +552,21 @@ fn stats(a: StatsArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_typed_import_defaults_are_the_command_lines() {
+        let words = ["data", "import-i24", "a.json", "--out", "o"];
+        let crate::Command::Data(Args {
+            command: DataCommand::ImportI24(a),
+        }) = crate::parse_words(&words)
+        else {
+            unreachable!()
+        };
+        assert_eq!(a.import(), Import::new(vec!["a.json".into()], "o".into()));
+    }
 }

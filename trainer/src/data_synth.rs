@@ -30,51 +30,106 @@ pub struct Args {
     #[arg(long)]
     pub noise_config: Option<PathBuf>,
     /// Scenarios per shard file.
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = Synth::PER_SHARD)]
     pub per_shard: usize,
     /// Vehicles per scenario at most.
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = Synth::MAX_AGENTS)]
     pub max_agents: usize,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
 }
 
-pub fn run(args: Args) -> Result<()> {
-    if !(args.hours.is_finite() && args.hours > 0.0 && args.hours <= 1000.0) {
-        anyhow::bail!("--hours must be between 0 and 1000, got {}", args.hours);
-    }
-    let noise = match &args.noise_config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("reading noise config {}", p.display()))?;
-            serde_json::from_str::<NoiseConfig>(&text)
-                .with_context(|| format!("{} is not a valid noise config", p.display()))?
+/// One built-in dataset to generate into `out`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Synth {
+    pub out: PathBuf,
+    /// Hours of recorded traffic.
+    pub hours: f64,
+    pub seed: u64,
+    /// Noise model ψ of the train and val splits.
+    pub noise: NoiseConfig,
+    pub per_shard: usize,
+    pub max_agents: usize,
+    pub quiet: bool,
+}
+
+impl Synth {
+    /// Scenarios per shard file by default.
+    pub const PER_SHARD: usize = 500;
+    /// Vehicles per scenario at most by default.
+    pub const MAX_AGENTS: usize = 32;
+
+    /// A dataset with the command line's shard size and agent cap.
+    pub fn new(out: PathBuf, hours: f64, seed: u64, noise: NoiseConfig) -> Self {
+        Synth {
+            out,
+            hours,
+            seed,
+            noise,
+            per_shard: Self::PER_SHARD,
+            max_agents: Self::MAX_AGENTS,
+            quiet: false,
         }
-        None => NoiseConfig::preset(&args.noise)?,
-    };
-    let mut cfg = DatasetConfig::i24(args.seed, args.hours, noise);
-    cfg.per_shard = args.per_shard.max(1);
-    cfg.pipeline.max_agents = args.max_agents.max(1);
+    }
+}
+
+pub fn run(args: Args) -> Result<()> {
+    synthesize(&args.synth()?)
+}
+
+impl Args {
+    /// The dataset these arguments describe (`--noise-config` read).
+    pub fn synth(&self) -> Result<Synth> {
+        let noise = match &self.noise_config {
+            Some(p) => {
+                let text = std::fs::read_to_string(p)
+                    .with_context(|| format!("reading noise config {}", p.display()))?;
+                serde_json::from_str::<NoiseConfig>(&text)
+                    .with_context(|| format!("{} is not a valid noise config", p.display()))?
+            }
+            None => NoiseConfig::preset(&self.noise)?,
+        };
+        Ok(Synth {
+            out: self.out.clone(),
+            hours: self.hours,
+            seed: self.seed,
+            noise,
+            per_shard: self.per_shard,
+            max_agents: self.max_agents,
+            quiet: self.quiet,
+        })
+    }
+}
+
+/// Generates the dataset `job` describes, with its `summary.json` and `timespace.png`, and
+/// prints a summary per split.
+pub fn synthesize(job: &Synth) -> Result<()> {
+    if !(job.hours.is_finite() && job.hours > 0.0 && job.hours <= 1000.0) {
+        anyhow::bail!("--hours must be between 0 and 1000, got {}", job.hours);
+    }
+    let mut cfg = DatasetConfig::i24(job.seed, job.hours, job.noise.clone());
+    cfg.per_shard = job.per_shard.max(1);
+    cfg.pipeline.max_agents = job.max_agents.max(1);
     let bar = progress::items(1000, "simulating");
-    if args.quiet {
+    if job.quiet {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
-    let (summary, outcome) = generate(&cfg, &args.out, |f| bar.set_position((f * 1000.0) as u64))?;
+    let (summary, outcome) = generate(&cfg, &job.out, |f| bar.set_position((f * 1000.0) as u64))?;
     bar.finish_and_clear();
 
-    let png = args.out.join("timespace.png");
+    let png = job.out.join("timespace.png");
     let mut marks = Vec::new();
     if let Some(r) = cfg.synth.road.on_ramp {
         marks.push((r.position, "on-ramp merge"));
     }
     let title = format!(
         "synthetic I-24 WB, seed {}: mean speed over all lanes (m/s)",
-        args.seed
+        job.seed
     );
     crate::timespace::write_png(&png, &outcome.field, &title, &marks)?;
 
-    println!("wrote {}", args.out.display());
+    println!("wrote {}", job.out.display());
     for (name, c) in &summary.splits {
         println!(
             "  {name:<5} {:>6} scenarios in {} shards ({:.0} s of traffic, {}); truth {:.1} m/s \
@@ -108,4 +163,21 @@ pub fn run(args: Args) -> Result<()> {
         summary.generation_seconds
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_typed_defaults_are_the_command_lines() {
+        let crate::Command::Data(d) = crate::parse_words(&["data", "synth", "--out", "o"]) else {
+            unreachable!()
+        };
+        let crate::data::DataCommand::Synth(a) = d.command else {
+            unreachable!()
+        };
+        let want = Synth::new("o".into(), 1.0, 1, NoiseConfig::preset("i24-like").unwrap());
+        assert_eq!(a.synth().unwrap(), want);
+    }
 }

@@ -1,7 +1,7 @@
 //! `stopgo export`: a trained model for the browser (burnpack record, vocabulary, config).
 
 use anyhow::{Context, Result, bail};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use stopgo_model::backend::default_device;
 use stopgo_model::bundle::{Bundle, CONFIG_FILE, MODEL_FILE, VOCAB_FILE};
 use stopgo_model::train::{OPTIM_FILE, STATE_FILE};
@@ -24,30 +24,35 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    export(&args.checkpoint, &args.out, args.half)
+}
+
+/// Writes the bundle of `checkpoint` into `out` (f16 parameters when `half`).
+pub fn export(checkpoint: &Path, out: &Path, half: bool) -> Result<()> {
     // a model bundle's files and checksums written into a checkpoint would leave its optimizer
     // state unlisted (and its weights from another run): never export into one
     for f in [OPTIM_FILE, STATE_FILE] {
-        if args.out.join(f).exists() {
+        if out.join(f).exists() {
             bail!(
                 "{} holds a training checkpoint ({f}): exporting into it would break it; \
                  choose another --out",
-                args.out.display()
+                out.display()
             );
         }
     }
     let device = default_device().context("this build has no CPU backend")?;
-    let bundle = Bundle::load(&args.checkpoint, &device)
-        .with_context(|| format!("loading {}", args.checkpoint.display()))?;
+    let bundle = Bundle::load(checkpoint, &device)
+        .with_context(|| format!("loading {}", checkpoint.display()))?;
     bundle
-        .save(&args.out, args.half)
-        .with_context(|| format!("writing {}", args.out.display()))?;
-    let size = |f: &str| std::fs::metadata(args.out.join(f)).map_or(0, |m| m.len());
+        .save(out, half)
+        .with_context(|| format!("writing {}", out.display()))?;
+    let size = |f: &str| std::fs::metadata(out.join(f)).map_or(0, |m| m.len());
     eprintln!(
         "exported {} ({} tokens, {}) to {}: {MODEL_FILE} {} B, {VOCAB_FILE} {} B, {CONFIG_FILE} {} B",
         bundle.meta.model.name,
         bundle.vocab.len(),
-        if args.half { "f16" } else { "f32" },
-        args.out.display(),
+        if half { "f16" } else { "f32" },
+        out.display(),
         size(MODEL_FILE),
         size(VOCAB_FILE),
         size(CONFIG_FILE)

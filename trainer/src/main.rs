@@ -74,14 +74,6 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-/// Runs a subcommand given as command-line words (without the program name), in process:
-/// how `stopgo demo` drives the other stages with their own defaults and checks.
-pub fn run_words<S: AsRef<str>>(words: &[S]) -> anyhow::Result<()> {
-    let argv = std::iter::once("stopgo").chain(words.iter().map(AsRef::as_ref));
-    let cli = Cli::try_parse_from(argv).map_err(|e| anyhow::anyhow!("{e}"))?;
-    dispatch(cli.command)
-}
-
 /// Whether this build has the subcommand `name` (e.g. `train`).
 pub fn has_subcommand(name: &str) -> bool {
     use clap::CommandFactory;
@@ -119,6 +111,13 @@ fn error_line(e: &anyhow::Error) -> String {
         out.push_str(&s);
     }
     out
+}
+
+/// The subcommand of command-line words (without the program name).
+#[cfg(test)]
+fn parse_words(words: &[&str]) -> Command {
+    let argv = std::iter::once("stopgo").chain(words.iter().copied());
+    Cli::try_parse_from(argv).expect("valid words").command
 }
 
 #[cfg(test)]

@@ -58,7 +58,7 @@ pub struct Args {
     #[arg(long)]
     pub vocab_size: Option<usize>,
     /// Steps between checkpoints (may change on --resume: it does not change the run).
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = TrainJob::CHECKPOINT_EVERY)]
     pub checkpoint_every: u64,
     /// Continue from OUT/checkpoint (bit-identical to an uninterrupted run).
     #[arg(long, conflicts_with = "overwrite")]
@@ -101,11 +101,91 @@ pub struct Args {
 
 const DEFAULT_LOSS: &str = "ls";
 const DEFAULT_CONFIG: &str = "tiny";
-const DEFAULT_LR: f64 = 5e-4;
-const DEFAULT_EPOCHS: usize = 32;
 const DEFAULT_BATCH_SIZE: usize = 8;
-const DEFAULT_SEED: u64 = 817;
 const DEFAULT_VOCAB_SIZE: usize = 512;
+
+/// One training run, typed: what `stopgo train` runs once its flags have their defaults, and
+/// what `stopgo demo` and `stopgo sweep` build directly.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainJob {
+    /// Directory of scenario shards (train*, val*).
+    pub data: PathBuf,
+    pub out: PathBuf,
+    /// Model preset of a new run (paper, tiny, nano).
+    pub config: String,
+    /// Loss, learning rate, batch size, epochs, step cap and seed of a new run.
+    pub train: TrainConfig,
+    /// Motion vocabulary size of a new run.
+    pub vocab_size: usize,
+    /// Dropout and history dropout as the preset has them (off: both zero).
+    pub dropout: bool,
+    /// Training scenarios used at most.
+    pub max_scenarios: Option<usize>,
+    pub checkpoint_every: u64,
+    pub backend: Backend,
+    /// Data-parallel shards per step.
+    pub devices: usize,
+    /// Delete a run already in `out` and start afresh.
+    pub overwrite: bool,
+    pub quiet: bool,
+}
+
+impl TrainJob {
+    /// Steps between checkpoints by default.
+    pub const CHECKPOINT_EVERY: u64 = 500;
+
+    /// A new run with the command line's defaults for everything but the loss and the model.
+    pub fn new(data: PathBuf, out: PathBuf, loss: Loss, config: &str) -> Self {
+        TrainJob {
+            data,
+            out,
+            config: config.to_string(),
+            train: TrainConfig {
+                loss,
+                batch_size: DEFAULT_BATCH_SIZE,
+                ..TrainConfig::default()
+            },
+            vocab_size: DEFAULT_VOCAB_SIZE,
+            dropout: true,
+            max_scenarios: None,
+            checkpoint_every: Self::CHECKPOINT_EVERY,
+            backend: Backend::Flex,
+            devices: 1,
+            overwrite: false,
+            quiet: false,
+        }
+    }
+}
+
+impl Args {
+    /// The run these arguments describe (for `--resume`, the flags are applied to the
+    /// checkpoint separately).
+    fn job(&self) -> Result<TrainJob> {
+        let data = self.data.clone().context("--data is required")?;
+        let loss =
+            Loss::parse(self.loss.as_deref().unwrap_or(DEFAULT_LOSS)).context("unknown loss")?;
+        let config = self.config.as_deref().unwrap_or(DEFAULT_CONFIG);
+        let mut job = TrainJob::new(data, self.out.clone(), loss, config);
+        let t = &mut job.train;
+        t.lr = self.lr.unwrap_or(t.lr);
+        t.batch_size = self.batch_size.unwrap_or(t.batch_size);
+        t.epochs = self.epochs.unwrap_or(t.epochs);
+        t.max_steps = self.max_steps;
+        t.seed = self.seed.unwrap_or(t.seed);
+        job.vocab_size = self.vocab_size.unwrap_or(job.vocab_size);
+        job.dropout = !self.no_dropout;
+        job.max_scenarios = self.max_scenarios;
+        job.checkpoint_every = self.checkpoint_every;
+        job.backend = Backend::parse(&self.backend).context("unknown backend")?;
+        // One shard by default: threaded shards on a CPU backend measured 0.66–1.15× here
+        // (burn's autodiff registers every operation under one process-wide lock;
+        // `--bench --data`).
+        job.devices = self.devices.unwrap_or(1);
+        job.overwrite = self.overwrite;
+        job.quiet = self.quiet;
+        Ok(job)
+    }
+}
 
 /// Files and folders of a run in OUT (what `--overwrite` deletes).
 const RUN_FILES: [&str; 10] = [
@@ -317,7 +397,7 @@ fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
 
 /// A resumed run must see the training set it started with: another set (other --data or
 /// --max-scenarios) would silently change the epochs' scene order.
-fn check_resumed_data(args: &Args, t: &Trainer, n_train: usize, ckpt: &Path) -> Result<()> {
+fn check_resumed_data(job: &TrainJob, t: &Trainer, n_train: usize, ckpt: &Path) -> Result<()> {
     let spe = t.state.steps_per_epoch;
     let differs = match t.state.train_scenes {
         Some(n) => n != n_train,
@@ -329,8 +409,8 @@ fn check_resumed_data(args: &Args, t: &Trainer, n_train: usize, ckpt: &Path) -> 
             || format!("{spe} steps per epoch of {} scenes", t.cfg.batch_size),
             |n| format!("{n} scenes"),
         );
-        let data = args.data.as_deref().unwrap_or(Path::new("")).display();
-        let given = match args.max_scenarios {
+        let data = job.data.display();
+        let given = match job.max_scenarios {
             Some(m) => format!("--data {data} --max-scenarios {m}"),
             None => format!("--data {data}"),
         };
@@ -552,57 +632,54 @@ pub fn run(args: Args) -> Result<()> {
     if args.bench {
         return bench(&args);
     }
-    let data = args.data.clone().context("--data is required")?;
+    let job = args.job()?;
     check_args(&args)?;
-    claim_out(&args.out, args.resume, args.overwrite)?;
-    let backend = Backend::parse(&args.backend).context("unknown backend")?;
-    // One shard by default: threaded shards on a CPU backend measured 0.66–1.15× here (burn's
-    // autodiff registers every operation under one process-wide lock; `--bench --data`).
-    let shards = args.devices.unwrap_or(1);
-    let devs = devices(backend, shards).map_err(anyhow::Error::msg)?;
+    train(&job, args.resume.then_some(&args))
+}
+
+/// Trains `job`: a new run, or with `resumed_with` (the flags given with `--resume`) the run
+/// in `job.out/checkpoint` continued.
+pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
+    claim_out(&job.out, resumed_with.is_some(), job.overwrite)?;
+    let backend = job.backend;
+    let devs = devices(backend, job.devices).map_err(anyhow::Error::msg)?;
     let dev = devs[0].clone();
-    let loss_name = args.loss.as_deref().unwrap_or(DEFAULT_LOSS);
-    let loss = Loss::parse(loss_name).context("unknown loss")?;
-    let (train_files, val_files) = split_files(&data)?;
-    let train_sc = load_split(&train_files, "training", args.max_scenarios)?;
+    let data = &job.data;
+    let (train_files, val_files) = split_files(data)?;
+    let train_sc = load_split(&train_files, "training", job.max_scenarios)?;
     let val_sc = load_split(&val_files, "validation", None)?;
     if train_sc.is_empty() {
         bail!("no training scenarios in {}", data.display());
     }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let ckpt = args.out.join("checkpoint");
-    let mut trainer = if args.resume {
+    std::fs::create_dir_all(&job.out).with_context(|| format!("creating {}", job.out.display()))?;
+    let ckpt = job.out.join("checkpoint");
+    let mut trainer = if let Some(args) = resumed_with {
         let mut t = Trainer::load_checkpoint(&ckpt, &dev)
             .with_context(|| format!("resuming from {}", ckpt.display()))?;
-        apply_resume_flags(&args, &mut t, &ckpt)?;
+        apply_resume_flags(args, &mut t, &ckpt)?;
         t
     } else {
         let vocab = MotionVocab::build(
             &train_sc,
             &VocabConfig {
-                size: args.vocab_size.unwrap_or(DEFAULT_VOCAB_SIZE),
+                size: job.vocab_size,
                 ..VocabConfig::default()
             },
         )
         .context("building the motion vocabulary")?;
-        let mut model_cfg = SmartConfig::preset(args.config.as_deref().unwrap_or(DEFAULT_CONFIG))
-            .context("unknown config")?;
+        let mut model_cfg = SmartConfig::preset(&job.config).context("unknown config")?;
         model_cfg.vocab_size = vocab.len();
-        if args.no_dropout {
+        if !job.dropout {
             model_cfg.dropout = 0.0;
             model_cfg.hist_drop_prob = 0.0;
         }
-        let cfg = TrainConfig {
-            loss,
-            lr: args.lr.unwrap_or(DEFAULT_LR),
-            batch_size: args.batch_size.unwrap_or(DEFAULT_BATCH_SIZE),
-            epochs: args.epochs.unwrap_or(DEFAULT_EPOCHS),
-            max_steps: args.max_steps,
-            seed: args.seed.unwrap_or(DEFAULT_SEED),
-            ..TrainConfig::default()
-        };
-        Trainer::new(model_cfg, cfg, vocab, MapTokenConfig::default(), &dev)
+        Trainer::new(
+            model_cfg,
+            job.train.clone(),
+            vocab,
+            MapTokenConfig::default(),
+            &dev,
+        )
     };
     trainer.set_data_parallel(&devs);
     eprintln!(
@@ -615,18 +692,12 @@ pub fn run(args: Args) -> Result<()> {
         devs.len()
     );
     let map_cfg = trainer.map_tokens.clone();
-    let train = tokenize_all(&train_sc, &trainer.vocab, &map_cfg, "tokenize", args.quiet);
-    let val = tokenize_all(
-        &val_sc,
-        &trainer.vocab,
-        &map_cfg,
-        "tokenize val",
-        args.quiet,
-    );
+    let train = tokenize_all(&train_sc, &trainer.vocab, &map_cfg, "tokenize", job.quiet);
+    let val = tokenize_all(&val_sc, &trainer.vocab, &map_cfg, "tokenize val", job.quiet);
     drop(train_sc);
     drop(val_sc);
-    if args.resume {
-        check_resumed_data(&args, &trainer, train.len(), &ckpt)?;
+    if resumed_with.is_some() {
+        check_resumed_data(job, &trainer, train.len(), &ckpt)?;
     }
     if trainer.state.steps_per_epoch == 0 {
         trainer.state.steps_per_epoch = trainer.steps_for(train.len());
@@ -636,8 +707,8 @@ pub fn run(args: Args) -> Result<()> {
 
     let interrupted = interrupt_flag()?;
     interrupted.store(false, Ordering::SeqCst);
-    let metrics_path = args.out.join("metrics.csv");
-    let val_path = args.out.join("val.csv");
+    let metrics_path = job.out.join("metrics.csv");
+    let val_path = job.out.join("val.csv");
     let mut metrics = csv_appender(
         &metrics_path,
         "step,epoch,loss,accuracy,lr,samples_per_s",
@@ -650,7 +721,7 @@ pub fn run(args: Args) -> Result<()> {
     )?;
 
     let pb = progress::items(total, "train");
-    if args.quiet {
+    if job.quiet {
         pb.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     pb.set_position(trainer.state.step);
@@ -724,9 +795,9 @@ pub fn run(args: Args) -> Result<()> {
             epoch_stats = StepStats::default();
             epoch_loss_sum = 0.0;
             metrics.flush()?;
-            plot_curve(&args.out.join("loss.png"), &curve, &val_curve)?;
+            plot_curve(&job.out.join("loss.png"), &curve, &val_curve)?;
         }
-        if step % args.checkpoint_every == 0 {
+        if step % job.checkpoint_every == 0 {
             metrics.flush()?;
             trainer.save_checkpoint(&ckpt)?;
         }
@@ -744,8 +815,8 @@ pub fn run(args: Args) -> Result<()> {
     pb.finish();
     metrics.flush()?;
     trainer.save_checkpoint(&ckpt)?;
-    plot_curve(&args.out.join("loss.png"), &curve, &val_curve)?;
-    let model_dir = args.out.join("model");
+    plot_curve(&job.out.join("loss.png"), &curve, &val_curve)?;
+    let model_dir = job.out.join("model");
     trainer.bundle().save_dir(&model_dir, false)?;
     eprintln!(
         "done: {} steps; model in {}, metrics in {}",
@@ -862,6 +933,24 @@ pub fn plot_curve(path: &Path, train: &[(f64, f64)], val: &[(f64, f64)]) -> Resu
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_typed_defaults_are_the_command_lines() {
+        let crate::Command::Train(a) = crate::parse_words(&["train", "--data", "d", "--out", "o"])
+        else {
+            unreachable!()
+        };
+        let ls = Loss::parse("ls").unwrap();
+        let want = TrainJob::new("d".into(), "o".into(), ls, "tiny");
+        assert_eq!(a.job().unwrap(), want);
+        assert_eq!(
+            want.train,
+            TrainConfig {
+                loss: ls,
+                ..TrainConfig::default()
+            }
+        );
+    }
 
     #[test]
     fn test_shards_are_never_training_data() {

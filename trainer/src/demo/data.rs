@@ -2,7 +2,8 @@
 //! the observed and real test targets, the run's vocabulary.
 
 use super::*;
-use crate::run_words;
+use crate::data::{Import, import_i24};
+use crate::data_synth::{Synth, synthesize};
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use stopgo_core::Scenario;
@@ -85,10 +86,10 @@ pub(crate) fn prepare_real_test(a: &Args, out: &Path) -> Result<Vec<PathBuf>> {
         if dir.exists() {
             std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
         }
-        let mut words = vec!["data".to_string(), "import-i24".into()];
-        words.extend(json.iter().map(|p| path_str(p)));
-        words.extend(["--out".into(), path_str(&dir)]);
-        run_words(&words)?;
+        import_i24(&Import::new(
+            json.into_iter().cloned().collect(),
+            dir.clone(),
+        ))?;
         files.extend(io::scenario_files(&[dir])?);
     }
     Ok(files)
@@ -185,19 +186,10 @@ pub(crate) fn read_limited(files: &[PathBuf], limit: Option<usize>) -> Result<Ve
 pub(crate) fn prepare_data(exp: &Experiment, dir: &Path) -> Result<()> {
     let plan = &exp.plan;
     if exp.data.is_empty() {
-        return run_words(&[
-            "data".to_string(),
-            "synth".into(),
-            "--out".into(),
-            path_str(dir),
-            "--hours".into(),
-            format!("{}", plan.synth_hours),
-            "--seed".into(),
-            exp.seed.to_string(),
-            "--noise".into(),
-            exp.noise.clone(),
-            "--quiet".into(),
-        ]);
+        let noise = stopgo_core::noise::NoiseConfig::preset(&exp.noise)?;
+        let mut synth = Synth::new(dir.to_path_buf(), plan.synth_hours, exp.seed, noise);
+        synth.quiet = true;
+        return synthesize(&synth);
     }
     let mut json = Vec::new();
     let mut tfrecords = Vec::new();
@@ -229,10 +221,9 @@ pub(crate) fn prepare_data(exp: &Experiment, dir: &Path) -> Result<()> {
         // I-24 MOTION JSON: import into scenario shards next to `dir`, then split those like
         // user TFRecords (one recording gives one shard, so 80/10/10 in time order).
         let staging = dir.with_extension("imported");
-        let mut words = vec!["data".to_string(), "import-i24".into()];
-        words.extend(json.iter().map(|p| path_str(p)));
-        words.extend(["--out".into(), path_str(&staging), "--overwrite".into()]);
-        run_words(&words)?;
+        let mut import = Import::new(json, staging.clone());
+        import.overwrite = true;
+        import_i24(&import)?;
         tfrecords.extend(io::scenario_files(std::slice::from_ref(&staging))?);
     }
     if tfrecords.is_empty() {

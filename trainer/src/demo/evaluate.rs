@@ -1,7 +1,8 @@
 //! Methods on a test target: SMART training runs, rollouts and WOSAC scores of one method.
 
 use super::*;
-use crate::{progress, run_words};
+use crate::progress;
+use crate::train::TrainJob;
 use anyhow::Result;
 use serde::Serialize;
 use std::path::Path;
@@ -34,33 +35,15 @@ pub(crate) struct Target {
 /// Trains SMART with `loss` at size `config` on the experiment's data into `out`.
 pub(crate) fn train(exp: &Experiment, loss: Loss, config: &str, out: &Path) -> Result<()> {
     let plan = &exp.plan;
-    let mut words = vec![
-        "train".to_string(),
-        "--data".into(),
-        path_str(&exp.data_dir()),
-        "--loss".into(),
-        loss.name().into(),
-        "--config".into(),
-        config.into(),
-        "--out".into(),
-        path_str(out),
-        "--epochs".into(),
-        plan.epochs.to_string(),
-        "--seed".into(),
-        exp.seed.to_string(),
-        // retrained only when the folder's model is stale
-        "--overwrite".into(),
-    ];
-    if let Some(s) = plan.train_steps {
-        words.extend(["--max-steps".into(), s.to_string()]);
-    }
-    if let Some(n) = plan.train_scenarios {
-        words.extend(["--max-scenarios".into(), n.to_string()]);
-    }
-    if exp.quiet {
-        words.push("--quiet".into());
-    }
-    run_words(&words)
+    let mut job = TrainJob::new(exp.data_dir(), out.to_path_buf(), loss, config);
+    job.train.epochs = plan.epochs;
+    job.train.seed = exp.seed;
+    job.train.max_steps = plan.train_steps;
+    job.max_scenarios = plan.train_scenarios;
+    // retrained only when the folder's model is stale
+    job.overwrite = true;
+    job.quiet = exp.quiet;
+    crate::train::train(&job, None)
 }
 
 /// Rollouts of the method `spec` on `test` into `sub_dir/{slug}.binproto`, and its scores.

@@ -5,8 +5,8 @@
 //! vocabulary and the trigram) on a seeded sample of the clean test split, on its noisy
 //! observation (`data/observed/`, when present) and on real I-24 data (`--real-test`) → WOSAC
 //! scores with bootstrap intervals → Table 2 (markdown, JSON, PNG) and a report → web assets
-//! (exported `nano` model, sample scenarios, IDM parameters). Each stage runs the same code as
-//! its own subcommand, in process.
+//! (exported `nano` model, sample scenarios, IDM parameters). Each stage calls the function its
+//! own subcommand runs, with typed arguments.
 
 mod data;
 mod evaluate;
@@ -19,10 +19,9 @@ pub(crate) use report::*;
 pub(crate) use web_assets::*;
 
 use crate::experiment::{Experiment, Plan, parse_loss, smart_label, trained_already};
-use crate::run_words;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 use stopgo_model::loss::Loss;
 
@@ -111,10 +110,6 @@ impl Stages {
         self.0.push((name.to_string(), s));
         Ok(r)
     }
-}
-
-pub(crate) fn path_str(p: &Path) -> String {
-    p.display().to_string()
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -234,18 +229,11 @@ pub fn run(a: Args) -> Result<()> {
     // 2. IDM calibration on the training split
     let idm_params = a.out.join("idm_params.json");
     stages.time("calibrate IDM", || {
-        let mut words = vec!["calibrate".to_string(), "idm".into()];
-        words.extend(splits.train.iter().map(|p| path_str(p)));
-        words.extend([
-            "--out".into(),
-            path_str(&idm_params),
-            "--max-scenarios".into(),
-            "400".into(),
-        ]);
-        if let Some(ngsim) = &a.ngsim {
-            words.extend(["--ngsim".into(), path_str(ngsim)]);
-        }
-        run_words(&words)
+        let fit = crate::calibrate::IdmFit {
+            max_scenarios: Some(400),
+            ..crate::calibrate::IdmFit::DEFAULT
+        };
+        crate::calibrate::fit_idm(&splits.train, a.ngsim.as_deref(), &idm_params, &fit)
     })?;
 
     // 3. SMART, one model per loss

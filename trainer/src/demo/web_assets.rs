@@ -1,7 +1,6 @@
 //! The browser's assets: sample scenarios, IDM parameters and the exported nano model.
 
 use super::*;
-use crate::run_words;
 use anyhow::Result;
 use std::path::Path;
 use stopgo_core::Scenario;
@@ -28,12 +27,5 @@ pub(crate) fn export_web(
     if exp.plan.config != "nano" || !a.losses.contains(&ls) {
         train(exp, ls, "nano", &nano)?;
     }
-    run_words(&[
-        "export".to_string(),
-        "--checkpoint".into(),
-        path_str(&nano.join("model")),
-        "--out".into(),
-        path_str(&a.web_assets.join("smart")),
-        "--half".into(),
-    ])
+    crate::export::export(&nano.join("model"), &a.web_assets.join("smart"), true)
 }
