@@ -8,6 +8,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use stopgo_core::Scenario;
+use stopgo_core::data::SplitFiles;
 use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
 use stopgo_model::SmartConfig;
 use stopgo_model::backend::{Backend, device, devices};
@@ -551,45 +552,22 @@ fn load_split(files: &[PathBuf], what: &str, limit: Option<usize>) -> Result<Vec
     Ok(out)
 }
 
-/// Splits shard files by name: `val*` for validation, `train*` for training; `test*` shards
-/// are never read (they are the held-out split). Without any `train*` file, every file that
-/// is neither `val*` nor `test*` trains.
+/// The training and validation shards of `data` by the split rule ([`SplitFiles`]): `val*`
+/// validates, `train*` (or without any, every shard named for no split) trains, and `test*`
+/// shards are never read (they are the held-out split).
 pub fn split_files(data: &Path) -> Result<(Vec<PathBuf>, Vec<PathBuf>)> {
-    let files = stopgo_core::io::scenario_files(&[data.to_path_buf()])
+    let files = SplitFiles::in_dir(data)
         .with_context(|| format!("listing shards in {}", data.display()))?;
     if files.is_empty() {
         bail!("no scenario shards found in {}", data.display());
     }
-    let name = |f: &PathBuf| {
-        f.file_name()
-            .and_then(|n| n.to_str())
-            .unwrap_or_default()
-            .to_string()
-    };
-    let val: Vec<PathBuf> = files
-        .iter()
-        .filter(|f| name(f).starts_with("val"))
-        .cloned()
-        .collect();
-    let mut train: Vec<PathBuf> = files
-        .iter()
-        .filter(|f| name(f).starts_with("train"))
-        .cloned()
-        .collect();
-    if train.is_empty() {
-        train = files
-            .iter()
-            .filter(|f| !name(f).starts_with("val") && !name(f).starts_with("test"))
-            .cloned()
-            .collect();
-    }
-    if train.is_empty() {
+    if files.training().is_empty() {
         bail!(
             "no training shards in {} (names starting with `train`; `test*` shards are held out)",
             data.display()
         );
     }
-    Ok((train, val))
+    Ok((files.training().to_vec(), files.val))
 }
 
 fn tokenize_all(

@@ -7,7 +7,7 @@ use crate::data_synth::{Synth, synthesize};
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use stopgo_core::Scenario;
-use stopgo_core::data::Split;
+use stopgo_core::data::SplitFiles;
 use stopgo_core::io;
 use stopgo_core::rollout::{self};
 use stopgo_core::tokenizer::{MotionVocab, VocabConfig};
@@ -18,10 +18,7 @@ pub(crate) fn observed_test_files(data_dir: &Path) -> Result<Vec<PathBuf>> {
     if !dir.is_dir() {
         return Ok(vec![]);
     }
-    Ok(io::scenario_files(&[dir])?
-        .into_iter()
-        .filter(|f| Split::of_path(f) == Some(Split::Test))
-        .collect())
+    Ok(SplitFiles::in_dir(&dir)?.test)
 }
 
 /// Observed scenarios as a scorer sees them: evaluated objects (SDC, tracks to predict) that
@@ -137,30 +134,14 @@ pub(crate) fn sample_scenarios(
     Ok(kept.into_iter().map(|(_, s)| s).collect())
 }
 
-/// Files of each split.
-#[derive(Debug, Default)]
-pub struct SplitFiles {
-    pub train: Vec<PathBuf>,
-    pub val: Vec<PathBuf>,
-    pub test: Vec<PathBuf>,
-}
-
-/// Shards of `dir` by name prefix `train*`, `val*`, `test*`.
+/// The shards of `dir` by split ([`SplitFiles`]); the demo needs training and test shards.
 pub fn split_files(dir: &Path) -> Result<SplitFiles> {
-    let mut s = SplitFiles::default();
-    for f in io::scenario_files(&[dir.to_path_buf()])? {
-        match Split::of_path(&f) {
-            Some(Split::Train) => s.train.push(f),
-            Some(Split::Val) => s.val.push(f),
-            Some(Split::Test) => s.test.push(f),
-            None => {}
-        }
-    }
-    if s.train.is_empty() || s.test.is_empty() {
+    let s = SplitFiles::in_dir(dir)?;
+    if s.training().is_empty() || s.test.is_empty() {
         bail!(
             "{} needs train* and test* shards (found {} train, {} val, {} test)",
             dir.display(),
-            s.train.len(),
+            s.training().len(),
             s.val.len(),
             s.test.len()
         );
@@ -230,8 +211,8 @@ pub(crate) fn prepare_data(exp: &Experiment, dir: &Path) -> Result<()> {
         bail!("--data names no I-24 JSON or scenario TFRecord files");
     }
     std::fs::create_dir_all(dir)?;
-    let named = |split: Split| tfrecords.iter().any(|f| Split::of_path(f) == Some(split));
-    if named(Split::Train) && named(Split::Test) {
+    let named = SplitFiles::group(tfrecords.iter().cloned());
+    if !named.train.is_empty() && !named.test.is_empty() {
         for f in &tfrecords {
             let target = dir.join(f.file_name().context("file name")?);
             std::fs::copy(f, &target).with_context(|| format!("copying {}", f.display()))?;

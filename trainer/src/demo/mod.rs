@@ -203,7 +203,7 @@ pub fn run(a: Args) -> Result<()> {
         if let Some(r) = &real {
             cols.push(crate::data_compare::column("real I-24", &r.scenarios, lane));
         }
-        let train = read_limited(&splits.train, Some(400))?;
+        let train = read_limited(splits.training(), Some(400))?;
         cols.push(crate::data_compare::column(
             "train (as trained on)",
             &train,
@@ -233,7 +233,7 @@ pub fn run(a: Args) -> Result<()> {
             max_scenarios: Some(400),
             ..crate::calibrate::IdmFit::DEFAULT
         };
-        crate::calibrate::fit_idm(&splits.train, a.ngsim.as_deref(), &idm_params, &fit)
+        crate::calibrate::fit_idm(splits.training(), a.ngsim.as_deref(), &idm_params, &fit)
     })?;
 
     // 3. SMART, one model per loss
@@ -265,14 +265,14 @@ pub fn run(a: Args) -> Result<()> {
     let vocab_file = match run_vocab {
         Some(v) => v,
         None => stages.time("motion vocabulary", || {
-            build_vocab(&splits.train, plan.train_scenarios, &a.out)
+            build_vocab(splits.training(), plan.train_scenarios, &a.out)
         })?,
     };
     let ngram_file = a.out.join("ngram.json");
     let ngram = stages.time("token trigram", || {
         crate::vocab::fit_ngram(&crate::vocab::NgramArgs {
             vocab: vocab_file.clone(),
-            data: splits.train.clone(),
+            data: splits.training().to_vec(),
             val: splits.val.clone(),
             top_k: a.ngram_top_k,
             max_scenarios: plan.train_scenarios,

@@ -9,7 +9,8 @@ pub mod pipeline;
 pub mod stats;
 
 pub use pipeline::{
-    FilterSummary, PipelineConfig, Split, SplitConfig, build_scenarios, split_by_time, write_shards,
+    FilterSummary, PipelineConfig, Split, SplitConfig, SplitFiles, build_scenarios, split_by_time,
+    write_shards,
 };
 pub use stats::{DatasetStats, shifted_trajectory};
 

@@ -21,7 +21,8 @@ pub use config::{FilterSummary, PipelineConfig};
 pub use cut::{build_scenarios, build_scenarios_with};
 pub use shards::write_shards;
 pub use split::{
-    SPLIT_CYCLE_BLOCKS, Split, SplitConfig, SplitScenarios, build_split_scenarios, split_by_time,
+    SPLIT_CYCLE_BLOCKS, Split, SplitConfig, SplitFiles, SplitScenarios, build_split_scenarios,
+    split_by_time,
 };
 
 #[cfg(test)]

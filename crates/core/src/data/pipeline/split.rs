@@ -5,6 +5,7 @@ use crate::scenario::{STEP_SECONDS, Scenario, TrajectorySet};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::ops::Range;
+use std::path::{Path, PathBuf};
 
 /// Dataset split.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -33,7 +34,7 @@ impl Split {
     }
 
     /// [`Split::of_file_name`] of a path's file name.
-    pub fn of_path(path: &std::path::Path) -> Option<Split> {
+    pub fn of_path(path: &Path) -> Option<Split> {
         Split::of_file_name(path.file_name()?.to_str()?)
     }
 }
@@ -41,6 +42,58 @@ impl Split {
 impl fmt::Display for Split {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
+    }
+}
+
+/// Shard files grouped by the split their names give ([`Split::of_path`]): the one rule the
+/// demo, `stopgo train` and the sweep find their shards by.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SplitFiles {
+    pub train: Vec<PathBuf>,
+    pub val: Vec<PathBuf>,
+    pub test: Vec<PathBuf>,
+    /// Files named for no split.
+    pub unnamed: Vec<PathBuf>,
+}
+
+impl SplitFiles {
+    /// `files` by split, each group in the given order.
+    pub fn group(files: impl IntoIterator<Item = PathBuf>) -> Self {
+        let mut s = SplitFiles::default();
+        for f in files {
+            match Split::of_path(&f) {
+                Some(Split::Train) => s.train.push(f),
+                Some(Split::Val) => s.val.push(f),
+                Some(Split::Test) => s.test.push(f),
+                None => s.unnamed.push(f),
+            }
+        }
+        s
+    }
+
+    /// The scenario shards of `dir` ([`crate::io::scenario_files`], sorted by name), grouped.
+    pub fn in_dir(dir: &Path) -> crate::Result<Self> {
+        Ok(Self::group(crate::io::scenario_files(
+            &[dir.to_path_buf()],
+        )?))
+    }
+
+    /// The shards to train on: the `train*` ones, or where there are none, every shard named
+    /// for no split; never a `val*` or `test*` shard.
+    pub fn training(&self) -> &[PathBuf] {
+        if self.train.is_empty() {
+            &self.unnamed
+        } else {
+            &self.train
+        }
+    }
+
+    /// Whether no file was found at all.
+    pub fn is_empty(&self) -> bool {
+        self.train.is_empty()
+            && self.val.is_empty()
+            && self.test.is_empty()
+            && self.unnamed.is_empty()
     }
 }
 

@@ -357,3 +357,25 @@ fn shards_are_found_by_the_split_prefix_they_are_written_with() {
     }
     assert_eq!(Split::of_file_name("summary.json"), None);
 }
+
+#[test]
+fn test_shards_never_train() {
+    let names = |v: &[std::path::PathBuf]| -> Vec<String> {
+        v.iter().map(|p| p.display().to_string()).collect()
+    };
+    let files = [
+        "test.tfrecord",
+        "train-0.tfrecord",
+        "other.tfrecord",
+        "val.tfrecord",
+    ];
+    let s = SplitFiles::group(files.map(Into::into));
+    assert_eq!(names(s.training()), ["train-0.tfrecord"]);
+    assert_eq!(names(&s.val), ["val.tfrecord"]);
+    assert_eq!(names(&s.test), ["test.tfrecord"]);
+    // without train* shards the unnamed ones train, never val* or test*
+    let s = SplitFiles::group(["test.tfrecord", "other.tfrecord", "val.tfrecord"].map(Into::into));
+    assert_eq!(names(s.training()), ["other.tfrecord"]);
+    let s = SplitFiles::group(["test.tfrecord", "val.tfrecord"].map(Into::into));
+    assert!(s.training().is_empty() && !s.is_empty());
+}
