@@ -1,76 +1,129 @@
-//! IDM throughput: vehicle-steps per second on a 3-lane, 4 km straight freeway with 1,500
-//! vehicles at 0.1 s, single thread (SUMO does about 0.4 M/s on the same road). Lanes are
-//! straight polylines; vehicles are placed by lane projection and stepped by `LaneSim`.
-//! Vehicles leaving the 4 km end re-enter at the start, so the count stays 1,500.
+//! IDM throughput in vehicle-steps per second on a 3-lane, 4 km straight freeway with 1,500
+//! vehicles at 0.1 s (SUMO does about 0.4 M/s on the same road).
+//!
+//! * `policy_rollout_1thread`: what `stopgo rollout --policy idm` and the demo run, one
+//!   rollout of 80 steps of [`IdmPolicy`] through the rollout engine on one thread.
+//! * `policy_32_rollouts_all_threads`: 32 rollouts through [`rollout::run`], on every core.
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use glam::{DVec2, DVec3};
-use stopgo_core::map::LaneIndex;
-use stopgo_core::policy::IdmParams;
-use stopgo_core::policy::idm::{LaneSim, SimLane};
-use stopgo_core::scenario::{Lane, LaneType};
+use glam::{DVec3, Vec2, Vec3};
+use std::time::Duration;
+use stopgo_core::policy::{IdmParams, IdmPolicy};
+use stopgo_core::rollout::{self, RolloutConfig};
+use stopgo_core::scenario::{
+    Lane, LaneType, MapFeature, MapFeatureKind, ObjectState, ObjectType, Presence, Scenario, Track,
+};
 
 const LANES: usize = 3;
 const LENGTH: f64 = 4000.0;
 const VEHICLES: usize = 1500;
 const LANE_WIDTH: f64 = 3.7;
+const VEHICLE_LENGTH: f64 = 4.5;
+const STEPS: usize = 80;
+const ROLLOUTS: usize = 32;
 
-fn freeway() -> LaneSim {
-    let lanes: Vec<Lane> = (0..LANES)
-        .map(|k| {
-            let y = k as f64 * LANE_WIDTH;
-            // A vertex every 100 m, as a map builder would emit.
-            let pts = (0..=40)
-                .map(|i| DVec3::new(i as f64 * 100.0, y, 0.0))
-                .collect();
-            Lane::new(LaneType::Freeway, pts)
-        })
-        .collect();
-    let index = LaneIndex::from_lanes(lanes.iter().enumerate().map(|(i, l)| (i as i64, l)));
-    let mut sim_lanes: Vec<SimLane> = index
-        .lanes()
-        .iter()
-        .map(|g| SimLane::new(g.length(), true))
-        .collect();
-    let per_lane = VEHICLES / LANES;
-    let headway = LENGTH / per_lane as f64;
-    for v in 0..VEHICLES {
-        let (k, i) = (v % LANES, v / LANES);
-        // Slightly uneven spacing and speeds so the traffic is not trivially uniform.
-        let x = i as f64 * headway + (v % 7) as f64 * 0.3 + k as f64;
-        let p = index
-            .project(DVec2::new(x, k as f64 * LANE_WIDTH + 0.2), 2.0)
-            .expect("vehicle on a lane");
-        sim_lanes[p.lane].push(v as u32, p.s, 8.0 + (v % 5) as f64, 4.5, 30.0);
-    }
-    let params = IdmParams {
+fn params() -> IdmParams {
+    IdmParams {
         t: 1.2,
         s0: 2.0,
         a: 1.0,
         b: 1.5,
         ..IdmParams::default()
-    };
-    LaneSim::new(params, sim_lanes, 0.1).expect("valid freeway")
+    }
+}
+
+/// Lane centre lines with a vertex every 100 m, as a map builder would emit.
+fn lanes() -> Vec<Lane> {
+    (0..LANES)
+        .map(|k| {
+            let y = k as f64 * LANE_WIDTH;
+            let pts = (0..=40)
+                .map(|i| DVec3::new(i as f64 * 100.0, y, 0.0))
+                .collect();
+            Lane::new(LaneType::Freeway, pts)
+        })
+        .collect()
+}
+
+/// Vehicle `v`: lane, front-to-back position along it (m), speed (m/s). Slightly uneven
+/// spacing and speeds so the traffic is not trivially uniform.
+fn vehicle(v: usize) -> (usize, f64, f64) {
+    let per_lane = VEHICLES / LANES;
+    let headway = LENGTH / per_lane as f64;
+    let (k, i) = (v % LANES, v / LANES);
+    let x = i as f64 * headway + (v % 7) as f64 * 0.3 + k as f64;
+    (k, x, 8.0 + (v % 5) as f64)
+}
+
+/// The freeway as a scenario: lanes as map features, every vehicle driving at constant speed
+/// through the 1 s history (current step 10).
+fn freeway_scenario() -> Scenario {
+    let steps = 11;
+    let tracks = (0..VEHICLES)
+        .map(|v| {
+            let (k, x, speed) = vehicle(v);
+            Track {
+                id: v as i32,
+                object_type: ObjectType::Vehicle,
+                states: (0..steps)
+                    .map(|t| ObjectState {
+                        center: DVec3::new(
+                            x - speed * 0.1 * (steps - 1 - t) as f64,
+                            k as f64 * LANE_WIDTH + 0.2,
+                            0.8,
+                        ),
+                        size: Vec3::new(VEHICLE_LENGTH as f32, 1.9, 1.6),
+                        heading: 0.0,
+                        velocity: Vec2::new(speed as f32, 0.0),
+                        valid: true,
+                        present: Presence::ALL,
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
+    Scenario {
+        id: "freeway-3x4km".into(),
+        timestamps: (0..steps).map(|t| t as f64 * 0.1).collect(),
+        current_index: steps - 1,
+        tracks,
+        dynamic_map_states: vec![],
+        map_features: lanes()
+            .into_iter()
+            .enumerate()
+            .map(|(i, lane)| MapFeature {
+                id: i as i64,
+                kind: MapFeatureKind::Lane(lane),
+            })
+            .collect(),
+        sdc_track_index: Some(0),
+        objects_of_interest: vec![],
+        tracks_to_predict: vec![],
+        sensors: Default::default(),
+    }
 }
 
 fn idm(c: &mut Criterion) {
-    let mut sim = freeway();
-    assert_eq!(sim.vehicles(), VEHICLES);
-    // Let the initial state settle into traffic before measuring.
-    for _ in 0..600 {
-        sim.step();
-    }
+    let scenario = freeway_scenario();
+    let policy = IdmPolicy::new(params()).expect("valid parameters");
+    let agents = scenario.sim_agent_indices();
+    assert_eq!(agents.len(), VEHICLES);
     let mut g = c.benchmark_group("idm");
-    g.throughput(Throughput::Elements(VEHICLES as u64));
-    g.bench_function("freeway_3x4km_1500veh_step", |b| b.iter(|| sim.step()));
-    g.finish();
-    let mut ballistic = freeway();
-    ballistic.params.position_update = stopgo_core::policy::PositionUpdate::Ballistic;
-    ballistic.params.stepping = 0.025;
-    let mut g = c.benchmark_group("idm");
-    g.throughput(Throughput::Elements(VEHICLES as u64));
-    g.bench_function("freeway_3x4km_1500veh_step_ballistic_n4", |b| {
-        b.iter(|| ballistic.step())
+    g.sample_size(10).measurement_time(Duration::from_secs(10));
+
+    g.throughput(Throughput::Elements((VEHICLES * STEPS) as u64));
+    g.bench_function("policy_rollout_1thread", |b| {
+        b.iter(|| rollout::rollout_once(&policy, &scenario, &agents, 7, STEPS).unwrap())
     });
+    g.throughput(Throughput::Elements((VEHICLES * STEPS * ROLLOUTS) as u64));
+    let cfg = RolloutConfig {
+        rollouts: ROLLOUTS,
+        steps: STEPS,
+        seed: 7,
+    };
+    g.bench_function("policy_32_rollouts_all_threads", |b| {
+        b.iter(|| rollout::run(&policy, &scenario, &cfg).unwrap())
+    });
+
     g.finish();
 }
 

@@ -6,6 +6,7 @@
 //! does not own the generator: a share of drivers follow another law, and none of them
 //! re-plans every step.
 
+use crate::policy::idm::IdmLaw;
 use crate::rng::normal;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -252,19 +253,12 @@ impl Driver {
         ((target - v) / tau).clamp(-MAX_BRAKE, self.a)
     }
 
-    /// IDM+ acceleration.
+    /// IDM+ acceleration: the IDM law's two terms combined by `min` ([`IdmLaw`]), with the
+    /// gap floored at 0.1 m and braking bounded by −[`MAX_BRAKE`].
     pub fn idm_plus(&self, v: f64, gap: f64, vl: Option<f64>) -> f64 {
-        let free = 1.0 - (v / self.v0).powi(4);
-        let acc = match vl {
-            None => self.a * free,
-            Some(vl) => {
-                let s_star = self.s0
-                    + (v * self.t + v * (v - vl) / (2.0 * (self.a * self.b).sqrt())).max(0.0);
-                let inter = 1.0 - (s_star / gap.max(0.1)).powi(2);
-                self.a * free.min(inter)
-            }
-        };
-        acc.max(-MAX_BRAKE)
+        let law = IdmLaw::new(self.a, self.b, self.t, self.s0, 4.0);
+        let leader = vl.map(|vl| (gap.max(0.1), vl));
+        law.acceleration_plus(v, self.v0, leader).max(-MAX_BRAKE)
     }
 
     /// Krauss safe speed: the highest speed from which the driver can still stop behind a

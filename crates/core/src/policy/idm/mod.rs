@@ -1,11 +1,12 @@
-//! Intelligent Driver Model, stepped exactly as SUMO 1.28 does (data.md §4): internal
+//! Intelligent Driver Model, stepped exactly as SUMO 1.28 does (docs/idm.md): internal
 //! sub-steps with the leader's speed held, then the vMin/vMax clamps, then an Euler or
-//! ballistic position update. [`LaneSim`] steps whole lanes; [`IdmPolicy`] drives scenarios.
+//! ballistic position update. [`law`] is the acceleration law itself (also used by the data
+//! generator's IDM+ drivers); [`IdmPolicy`] drives scenarios.
 
-mod lane_sim;
+pub mod law;
 mod policy;
 
-pub use lane_sim::{LaneSim, SimLane};
+pub use law::IdmLaw;
 pub use policy::IdmPolicy;
 
 use crate::error::{Error, Result};
@@ -130,14 +131,9 @@ impl IdmParams {
         }
     }
 
-    #[inline]
-    fn pow_delta(&self, r: f64) -> f64 {
-        if self.delta == 4.0 {
-            let r2 = r * r;
-            r2 * r2
-        } else {
-            r.powf(self.delta)
-        }
+    /// The acceleration law these parameters define.
+    pub fn law(&self) -> IdmLaw {
+        IdmLaw::new(self.a, self.b, self.t, self.s0, self.delta)
     }
 
     /// Speed after one step of `dt` from speed `v` with desired speed `v0`.
@@ -146,27 +142,19 @@ impl IdmParams {
     pub fn next_speed(&self, v: f64, v0: f64, leader: Option<(f64, f64)>, dt: f64) -> f64 {
         let n = self.substeps(dt);
         let h = dt / n as f64;
+        let law = self.law();
         let mut w = v;
         match leader {
             Some((mut g, vl)) => {
-                let two_sqrt_ab = 2.0 * (self.a * self.b).sqrt();
                 for _ in 0..n {
-                    let s_star = self.s0 + (w * self.t + w * (w - vl) / two_sqrt_ab).max(0.0);
-                    let interaction = if g > 0.0 {
-                        let q = s_star / g;
-                        q * q
-                    } else {
-                        f64::INFINITY
-                    };
-                    let acc = self.a * (1.0 - self.pow_delta(w / v0) - interaction);
+                    let acc = law.acceleration(w, v0, Some((g, vl)));
                     w = (w + acc * h).max(0.0);
                     g -= ((w - vl) * h).max(0.0);
                 }
             }
             None => {
                 for _ in 0..n {
-                    let acc = self.a * (1.0 - self.pow_delta(w / v0));
-                    w = (w + acc * h).max(0.0);
+                    w = (w + law.acceleration(w, v0, None) * h).max(0.0);
                 }
             }
         }
