@@ -122,7 +122,7 @@ fn stop_and_go_file_has_mass_below_3_mps() {
     let stats = check_scenarios(&all);
     let scen_fraction = stats.fraction_below(3.0);
     println!("fraction below 3 m/s: tracks {track_fraction:.3}, scenarios {scen_fraction:.3}");
-    // data.md §3: 25 % of the raw samples are below 3 m/s.
+    // docs/data.md §3: 25 % of the raw samples are below 3 m/s.
     assert!((0.18..0.32).contains(&track_fraction), "{track_fraction}");
     assert!(scen_fraction > 0.15, "{scen_fraction}");
     assert!(

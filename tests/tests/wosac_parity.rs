@@ -1,5 +1,5 @@
 //! WOSAC metrics against the official package's numbers on the Waymo test scenario and
-//! submission (wosac_golden_*.{json,txt}, wosac.md §12.1): every field within 1e-4.
+//! submission (wosac_golden_*.{json,txt}, docs/wosac.md §12.1): every field within 1e-4.
 
 use stopgo_core::metrics::{self, MetricsConfig, ScenarioMetrics};
 use stopgo_tests::fixture;
@@ -67,7 +67,7 @@ fn challenge_2025_matches_official_numbers() {
     if let Some(txt) = golden_text("womd/wosac_golden_challenge_2025.txt") {
         assert_fields(&got, &as_refs(&txt), "2025 txt");
     }
-    // Bucketed view (wosac.md §12.1).
+    // Bucketed view (docs/wosac.md §12.1).
     let d = metrics::aggregate(std::slice::from_ref(&got), &MetricsConfig::challenge_2025());
     let b = &d.bucketed_metrics;
     for (name, g, w) in [
@@ -103,7 +103,7 @@ fn challenge_2024_matches_spec_reference_numbers() {
     };
     let config = MetricsConfig::challenge_2024();
     let got = metrics::score_scenario(&scenario, &rollouts, &config).expect("scores");
-    // wosac.md §12.1, column "2024 config (current code)".
+    // docs/wosac.md §12.1, column "2024 config (current code)".
     let want = [
         ("metametric", 0.22834922),
         ("average_displacement_error", 2.5052812),
@@ -215,7 +215,7 @@ fn intermediate_features_match_the_reference_dump() {
     let close = |got: f32, want: f32, what: &str| {
         assert!((got - want).abs() < 2e-4, "{what}: {got} vs {want}");
     };
-    // wosac.md §12.1 "Intermediate facts": object 1675 is evaluated object 0.
+    // docs/wosac.md §12.1 "Intermediate facts": object 1675 is evaluated object 0.
     for (k, w) in [5.25351, 5.10512, 5.09358, 5.24371, 5.12814, 4.93631]
         .iter()
         .enumerate()

@@ -13,11 +13,10 @@
 //!
 //! Nothing here depends on Burn, and the crate builds for `wasm32-unknown-unknown`.
 //!
-//! References: doc comments cite `wosac.md`, `smart.md` and `data.md` by section. These are the
-//! project's fact sheets (kept beside the repository in `../shared/specs/`, not in it): WOSAC's
-//! wire format, submission rules and metrics as the official `waymo-open-dataset` package
-//! computes them; SMART / CAT-K tokenization and training; the I-24 MOTION JSON, SUMO's IDM and
-//! the I24-MSD processing steps.
+//! References: doc comments cite the fact sheets in the repository's `docs/` by section:
+//! `docs/wosac.md` (WOSAC's wire format, submission rules and metrics as the official
+//! `waymo-open-dataset` package computes them), `docs/smart.md` (SMART / CAT-K tokenization and
+//! training), `docs/data.md` (I-24 MOTION JSON, I24-MSD processing) and `docs/idm.md` (SUMO's IDM).
 
 pub mod data;
 pub mod error;

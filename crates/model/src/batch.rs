@@ -223,7 +223,7 @@ impl SceneSample {
     }
 }
 
-/// Per-token features `[V, 8]`: the last-frame box contour of every token (smart.md §4.3).
+/// Per-token features `[V, 8]`: the last-frame box contour of every token (docs/smart.md §4.3).
 pub fn token_features(vocab: &MotionVocab, device: &Device) -> Tensor<2> {
     let mut f = Vec::with_capacity(vocab.len() * TOKEN_FEATURES);
     for c in vocab.end_contours() {

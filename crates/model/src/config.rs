@@ -1,5 +1,5 @@
 //! Model hyper-parameters. Three presets: `paper` (≈ 8 M parameters, 512 tokens), `tiny` and
-//! `nano` (≈ 1 M, for the browser). Field meanings follow SMART / CAT-K (see smart.md §4.7).
+//! `nano` (≈ 1 M, for the browser). Field meanings follow SMART / CAT-K (see docs/smart.md §4.7).
 
 use serde::{Deserialize, Serialize};
 
@@ -47,7 +47,7 @@ pub struct SmartConfig {
 impl SmartConfig {
     /// SMART-tiny's architecture (d 128, 8×16 heads, 3 map layers) with a 512-token head and
     /// one more agent block and map layer, giving 7,926,720 parameters: the "8 M, 512 tokens"
-    /// setting named for the I24-MSD paper (no source defines it exactly, smart.md §15).
+    /// setting named for the I24-MSD paper (no source defines it exactly, docs/smart.md §15).
     pub fn paper() -> Self {
         SmartConfig {
             name: "paper".into(),
@@ -73,7 +73,7 @@ impl SmartConfig {
     }
 
     /// The original SMART-tiny (CAT-K `smart.yaml`: 2048 tokens, 6 agent blocks, 3 map layers);
-    /// used to check the parameter count against the analytic 7,001,024 of smart.md §4.8.
+    /// used to check the parameter count against the analytic 7,001,024 of docs/smart.md §4.8.
     pub fn smart_tiny_7m() -> Self {
         SmartConfig {
             name: "smart-tiny-7m".into(),

@@ -1,4 +1,4 @@
-//! SMART in Burn: the next-token motion model of stopgo (smart.md), its noise-aware losses,
+//! SMART in Burn: the next-token motion model of stopgo (docs/smart.md), its noise-aware losses,
 //! batching of tokenized scenarios, training, rollout policy and export.
 //!
 //! One model type for every backend: the backend is chosen at run time through burn's

@@ -1,4 +1,4 @@
-//! Next-token losses (smart.md §5.1, §13), each masked: entries with mask 0 (invalid input or
+//! Next-token losses (docs/smart.md §5.1, §13), each masked: entries with mask 0 (invalid input or
 //! target step, agents without a loss) contribute nothing; the reduction is the sum over masked
 //! entries divided by their count.
 
@@ -21,8 +21,8 @@ pub enum Loss {
 }
 
 impl Loss {
-    /// The defaults named in issue 6: `ce`, `ls` (ε 0.1), `focal` (γ 2), `sce` (α 1, β 0.13,
-    /// η 0.0004).
+    /// A loss by its command-line name, with the project's defaults: `ce`, `ls` (ε 0.1), `focal`
+    /// (γ 2), `sce` (α 1, β 0.13, η 0.0004).
     pub fn parse(name: &str) -> Option<Self> {
         match name {
             "ce" => Some(Loss::Ce),

@@ -22,7 +22,7 @@ use stopgo_core::tokenizer::{STEPS_PER_TOKEN, TokenPose, tokenize_agents, tokeni
 /// How next tokens are drawn.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sampling {
-    /// Keep the `top_k` most likely tokens (smart.md §7: 5 by default; WOSAC runs used 48–64).
+    /// Keep the `top_k` most likely tokens (docs/smart.md §7: 5 by default; WOSAC runs used 48–64).
     pub top_k: usize,
     /// Softmax temperature (1 = the model's distribution).
     pub temperature: f32,

@@ -1,4 +1,4 @@
-//! Teacher-forced training (smart.md §5): AdamW, per-step cosine schedule, global gradient-norm
+//! Teacher-forced training (docs/smart.md §5): AdamW, per-step cosine schedule, global gradient-norm
 //! clipping, seeded everything, and checkpoints from which training resumes bit-identically.
 //!
 //! Determinism: the model is initialised eagerly after `device.seed(seed)`; the scene order of epoch e
@@ -24,7 +24,7 @@ use std::path::Path;
 use stopgo_core::io::manifest::{Manifest, read_checked};
 use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab};
 
-/// Optimisation settings (CAT-K BC pre-training defaults, smart.md §5.2).
+/// Optimisation settings (CAT-K BC pre-training defaults, docs/smart.md §5.2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
     pub loss: Loss,

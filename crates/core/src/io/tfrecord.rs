@@ -1,4 +1,4 @@
-//! The TFRecord container (wosac.md §1.5): per record a u64 little-endian payload length, the
+//! The TFRecord container (docs/wosac.md §1.5): per record a u64 little-endian payload length, the
 //! masked CRC32C of those 8 bytes, the payload, and the masked CRC32C of the payload.
 //!
 //! [`RecordReader`] streams records from any `Read` and checks both checksums; every framing

@@ -1,4 +1,4 @@
-//! Displacement errors (wosac.md §4.10, §7): ADE per rollout and evaluated object, and minADE
+//! Displacement errors (docs/wosac.md §4.10, §7): ADE per rollout and evaluated object, and minADE
 //! over whole joint rollouts. Not part of the meta-metric.
 
 use super::scene::SceneTensors;

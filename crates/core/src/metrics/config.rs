@@ -1,4 +1,4 @@
-//! Typed WOSAC metric configuration (`SimAgentMetricsConfig`, wosac.md §1.4, §6): built-in
+//! Typed WOSAC metric configuration (`SimAgentMetricsConfig`, docs/wosac.md §1.4, §6): built-in
 //! challenge configs, text-format loading and proto conversion.
 
 use crate::error::{Error, Result};
@@ -79,7 +79,7 @@ pub enum Feature {
     TrafficLightViolation,
 }
 
-/// Meta-metric bucket of a feature (wosac.md §5.6).
+/// Meta-metric bucket of a feature (docs/wosac.md §5.6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Bucket {
     Kinematic,

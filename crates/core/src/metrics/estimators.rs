@@ -1,4 +1,4 @@
-//! Likelihood estimators (wosac.md §5.2–5.4): how the simulated samples of a feature become a
+//! Likelihood estimators (docs/wosac.md §5.2–5.4): how the simulated samples of a feature become a
 //! probability for each logged value. All histogram arithmetic is float32 like the reference.
 
 use super::config::Estimator;

@@ -1,4 +1,4 @@
-//! WOSAC realism metrics at parity with the official implementation (wosac.md §2–§9).
+//! WOSAC realism metrics at parity with the official implementation (docs/wosac.md).
 //!
 //! Where things are:
 //! * [`config`] — `SimAgentMetricsConfig` as [`MetricsConfig`]: built-in 2025 / 2024 / freeway

@@ -1,4 +1,4 @@
-//! Float32 trajectory tensors that features are computed from (wosac.md §3): the logged scene
+//! Float32 trajectory tensors that features are computed from (docs/wosac.md §3): the logged scene
 //! and one simulated scene per joint rollout, over all steps of the scenario, with evaluated
 //! objects first (sorted by id) and the remaining sim agents after them.
 

@@ -4,7 +4,7 @@
 //!   are streamed as repeated field 1 and the metadata appended at the end (protobuf merges
 //!   fields in any order). A proto must stay below 2 GB, so past `shard_bytes` (1.5 GB by
 //!   default) the writer starts a new file and names them `NAME.binproto-00000-of-0000N`,
-//!   each with the metadata, the shard layout WOSAC's packaging expects (wosac.md §1.7).
+//!   each with the metadata, the shard layout WOSAC's packaging expects (docs/wosac.md §1.7).
 //! * `*.tfrecord` (or `.tfrecord.gz`): a TFRecord with one `ScenarioRollouts` per record, for
 //!   many scenarios and for our own evaluation; no metadata.
 //!

@@ -1,5 +1,5 @@
 //! WOSAC submissions as typed values: 32 joint scenes per scenario, one simulated trajectory
-//! per sim agent, 80 future steps each (wosac.md §1.3, §2). Values are float32 as on the wire.
+//! per sim agent, 80 future steps each (docs/wosac.md §1.3, §2). Values are float32 as on the wire.
 
 pub mod validate;
 

@@ -1,4 +1,4 @@
-//! Submission checks (wosac.md §2, the official `submission_specs` rules): every problem of a
+//! Submission checks (docs/wosac.md §2, the official `submission_specs` rules): every problem of a
 //! scenario's rollouts is listed, not just the first.
 
 use super::ScenarioRollouts;

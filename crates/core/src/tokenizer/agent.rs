@@ -1,4 +1,4 @@
-//! Agent tracks → motion tokens by closed-loop ("rolling") matching (smart.md §2.4), after the
+//! Agent tracks → motion tokens by closed-loop ("rolling") matching (docs/smart.md §2.4), after the
 //! preprocessing in [`super::prepare`], and tokens → 10 Hz poses.
 
 use super::prepare::{PreparedTrack, TokenizeOptions, prepare_track};

@@ -1,4 +1,4 @@
-//! Map polylines → 5 m map tokens (smart.md §3.1): pieces are broken at point gaps, cut by arc
+//! Map polylines → 5 m map tokens (docs/smart.md §3.1): pieces are broken at point gaps, cut by arc
 //! length into segments of `segment_length` plus one shorter tail segment, and each segment is
 //! stored as its start pose and its points in that pose's frame.
 

@@ -1,6 +1,6 @@
 //! Motion and map tokenization for SMART: the k-disks motion vocabulary ([`vocab`]), closed-loop
 //! ground-truth matching of agent tracks ([`agent`]), 5 m map segments ([`map`]) and the
-//! tokenize → detokenize reconstruction error ([`report`]). Facts: specs/smart.md §1–§3.
+//! tokenize → detokenize reconstruction error ([`report`]). Facts: docs/smart.md §1–§3.
 //!
 //! Frames: a [`TokenPose`] is in the scenario frame; a [`MotionToken`] stores poses in the frame
 //! of the pose it starts from (x forward, y left), so [`MotionVocab::apply`] composes a token
@@ -28,7 +28,7 @@ pub const STEPS_PER_TOKEN: usize = 5;
 /// Seconds covered by one motion token.
 pub const TOKEN_SECONDS: f32 = 0.5;
 
-/// Box used for contour matching of vehicles (smart.md §2.1): length, width in metres.
+/// Box used for contour matching of vehicles (docs/smart.md §2.1): length, width in metres.
 pub const VEHICLE_BOX: [f32; 2] = [4.8, 2.0];
 
 /// A 2-D pose: position in metres, heading in radians counter-clockwise from +x.
@@ -84,7 +84,7 @@ impl TokenPose {
     }
 }
 
-/// Sum of corner distances between two contours (smart.md §1).
+/// Sum of corner distances between two contours (docs/smart.md §1).
 pub fn contour_distance(a: &[[f32; 2]; 4], b: &[[f32; 2]; 4]) -> f32 {
     a.iter()
         .zip(b)

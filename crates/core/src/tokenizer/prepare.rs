@@ -1,4 +1,4 @@
-//! Track preprocessing before tokenization (smart.md §2.6): heading clean, short-gap filling,
+//! Track preprocessing before tokenization (docs/smart.md §2.6): heading clean, short-gap filling,
 //! backward extrapolation to a token boundary. Used by the agent tokenizer and by the
 //! vocabulary builder.
 
@@ -14,7 +14,7 @@ pub struct TokenizeOptions {
     /// the next observed pose. CAT-K fills every gap; noisy camera data argues for a bound.
     pub max_fill_gap: usize,
     /// Extend a track that starts off a token boundary back to that boundary at constant
-    /// velocity; a track first seen at the current step gets one history token (smart.md §2.6).
+    /// velocity; a track first seen at the current step gets one history token (docs/smart.md §2.6).
     pub extrapolate_back: bool,
     /// Heading jumps larger than this (rad) between consecutive observations are replaced by
     /// the previous heading (CAT-K: 1.5).

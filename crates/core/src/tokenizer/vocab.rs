@@ -1,4 +1,4 @@
-//! The motion vocabulary: k-disks clustering of 0.5 s vehicle motions (smart.md §2.2) and the
+//! The motion vocabulary: k-disks clustering of 0.5 s vehicle motions (docs/smart.md §2.2) and the
 //! contour matching criterion (§2.4).
 //!
 //! k-disks: the stationary motion is the first centre; every further centre is a uniformly random
@@ -62,7 +62,7 @@ pub struct VocabConfig {
     pub coverage: f32,
     /// Motions faster than this (m/s) are treated as tracking errors and not sampled.
     pub max_sample_speed: f32,
-    /// Matching box: length, width in metres (smart.md §2.1 vehicle box).
+    /// Matching box: length, width in metres (docs/smart.md §2.1 vehicle box).
     pub box_size: [f32; 2],
     /// Vehicles with fewer valid steps are not sampled (CAT-K: 30).
     pub min_valid_steps: usize,
@@ -302,7 +302,7 @@ impl MotionVocab {
     }
 
     /// The token whose end contour, started from `from`, is nearest (sum of corner distances)
-    /// to the contour of `target`'s last pose (smart.md §2.4; only the last frame is matched).
+    /// to the contour of `target`'s last pose (docs/smart.md §2.4; only the last frame is matched).
     pub fn nearest(&self, from: TokenPose, target: &[TokenPose; STEPS_PER_TOKEN]) -> usize {
         self.nearest_end(from, target[STEPS_PER_TOKEN - 1])
     }
@@ -356,7 +356,7 @@ impl MotionVocab {
     }
 
     /// Last-frame contours of all tokens in their start frame, `[V][corner][xy]` (what SMART
-    /// embeds as the token feature, smart.md §4.3).
+    /// embeds as the token feature, docs/smart.md §4.3).
     pub fn end_contours(&self) -> &[[[f32; 2]; 4]] {
         self.end_contours.get_or_init(|| {
             let [l, w] = self.config.box_size;

@@ -1,4 +1,4 @@
-//! Building blocks of SMART (smart.md §4.1): MLP layers, learnable Fourier embeddings and the
+//! Building blocks of SMART (docs/smart.md §4.1): MLP layers, learnable Fourier embeddings and the
 //! gated graph-attention layer, written for dense neighbour tensors `[N, K, ·]`.
 
 use burn::module::{Module, Param};

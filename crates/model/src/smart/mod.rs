@@ -1,4 +1,4 @@
-//! The SMART decoder (smart.md §4): map encoder, agent token/motion embedding, per block
+//! The SMART decoder (docs/smart.md §4): map encoder, agent token/motion embedding, per block
 //! temporal → map→agent → agent↔agent attention, next-token head.
 //!
 //! **Graph layout (why dense):** instead of SMART's radius edge lists with scatter-softmax, every
@@ -325,7 +325,7 @@ mod tests {
 
     #[test]
     fn smart_tiny_matches_the_analytic_7001024() {
-        // smart.md §4.8: SMART-tiny (d 128, V 2048, 3 token tables, 19 map category rows).
+        // docs/smart.md §4.8: SMART-tiny (d 128, V 2048, 3 token tables, 19 map category rows).
         assert_eq!(count(&SmartConfig::smart_tiny_7m()), 7_001_024);
     }
 
@@ -334,7 +334,7 @@ mod tests {
         let n = count(&SmartConfig::paper());
         println!("paper config: {n} parameters");
         assert!((7_500_000..=8_500_000).contains(&n), "{n}");
-        // 6,802,880 (V 512, smart.md §4.8) + one agent block 843,904 + one map layer 281,216,
+        // 6,802,880 (V 512, docs/smart.md §4.8) + one agent block 843,904 + one map layer 281,216,
         // with 9 map-kind rows instead of 19 (−1,280).
         assert_eq!(n, 7_926_720);
     }

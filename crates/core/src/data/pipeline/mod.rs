@@ -1,4 +1,4 @@
-//! The I24-MSD scenario pipeline (data.md §2): long 10 Hz trajectory sets → filtered
+//! The I24-MSD scenario pipeline (docs/data.md §2): long 10 Hz trajectory sets → filtered
 //! Waymo-format scenarios of 91 steps with up to 32 interacting vehicles, split by time into
 //! train / val / test and written as TFRecord shards.
 //!

@@ -335,7 +335,7 @@ mod tests {
             },
         )
         .expect("waves are measurable");
-        // data.md §3: stop-and-go waves travel upstream at about 15–20 km/h.
+        // docs/data.md §3: stop-and-go waves travel upstream at about 15–20 km/h.
         assert!((-20.5..=-14.5).contains(&w.kmh), "wave speed {w:?}");
         assert!(w.pairs >= 10, "{w:?}");
     }

@@ -1,4 +1,4 @@
-//! I-24 MOTION trajectory JSON (data.md §1) → 10 Hz [`TrajectorySet`]s, one per direction.
+//! I-24 MOTION trajectory JSON (docs/data.md §1) → 10 Hz [`TrajectorySet`]s, one per direction.
 //!
 //! The file is streamed: one trajectory is parsed, checked, converted (feet → metres, back
 //! centre → box centre) and resampled onto the absolute 10 Hz grid (`k / 10` epoch seconds)

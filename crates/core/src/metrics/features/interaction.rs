@@ -1,4 +1,4 @@
-//! Interaction features (wosac.md §4.5–4.7): signed distance to the nearest object (rounded
+//! Interaction features (docs/wosac.md §4.5–4.7): signed distance to the nearest object (rounded
 //! rectangles), collision indication, and time to collision with the vehicle in front.
 
 use super::kinematic::planar_speed;

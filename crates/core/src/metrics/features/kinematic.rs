@@ -1,4 +1,4 @@
-//! Kinematic features (wosac.md §4.1–4.4): linear speed and acceleration, angular speed and
+//! Kinematic features (docs/wosac.md §4.1–4.4): linear speed and acceleration, angular speed and
 //! acceleration, by central differences over the whole trajectory, plus their validity masks.
 
 use crate::geometry::wrap_angle;

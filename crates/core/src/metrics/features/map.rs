@@ -1,4 +1,4 @@
-//! Map features (wosac.md §4.8): signed distance from each evaluated box to the road edge
+//! Map features (docs/wosac.md §4.8): signed distance from each evaluated box to the road edge
 //! (positive = off-road) and the off-road indication.
 
 use super::grid::Grid;

@@ -1,4 +1,4 @@
-//! Red-light violation (wosac.md §4.9): a vehicle crossing the stop line of its current
+//! Red-light violation (docs/wosac.md §4.9): a vehicle crossing the stop line of its current
 //! surface-street lane while that lane's signal is STOP or ARROW_STOP.
 //!
 //! The reference's nearest-segment rule is reproduced on purpose: the "distance" is
