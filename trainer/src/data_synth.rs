@@ -108,7 +108,7 @@ pub fn synthesize(job: &Synth) -> Result<()> {
     if !(job.hours.is_finite() && job.hours > 0.0 && job.hours <= 1000.0) {
         anyhow::bail!("--hours must be between 0 and 1000, got {}", job.hours);
     }
-    let mut cfg = DatasetConfig::i24(job.seed, job.hours, job.noise.clone());
+    let mut cfg = DatasetConfig::i24(job.seed, job.hours, job.noise);
     cfg.per_shard = job.per_shard.max(1);
     cfg.pipeline.max_agents = job.max_agents.max(1);
     let bar = progress::items(1000, "simulating");
