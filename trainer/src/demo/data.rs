@@ -2,11 +2,12 @@
 //! the observed and real test targets, the run's vocabulary.
 
 use super::*;
-use crate::run_words;
+use crate::data::{Import, import_i24};
+use crate::data_synth::{Synth, synthesize};
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use stopgo_core::Scenario;
-use stopgo_core::data::Split;
+use stopgo_core::data::SplitFiles;
 use stopgo_core::io;
 use stopgo_core::rollout::{self};
 use stopgo_core::tokenizer::{MotionVocab, VocabConfig};
@@ -17,10 +18,7 @@ pub(crate) fn observed_test_files(data_dir: &Path) -> Result<Vec<PathBuf>> {
     if !dir.is_dir() {
         return Ok(vec![]);
     }
-    Ok(io::scenario_files(&[dir])?
-        .into_iter()
-        .filter(|f| Split::of_path(f) == Some(Split::Test))
-        .collect())
+    Ok(SplitFiles::in_dir(&dir)?.test)
 }
 
 /// Observed scenarios as a scorer sees them: evaluated objects (SDC, tracks to predict) that
@@ -85,10 +83,10 @@ pub(crate) fn prepare_real_test(a: &Args, out: &Path) -> Result<Vec<PathBuf>> {
         if dir.exists() {
             std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
         }
-        let mut words = vec!["data".to_string(), "import-i24".into()];
-        words.extend(json.iter().map(|p| path_str(p)));
-        words.extend(["--out".into(), path_str(&dir)]);
-        run_words(&words)?;
+        import_i24(&Import::new(
+            json.into_iter().cloned().collect(),
+            dir.clone(),
+        ))?;
         files.extend(io::scenario_files(&[dir])?);
     }
     Ok(files)
@@ -136,30 +134,14 @@ pub(crate) fn sample_scenarios(
     Ok(kept.into_iter().map(|(_, s)| s).collect())
 }
 
-/// Files of each split.
-#[derive(Debug, Default)]
-pub struct SplitFiles {
-    pub train: Vec<PathBuf>,
-    pub val: Vec<PathBuf>,
-    pub test: Vec<PathBuf>,
-}
-
-/// Shards of `dir` by name prefix `train*`, `val*`, `test*`.
+/// The shards of `dir` by split ([`SplitFiles`]); the demo needs training and test shards.
 pub fn split_files(dir: &Path) -> Result<SplitFiles> {
-    let mut s = SplitFiles::default();
-    for f in io::scenario_files(&[dir.to_path_buf()])? {
-        match Split::of_path(&f) {
-            Some(Split::Train) => s.train.push(f),
-            Some(Split::Val) => s.val.push(f),
-            Some(Split::Test) => s.test.push(f),
-            None => {}
-        }
-    }
-    if s.train.is_empty() || s.test.is_empty() {
+    let s = SplitFiles::in_dir(dir)?;
+    if s.training().is_empty() || s.test.is_empty() {
         bail!(
             "{} needs train* and test* shards (found {} train, {} val, {} test)",
             dir.display(),
-            s.train.len(),
+            s.training().len(),
             s.val.len(),
             s.test.len()
         );
@@ -185,19 +167,10 @@ pub(crate) fn read_limited(files: &[PathBuf], limit: Option<usize>) -> Result<Ve
 pub(crate) fn prepare_data(exp: &Experiment, dir: &Path) -> Result<()> {
     let plan = &exp.plan;
     if exp.data.is_empty() {
-        return run_words(&[
-            "data".to_string(),
-            "synth".into(),
-            "--out".into(),
-            path_str(dir),
-            "--hours".into(),
-            format!("{}", plan.synth_hours),
-            "--seed".into(),
-            exp.seed.to_string(),
-            "--noise".into(),
-            exp.noise.clone(),
-            "--quiet".into(),
-        ]);
+        let noise = stopgo_core::noise::NoiseConfig::preset(&exp.noise)?;
+        let mut synth = Synth::new(dir.to_path_buf(), plan.synth_hours, exp.seed, noise);
+        synth.quiet = true;
+        return synthesize(&synth);
     }
     let mut json = Vec::new();
     let mut tfrecords = Vec::new();
@@ -229,18 +202,17 @@ pub(crate) fn prepare_data(exp: &Experiment, dir: &Path) -> Result<()> {
         // I-24 MOTION JSON: import into scenario shards next to `dir`, then split those like
         // user TFRecords (one recording gives one shard, so 80/10/10 in time order).
         let staging = dir.with_extension("imported");
-        let mut words = vec!["data".to_string(), "import-i24".into()];
-        words.extend(json.iter().map(|p| path_str(p)));
-        words.extend(["--out".into(), path_str(&staging), "--overwrite".into()]);
-        run_words(&words)?;
+        let mut import = Import::new(json, staging.clone());
+        import.overwrite = true;
+        import_i24(&import)?;
         tfrecords.extend(io::scenario_files(std::slice::from_ref(&staging))?);
     }
     if tfrecords.is_empty() {
         bail!("--data names no I-24 JSON or scenario TFRecord files");
     }
     std::fs::create_dir_all(dir)?;
-    let named = |split: Split| tfrecords.iter().any(|f| Split::of_path(f) == Some(split));
-    if named(Split::Train) && named(Split::Test) {
+    let named = SplitFiles::group(tfrecords.iter().cloned());
+    if !named.train.is_empty() && !named.test.is_empty() {
         for f in &tfrecords {
             let target = dir.join(f.file_name().context("file name")?);
             std::fs::copy(f, &target).with_context(|| format!("copying {}", f.display()))?;

@@ -5,8 +5,8 @@
 //! vocabulary and the trigram) on a seeded sample of the clean test split, on its noisy
 //! observation (`data/observed/`, when present) and on real I-24 data (`--real-test`) → WOSAC
 //! scores with bootstrap intervals → Table 2 (markdown, JSON, PNG) and a report → web assets
-//! (exported `nano` model, sample scenarios, IDM parameters). Each stage runs the same code as
-//! its own subcommand, in process.
+//! (exported `nano` model, sample scenarios, IDM parameters). Each stage calls the function its
+//! own subcommand runs, with typed arguments.
 
 mod data;
 mod evaluate;
@@ -19,7 +19,6 @@ pub(crate) use report::*;
 pub(crate) use web_assets::*;
 
 use crate::experiment::{Experiment, Plan, parse_loss, smart_label, trained_already};
-use crate::run_words;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -122,10 +121,6 @@ impl Stages {
     }
 }
 
-pub(crate) fn path_str(p: &Path) -> String {
-    p.display().to_string()
-}
-
 pub fn run(a: Args) -> Result<()> {
     let exp = a.experiment()?;
     let plan = exp.plan.clone();
@@ -217,7 +212,7 @@ pub fn run(a: Args) -> Result<()> {
         if let Some(r) = &real {
             cols.push(crate::data_compare::column("real I-24", &r.scenarios, lane));
         }
-        let train = read_limited(&splits.train, Some(400))?;
+        let train = read_limited(splits.training(), Some(400))?;
         cols.push(crate::data_compare::column(
             "train (as trained on)",
             &train,
@@ -243,18 +238,11 @@ pub fn run(a: Args) -> Result<()> {
     // 2. IDM calibration on the training split
     let idm_params = a.out.join("idm_params.json");
     stages.time("calibrate IDM", || {
-        let mut words = vec!["calibrate".to_string(), "idm".into()];
-        words.extend(splits.train.iter().map(|p| path_str(p)));
-        words.extend([
-            "--out".into(),
-            path_str(&idm_params),
-            "--max-scenarios".into(),
-            "400".into(),
-        ]);
-        if let Some(ngsim) = &a.ngsim {
-            words.extend(["--ngsim".into(), path_str(ngsim)]);
-        }
-        run_words(&words)
+        let fit = crate::calibrate::IdmFit {
+            max_scenarios: Some(400),
+            ..crate::calibrate::IdmFit::DEFAULT
+        };
+        crate::calibrate::fit_idm(splits.training(), a.ngsim.as_deref(), &idm_params, &fit)
     })?;
 
     // 3. SMART, one model per loss
@@ -298,14 +286,14 @@ pub fn run(a: Args) -> Result<()> {
     let vocab_file = match run_vocab {
         Some(v) => v,
         None => stages.time("motion vocabulary", || {
-            build_vocab(&splits.train, plan.train_scenarios, &a.out)
+            build_vocab(splits.training(), plan.train_scenarios, &a.out)
         })?,
     };
     let ngram_file = a.out.join("ngram.json");
     let ngram = stages.time("token trigram", || {
         crate::vocab::fit_ngram(&crate::vocab::NgramArgs {
             vocab: vocab_file.clone(),
-            data: splits.train.clone(),
+            data: splits.training().to_vec(),
             val: splits.val.clone(),
             top_k: a.ngram_top_k,
             max_scenarios: plan.train_scenarios,

@@ -9,13 +9,10 @@ pub mod pipeline;
 pub mod stats;
 
 pub use pipeline::{
-    FilterSummary, PipelineConfig, Split, SplitConfig, build_scenarios, split_by_time, write_shards,
+    FilterSummary, PipelineConfig, Split, SplitConfig, SplitFiles, build_scenarios, split_by_time,
+    write_shards,
 };
 pub use stats::{DatasetStats, shifted_trajectory};
-
-/// Moved to [`crate::scenario`]; re-exported here for the old path (to be removed once callers
-/// import from `scenario`).
-pub use crate::scenario::{RawTrack, TrajectorySet};
 
 pub mod synth;
 pub mod waves;

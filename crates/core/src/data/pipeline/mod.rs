@@ -1,4 +1,4 @@
-//! The I24-MSD scenario pipeline (data.md §2): long 10 Hz trajectory sets → filtered
+//! The I24-MSD scenario pipeline (docs/data.md §2): long 10 Hz trajectory sets → filtered
 //! Waymo-format scenarios of 91 steps with up to 32 interacting vehicles, split by time into
 //! train / val / test and written as TFRecord shards.
 //!
@@ -21,7 +21,8 @@ pub use config::{FilterSummary, PipelineConfig};
 pub use cut::{build_scenarios, build_scenarios_with};
 pub use shards::write_shards;
 pub use split::{
-    SPLIT_CYCLE_BLOCKS, Split, SplitConfig, SplitScenarios, build_split_scenarios, split_by_time,
+    SPLIT_CYCLE_BLOCKS, Split, SplitConfig, SplitFiles, SplitScenarios, build_split_scenarios,
+    split_by_time,
 };
 
 #[cfg(test)]
