@@ -451,6 +451,55 @@ mod tests {
         );
     }
 
+    /// The stop-and-go wave as users run it (the IDM policy through rollout steps): a
+    /// platoon of five at 20 m/s, 30 m apart in one lane; the leader brakes hard and each
+    /// follower slows later than the one ahead of it, the drop travelling upstream.
+    #[test]
+    fn a_brake_travels_upstream_through_a_platoon() {
+        use crate::policy::whatif::{Braking, HardBrake};
+        let mut sc = with_lanes(straight_scenario(&[(20.0, true); 5]));
+        for (i, track) in sc.tracks.iter_mut().enumerate() {
+            for s in &mut track.states {
+                (s.center.x, s.center.y) = (s.center.x + 100.0 - 30.0 * i as f64, 0.0);
+            }
+        }
+        let policy = Braking {
+            inner: IdmPolicy::new(IdmParams::default()).unwrap(),
+            brake: HardBrake {
+                object_id: 100,
+                from_step: 20,
+                decel: 6.0,
+                hold_steps: 0,
+            },
+        };
+        let agents = sc.sim_agent_indices();
+        let mut trace = SimTrace::from_history(&sc, &agents);
+        let mut c = policy.begin(&sc, &agents, 7).unwrap();
+        for _ in 0..80 {
+            let next = c.step(&trace);
+            trace.push(&next);
+        }
+        let v = |a: usize, t: usize| {
+            (trace.poses[a][t].position.x - trace.poses[a][t - 1].position.x) / 0.1
+        };
+        // first step each vehicle is below 15 m/s (the lane starts at x = -50 m)
+        let slowed: Vec<usize> = (0..5)
+            .map(|a| (11..=90).find(|&t| v(a, t) < 15.0).unwrap_or(usize::MAX))
+            .collect();
+        assert!(
+            slowed[4] <= 90,
+            "the last follower slows within 8 s: {slowed:?}"
+        );
+        assert!(
+            slowed.windows(2).all(|w| w[0] < w[1]),
+            "each follower slows after the one ahead: {slowed:?}"
+        );
+        for a in 1..5 {
+            let gap = trace.poses[a - 1][90].position.x - trace.poses[a][90].position.x;
+            assert!(gap > 4.5, "follower {a} collided: gap {gap}");
+        }
+    }
+
     #[test]
     fn off_lane_agents_keep_constant_velocity() {
         let mut sc = with_lanes(straight_scenario(&[(3.0, true)]));
