@@ -6,17 +6,27 @@
 //! The samplers are hand-written on purpose: `rand_distr`'s `StandardNormal`, `Exp` and
 //! `Poisson` use other algorithms (ziggurat, PTRS) and would change every sampled number, so
 //! every synthetic and noised dataset for a given seed (and the demo's tables with it).
-//! `crates/model/src/train.rs` still has its own SplitMix64 copy (to be moved onto [`mix64`]).
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-/// SplitMix64 finaliser: a bijective 64-bit mix.
-pub fn mix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(GOLDEN);
+/// SplitMix64 output for state `z`: the state advanced by one golden-ratio step, then
+/// [`finalise`]d. A bijective 64-bit mix.
+pub fn mix64(z: u64) -> u64 {
+    finalise(z.wrapping_add(GOLDEN))
+}
+
+/// SplitMix64's output function (Stafford's mix 13) without the state step.
+pub fn finalise(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
+}
+
+/// Seed of sub-stream `key` of `seed` (the trainer's per-epoch and per-step seeds):
+/// `finalise(seed ^ key · golden)`.
+pub fn sub_seed(seed: u64, key: u64) -> u64 {
+    finalise(seed ^ key.wrapping_mul(GOLDEN))
 }
 
 /// FNV-1a over bytes (stable across platforms and releases, unlike `DefaultHasher`).
@@ -106,6 +116,22 @@ mod tests {
         for base in [0, 1, 42, u64::MAX] {
             for index in [0, 1, 3, 999, u64::MAX - 1] {
                 assert_eq!(nth_seed(base, index), splitmix(base, index));
+            }
+        }
+    }
+
+    #[test]
+    fn sub_seed_is_the_trainers_formula() {
+        // The formula the trainer used before it moved here, written out.
+        let trainer = |seed: u64, a: u64| {
+            let mut z = seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        };
+        for seed in [0, 7, 7 ^ 0x5EED, u64::MAX] {
+            for key in [0, 1, 64, 12_345] {
+                assert_eq!(sub_seed(seed, key), trainer(seed, key));
             }
         }
     }

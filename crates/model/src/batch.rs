@@ -3,7 +3,7 @@
 //! several into one teacher-forced forward with targets and loss mask.
 
 use crate::config::{AGENT_TYPES, MAP_SHAPE_POINTS, SmartConfig};
-use crate::graph::{Pose2, PoseGrid, SlotBuilder, relative};
+use crate::neighbour_slots::{Pose2, PoseGrid, SlotBuilder, relative};
 use crate::smart::{AgentInput, MapInput, TOKEN_FEATURES};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::Rng;

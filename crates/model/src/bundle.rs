@@ -209,14 +209,14 @@ impl Bundle {
     }
 }
 
-/// A model from an f16 pack ([`crate::precision::pack_f16`]).
+/// A model from an f16 pack ([`crate::f16_file::pack_f16`]).
 pub fn load_model_f16(
     cfg: &SmartConfig,
     bytes: &[u8],
     device: &Device,
     at: &Path,
 ) -> Result<Smart, BundleError> {
-    crate::precision::unpack_f16(Smart::new(cfg, device), bytes, device).map_err(|reason| {
+    crate::f16_file::unpack_f16(Smart::new(cfg, device), bytes, device).map_err(|reason| {
         BundleError::Format {
             path: at.display().to_string(),
             reason,
@@ -228,7 +228,7 @@ pub fn load_model_f16(
 pub fn model_bytes(model: &Smart, half: bool, at: &Path) -> Result<Vec<u8>, BundleError> {
     let m = model.valid();
     if half {
-        return Ok(crate::precision::pack_f16(&m));
+        return Ok(crate::f16_file::pack_f16(&m));
     }
     let bytes = m
         .into_record()

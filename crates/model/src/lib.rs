@@ -6,8 +6,8 @@
 
 pub mod backend;
 pub mod config;
-pub mod graph;
 pub mod loss;
+pub mod neighbour_slots;
 pub mod smart;
 
 pub use burn;
@@ -16,9 +16,9 @@ pub use smart::Smart;
 pub mod batch;
 pub mod bench;
 pub mod bundle;
+pub mod f16_file;
 pub mod flops;
 pub mod policy;
-pub mod precision;
 pub mod testdata;
 #[cfg(feature = "train")]
 pub mod train;

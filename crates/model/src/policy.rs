@@ -6,7 +6,7 @@ use crate::batch::{
     MapCpu, NodeCpu, SceneSample, agent_input, motion_feature, token_features, token_row,
 };
 use crate::bundle::Bundle;
-use crate::graph::{Pose2, SlotBuilder, relative};
+use crate::neighbour_slots::{Pose2, SlotBuilder, relative};
 use crate::smart::StepCache;
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};

@@ -22,6 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use stopgo_core::io::manifest::{Manifest, read_checked};
+use stopgo_core::rng::sub_seed;
 use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab};
 
 /// Optimisation settings (CAT-K BC pre-training defaults, smart.md §5.2).
@@ -168,14 +169,6 @@ fn shards<'a>(scenes: &[&'a SceneSample], n: usize) -> Vec<Vec<&'a SceneSample>>
     out
 }
 
-fn mix(seed: u64, a: u64) -> u64 {
-    // splitmix64 of (seed, a): independent streams per epoch / step.
-    let mut z = seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 struct SquaredNorm<'a> {
     grads: &'a GradientsParams,
     sum: Option<Tensor<1>>,
@@ -306,7 +299,10 @@ impl Trainer {
         let epoch = step / spe;
         let within = (step % spe) as usize;
         let mut order: Vec<usize> = (0..n_train).collect();
-        order.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(self.cfg.seed, epoch)));
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(sub_seed(
+            self.cfg.seed,
+            epoch,
+        )));
         let bs = self.cfg.batch_size.max(1);
         order.into_iter().skip(within * bs).take(bs).collect()
     }
@@ -325,7 +321,7 @@ impl Trainer {
         let step = self.state.step;
         let idx = self.batch_indices(step, train.len());
         let scenes: Vec<&SceneSample> = idx.iter().map(|&i| &train[i]).collect();
-        let step_seed = mix(self.cfg.seed ^ 0x5EED, step);
+        let step_seed = sub_seed(self.cfg.seed ^ 0x5EED, step);
         let _rng = crate::backend::backend_rng_lock();
         self.device.seed(step_seed);
         let mut rng = ChaCha8Rng::seed_from_u64(step_seed);
@@ -374,7 +370,8 @@ impl Trainer {
     /// RNG seeded per step.
     pub fn gradients(&self, shards: &[Batch]) -> (GradientsParams, StepStats) {
         let total: usize = shards.iter().map(|b| b.targets_counted).sum();
-        let seed = |i: usize| mix(self.cfg.seed ^ 0xD809_0D7A, self.state.step * 64 + i as u64);
+        let seed =
+            |i: usize| sub_seed(self.cfg.seed ^ 0xD809_0D7A, self.state.step * 64 + i as u64);
         if shards.len() == 1 {
             // one shard: dropout from the backend RNG seeded for this step, as before threads
             return self.shard_gradients(&shards[0], 1.0, false);

@@ -5,7 +5,7 @@
 //! destination node gets a fixed number of source *slots* with a 0/1 mask: the temporal graph is
 //! banded (the `time_span` previous token steps of the same agent), map→agent and agent↔agent
 //! keep the nearest-K sources inside the radius (neighbour lists are built on the CPU in
-//! [`crate::graph`]). That turns every attention into plain batched element-wise products and a
+//! [`crate::neighbour_slots`]). That turns every attention into plain batched element-wise products and a
 //! softmax over the slot axis, which Burn's CPU backends run far faster than gathers + scatter
 //! sums over ragged edge lists, costs the same FLOPs per real edge, and makes the temporal
 //! key/value cache of rollouts a simple stack of the last `time_span` steps. Radii and caps are in
