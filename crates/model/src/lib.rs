@@ -14,11 +14,13 @@ pub use burn;
 pub use config::SmartConfig;
 pub use smart::Smart;
 pub mod batch;
+#[cfg(any(test, feature = "testing"))]
 pub mod bench;
 pub mod bundle;
 pub mod f16_file;
 pub mod flops;
 pub mod policy;
+#[cfg(any(test, feature = "testing"))]
 pub mod testdata;
 #[cfg(feature = "train")]
 pub mod train;

@@ -20,8 +20,10 @@
 pub mod ade;
 pub mod bootstrap;
 pub mod config;
+#[cfg(any(test, feature = "testing"))]
 pub mod fixture;
 /// Old name of [`fixture`] (web/tests/metrics.rs imports it; to be removed).
+#[cfg(any(test, feature = "testing"))]
 pub use fixture as demo;
 pub mod estimators;
 pub mod features;

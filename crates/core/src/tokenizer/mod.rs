@@ -10,6 +10,7 @@ pub mod agent;
 pub mod map;
 pub mod prepare;
 pub mod report;
+#[cfg(any(test, feature = "testing"))]
 pub mod synthetic;
 pub mod vocab;
 
