@@ -3,7 +3,7 @@
 
 use stopgo_core::io;
 use stopgo_core::tokenizer::{
-    MapTokenConfig, MapTokenKind, MotionVocab, STEPS_PER_TOKEN, TokenPose, VocabConfig, detokenize,
+    MapTokenConfig, MapTokenKind, MotionVocab, PlanePose, STEPS_PER_TOKEN, VocabConfig, detokenize,
     reconstruction_error, tokenize_agents, tokenize_map, vehicle_agents,
 };
 use stopgo_tests::fixture;
@@ -53,7 +53,7 @@ fn womd_fixture_tokenizes_and_detokenizes() {
         let track = &sc.tracks[a.track_indices[i]];
         for (j, p) in poses.iter().enumerate() {
             if let Some(s) = track.valid_state(11 + j) {
-                let truth = TokenPose::new(s.center.x as f32, s.center.y as f32, s.heading);
+                let truth = PlanePose::new(s.center.x as f32, s.center.y as f32, s.heading);
                 assert!(
                     p.distance(truth) < 1.0,
                     "agent {i} step {}: {p:?} vs {truth:?}",

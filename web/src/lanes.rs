@@ -128,7 +128,7 @@ impl Lanes {
             .map(|t| {
                 t.poses
                     .iter()
-                    .map(|p| p.and_then(|(c, _)| self.locate(c)))
+                    .map(|p| p.and_then(|p| self.locate(p.xy())))
                     .collect()
             })
             .collect()

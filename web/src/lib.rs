@@ -258,7 +258,7 @@ impl Explorer {
         if let Some(s) = self.scenarios.get(i) {
             self.selected = i;
             let log = Scene::from_log(s);
-            let lanes = Lanes::new(s, log.travel_axis());
+            let lanes = Lanes::new(s, stopgo_core::geometry::logged_travel_axis(s));
             self.log_assign = lanes.assign(&log);
             self.step = s.current_index as f64;
             let counts = lanes::counts(&self.log_assign, lanes.chains.len(), s.current_index);
@@ -327,8 +327,8 @@ impl Explorer {
             .iter()
             .find(|tr| tr.id == id)
             .and_then(|tr| tr.poses.get(t).copied().flatten())
-            .map(|(p, _)| {
-                let s = pane.to_screen(p);
+            .map(|p| {
+                let s = pane.to_screen(p.xy());
                 vec![s.x, s.y]
             })
             .unwrap_or_default()
@@ -433,14 +433,14 @@ impl Explorer {
             None => vehicles_view(scene, self.step, w, hm),
         };
         let t = self.step.floor() as usize;
-        if let Some(Some((p, _))) = self.follow.and_then(|id| {
+        if let Some(Some(p)) = self.follow.and_then(|id| {
             scene
                 .tracks
                 .iter()
                 .find(|tr| tr.id == id)
                 .and_then(|tr| tr.poses.get(t).copied())
         }) {
-            view.center = p;
+            view.center = p.xy();
         }
         let highlight = self.follow.or(self.vehicle);
         let split = self.panes(&view).len() > 1;
@@ -485,8 +485,8 @@ impl Explorer {
                 .tracks
                 .iter()
                 .position(|tr| {
-                    tr.poses.get(t).copied().flatten().is_some_and(|(c, h)| {
-                        let d = p - c;
+                    tr.poses.get(t).copied().flatten().is_some_and(|q| {
+                        let (d, h) = (p - q.xy(), q.heading);
                         let along = d.dot(DVec2::from_angle(h));
                         let across = d.perp_dot(DVec2::from_angle(h));
                         along.abs() <= tr.size[0] / 2.0 + slack
@@ -889,7 +889,7 @@ fn vehicles_view(scene: &Scene, step: f64, w: f64, h: f64) -> View {
     let pts: Vec<DVec2> = scene
         .tracks
         .iter()
-        .filter_map(|tr| tr.poses.get(t).copied().flatten().map(|p| p.0))
+        .filter_map(|tr| tr.poses.get(t).copied().flatten().map(|p| p.xy()))
         .collect();
     let Some((lo, hi)) = pts.iter().fold(None, |acc: Option<(DVec2, DVec2)>, &p| {
         Some(acc.map_or((p, p), |(lo, hi)| (lo.min(p), hi.max(p))))
@@ -1166,15 +1166,15 @@ pub fn noise_components() -> String {
 /// Bumper gap (m) from object `id` to the nearest object ahead within half a lane sideways.
 pub fn gap_to_leader(scene: &Scene, id: i32, t: usize) -> Option<f64> {
     let me = scene.tracks.iter().find(|tr| tr.id == id)?;
-    let (c, h) = me.poses.get(t).copied().flatten()?;
+    let me_pose = me.poses.get(t).copied().flatten()?;
+    let (c, h) = (me_pose.xy(), me_pose.heading);
     let fwd = DVec2::from_angle(h);
     scene
         .tracks
         .iter()
         .filter(|o| o.id != id)
         .filter_map(|o| {
-            let (oc, _) = o.poses.get(t).copied().flatten()?;
-            let d = oc - c;
+            let d = o.poses.get(t).copied().flatten()?.xy() - c;
             let along = d.dot(fwd);
             (along > 0.0 && d.perp_dot(fwd).abs() < 1.8)
                 .then(|| along - me.size[0] / 2.0 - o.size[0] / 2.0)

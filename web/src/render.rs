@@ -5,6 +5,7 @@
 use crate::scene::{LineStyle, Scene, speed_color};
 use crate::view::View;
 use glam::DVec2;
+use stopgo_core::geometry::Pose;
 use wasm_bindgen::JsValue;
 use web_sys::CanvasRenderingContext2d as Ctx;
 
@@ -84,10 +85,10 @@ pub fn draw_scene(
         ctx.set_line_width(1.0);
         dash(ctx, &[3.0, 2.0])?;
         for track in &log.tracks {
-            let Some(Some((pos, heading))) = track.poses.get(t).copied() else {
+            let Some(Some(pose)) = track.poses.get(t).copied() else {
                 continue;
             };
-            let c = view.to_screen(pos);
+            let (c, heading) = (view.to_screen(pose.xy()), pose.heading);
             let (l, w) = box_px(track.size, view.scale);
             ctx.save();
             ctx.translate(c.x, c.y)?;
@@ -99,12 +100,13 @@ pub fn draw_scene(
     }
     let trail = (1.0 / scene.dt).round() as usize;
     for track in &scene.tracks {
-        let Some(Some((pos, heading))) = track.poses.get(t).copied() else {
+        let Some(Some(pose)) = track.poses.get(t).copied() else {
             continue;
         };
+        let (pos, heading) = (pose.xy(), pose.heading);
         let from = t.saturating_sub(trail);
         let trail_pts: Vec<DVec2> = (from..=t)
-            .filter_map(|k| track.poses.get(k).copied().flatten().map(|p| p.0))
+            .filter_map(|k| track.poses.get(k).copied().flatten().map(Pose::xy))
             .collect();
         ctx.set_stroke_style_str("rgba(255,255,255,0.3)");
         ctx.set_line_width(1.5);
@@ -190,8 +192,8 @@ pub fn draw_overview(
     }
     let t = step.max(0.0).floor() as usize;
     for track in &scene.tracks {
-        if let Some(Some((p, _))) = track.poses.get(t).copied() {
-            let s = ov.to_screen(p);
+        if let Some(Some(p)) = track.poses.get(t).copied() {
+            let s = ov.to_screen(p.xy());
             ctx.set_fill_style_str(&speed_color(track.speed(t, scene.dt).unwrap_or(0.0)));
             ctx.fill_rect(s.x - 1.5, s.y - 1.5, 3.0, 3.0);
         }

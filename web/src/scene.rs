@@ -1,6 +1,7 @@
 //! What the explorer draws: per-track poses over time, from a logged scenario or a rollout.
 
-use glam::DVec2;
+use glam::{DVec2, DVec3};
+use stopgo_core::geometry::Pose;
 use stopgo_core::scenario::{MapFeatureKind, RoadLineType};
 use stopgo_core::{ObjectType, Scenario};
 
@@ -11,8 +12,8 @@ pub struct SceneTrack {
     pub object_type: ObjectType,
     /// Length, width (m).
     pub size: [f64; 2],
-    /// Per step: centre and heading, `None` where unobserved.
-    pub poses: Vec<Option<(DVec2, f64)>>,
+    /// Per step: box centre and heading, `None` where unobserved.
+    pub poses: Vec<Option<Pose>>,
 }
 
 impl SceneTrack {
@@ -22,9 +23,9 @@ impl SceneTrack {
         let prev = step.checked_sub(1).and_then(|s| self.poses[s]);
         let next = self.poses.get(step + 1).copied().flatten();
         match (prev, next) {
-            (Some(p), Some(n)) => Some((n.0 - p.0).length() / (2.0 * dt)),
-            (Some(p), None) => Some((here.0 - p.0).length() / dt),
-            (None, Some(n)) => Some((n.0 - here.0).length() / dt),
+            (Some(p), Some(n)) => Some((n.xy() - p.xy()).length() / (2.0 * dt)),
+            (Some(p), None) => Some((here.xy() - p.xy()).length() / dt),
+            (None, Some(n)) => Some((n.xy() - here.xy()).length() / dt),
             (None, None) => None,
         }
     }
@@ -79,8 +80,10 @@ impl Scene {
                         .states
                         .iter()
                         .map(|st| {
-                            st.valid
-                                .then(|| (st.center.truncate(), f64::from(st.heading)))
+                            st.valid.then(|| Pose {
+                                position: st.center,
+                                heading: f64::from(st.heading),
+                            })
                         })
                         .collect(),
                 }
@@ -116,11 +119,13 @@ impl Scene {
                 let f = step - s.current_index - 1;
                 *pose = sim
                     .filter(|t| f < t.x.len() && f < t.y.len() && f < t.heading.len())
-                    .map(|t| {
-                        (
-                            DVec2::new(f64::from(t.x[f]), f64::from(t.y[f])),
-                            f64::from(t.heading[f]),
-                        )
+                    .map(|t| Pose {
+                        position: DVec3::new(
+                            f64::from(t.x[f]),
+                            f64::from(t.y[f]),
+                            t.z.get(f).copied().map_or(0.0, f64::from),
+                        ),
+                        heading: f64::from(t.heading[f]),
                     });
             }
         }
@@ -137,26 +142,12 @@ impl Scene {
         let pts = self.map.iter().flat_map(|(_, l)| l.iter().copied()).chain(
             self.tracks
                 .iter()
-                .flat_map(|t| t.poses.iter().flatten().map(|p| p.0)),
+                .flat_map(|t| t.poses.iter().flatten().map(|p| p.xy())),
         );
         pts.fold(None, |acc, p| match acc {
             None => Some((p, p)),
             Some((lo, hi)) => Some((lo.min(p), hi.max(p))),
         })
-    }
-
-    /// Unit vector of the dominant direction of travel (for the time-space axis).
-    pub fn travel_axis(&self) -> DVec2 {
-        let mut sum = DVec2::ZERO;
-        for t in &self.tracks {
-            let valid: Vec<DVec2> = t.poses.iter().flatten().map(|p| p.0).collect();
-            if let (Some(a), Some(b)) = (valid.first(), valid.last()) {
-                let d = *b - *a;
-                // fold opposite directions onto one axis (both carriageways count)
-                sum += if d.dot(sum) < 0.0 { -d } else { d };
-            }
-        }
-        sum.try_normalize().unwrap_or(DVec2::X)
     }
 }
 
@@ -232,7 +223,12 @@ mod tests {
             object_type: ObjectType::Vehicle,
             size: [4.0, 2.0],
             poses: (0..5)
-                .map(|i| Some((DVec2::new(2.0 * f64::from(i), 0.0), 0.0)))
+                .map(|i| {
+                    Some(Pose {
+                        position: DVec3::new(2.0 * f64::from(i), 0.0, 0.0),
+                        heading: 0.0,
+                    })
+                })
                 .collect(),
         };
         assert!((t.speed(2, 0.1).unwrap() - 20.0).abs() < 1e-9);

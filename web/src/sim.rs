@@ -352,8 +352,7 @@ mod tests {
         use crate::lanes::{Lanes, wave};
         use crate::scene::Scene;
         let s = platoon();
-        let log = Scene::from_log(&s);
-        let lanes = Lanes::new(&s, log.travel_axis());
+        let lanes = Lanes::new(&s, stopgo_core::geometry::logged_travel_axis(&s));
         assert_eq!(lanes.chains.len(), 1);
         let brake = HardBrake {
             object_id: 3,

@@ -1,12 +1,99 @@
-//! Plane geometry shared across the crate: angle wrapping, oriented boxes, travel direction.
+//! Plane geometry shared across the crate: poses, angle wrapping, oriented boxes, travel
+//! direction.
 //!
 //! Angles are radians, lengths metres. Two wrapping conventions exist on purpose:
 //! [`wrap_angle`] is the float32 one TensorFlow computes (`wrap(π) = −π`, range [−π, π)),
 //! which the WOSAC metrics and the tokenizer need bit for bit; [`wrap_angle_incl_pi`] maps to
 //! (−π, π] in float64 for map and policy geometry.
 
-use crate::scenario::ObjectState;
-use glam::DVec2;
+use crate::scenario::{ObjectState, Scenario};
+use glam::{DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+
+/// Where an object is: box centre (metres, scenario frame, with height) and yaw (radians, CCW
+/// from +x), in float64. What policies produce and the rollout engine integrates (positions
+/// lie kilometres from the origin, where float32 steps are a fraction of a millimetre and
+/// would drift over a rollout) and what the page draws.
+///
+/// [`PlanePose`] is the same pose in the ground plane in float32, as the tokenizer and SMART
+/// compute (SMART's reference runs in float32): drop the height and round, usually after
+/// moving the origin near the agents ([`Pose::plane`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pose {
+    pub position: DVec3,
+    pub heading: f64,
+}
+
+impl Pose {
+    /// The ground-plane position, metres.
+    pub fn xy(self) -> DVec2 {
+        self.position.truncate()
+    }
+
+    /// This pose as a [`PlanePose`] relative to `origin` (metres), rounded to float32.
+    pub fn plane(self, origin: DVec2) -> PlanePose {
+        PlanePose {
+            x: (self.position.x - origin.x) as f32,
+            y: (self.position.y - origin.y) as f32,
+            heading: self.heading as f32,
+        }
+    }
+}
+
+/// A pose in the ground plane in float32: position `x`, `y` (metres) and heading (radians,
+/// CCW from +x). Motion tokens, their contours and SMART's relative features are computed on
+/// it; [`Pose`] (float64, with height) is the rollout engine's pose it is taken from.
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
+pub struct PlanePose {
+    pub x: f32,
+    pub y: f32,
+    pub heading: f32,
+}
+
+impl PlanePose {
+    pub const fn new(x: f32, y: f32, heading: f32) -> Self {
+        PlanePose { x, y, heading }
+    }
+
+    /// `local` (given in this pose's frame) expressed in the frame this pose lives in.
+    pub fn compose(self, local: PlanePose) -> PlanePose {
+        let (s, c) = self.heading.sin_cos();
+        PlanePose {
+            x: self.x + c * local.x - s * local.y,
+            y: self.y + s * local.x + c * local.y,
+            heading: wrap_angle(self.heading + local.heading),
+        }
+    }
+
+    /// `global` expressed in this pose's frame (inverse of [`PlanePose::compose`]).
+    pub fn to_local(self, global: PlanePose) -> PlanePose {
+        let (s, c) = self.heading.sin_cos();
+        let (dx, dy) = (global.x - self.x, global.y - self.y);
+        PlanePose {
+            x: c * dx + s * dy,
+            y: -s * dx + c * dy,
+            heading: wrap_angle(global.heading - self.heading),
+        }
+    }
+
+    /// Euclidean distance between the positions, metres.
+    pub fn distance(self, other: PlanePose) -> f32 {
+        (self.x - other.x).hypot(self.y - other.y)
+    }
+
+    /// Box corners in the fixed order left-front, right-front, right-back, left-back.
+    pub fn contour(self, length: f32, width: f32) -> [[f32; 2]; 4] {
+        let (s, c) = self.heading.sin_cos();
+        let (hl, hw) = (0.5 * length, 0.5 * width);
+        [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw)]
+            .map(|(lx, ly)| [self.x + c * lx - s * ly, self.y + s * lx + c * ly])
+    }
+
+    /// Whether every field is finite.
+    pub fn is_finite(self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.heading.is_finite()
+    }
+}
 
 /// `((a + π) floormod 2π) − π` in float32, as TensorFlow computes it (wrap(π) = −π).
 pub fn wrap_angle(a: f32) -> f32 {
@@ -100,6 +187,19 @@ pub fn travel_axis(spans: impl IntoIterator<Item = (DVec2, DVec2)>) -> DVec2 {
         sum += if d.dot(sum) < 0.0 { -d } else { d };
     }
     sum.try_normalize().unwrap_or(DVec2::X)
+}
+
+/// [`travel_axis`] of a scenario's log: each track from its first to its last valid position.
+pub fn logged_travel_axis(s: &Scenario) -> DVec2 {
+    travel_axis(s.tracks.iter().filter_map(|t| {
+        let mut valid = t
+            .states
+            .iter()
+            .filter(|x| x.valid)
+            .map(|x| x.center.truncate());
+        let first = valid.next()?;
+        Some((first, valid.next_back().unwrap_or(first)))
+    }))
 }
 
 #[cfg(test)]

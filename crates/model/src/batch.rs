@@ -3,10 +3,11 @@
 //! several into one teacher-forced forward with targets and loss mask.
 
 use crate::config::{AGENT_TYPES, MAP_SHAPE_POINTS, SmartConfig};
-use crate::neighbour_slots::{Pose2, PoseGrid, SlotBuilder, relative};
+use crate::neighbour_slots::{PoseGrid, SlotBuilder, relative};
 use crate::smart::{AgentInput, MapInput, TOKEN_FEATURES};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::Rng;
+use stopgo_core::geometry::PlanePose;
 use stopgo_core::tokenizer::{
     AgentTokens, MapTokenConfig, MapTokens, MotionVocab, tokenize_agents, tokenize_map,
 };
@@ -15,7 +16,7 @@ use stopgo_core::{ObjectType, Scenario};
 /// Map tokens of one scene.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct MapSample {
-    pub pose: Vec<Pose2>,
+    pub pose: Vec<PlanePose>,
     pub kind: Vec<usize>,
     /// `MAP_SHAPE_POINTS` points (x, y) per token, in the token's frame.
     pub shape: Vec<[f32; 2 * MAP_SHAPE_POINTS]>,
@@ -27,10 +28,10 @@ impl MapSample {
     /// of the tokens kept so far, in their original order. The logits of the nodes are the
     /// same as with the whole map (every kept token that feeds them keeps its complete
     /// neighbour list), at the cost of the part of the road the agents use.
-    pub fn reached(&self, poses: impl Iterator<Item = Pose2>, cfg: &SmartConfig) -> MapSample {
+    pub fn reached(&self, poses: impl Iterator<Item = PlanePose>, cfg: &SmartConfig) -> MapSample {
         let grid = PoseGrid::new(&self.pose, MAP_GRID_CELL_M);
         let mut keep = vec![false; self.pose.len()];
-        let nearest = |p: Pose2, k: usize, radius: f32| {
+        let nearest = |p: PlanePose, k: usize, radius: f32| {
             let mut near: Vec<(f32, usize)> = grid
                 .near(p, radius)
                 .into_iter()
@@ -87,7 +88,7 @@ pub struct AgentSample {
     pub tokens: Vec<u32>,
     pub token_valid: Vec<bool>,
     /// `[k]`, k ≤ K: pose at boundary k.
-    pub poses: Vec<Pose2>,
+    pub poses: Vec<PlanePose>,
     pub pose_valid: Vec<bool>,
 }
 
@@ -169,7 +170,7 @@ impl SceneSample {
                 .map_or([0.0, 0.0], |p| [f64::from(p[0]), f64::from(p[1])])
         };
         let (ox, oy) = (origin[0] as f32, origin[1] as f32);
-        let shift = |x: f32, y: f32, h: f32| Pose2 {
+        let shift = |x: f32, y: f32, h: f32| PlanePose {
             x: x - ox,
             y: y - oy,
             heading: h,
@@ -238,7 +239,7 @@ pub fn token_features(vocab: &MotionVocab, device: &Device) -> Tensor<2> {
 #[derive(Debug, Clone, Copy)]
 pub struct NodeCpu {
     pub scene: usize,
-    pub pose: Pose2,
+    pub pose: PlanePose,
     pub valid: bool,
     /// Row of the stacked token table (`table · V + token`).
     pub token_row: i64,
@@ -248,9 +249,9 @@ pub struct NodeCpu {
 }
 
 /// Motion feature between consecutive boundary poses: |Δp| and bearing relative to `to`.
-pub fn motion_feature(from: Pose2, to: Pose2) -> [f32; 2] {
+pub fn motion_feature(from: PlanePose, to: PlanePose) -> [f32; 2] {
     let r = relative(
-        Pose2 {
+        PlanePose {
             heading: to.heading,
             ..from
         },
@@ -598,7 +599,7 @@ mod tests {
     }
 
     /// Boundary poses of the valid nodes (what build_batch prunes for).
-    fn near_poses(s: &SceneSample) -> Vec<Pose2> {
+    fn near_poses(s: &SceneSample) -> Vec<PlanePose> {
         let mut out = Vec::new();
         for a in &s.agents {
             for t in 0..a.tokens.len().saturating_sub(1) {

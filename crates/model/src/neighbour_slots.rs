@@ -4,28 +4,15 @@
 
 use crate::smart::Slots;
 use burn::tensor::{Device, Int, Tensor, TensorData};
-
-/// A pose in the scene frame (metres, radians).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Pose2 {
-    pub x: f32,
-    pub y: f32,
-    pub heading: f32,
-}
-
-/// Wraps an angle to [−π, π).
-pub fn wrap(a: f32) -> f32 {
-    use std::f32::consts::PI;
-    (a + PI).rem_euclid(2.0 * PI) - PI
-}
+use stopgo_core::geometry::{PlanePose, wrap_angle};
 
 /// SMART's relative feature of source `s` seen from destination `d`.
-pub fn relative(d: Pose2, s: Pose2) -> [f32; 3] {
+pub fn relative(d: PlanePose, s: PlanePose) -> [f32; 3] {
     let (dx, dy) = (s.x - d.x, s.y - d.y);
     let dist = (dx * dx + dy * dy).sqrt();
     let (c, si) = (d.heading.cos(), d.heading.sin());
     let bearing = (c * dy - si * dx).atan2(c * dx + si * dy);
-    [dist, bearing, wrap(s.heading - d.heading)]
+    [dist, bearing, wrap_angle(s.heading - d.heading)]
 }
 
 /// Slots under construction on the CPU (`k` per destination node).
@@ -92,8 +79,8 @@ impl SlotBuilder {
     /// `dst`.
     pub fn push_nearest(
         &mut self,
-        dst: Pose2,
-        candidates: impl Iterator<Item = (usize, Pose2)>,
+        dst: PlanePose,
+        candidates: impl Iterator<Item = (usize, PlanePose)>,
         radius: f32,
     ) {
         let mut near: Vec<(f32, usize, [f32; 4])> = candidates
@@ -135,7 +122,7 @@ pub struct PoseGrid {
 }
 
 impl PoseGrid {
-    pub fn new(poses: &[Pose2], cell: f32) -> Self {
+    pub fn new(poses: &[PlanePose], cell: f32) -> Self {
         let cell = if cell.is_finite() && cell > 0.0 {
             cell
         } else {
@@ -148,14 +135,14 @@ impl PoseGrid {
         PoseGrid { cell, cells }
     }
 
-    fn key(cell: f32, p: &Pose2) -> (i32, i32) {
+    fn key(cell: f32, p: &PlanePose) -> (i32, i32) {
         // `as` saturates, so far-away or non-finite poses land in edge cells, never overflow
         ((p.x / cell).floor() as i32, (p.y / cell).floor() as i32)
     }
 
     /// Indices of the poses in the cells within `radius` of `p` (a superset of the poses
     /// within `radius`); every index when the radius spans too many cells.
-    pub fn near(&self, p: Pose2, radius: f32) -> Vec<usize> {
+    pub fn near(&self, p: PlanePose, radius: f32) -> Vec<usize> {
         let reach = (radius / self.cell).ceil();
         if !(reach.is_finite() && reach < 64.0) || self.cells.len() < 4 {
             let mut all: Vec<usize> = self.cells.values().flatten().copied().collect();
@@ -196,7 +183,7 @@ mod tests {
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             let y = (z >> 33) as f32 / (1u64 << 31) as f32 * 40.0 - 20.0;
-            poses.push(Pose2 { x, y, heading: 0.3 });
+            poses.push(PlanePose { x, y, heading: 0.3 });
         }
         let grid = PoseGrid::new(&poses, 10.0);
         for radius in [5.0f32, 10.0, 20.0, 1e9] {
@@ -216,12 +203,12 @@ mod tests {
     #[test]
     fn relative_features_match_hand_values() {
         // destination at origin facing +y; source 3 m ahead and 4 m to its right.
-        let d = Pose2 {
+        let d = PlanePose {
             x: 0.0,
             y: 0.0,
             heading: std::f32::consts::FRAC_PI_2,
         };
-        let s = Pose2 {
+        let s = PlanePose {
             x: 4.0,
             y: 3.0,
             heading: 0.0,
@@ -235,11 +222,11 @@ mod tests {
     #[test]
     fn nearest_keeps_k_closest_inside_radius() {
         let mut b = SlotBuilder::new(2, 3);
-        let d = Pose2::default();
+        let d = PlanePose::default();
         let cands = [(7, 5.0), (8, 1.0), (9, 3.0), (10, 50.0)].map(|(i, x)| {
             (
                 i,
-                Pose2 {
+                PlanePose {
                     x,
                     y: 0.0,
                     heading: 0.0,
@@ -254,18 +241,5 @@ mod tests {
         assert_eq!(b.idx, vec![8, 9, 0]);
         assert_eq!(b.mask, vec![1.0, 1.0, 0.0]);
         assert_eq!(&b.rel[3..6], &[3.0, 0.0, 0.0]);
-    }
-
-    #[test]
-    fn wrap_is_in_range() {
-        for a in [-10.0f32, -3.2, 0.0, 3.2, 7.0] {
-            let w = wrap(a);
-            assert!((-std::f32::consts::PI..std::f32::consts::PI).contains(&w));
-            assert!(
-                ((a - w) / (2.0 * std::f32::consts::PI)).round() * 2.0 * std::f32::consts::PI
-                    - (a - w)
-                    < 1e-4
-            );
-        }
     }
 }

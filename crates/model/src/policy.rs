@@ -6,18 +6,19 @@ use crate::batch::{
     MapCpu, NodeCpu, SceneSample, agent_input, motion_feature, token_features, token_row,
 };
 use crate::bundle::Bundle;
-use crate::neighbour_slots::{Pose2, SlotBuilder, relative};
+use crate::neighbour_slots::{SlotBuilder, relative};
 use crate::smart::StepCache;
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
-use glam::DVec3;
+use glam::{DVec2, DVec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;
 use stopgo_core::Scenario;
 use stopgo_core::error::Error;
-use stopgo_core::policy::{BatchController, Controller, Policy, Pose, SimTrace};
-use stopgo_core::tokenizer::{STEPS_PER_TOKEN, TokenPose, tokenize_agents, tokenize_map};
+use stopgo_core::geometry::{PlanePose, Pose};
+use stopgo_core::policy::{BatchController, Controller, Policy, SimTrace};
+use stopgo_core::tokenizer::{STEPS_PER_TOKEN, tokenize_agents, tokenize_map};
 
 /// How next tokens are drawn.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -162,10 +163,10 @@ impl SmartPolicy {
 #[derive(Debug, Clone)]
 struct AgentState {
     /// Node poses of the last `time_span` token steps, newest last (`None` = invalid node).
-    history: VecDeque<Option<Pose2>>,
+    history: VecDeque<Option<PlanePose>>,
     /// Pose at the newest boundary, and whether it was observed (training zeroes the motion
     /// feature of a node that starts from an unobserved pose; so does the rollout).
-    pose: Pose2,
+    pose: PlanePose,
     pose_valid: bool,
     type_row: usize,
     size: [f32; 3],
@@ -183,11 +184,11 @@ struct SmartController<'a> {
     /// `rollouts · A` states, rollout-major.
     agents: Vec<AgentState>,
     /// Poses still to emit, per node.
-    pending: Vec<VecDeque<Pose2>>,
+    pending: Vec<VecDeque<PlanePose>>,
     /// Next token of every node (input of the next node step).
     next_token: Vec<u32>,
     /// The pose each node emitted last (scene frame).
-    emitted: Vec<Option<Pose2>>,
+    emitted: Vec<Option<PlanePose>>,
     started: bool,
     /// One stream per rollout, seeded by its seed.
     rngs: Vec<ChaCha8Rng>,
@@ -320,7 +321,7 @@ impl SmartController<'_> {
 
     /// Runs one node per agent and rollout: `tokens` (moving to `poses`, valid flags) and
     /// returns the logits `[rollouts·A·V]`.
-    fn run_node(&mut self, tokens: &[u32], poses: &[Pose2], valid: &[bool]) -> Vec<f32> {
+    fn run_node(&mut self, tokens: &[u32], poses: &[PlanePose], valid: &[bool]) -> Vec<f32> {
         let cfg = &self.policy.bundle.meta.model;
         let map_cpu = MapCpu::new(vec![&self.sample.map]);
         let mut temporal = SlotBuilder::new(cfg.time_span, 4);
@@ -394,17 +395,7 @@ impl SmartController<'_> {
             let rng = &mut self.rngs[i / a];
             let tok = sample_top_k(row, self.policy.sampling, rng).min(vocab.len() - 1);
             self.next_token[i] = tok as u32;
-            let p = self.agents[i].pose;
-            let from = TokenPose::new(p.x, p.y, p.heading);
-            self.pending[i] = vocab
-                .apply(tok, from)
-                .iter()
-                .map(|q| Pose2 {
-                    x: q.x,
-                    y: q.y,
-                    heading: q.heading,
-                })
-                .collect();
+            self.pending[i] = vocab.apply(tok, self.agents[i].pose).into_iter().collect();
         }
     }
 
@@ -434,10 +425,7 @@ impl SmartController<'_> {
                 if t + 1 == cur && !ok && a.pose_valid[cur] {
                     // Seen at the current step only: guess the last token from the heading.
                     let from = if a.pose_valid[t] { a.poses[t] } else { end };
-                    tok = vocab.nearest_end(
-                        TokenPose::new(from.x, from.y, from.heading),
-                        TokenPose::new(end.x, end.y, end.heading),
-                    ) as u32;
+                    tok = vocab.nearest_end(from, end) as u32;
                     ok = true;
                 }
                 tokens.push(tok);
@@ -465,7 +453,7 @@ impl SmartController<'_> {
                 let (c, sn) = ((h.heading - e.heading).cos(), (h.heading - e.heading).sin());
                 for q in self.pending[i].iter_mut() {
                     let (dx, dy) = (q.x - e.x, q.y - e.y);
-                    *q = Pose2 {
+                    *q = PlanePose {
                         x: h.x + c * dx - sn * dy,
                         y: h.y + sn * dx + c * dy,
                         heading: q.heading + h.heading - e.heading,
@@ -480,24 +468,17 @@ impl SmartController<'_> {
         } else if self.pending.iter().all(VecDeque::is_empty) {
             let vocab = &self.policy.bundle.vocab;
             let mut tokens = self.next_token.clone();
-            let poses: Vec<Pose2> = (0..self.agents.len())
+            let poses: Vec<PlanePose> = (0..self.agents.len())
                 .map(|i| {
-                    let p = self.agents[i].pose;
-                    let from = TokenPose::new(p.x, p.y, p.heading);
-                    let e = vocab.end_pose(self.next_token[i] as usize, from);
-                    let end = Pose2 {
-                        x: e.x,
-                        y: e.y,
-                        heading: e.heading,
-                    };
+                    let from = self.agents[i].pose;
+                    let end = vocab.end_pose(self.next_token[i] as usize, from);
                     let Some(held) = self.held(traces, i) else {
                         return end;
                     };
                     if (held.x - end.x).hypot(held.y - end.y) <= OVERRIDE_TOLERANCE_M {
                         return end;
                     }
-                    let to = TokenPose::new(held.x, held.y, held.heading);
-                    tokens[i] = vocab.nearest_end(from, to) as u32;
+                    tokens[i] = vocab.nearest_end(from, held) as u32;
                     held
                 })
                 .collect();
@@ -528,15 +509,11 @@ impl SmartController<'_> {
 
 impl SmartController<'_> {
     /// The newest pose of node `i` in its rollout's trace, in the scene frame.
-    fn held(&self, traces: &[SimTrace], i: usize) -> Option<Pose2> {
+    fn held(&self, traces: &[SimTrace], i: usize) -> Option<PlanePose> {
         let a = self.agents_per_rollout().max(1);
         let p = traces.get(i / a)?.poses.get(i % a)?.last()?;
         let [ox, oy] = self.sample.origin;
-        Some(Pose2 {
-            x: (p.position.x - ox) as f32,
-            y: (p.position.y - oy) as f32,
-            heading: p.heading as f32,
-        })
+        Some(p.plane(DVec2::new(ox, oy)))
     }
 }
 

@@ -182,18 +182,6 @@ pub(crate) fn timespace_points(
     out
 }
 
-pub(crate) fn travel_axis(s: &Scenario) -> DVec2 {
-    stopgo_core::geometry::travel_axis(s.tracks.iter().filter_map(|t| {
-        let mut valid = t
-            .states
-            .iter()
-            .filter(|x| x.valid)
-            .map(|x| x.center.truncate());
-        let first = valid.next()?;
-        Some((first, valid.next_back().unwrap_or(first)))
-    }))
-}
-
 /// Time-space PNGs of one test scenario: the log and rollout 0 of each method (same axes).
 pub(crate) fn timespace_pngs(
     out: &Path,
@@ -201,7 +189,7 @@ pub(crate) fn timespace_pngs(
     methods: &[(String, String)],
     seed: u64,
 ) -> Result<Vec<(String, PathBuf)>> {
-    let axis = travel_axis(s);
+    let axis = stopgo_core::geometry::logged_travel_axis(s);
     let log: Vec<(Vec<Option<DVec2>>, bool)> = s
         .tracks
         .iter()

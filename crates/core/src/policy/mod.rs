@@ -19,16 +19,8 @@ pub use ngram::TokenNgram;
 pub use token_replay::TokenizedLog;
 
 use crate::error::Error;
+pub use crate::geometry::Pose;
 use crate::scenario::Scenario;
-use glam::DVec3;
-use serde::{Deserialize, Serialize};
-
-/// Where an agent is: box centre (metres, scenario frame) and yaw (radians, CCW from +x).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Pose {
-    pub position: DVec3,
-    pub heading: f64,
-}
 
 /// Poses of the simulated agents for global steps `0..=last_step()`: logged history up to the
 /// scenario's current index, then whatever the controller produced.

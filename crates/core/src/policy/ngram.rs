@@ -11,7 +11,7 @@ use super::token_replay::tokenize_sim_agents;
 use super::{Controller, Policy, Pose, SimTrace};
 use crate::error::Error;
 use crate::scenario::{ObjectType, Scenario};
-use crate::tokenizer::{AgentTokens, MotionVocab, STEPS_PER_TOKEN, TokenPose, tokenize_agents};
+use crate::tokenizer::{AgentTokens, MotionVocab, PlanePose, STEPS_PER_TOKEN, tokenize_agents};
 use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -458,11 +458,11 @@ struct NgramAgent {
     /// Last tokens, oldest first (at most 2 kept).
     context: Vec<u32>,
     /// Boundary pose relative to `origin`.
-    pose: TokenPose,
+    pose: PlanePose,
     origin: [f64; 2],
     z: f64,
     /// Poses of the current token still to emit, reversed.
-    pending: Vec<TokenPose>,
+    pending: Vec<PlanePose>,
 }
 
 struct NgramController<'a> {
@@ -498,7 +498,7 @@ impl Policy for TokenNgram {
                 let origin = [f64::from(p.x), f64::from(p.y)];
                 NgramAgent {
                     context,
-                    pose: TokenPose::new(0.0, 0.0, p.heading),
+                    pose: PlanePose::new(0.0, 0.0, p.heading),
                     origin,
                     z: z[i],
                     pending: Vec::new(),
@@ -558,7 +558,7 @@ mod tests {
         let tokens = (0..n)
             .map(|k| MotionToken {
                 poses: std::array::from_fn(|j| {
-                    TokenPose::new(0.2 * (k * (j + 1)) as f32, 0.0, 0.0)
+                    PlanePose::new(0.2 * (k * (j + 1)) as f32, 0.0, 0.0)
                 }),
             })
             .collect();

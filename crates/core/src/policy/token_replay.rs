@@ -125,7 +125,7 @@ mod tests {
     use super::*;
     use crate::policy::constant_speed::tests::straight_scenario;
     use crate::rollout::rollout_once;
-    use crate::tokenizer::{MotionToken, TokenPose, VocabConfig};
+    use crate::tokenizer::{MotionToken, PlanePose, VocabConfig};
 
     /// Tokens: stationary, and straight motions of 0.5 … 20 m per 0.5 s in 0.5 m steps.
     fn straight_vocab() -> MotionVocab {
@@ -134,7 +134,7 @@ mod tests {
             let d = 0.5 * k as f32;
             tokens.push(MotionToken {
                 poses: std::array::from_fn(|j| {
-                    TokenPose::new(d * (j + 1) as f32 / STEPS_PER_TOKEN as f32, 0.0, 0.0)
+                    PlanePose::new(d * (j + 1) as f32 / STEPS_PER_TOKEN as f32, 0.0, 0.0)
                 }),
             });
         }

@@ -3,7 +3,7 @@
 
 use super::prepare::{PreparedTrack, TokenizeOptions, prepare_track};
 use super::vocab::MotionVocab;
-use super::{STEPS_PER_TOKEN, TokenPose};
+use super::{PlanePose, STEPS_PER_TOKEN};
 use crate::scenario::{ObjectType, Scenario, Track};
 
 /// Tokens of every agent of one scenario. Boundaries at steps 0, 5, …, 5K
@@ -22,7 +22,7 @@ pub struct AgentTokens {
     /// `[agent][k]`, k ≤ K: the closed-loop pose at boundary k: the accumulated token pose, or
     /// the observed pose where matching restarts after a gap. Where `pose_valid` is false the
     /// last known pose is carried (finite, but meaningless).
-    pub poses: Vec<Vec<TokenPose>>,
+    pub poses: Vec<Vec<PlanePose>>,
     /// `[agent][k]`, k ≤ K: whether the agent has a pose at boundary k.
     pub pose_valid: Vec<Vec<bool>>,
 }
@@ -87,9 +87,9 @@ pub fn tokenize_agents_with(
         let prep = prepare_track(track, n, scenario.current_index, opts);
         let mut tokens = vec![0u32; k_max];
         let mut valid = vec![false; k_max];
-        let mut poses = vec![TokenPose::default(); k_max + 1];
+        let mut poses = vec![PlanePose::default(); k_max + 1];
         let mut pose_valid = vec![false; k_max + 1];
-        let mut current: Option<TokenPose> = prep
+        let mut current: Option<PlanePose> = prep
             .valid
             .first()
             .copied()
@@ -127,11 +127,11 @@ pub fn tokenize_agents_with(
     out
 }
 
-fn first_valid_pose(prep: &PreparedTrack) -> TokenPose {
+fn first_valid_pose(prep: &PreparedTrack) -> PlanePose {
     prep.valid
         .iter()
         .position(|v| *v)
-        .map_or(TokenPose::default(), |t| prep.poses[t])
+        .map_or(PlanePose::default(), |t| prep.poses[t])
 }
 
 fn mean_size(track: &Track) -> [f32; 3] {
@@ -155,7 +155,7 @@ fn mean_size(track: &Track) -> [f32; 3] {
 
 /// Poses at every 0.1 s step after `start`, 5 per token. Token ids outside the vocabulary end
 /// the trajectory (the output then holds the poses up to the last good token).
-pub fn detokenize(vocab: &MotionVocab, start: TokenPose, tokens: &[u32]) -> Vec<TokenPose> {
+pub fn detokenize(vocab: &MotionVocab, start: PlanePose, tokens: &[u32]) -> Vec<PlanePose> {
     let mut out = Vec::with_capacity(tokens.len() * STEPS_PER_TOKEN);
     let mut pose = start;
     for &t in tokens {
@@ -182,7 +182,7 @@ mod tests {
         let tokens = (0..=40)
             .map(|v| MotionToken {
                 poses: std::array::from_fn(|f| {
-                    TokenPose::new(v as f32 * 0.1 * (f + 1) as f32, 0.0, 0.0)
+                    PlanePose::new(v as f32 * 0.1 * (f + 1) as f32, 0.0, 0.0)
                 }),
             })
             .collect();
@@ -203,9 +203,9 @@ mod tests {
         sc
     }
 
-    fn truth(sc: &Scenario, a: usize, step: usize) -> TokenPose {
+    fn truth(sc: &Scenario, a: usize, step: usize) -> PlanePose {
         let s = &sc.tracks[a].states[step];
-        TokenPose::new(s.center.x as f32, s.center.y as f32, s.heading)
+        PlanePose::new(s.center.x as f32, s.center.y as f32, s.heading)
     }
 
     #[test]
@@ -320,7 +320,7 @@ mod tests {
     #[test]
     fn detokenize_chains_tokens_and_stops_at_bad_ids() {
         let vocab = straight_vocab();
-        let p = detokenize(&vocab, TokenPose::new(0.0, 0.0, 0.0), &[10, 20, 99, 5]);
+        let p = detokenize(&vocab, PlanePose::new(0.0, 0.0, 0.0), &[10, 20, 99, 5]);
         assert_eq!(p.len(), 10);
         assert!((p[4].x - 5.0).abs() < 1e-5 && (p[9].x - 15.0).abs() < 1e-5);
         assert!((p[5].x - 7.0).abs() < 1e-5);

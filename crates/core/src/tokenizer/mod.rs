@@ -2,7 +2,7 @@
 //! ground-truth matching of agent tracks ([`agent`]), 5 m map segments ([`map`]) and the
 //! tokenize → detokenize reconstruction error ([`report`]). Facts: specs/smart.md §1–§3.
 //!
-//! Frames: a [`TokenPose`] is in the scenario frame; a [`MotionToken`] stores poses in the frame
+//! Frames: a [`PlanePose`] is in the scenario frame; a [`MotionToken`] stores poses in the frame
 //! of the pose it starts from (x forward, y left), so [`MotionVocab::apply`] composes a token
 //! with any start pose.
 
@@ -20,8 +20,7 @@ pub use prepare::TokenizeOptions;
 pub use report::{ReconstructionReport, reconstruction_error};
 pub use vocab::{MotionToken, MotionVocab, VocabConfig};
 
-use crate::geometry::wrap_angle;
-use serde::{Deserialize, Serialize};
+pub use crate::geometry::PlanePose;
 
 /// Raw steps per motion token: 0.5 s at 10 Hz.
 pub const STEPS_PER_TOKEN: usize = 5;
@@ -31,59 +30,6 @@ pub const TOKEN_SECONDS: f32 = 0.5;
 
 /// Box used for contour matching of vehicles (smart.md §2.1): length, width in metres.
 pub const VEHICLE_BOX: [f32; 2] = [4.8, 2.0];
-
-/// A 2-D pose: position in metres, heading in radians counter-clockwise from +x.
-#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
-pub struct TokenPose {
-    pub x: f32,
-    pub y: f32,
-    pub heading: f32,
-}
-
-impl TokenPose {
-    pub const fn new(x: f32, y: f32, heading: f32) -> Self {
-        TokenPose { x, y, heading }
-    }
-
-    /// `local` (given in this pose's frame) expressed in the frame this pose lives in.
-    pub fn compose(self, local: TokenPose) -> TokenPose {
-        let (s, c) = self.heading.sin_cos();
-        TokenPose {
-            x: self.x + c * local.x - s * local.y,
-            y: self.y + s * local.x + c * local.y,
-            heading: wrap_angle(self.heading + local.heading),
-        }
-    }
-
-    /// `global` expressed in this pose's frame (inverse of [`TokenPose::compose`]).
-    pub fn to_local(self, global: TokenPose) -> TokenPose {
-        let (s, c) = self.heading.sin_cos();
-        let (dx, dy) = (global.x - self.x, global.y - self.y);
-        TokenPose {
-            x: c * dx + s * dy,
-            y: -s * dx + c * dy,
-            heading: wrap_angle(global.heading - self.heading),
-        }
-    }
-
-    /// Euclidean distance between the positions, metres.
-    pub fn distance(self, other: TokenPose) -> f32 {
-        (self.x - other.x).hypot(self.y - other.y)
-    }
-
-    /// Box corners in the fixed order left-front, right-front, right-back, left-back.
-    pub fn contour(self, length: f32, width: f32) -> [[f32; 2]; 4] {
-        let (s, c) = self.heading.sin_cos();
-        let (hl, hw) = (0.5 * length, 0.5 * width);
-        [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw)]
-            .map(|(lx, ly)| [self.x + c * lx - s * ly, self.y + s * lx + c * ly])
-    }
-
-    /// Whether every field is finite.
-    pub fn is_finite(self) -> bool {
-        self.x.is_finite() && self.y.is_finite() && self.heading.is_finite()
-    }
-}
 
 /// Sum of corner distances between two contours (smart.md §1).
 pub fn contour_distance(a: &[[f32; 2]; 4], b: &[[f32; 2]; 4]) -> f32 {
@@ -103,18 +49,19 @@ pub(crate) fn womd_fixture() -> Option<Vec<crate::Scenario>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::wrap_angle;
     use std::f32::consts::PI;
 
     #[test]
     fn compose_and_to_local_are_inverse() {
-        let base = TokenPose::new(3.0, -2.0, 0.7);
-        let local = TokenPose::new(4.0, 1.5, -0.2);
+        let base = PlanePose::new(3.0, -2.0, 0.7);
+        let local = PlanePose::new(4.0, 1.5, -0.2);
         let g = base.compose(local);
         let back = base.to_local(g);
         assert!((back.x - 4.0).abs() < 1e-5 && (back.y - 1.5).abs() < 1e-5);
         assert!((back.heading + 0.2).abs() < 1e-6);
         // A point 1 m ahead of a pose facing +y lies at +y.
-        let up = TokenPose::new(0.0, 0.0, PI / 2.0).compose(TokenPose::new(1.0, 0.0, 0.0));
+        let up = PlanePose::new(0.0, 0.0, PI / 2.0).compose(PlanePose::new(1.0, 0.0, 0.0));
         assert!(up.x.abs() < 1e-6 && (up.y - 1.0).abs() < 1e-6);
     }
 
@@ -122,12 +69,12 @@ mod tests {
     fn wrap_and_contour() {
         assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-6);
         assert!((wrap_angle(-3.0 * PI / 2.0) - PI / 2.0).abs() < 1e-6);
-        let c = TokenPose::new(1.0, 1.0, 0.0).contour(4.8, 2.0);
+        let c = PlanePose::new(1.0, 1.0, 0.0).contour(4.8, 2.0);
         let near =
             |p: [f32; 2], q: [f32; 2]| (p[0] - q[0]).abs() < 1e-5 && (p[1] - q[1]).abs() < 1e-5;
         assert!(near(c[0], [3.4, 2.0]) && near(c[1], [3.4, 0.0]), "{c:?}");
         assert!(near(c[2], [-1.4, 0.0]) && near(c[3], [-1.4, 2.0]), "{c:?}");
-        let d = contour_distance(&c, &TokenPose::new(1.5, 1.0, 0.0).contour(4.8, 2.0));
+        let d = contour_distance(&c, &PlanePose::new(1.5, 1.0, 0.0).contour(4.8, 2.0));
         assert!((d - 2.0).abs() < 1e-5);
     }
 }

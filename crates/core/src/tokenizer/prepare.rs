@@ -2,7 +2,7 @@
 //! backward extrapolation to a token boundary. Used by the agent tokenizer and by the
 //! vocabulary builder.
 
-use super::{STEPS_PER_TOKEN, TokenPose};
+use super::{PlanePose, STEPS_PER_TOKEN};
 use crate::geometry::wrap_angle;
 use crate::scenario::{Presence, Track};
 
@@ -34,7 +34,7 @@ impl Default for TokenizeOptions {
 /// A track after preprocessing: one pose per step, `valid` where observed, filled or
 /// extrapolated, `observed` only where the raw state was valid.
 pub(crate) struct PreparedTrack {
-    pub poses: Vec<TokenPose>,
+    pub poses: Vec<PlanePose>,
     pub valid: Vec<bool>,
 }
 
@@ -44,11 +44,11 @@ pub(crate) fn prepare_track(
     current_index: usize,
     opts: &TokenizeOptions,
 ) -> PreparedTrack {
-    let mut poses = vec![TokenPose::default(); num_steps];
+    let mut poses = vec![PlanePose::default(); num_steps];
     let mut valid = vec![false; num_steps];
     let mut last_heading: Option<f32> = None;
     for (t, s) in track.states.iter().enumerate().take(num_steps) {
-        let p = TokenPose::new(s.center.x as f32, s.center.y as f32, s.heading);
+        let p = PlanePose::new(s.center.x as f32, s.center.y as f32, s.heading);
         if !s.valid || !p.is_finite() {
             continue;
         }
@@ -74,7 +74,7 @@ pub(crate) fn prepare_track(
         let dh = wrap_angle(pb.heading - pa.heading);
         for t in a + 1..b {
             let f = (t - a) as f32 / (b - a) as f32;
-            poses[t] = TokenPose::new(
+            poses[t] = PlanePose::new(
                 pa.x + f * (pb.x - pa.x),
                 pa.y + f * (pb.y - pa.y),
                 wrap_angle(pa.heading + f * dh),
@@ -92,7 +92,7 @@ pub(crate) fn prepare_track(
 /// velocity (over invalid steps only); a run starting at the current step gets 5 more steps.
 fn extrapolate_back(
     track: &Track,
-    poses: &mut [TokenPose],
+    poses: &mut [PlanePose],
     valid: &mut [bool],
     current_index: usize,
 ) {
@@ -129,7 +129,7 @@ fn extrapolate_back(
                 break;
             }
             let p = poses[s];
-            poses[t] = TokenPose::new(
+            poses[t] = PlanePose::new(
                 p.x - velocity[0] * dt * j as f32,
                 p.y - velocity[1] * dt * j as f32,
                 p.heading,

@@ -2,7 +2,7 @@
 
 use super::agent::{tokenize_agents, vehicle_agents};
 use super::vocab::MotionVocab;
-use super::{STEPS_PER_TOKEN, TokenPose};
+use super::{PlanePose, STEPS_PER_TOKEN};
 use crate::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -91,7 +91,7 @@ pub fn reconstruction_error(scenarios: &[Scenario], vocab: &MotionVocab) -> Reco
                     let Some(s) = track.valid_state(t) else {
                         continue;
                     };
-                    let truth = TokenPose::new(s.center.x as f32, s.center.y as f32, s.heading);
+                    let truth = PlanePose::new(s.center.x as f32, s.center.y as f32, s.heading);
                     errors.push(p.distance(truth) as f64);
                     fast.push(s.speed() >= FAST_SPEED);
                 }

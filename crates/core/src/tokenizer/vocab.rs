@@ -14,7 +14,7 @@
 //! O(samples + tokens · disk) per radius tried, not O(samples · tokens).
 
 use super::prepare::{TokenizeOptions, prepare_track};
-use super::{STEPS_PER_TOKEN, TOKEN_SECONDS, TokenPose, VEHICLE_BOX};
+use super::{PlanePose, STEPS_PER_TOKEN, TOKEN_SECONDS, VEHICLE_BOX};
 use crate::error::{Error, Result};
 use crate::geometry::wrap_angle;
 use crate::scenario::{ObjectType, Scenario};
@@ -30,19 +30,19 @@ use std::sync::OnceLock;
 /// (x forward, y left).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MotionToken {
-    pub poses: [TokenPose; STEPS_PER_TOKEN],
+    pub poses: [PlanePose; STEPS_PER_TOKEN],
 }
 
 impl MotionToken {
     /// The motion that stays in place.
     pub fn stationary() -> Self {
         MotionToken {
-            poses: [TokenPose::default(); STEPS_PER_TOKEN],
+            poses: [PlanePose::default(); STEPS_PER_TOKEN],
         }
     }
 
     /// Pose after the last step (in the start frame).
-    pub fn end(&self) -> TokenPose {
+    pub fn end(&self) -> PlanePose {
         self.poses[STEPS_PER_TOKEN - 1]
     }
 }
@@ -137,12 +137,12 @@ impl VocabConfig {
 /// Closed-loop matching starts every token from such an offset pose (the accumulated tokens are
 /// never exactly on the data), so these motions are the ones it looks for.
 pub fn jitter(
-    motion: &[TokenPose; STEPS_PER_TOKEN],
-    delta: TokenPose,
-) -> [TokenPose; STEPS_PER_TOKEN] {
+    motion: &[PlanePose; STEPS_PER_TOKEN],
+    delta: PlanePose,
+) -> [PlanePose; STEPS_PER_TOKEN] {
     std::array::from_fn(|f| {
         let w = 1.0 - (f + 1) as f32 / STEPS_PER_TOKEN as f32;
-        let residual = TokenPose::new(w * delta.x, w * delta.y, w * delta.heading);
+        let residual = PlanePose::new(w * delta.x, w * delta.y, w * delta.heading);
         delta.to_local(motion[f].compose(residual))
     })
 }
@@ -292,23 +292,23 @@ impl MotionVocab {
 
     /// The 5 poses of `token` composed with the start pose `from` (scenario frame).
     /// Panics if `token >= len()`.
-    pub fn apply(&self, token: usize, from: TokenPose) -> [TokenPose; STEPS_PER_TOKEN] {
+    pub fn apply(&self, token: usize, from: PlanePose) -> [PlanePose; STEPS_PER_TOKEN] {
         self.tokens[token].poses.map(|p| from.compose(p))
     }
 
     /// The pose `token` ends at when started from `from`.
-    pub fn end_pose(&self, token: usize, from: TokenPose) -> TokenPose {
+    pub fn end_pose(&self, token: usize, from: PlanePose) -> PlanePose {
         from.compose(self.tokens[token].end())
     }
 
     /// The token whose end contour, started from `from`, is nearest (sum of corner distances)
     /// to the contour of `target`'s last pose (smart.md §2.4; only the last frame is matched).
-    pub fn nearest(&self, from: TokenPose, target: &[TokenPose; STEPS_PER_TOKEN]) -> usize {
+    pub fn nearest(&self, from: PlanePose, target: &[PlanePose; STEPS_PER_TOKEN]) -> usize {
         self.nearest_end(from, target[STEPS_PER_TOKEN - 1])
     }
 
     /// [`MotionVocab::nearest`] given only the target end pose.
-    pub fn nearest_end(&self, from: TokenPose, end: TokenPose) -> usize {
+    pub fn nearest_end(&self, from: PlanePose, end: PlanePose) -> usize {
         let [l, w] = self.config.box_size;
         let local = from.to_local(end);
         let target = local.contour(l, w);
@@ -341,7 +341,7 @@ impl MotionVocab {
     }
 
     /// The `k` tokens nearest to `end` from `from`, nearest first, with their contour distances.
-    pub fn nearest_k(&self, from: TokenPose, end: TokenPose, k: usize) -> Vec<(usize, f32)> {
+    pub fn nearest_k(&self, from: PlanePose, end: PlanePose, k: usize) -> Vec<(usize, f32)> {
         let [l, w] = self.config.box_size;
         let target = from.to_local(end).contour(l, w);
         let mut all: Vec<(usize, f32)> = self
@@ -376,10 +376,10 @@ impl MotionVocab {
 /// Samples the 0.5 s motions (all start offsets, not only token boundaries) of every vehicle,
 /// in the frame of their start pose; de-duplicated at 1 cm / 1 mrad, reservoir-sampled to
 /// `max_samples`, with the stationary motion first.
-fn collect_samples(scenarios: &[Scenario], cfg: &VocabConfig) -> Vec<[TokenPose; STEPS_PER_TOKEN]> {
+fn collect_samples(scenarios: &[Scenario], cfg: &VocabConfig) -> Vec<[PlanePose; STEPS_PER_TOKEN]> {
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5a3c_96e1_0f0f_7777);
     let mut seen_keys: HashSet<[i32; 3 * STEPS_PER_TOKEN]> = HashSet::new();
-    let stationary = [TokenPose::default(); STEPS_PER_TOKEN];
+    let stationary = [PlanePose::default(); STEPS_PER_TOKEN];
     seen_keys.insert(sample_key(&stationary));
     let mut reservoir = Vec::new();
     let mut seen = 0usize;
@@ -400,7 +400,7 @@ fn collect_samples(scenarios: &[Scenario], cfg: &VocabConfig) -> Vec<[TokenPose;
                     continue;
                 }
                 let base = prep.poses[t];
-                let seg: [TokenPose; STEPS_PER_TOKEN] =
+                let seg: [PlanePose; STEPS_PER_TOKEN] =
                     std::array::from_fn(|f| base.to_local(prep.poses[t + 1 + f]));
                 let end = seg[STEPS_PER_TOKEN - 1];
                 if !seg.iter().all(|p| p.is_finite()) || end.x.hypot(end.y) > max_disp {
@@ -409,7 +409,7 @@ fn collect_samples(scenarios: &[Scenario], cfg: &VocabConfig) -> Vec<[TokenPose;
                 if !seen_keys.insert(sample_key(&seg)) {
                     continue;
                 }
-                let mut push = |m: [TokenPose; STEPS_PER_TOKEN], rng: &mut ChaCha8Rng| {
+                let mut push = |m: [PlanePose; STEPS_PER_TOKEN], rng: &mut ChaCha8Rng| {
                     seen += 1;
                     if reservoir.len() < cfg.max_samples {
                         reservoir.push(m);
@@ -423,7 +423,7 @@ fn collect_samples(scenarios: &[Scenario], cfg: &VocabConfig) -> Vec<[TokenPose;
                 push(seg, &mut rng);
                 for _ in 0..cfg.jitter_copies {
                     let [sx, sy, sh] = cfg.start_jitter;
-                    let delta = TokenPose::new(
+                    let delta = PlanePose::new(
                         sx * rng.sample::<f32, _>(StandardNormal),
                         sy * rng.sample::<f32, _>(StandardNormal),
                         sh * rng.sample::<f32, _>(StandardNormal),
@@ -439,7 +439,7 @@ fn collect_samples(scenarios: &[Scenario], cfg: &VocabConfig) -> Vec<[TokenPose;
     out
 }
 
-fn sample_key(seg: &[TokenPose; STEPS_PER_TOKEN]) -> [i32; 3 * STEPS_PER_TOKEN] {
+fn sample_key(seg: &[PlanePose; STEPS_PER_TOKEN]) -> [i32; 3 * STEPS_PER_TOKEN] {
     let mut k = [0; 3 * STEPS_PER_TOKEN];
     for (f, p) in seg.iter().enumerate() {
         k[3 * f] = (p.x * 100.0).round() as i32;
@@ -451,7 +451,7 @@ fn sample_key(seg: &[TokenPose; STEPS_PER_TOKEN]) -> [i32; 3 * STEPS_PER_TOKEN] 
 
 /// Sampled motions with their end contours.
 struct SamplePool {
-    motions: Vec<[TokenPose; STEPS_PER_TOKEN]>,
+    motions: Vec<[PlanePose; STEPS_PER_TOKEN]>,
     contours: Vec<[[f32; 2]; 4]>,
 }
 
@@ -461,7 +461,7 @@ struct KDisksRun {
 }
 
 impl SamplePool {
-    fn new(motions: Vec<[TokenPose; STEPS_PER_TOKEN]>, [l, w]: [f32; 2]) -> Self {
+    fn new(motions: Vec<[PlanePose; STEPS_PER_TOKEN]>, [l, w]: [f32; 2]) -> Self {
         let contours = motions
             .iter()
             .map(|m| m[STEPS_PER_TOKEN - 1].contour(l, w))
@@ -551,7 +551,7 @@ impl SamplePool {
         let n = members.len() as f64;
         MotionToken {
             poses: acc.map(|a| {
-                TokenPose::new(
+                PlanePose::new(
                     (a[0] / n) as f32,
                     (a[1] / n) as f32,
                     wrap_angle(a[2].atan2(a[3]) as f32),
@@ -573,7 +573,7 @@ mod tests {
         let tokens = (0..=40)
             .map(|v| MotionToken {
                 poses: std::array::from_fn(|f| {
-                    TokenPose::new(v as f32 * 0.1 * (f + 1) as f32, 0.0, 0.0)
+                    PlanePose::new(v as f32 * 0.1 * (f + 1) as f32, 0.0, 0.0)
                 }),
             })
             .collect();
@@ -583,7 +583,7 @@ mod tests {
     #[test]
     fn straight_token_from_heading_north_moves_plus_y() {
         let v = straight_vocab();
-        let steps = v.apply(20, TokenPose::new(1.0, 2.0, PI / 2.0));
+        let steps = v.apply(20, PlanePose::new(1.0, 2.0, PI / 2.0));
         for (f, p) in steps.iter().enumerate() {
             assert!((p.x - 1.0).abs() < 1e-5, "{p:?}");
             assert!((p.y - (2.0 + 2.0 * (f + 1) as f32)).abs() < 1e-5, "{p:?}");
@@ -592,17 +592,17 @@ mod tests {
         assert!((steps[4].y - 12.0).abs() < 1e-5);
         assert!((v.max_speed() - 40.0).abs() < 1e-4);
         // Matching: a 10.3 m forward target from heading π/2 is the 20 m/s token (10 m) not 21.
-        let target = TokenPose::new(1.0, 12.3, PI / 2.0);
+        let target = PlanePose::new(1.0, 12.3, PI / 2.0);
         assert_eq!(
-            v.nearest_end(TokenPose::new(1.0, 2.0, PI / 2.0), target),
+            v.nearest_end(PlanePose::new(1.0, 2.0, PI / 2.0), target),
             21
         );
-        let target = TokenPose::new(1.0, 12.2, PI / 2.0);
+        let target = PlanePose::new(1.0, 12.2, PI / 2.0);
         assert_eq!(
-            v.nearest_end(TokenPose::new(1.0, 2.0, PI / 2.0), target),
+            v.nearest_end(PlanePose::new(1.0, 2.0, PI / 2.0), target),
             20
         );
-        let near = v.nearest_k(TokenPose::new(1.0, 2.0, PI / 2.0), target, 3);
+        let near = v.nearest_k(PlanePose::new(1.0, 2.0, PI / 2.0), target, 3);
         assert_eq!(
             near.iter().map(|n| n.0).collect::<Vec<_>>(),
             vec![20, 21, 19]
@@ -644,8 +644,8 @@ mod tests {
 
         let back = MotionVocab::from_json(&a.to_json()).unwrap();
         assert_eq!(back, a);
-        let from = TokenPose::new(5.0, 1.0, 0.1);
-        let end = TokenPose::new(20.0, 2.0, 0.12);
+        let from = PlanePose::new(5.0, 1.0, 0.1);
+        let end = PlanePose::new(20.0, 2.0, 0.12);
         assert_eq!(back.nearest_end(from, end), a.nearest_end(from, end));
 
         let dir = std::env::temp_dir().join(format!("stopgo-vocab-{}", std::process::id()));
@@ -690,16 +690,16 @@ mod tests {
 
     #[test]
     fn jittered_motion_starts_offset_and_ends_on_the_data() {
-        let motion: [TokenPose; 5] =
-            std::array::from_fn(|f| TokenPose::new(3.0 * (f + 1) as f32, 0.0, 0.0));
-        let delta = TokenPose::new(0.2, -0.1, 0.02);
+        let motion: [PlanePose; 5] =
+            std::array::from_fn(|f| PlanePose::new(3.0 * (f + 1) as f32, 0.0, 0.0));
+        let delta = PlanePose::new(0.2, -0.1, 0.02);
         let j = jitter(&motion, delta);
         // Last pose: the observed end seen from the perturbed start.
         let end = delta.to_local(motion[4]);
         assert!((j[4].x - end.x).abs() < 1e-5 && (j[4].y - end.y).abs() < 1e-5);
         assert!((j[4].y - (0.1 - 14.8 * 0.02)).abs() < 0.01, "{:?}", j[4]);
         // First pose: 80 % of the offset still there, so close to the raw first step.
-        let first = delta.to_local(motion[0].compose(TokenPose::new(0.16, -0.08, 0.016)));
+        let first = delta.to_local(motion[0].compose(PlanePose::new(0.16, -0.08, 0.016)));
         assert!((j[0].x - first.x).abs() < 1e-5 && (j[0].y - first.y).abs() < 1e-5);
         assert!((j[0].x - 3.0).abs() < 0.05);
     }
@@ -716,12 +716,12 @@ mod tests {
         .unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         for _ in 0..2000 {
-            let from = TokenPose::new(
+            let from = PlanePose::new(
                 rng.random_range(-50.0..50.0),
                 rng.random_range(-5.0..5.0),
                 rng.random_range(-3.0..3.0),
             );
-            let local = TokenPose::new(
+            let local = PlanePose::new(
                 rng.random_range(-2.0..20.0),
                 rng.random_range(-2.0..2.0),
                 rng.random_range(-0.3..0.3),
