@@ -67,7 +67,7 @@ function recoverAfterPanic(text) {
   return recovering;
 }
 
-// Limits checked before a file is copied into wasm memory (the same as web/src/lib.rs).
+// Limits checked before a file is copied into wasm memory (the same as web/src/files.rs).
 const MAX_FILE_BYTES = 512 * 2 ** 20;
 const MAX_UNPACKED_BYTES = 2 ** 30;
 

@@ -233,14 +233,14 @@ try {
   timing.idm_first_rollout_ms = Math.round(idm.first);
   timing.idm_32_rollouts_ms = Math.round(idm.ms);
 
-  // --- a real Rust panic (test hooks of web/src/lib.rs, through the page's own error paths):
+  // --- a real Rust panic (test hooks of web/src/explorer.rs and lib.rs, through the page's own error paths):
   // its message is shown, and the scene stays usable in a fresh wasm instance
   const sceneState = () => page.evaluate(() => { const ex = window.stopgo.ex; return { id: ex.scenario_id(), n: ex.count(), selected: ex.selected(), step: ex.step(), lane: ex.ts_lane() }; });
   const s0 = await sceneState();
   await page.evaluate(() => { window.__trapped = window.stopgo.ex; });
   await page.evaluate(() => window.stopgo.testHooks.panic("e2e: a forced panic in the explorer"));
   const pmsg = await page.locator("#error").textContent();
-  check("a Rust panic in the page shows its message", (await page.locator("#error").isVisible()) && /^internal error: stopgo panicked: panicked at web\/src\/lib\.rs:\d+:\d+:\s+e2e: a forced panic in the explorer/.test(pmsg) && /restarted its wasm module/.test(pmsg), `(${pmsg.slice(0, 240)})`);
+  check("a Rust panic in the page shows its message", (await page.locator("#error").isVisible()) && /^internal error: stopgo panicked: panicked at web\/src\/explorer\.rs:\d+:\d+:\s+e2e: a forced panic in the explorer/.test(pmsg) && /restarted its wasm module/.test(pmsg), `(${pmsg.slice(0, 240)})`);
   const stale = await page.evaluate(() => { try { window.__trapped.selected(); return "still answers"; } catch (e) { return String(e.message ?? e); } });
   console.log(`info the trapped instance's explorer afterwards: ${stale.slice(0, 120)}`);
   const s1 = await sceneState();

@@ -1,7 +1,7 @@
 //! Lanes for the per-lane time-space diagram: lane centres joined into chains (a lane and its
 //! straight-on successors), each pose located as (chain, metres along the chain).
 
-use crate::scene::Scene;
+use crate::scene::DrawnScene;
 use glam::DVec2;
 use stopgo_core::Scenario;
 use stopgo_core::map::lanes::LaneIndex;
@@ -121,7 +121,7 @@ impl Lanes {
     }
 
     /// Every pose of `scene` located.
-    pub fn assign(&self, scene: &Scene) -> Assignment {
+    pub fn assign(&self, scene: &DrawnScene) -> Assignment {
         scene
             .tracks
             .iter()
@@ -158,7 +158,7 @@ pub struct Reaction {
 }
 
 /// The followers of `id` in its lane at `from_step`, nearest first, with their slowdown.
-pub fn wave(scene: &Scene, assign: &Assignment, id: i32, from_step: usize) -> Vec<Reaction> {
+pub fn wave(scene: &DrawnScene, assign: &Assignment, id: i32, from_step: usize) -> Vec<Reaction> {
     let Some(bi) = scene.tracks.iter().position(|t| t.id == id) else {
         return vec![];
     };

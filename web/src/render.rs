@@ -2,7 +2,7 @@
 //! scales with zoom), lane centres faint, vehicles as true-scale boxes with a heading chevron,
 //! coloured by speed, with a 1 s trail; logged poses as ghost outlines; scale bar; overview.
 
-use crate::scene::{LineStyle, Scene, speed_color};
+use crate::scene::{DrawnScene, LineStyle, speed_color};
 use crate::view::View;
 use glam::DVec2;
 use stopgo_core::geometry::Pose;
@@ -39,11 +39,11 @@ pub struct Overlay<'a> {
     /// Followed / selected object (outlined).
     pub highlight: Option<i32>,
     /// Logged scene drawn as ghost outlines under the simulated one.
-    pub ghosts: Option<&'a Scene>,
+    pub ghosts: Option<&'a DrawnScene>,
 }
 
 /// Draws the map of `scene`.
-pub fn draw_map(ctx: &Ctx, view: &View, scene: &Scene) -> Result<(), JsValue> {
+pub fn draw_map(ctx: &Ctx, view: &View, scene: &DrawnScene) -> Result<(), JsValue> {
     // 3 m dashes, 9 m gaps (US freeway marking); solid but faint when that is under 3 px.
     let (d, g) = (3.0 * view.scale, 9.0 * view.scale);
     for (style, pts) in &scene.map {
@@ -72,7 +72,7 @@ fn box_px(size: [f64; 2], scale: f64) -> (f64, f64) {
 pub fn draw_scene(
     ctx: &Ctx,
     view: &View,
-    scene: &Scene,
+    scene: &DrawnScene,
     step: f64,
     overlay: Overlay,
 ) -> Result<(), JsValue> {
@@ -175,7 +175,7 @@ pub fn draw_overview(
     ctx: &Ctx,
     ov: &View,
     top: f64,
-    scene: &Scene,
+    scene: &DrawnScene,
     step: f64,
     main: &View,
 ) -> Result<(), JsValue> {

@@ -7,7 +7,7 @@ use stopgo_core::{ObjectType, Scenario};
 
 /// One object's drawable history.
 #[derive(Debug, Clone, PartialEq)]
-pub struct SceneTrack {
+pub struct DrawnTrack {
     pub id: i32,
     pub object_type: ObjectType,
     /// Length, width (m).
@@ -16,7 +16,7 @@ pub struct SceneTrack {
     pub poses: Vec<Option<Pose>>,
 }
 
-impl SceneTrack {
+impl DrawnTrack {
     /// Speed at `step` (m/s) from the neighbouring valid poses, if any.
     pub fn speed(&self, step: usize, dt: f64) -> Option<f64> {
         let here = self.poses.get(step).copied().flatten()?;
@@ -50,15 +50,15 @@ pub enum LineStyle {
 
 /// A logged or simulated scene ready to draw.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Scene {
+pub struct DrawnScene {
     pub id: String,
     pub dt: f64,
     pub current_index: usize,
-    pub tracks: Vec<SceneTrack>,
+    pub tracks: Vec<DrawnTrack>,
     pub map: Vec<(LineStyle, Vec<DVec2>)>,
 }
 
-impl Scene {
+impl DrawnScene {
     /// The logged scene of a scenario.
     pub fn from_log(s: &Scenario) -> Self {
         let tracks = s
@@ -70,7 +70,7 @@ impl Scene {
                     .get(s.current_index)
                     .filter(|st| st.valid)
                     .or_else(|| t.states.iter().find(|st| st.valid));
-                SceneTrack {
+                DrawnTrack {
                     id: t.id,
                     object_type: t.object_type,
                     size: first.map_or([4.5, 1.8], |st| {
@@ -89,7 +89,7 @@ impl Scene {
                 }
             })
             .collect();
-        Scene {
+        DrawnScene {
             id: s.id.clone(),
             dt: 0.1,
             current_index: s.current_index,
@@ -103,7 +103,7 @@ impl Scene {
     /// a horizon longer than the log extends the scene.
     pub fn from_rollout(s: &Scenario, r: &stopgo_core::ScenarioRollouts, k: usize) -> Option<Self> {
         let scene = r.joint_scenes.get(k)?;
-        let mut out = Scene::from_log(s);
+        let mut out = DrawnScene::from_log(s);
         out.id = format!("{} (rollout {k})", s.id);
         let horizon = scene
             .trajectories
@@ -135,6 +135,24 @@ impl Scene {
     /// Number of steps.
     pub fn num_steps(&self) -> usize {
         self.tracks.iter().map(|t| t.poses.len()).max().unwrap_or(0)
+    }
+
+    /// Bumper gap (m) from object `id` to the nearest object ahead within half a lane sideways.
+    pub fn gap_to_leader(&self, id: i32, t: usize) -> Option<f64> {
+        let me = self.tracks.iter().find(|tr| tr.id == id)?;
+        let me_pose = me.poses.get(t).copied().flatten()?;
+        let (c, h) = (me_pose.xy(), me_pose.heading);
+        let fwd = DVec2::from_angle(h);
+        self.tracks
+            .iter()
+            .filter(|o| o.id != id)
+            .filter_map(|o| {
+                let d = o.poses.get(t).copied().flatten()?.xy() - c;
+                let along = d.dot(fwd);
+                (along > 0.0 && d.perp_dot(fwd).abs() < 1.8)
+                    .then(|| along - me.size[0] / 2.0 - o.size[0] / 2.0)
+            })
+            .min_by(f64::total_cmp)
     }
 
     /// Bounding box of the map and all valid poses.
@@ -218,7 +236,7 @@ mod tests {
 
     #[test]
     fn speed_from_neighbouring_poses() {
-        let t = SceneTrack {
+        let t = DrawnTrack {
             id: 1,
             object_type: ObjectType::Vehicle,
             size: [4.0, 2.0],

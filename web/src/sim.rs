@@ -99,7 +99,7 @@ pub fn score_json(
 }
 
 /// N rollouts of one policy on one scenario, advanced one rollout per call.
-pub struct Simulation {
+pub struct RolloutJob {
     pub scenario: Scenario,
     policy: Box<dyn Policy>,
     agents: Vec<usize>,
@@ -109,7 +109,7 @@ pub struct Simulation {
     done: Vec<Vec<Vec<Pose>>>,
 }
 
-impl Simulation {
+impl RolloutJob {
     pub fn new(
         scenario: Scenario,
         policy: Box<dyn Policy>,
@@ -136,7 +136,7 @@ impl Simulation {
                 scenario.id
             ));
         }
-        Ok(Simulation {
+        Ok(RolloutJob {
             scenario,
             policy,
             agents,
@@ -175,7 +175,7 @@ impl Simulation {
     }
 
     /// Rollouts `k..k + n` stepped as one batch (SMART evaluates them in one network pass
-    /// per token step), each seeded by its index as in [`Simulation::run`].
+    /// per token step), each seeded by its index as in [`RolloutJob::run`].
     pub fn run_batch(&self, k: usize, n: usize) -> Result<ScenarioRollouts, String> {
         let end = (k + n.max(1)).min(self.total.max(k + 1));
         let seeds: Vec<u64> = (k..end).map(|i| rollout_seed(self.seed, i)).collect();
@@ -298,7 +298,7 @@ mod tests {
     fn log_replay_scores_near_perfect_and_idm_runs() {
         let s = platoon();
         let mut sim =
-            Simulation::new(s.clone(), make_policy("log", "", None).unwrap(), 4, 1, None).unwrap();
+            RolloutJob::new(s.clone(), make_policy("log", "", None).unwrap(), 4, 1, None).unwrap();
         while sim.advance().unwrap() {}
         assert_eq!(sim.progress(), 1.0);
         let r = sim.rollouts();
@@ -311,7 +311,7 @@ mod tests {
         assert!(ade < 1e-4, "log replay ADE {ade}");
 
         let mut idm =
-            Simulation::new(s.clone(), make_policy("idm", "", None).unwrap(), 2, 1, None).unwrap();
+            RolloutJob::new(s.clone(), make_policy("idm", "", None).unwrap(), 2, 1, None).unwrap();
         while idm.advance().unwrap() {}
         let v: serde_json::Value = serde_json::from_str(&idm.scores_json().unwrap()).unwrap();
         assert!(v["challenge_2025"]["metametric"].as_f64().unwrap() > 0.0);
@@ -320,7 +320,7 @@ mod tests {
         // the log's 8 s.
         let one = idm.run_one(1).unwrap();
         assert_eq!(one.joint_scenes[0], idm.rollouts().joint_scenes[1]);
-        let long = Simulation::new(
+        let long = RolloutJob::new(
             s.clone(),
             make_policy("idm", "", None).unwrap(),
             1,
@@ -333,7 +333,7 @@ mod tests {
         let v: serde_json::Value =
             serde_json::from_str(&score_json(&s, &r, "idm").unwrap()).unwrap();
         assert!(v["challenge_2025"]["metametric"].as_f64().unwrap() > 0.0);
-        let short = Simulation::new(
+        let short = RolloutJob::new(
             s.clone(),
             make_policy("idm", "", None).unwrap(),
             1,
@@ -350,7 +350,7 @@ mod tests {
     #[test]
     fn a_brake_slows_the_followers_one_after_another() {
         use crate::lanes::{Lanes, wave};
-        use crate::scene::Scene;
+        use crate::scene::DrawnScene;
         let s = platoon();
         let lanes = Lanes::new(&s, stopgo_core::geometry::logged_travel_axis(&s));
         assert_eq!(lanes.chains.len(), 1);
@@ -361,8 +361,8 @@ mod tests {
             hold_steps: 0,
         };
         let policy = make_policy("idm", "", Some(brake)).unwrap();
-        let sim = Simulation::new(s.clone(), policy, 1, 1, Some(150)).unwrap();
-        let scene = Scene::from_rollout(&s, &sim.run_one(0).unwrap(), 0).unwrap();
+        let sim = RolloutJob::new(s.clone(), policy, 1, 1, Some(150)).unwrap();
+        let scene = DrawnScene::from_rollout(&s, &sim.run_one(0).unwrap(), 0).unwrap();
         assert_eq!(scene.num_steps(), 161);
         let w = wave(&scene, &lanes.assign(&scene), 3, 20);
         assert_eq!(w.iter().map(|r| r.id).collect::<Vec<_>>(), [2, 1]);
@@ -377,27 +377,8 @@ mod tests {
         assert!(make_policy("idm", "{not json", None).is_err());
         let s = platoon();
         assert!(
-            Simulation::new(s.clone(), make_policy("cv", "", None).unwrap(), 0, 1, None).is_err()
+            RolloutJob::new(s.clone(), make_policy("cv", "", None).unwrap(), 0, 1, None).is_err()
         );
-        assert!(Simulation::new(s, make_policy("cv", "", None).unwrap(), 1, 1, Some(601)).is_err());
-    }
-}
-
-#[cfg(test)]
-mod noise_tests {
-    #[test]
-    fn slider_json_sets_only_named_components() {
-        use stopgo_core::noise::{Component, NoiseConfig};
-        let cfg = crate::noise_from_json(r#"{"intensities": {"heading_noise": 0.05}}"#).unwrap();
-        assert_eq!(cfg.intensity(Component::HeadingNoise), 0.05);
-        let clean = NoiseConfig::clean();
-        for c in Component::ALL
-            .iter()
-            .filter(|c| **c != Component::HeadingNoise)
-        {
-            assert_eq!(cfg.intensity(*c), clean.intensity(*c), "{}", c.name());
-        }
-        assert!(crate::noise_from_json(r#"{"intensities": {"nope": 1}}"#).is_err());
-        assert!(crate::noise_from_json(r#"{"intensities": {"ghosts": -1}}"#).is_err());
+        assert!(RolloutJob::new(s, make_policy("cv", "", None).unwrap(), 1, 1, Some(601)).is_err());
     }
 }

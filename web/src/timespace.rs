@@ -3,13 +3,13 @@
 //! what-if brakes are read from.
 
 use crate::lanes::Assignment;
-use crate::scene::{Scene, speed_color};
+use crate::scene::{DrawnScene, speed_color};
 use wasm_bindgen::JsValue;
 use web_sys::CanvasRenderingContext2d as Ctx;
 
 /// One diagram to draw.
 pub struct Diagram<'a> {
-    pub scene: &'a Scene,
+    pub scene: &'a DrawnScene,
     pub assign: &'a Assignment,
     pub chain: usize,
     /// Position range (m) shared by side-by-side diagrams.

@@ -5,7 +5,7 @@
 
 use stopgo_core::policy::Policy;
 use stopgo_model::backend::Backend;
-use stopgo_web::sim::Simulation;
+use stopgo_web::sim::RolloutJob;
 use stopgo_web::smart::{self, LogitsFixture};
 use wasm_bindgen_test::*;
 
@@ -64,7 +64,7 @@ fn smart_rollout_of_32_vehicles_runs_and_is_timed() {
         smart::load(CONFIG, VOCAB, MODEL, b.name(), SUMS).expect("model loads");
         let policy = smart::policy(Default::default()).expect("policy");
         assert!(policy.name().starts_with("smart"));
-        let mut sim = Simulation::new(scenario.clone(), policy, 1, 3, None).expect("simulation");
+        let mut sim = RolloutJob::new(scenario.clone(), policy, 1, 3, None).expect("simulation");
         let t0 = now_ms();
         while sim.advance().expect("rollout") {}
         let ms = now_ms() - t0;

@@ -328,6 +328,33 @@ impl NoiseConfig {
         }
     }
 
+    /// A config from JSON: either a whole config or `{"intensities": {component: value}}`
+    /// (the page's sliders: one value per named component, the others off).
+    pub fn from_json(json: &str) -> Result<Self> {
+        let bad = |reason: String| Error::invalid("noise config", reason);
+        let v: serde_json::Value = serde_json::from_str(json).map_err(|e| bad(e.to_string()))?;
+        let Some(map) = v.get("intensities").and_then(|m| m.as_object()) else {
+            return serde_json::from_value(v).map_err(|e| bad(e.to_string()));
+        };
+        let mut cfg = Self::clean();
+        for (name, value) in map {
+            let c = Component::ALL
+                .iter()
+                .find(|c| c.name() == name)
+                .ok_or_else(|| bad(format!("unknown noise component {name:?}")))?;
+            let x = value
+                .as_f64()
+                .filter(|x| x.is_finite() && *x >= 0.0)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "{name}: intensity must be a number ≥ 0, got {value}"
+                    ))
+                })?;
+            cfg.set_intensity(*c, x);
+        }
+        Ok(cfg)
+    }
+
     /// A config with only one component switched on at `intensity` (for tests and the browser).
     pub fn only(component: Component, intensity: f64) -> Self {
         let mut c = Self::clean();

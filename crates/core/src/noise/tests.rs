@@ -389,3 +389,23 @@ fn scenario_keeps_indices_and_grid() {
     assert_eq!(out.timestamps, scn.timestamps);
     assert_eq!(out.sdc_track_index, scn.sdc_track_index);
 }
+
+#[test]
+fn slider_json_sets_only_named_components() {
+    let cfg = NoiseConfig::from_json(r#"{"intensities": {"heading_noise": 0.05}}"#).unwrap();
+    assert_eq!(cfg.intensity(Component::HeadingNoise), 0.05);
+    let clean = NoiseConfig::clean();
+    for c in Component::ALL
+        .iter()
+        .filter(|c| **c != Component::HeadingNoise)
+    {
+        assert_eq!(cfg.intensity(*c), clean.intensity(*c), "{}", c.name());
+    }
+    assert!(NoiseConfig::from_json(r#"{"intensities": {"nope": 1}}"#).is_err());
+    assert!(NoiseConfig::from_json(r#"{"intensities": {"ghosts": -1}}"#).is_err());
+    let whole = serde_json::to_string(&NoiseConfig::heavy()).unwrap();
+    assert_eq!(
+        NoiseConfig::from_json(&whole).unwrap(),
+        NoiseConfig::heavy()
+    );
+}
