@@ -5,9 +5,7 @@ use crate::progress;
 use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 use stopgo_core::io;
-use stopgo_core::policy::{
-    ConstantSpeed, IdmParams, IdmPolicy, LogReplay, Policy, TokenNgram, TokenizedLog,
-};
+use stopgo_core::policy::{Policy, PolicyRegistry};
 use stopgo_core::rollout::{self, RolloutConfig, SubmissionWriter};
 use stopgo_core::submission::SubmissionMeta;
 
@@ -51,64 +49,16 @@ pub struct Args {
     quiet: bool,
 }
 
-/// Maps a policy spec (`NAME` or `NAME:ARGUMENT`) to a policy. New policies (e.g.
-/// `smart:CHECKPOINT`) add one arm here.
+/// Core's policies and SMART, by name.
+pub fn policy_registry() -> PolicyRegistry {
+    let mut r = PolicyRegistry::builtin();
+    r.register(stopgo_model::policy::registry_entry());
+    r
+}
+
+/// Maps a policy spec (`NAME` or `NAME:ARGUMENT`) to a policy through [`policy_registry`].
 pub fn policy_from_spec(spec: &str) -> Result<Box<dyn Policy>> {
-    let (name, arg) = match spec.split_once(':') {
-        Some((n, a)) => (n, Some(a)),
-        None => (spec, None),
-    };
-    match (name, arg) {
-        ("cv" | "constant_speed", None) => Ok(Box::new(ConstantSpeed)),
-        ("idm", None) => Ok(Box::new(IdmPolicy::new(IdmParams::default())?)),
-        ("idm", Some(path)) => {
-            let params = IdmParams::from_json_file(std::path::Path::new(path))
-                .with_context(|| format!("reading IDM parameters for --policy {spec}"))?;
-            Ok(Box::new(IdmPolicy::new(params)?))
-        }
-        ("smart", Some(arg)) => {
-            // `DIR@top_k=8,top_p=0.95,temperature=0.9` sets the sampling (default top-5, T 1).
-            let (dir, sampling) = match arg.rsplit_once('@') {
-                Some((d, opts)) if opts.contains('=') => (
-                    d,
-                    stopgo_model::policy::Sampling::parse(opts)
-                        .with_context(|| format!("--policy {spec}"))?,
-                ),
-                _ => (arg, stopgo_model::policy::Sampling::default()),
-            };
-            let device = stopgo_model::backend::default_device()
-                .context("this build has no CPU backend for SMART")?;
-            let policy = stopgo_model::policy::SmartPolicy::load(
-                std::path::Path::new(dir),
-                sampling,
-                device,
-            )
-            .with_context(|| format!("loading the SMART model for --policy {spec}"))?;
-            Ok(Box::new(policy))
-        }
-        ("log" | "log_replay", None) => Ok(Box::new(LogReplay)),
-        ("log-via-vocab", Some(path)) => Ok(Box::new(
-            TokenizedLog::load(std::path::Path::new(path))
-                .with_context(|| format!("reading the vocabulary for --policy {spec}"))?,
-        )),
-        ("ngram", Some(path)) => Ok(Box::new(
-            TokenNgram::load(std::path::Path::new(path))
-                .with_context(|| format!("reading the n-gram for --policy {spec}"))?,
-        )),
-        ("cv" | "constant_speed" | "log" | "log_replay", Some(_)) => {
-            bail!("policy `{name}` takes no argument (got {spec:?})")
-        }
-        ("smart", None) => bail!("policy `smart` needs a model directory: `smart:RUN/model`"),
-        ("log-via-vocab", None) => {
-            bail!("policy `log-via-vocab` needs a vocabulary: `log-via-vocab:VOCAB.json`")
-        }
-        ("ngram", None) => {
-            bail!("policy `ngram` needs a file of `stopgo vocab ngram`: `ngram:FILE`")
-        }
-        _ => bail!(
-            "unknown policy {spec:?}: expected `cv`, `idm`, `idm:PARAMS.json`, `smart:MODEL_DIR[@top_k=K,top_p=P,temperature=T]`, `log`, `log-via-vocab:VOCAB.json` or `ngram:FILE`"
-        ),
-    }
+    Ok(policy_registry().build(spec)?)
 }
 
 pub fn run(args: Args) -> Result<()> {

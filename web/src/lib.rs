@@ -39,8 +39,9 @@ pub struct SimRun(sim::RolloutJob);
 
 #[wasm_bindgen]
 impl SimRun {
-    /// `scenario` is one encoded Scenario (from `Explorer::scenario_bytes`); `method` is
-    /// `log`, `cv` or `idm`; `idm_json` IDM parameters (empty: defaults); `brake_json` an
+    /// `scenario` is one encoded Scenario (from `Explorer::scenario_bytes`); `method` a name
+    /// of [`sim::policy_registry`] (`log`, `cv`, `idm`, `smart`); `idm_json` its argument, IDM
+    /// parameters as JSON for `idm` (empty: defaults; the page sends none otherwise); `brake_json` an
     /// optional what-if `{"object_id":..,"from_step":..,"decel":..,"hold_steps":..}`;
     /// `horizon_steps` the simulated future (0: the log's).
     #[wasm_bindgen(constructor)]

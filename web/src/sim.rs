@@ -3,30 +3,28 @@
 
 use stopgo_core::metrics::{self, MetricsConfig};
 use stopgo_core::policy::whatif::{Braking, HardBrake};
-use stopgo_core::policy::{ConstantSpeed, IdmParams, IdmPolicy, LogReplay, Policy, Pose};
+use stopgo_core::policy::{Policy, PolicyRegistry, Pose};
 use stopgo_core::rollout::{Rollouts, rollout_batch, rollout_once, rollout_seed};
 use stopgo_core::{Scenario, ScenarioRollouts};
 
-/// A policy the page can run by name.
+/// Core's policies and the page's loaded SMART model, by name.
+pub fn policy_registry() -> PolicyRegistry {
+    let mut r = PolicyRegistry::builtin();
+    r.register(crate::smart::registry_entry());
+    r
+}
+
+/// The policy `method` with its argument (`idm`: IDM parameters as JSON; empty: none),
+/// braking `brake` when given.
 pub fn make_policy(
     method: &str,
-    idm_json: &str,
+    argument: &str,
     brake: Option<HardBrake>,
 ) -> Result<Box<dyn Policy>, String> {
-    let base: Box<dyn Policy> = match method {
-        "log" => Box::new(LogReplay),
-        "cv" | "constant_speed" => Box::new(ConstantSpeed),
-        "idm" => {
-            let params = if idm_json.trim().is_empty() {
-                IdmParams::default()
-            } else {
-                serde_json::from_str(idm_json).map_err(|e| format!("IDM parameters: {e}"))?
-            };
-            Box::new(IdmPolicy::new(params).map_err(|e| e.to_string())?)
-        }
-        "smart" => crate::smart::policy(stopgo_model::policy::Sampling::default())?,
-        other => return Err(format!("unknown method {other:?} (log, cv, idm, smart)")),
-    };
+    let argument = (!argument.trim().is_empty()).then_some(argument);
+    let base = policy_registry()
+        .build_parts(method, argument)
+        .map_err(|e| e.to_string())?;
     Ok(match brake {
         Some(b) => Box::new(Braking {
             inner: base,

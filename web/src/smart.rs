@@ -2,7 +2,8 @@
 //! f16 or f32 parameters), then handed to rollouts as a policy.
 
 use std::cell::RefCell;
-use stopgo_core::policy::Policy;
+use stopgo_core::policy::registry::Argument;
+use stopgo_core::policy::{Policy, PolicyEntry};
 use stopgo_model::backend::{self, Backend};
 use stopgo_model::bundle::Bundle;
 use stopgo_model::burn::tensor::Device;
@@ -92,6 +93,17 @@ pub fn load(
 /// Whether a model is loaded.
 pub fn loaded() -> bool {
     MODEL.with(|m| m.borrow().is_some())
+}
+
+/// The registry entry `smart`: the model loaded in this page (top-5 sampling, temperature 1).
+pub fn registry_entry() -> PolicyEntry {
+    PolicyEntry::new(
+        "smart",
+        &[],
+        Argument::None,
+        "SMART next-token rollouts from the model loaded in the page",
+        |_| Ok(policy(Sampling::default())?),
+    )
 }
 
 /// A rollout policy driven by the loaded model.

@@ -17,7 +17,8 @@ use std::collections::VecDeque;
 use stopgo_core::Scenario;
 use stopgo_core::error::Error;
 use stopgo_core::geometry::{PlanePose, Pose};
-use stopgo_core::policy::{BatchController, Controller, Policy, SimTrace};
+use stopgo_core::policy::registry::Argument;
+use stopgo_core::policy::{BatchController, Controller, Policy, PolicyEntry, SimTrace};
 use stopgo_core::tokenizer::{STEPS_PER_TOKEN, tokenize_agents, tokenize_map};
 
 /// How next tokens are drawn.
@@ -532,6 +533,33 @@ impl SmartPolicy {
     ) -> Result<Self, crate::bundle::BundleError> {
         Ok(Self::new(Bundle::load(dir, &device)?, sampling, device))
     }
+}
+
+/// The registry entry `smart:MODEL_DIR[@top_k=K,top_p=P,temperature=T]`: a model of `stopgo
+/// train` or an export, on this build's default CPU backend (top-5 sampling at temperature 1
+/// unless set after `@`).
+pub fn registry_entry() -> PolicyEntry {
+    PolicyEntry::new(
+        "smart",
+        &[],
+        Argument::Required {
+            placeholder: "MODEL_DIR[@top_k=K,top_p=P,temperature=T]",
+            what: "a model directory (e.g. `smart:RUN/model`)",
+        },
+        "SMART next-token rollouts from a trained or exported model",
+        |arg| {
+            let arg = arg.unwrap_or_default();
+            let (dir, sampling) = match arg.rsplit_once('@') {
+                Some((d, opts)) if opts.contains('=') => (d, Sampling::parse(opts)?),
+                _ => (arg, Sampling::default()),
+            };
+            let device = crate::backend::default_device()
+                .ok_or("this build has no CPU backend for SMART")?;
+            let policy = SmartPolicy::load(std::path::Path::new(dir), sampling, device)
+                .map_err(|e| format!("loading the SMART model: {e}"))?;
+            Ok(Box::new(policy))
+        },
+    )
 }
 
 #[cfg(test)]

@@ -10,12 +10,14 @@ pub mod constant_speed;
 pub mod idm;
 pub mod log_replay;
 pub mod ngram;
+pub mod registry;
 pub mod token_replay;
 
 pub use constant_speed::ConstantSpeed;
 pub use idm::{IdmParams, IdmPolicy, PositionUpdate};
 pub use log_replay::LogReplay;
 pub use ngram::TokenNgram;
+pub use registry::{PolicyEntry, PolicyError, PolicyRegistry};
 pub use token_replay::TokenizedLog;
 
 use crate::error::Error;
