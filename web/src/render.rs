@@ -2,9 +2,10 @@
 //! scales with zoom), lane centres faint, vehicles as true-scale boxes with a heading chevron,
 //! coloured by speed, with a 1 s trail; logged poses as ghost outlines; scale bar; overview.
 
-use crate::scene::{LineStyle, Scene, speed_color};
+use crate::scene::{DrawnScene, LineStyle, speed_color};
 use crate::view::View;
 use glam::DVec2;
+use stopgo_core::geometry::Pose;
 use wasm_bindgen::JsValue;
 use web_sys::CanvasRenderingContext2d as Ctx;
 
@@ -38,11 +39,11 @@ pub struct Overlay<'a> {
     /// Followed / selected object (outlined).
     pub highlight: Option<i32>,
     /// Logged scene drawn as ghost outlines under the simulated one.
-    pub ghosts: Option<&'a Scene>,
+    pub ghosts: Option<&'a DrawnScene>,
 }
 
 /// Draws the map of `scene`.
-pub fn draw_map(ctx: &Ctx, view: &View, scene: &Scene) -> Result<(), JsValue> {
+pub fn draw_map(ctx: &Ctx, view: &View, scene: &DrawnScene) -> Result<(), JsValue> {
     // 3 m dashes, 9 m gaps (US freeway marking); solid but faint when that is under 3 px.
     let (d, g) = (3.0 * view.scale, 9.0 * view.scale);
     for (style, pts) in &scene.map {
@@ -71,7 +72,7 @@ fn box_px(size: [f64; 2], scale: f64) -> (f64, f64) {
 pub fn draw_scene(
     ctx: &Ctx,
     view: &View,
-    scene: &Scene,
+    scene: &DrawnScene,
     step: f64,
     overlay: Overlay,
 ) -> Result<(), JsValue> {
@@ -84,10 +85,10 @@ pub fn draw_scene(
         ctx.set_line_width(1.0);
         dash(ctx, &[3.0, 2.0])?;
         for track in &log.tracks {
-            let Some(Some((pos, heading))) = track.poses.get(t).copied() else {
+            let Some(Some(pose)) = track.poses.get(t).copied() else {
                 continue;
             };
-            let c = view.to_screen(pos);
+            let (c, heading) = (view.to_screen(pose.xy()), pose.heading);
             let (l, w) = box_px(track.size, view.scale);
             ctx.save();
             ctx.translate(c.x, c.y)?;
@@ -99,12 +100,13 @@ pub fn draw_scene(
     }
     let trail = (1.0 / scene.dt).round() as usize;
     for track in &scene.tracks {
-        let Some(Some((pos, heading))) = track.poses.get(t).copied() else {
+        let Some(Some(pose)) = track.poses.get(t).copied() else {
             continue;
         };
+        let (pos, heading) = (pose.xy(), pose.heading);
         let from = t.saturating_sub(trail);
         let trail_pts: Vec<DVec2> = (from..=t)
-            .filter_map(|k| track.poses.get(k).copied().flatten().map(|p| p.0))
+            .filter_map(|k| track.poses.get(k).copied().flatten().map(Pose::xy))
             .collect();
         ctx.set_stroke_style_str("rgba(255,255,255,0.3)");
         ctx.set_line_width(1.5);
@@ -173,7 +175,7 @@ pub fn draw_overview(
     ctx: &Ctx,
     ov: &View,
     top: f64,
-    scene: &Scene,
+    scene: &DrawnScene,
     step: f64,
     main: &View,
 ) -> Result<(), JsValue> {
@@ -190,8 +192,8 @@ pub fn draw_overview(
     }
     let t = step.max(0.0).floor() as usize;
     for track in &scene.tracks {
-        if let Some(Some((p, _))) = track.poses.get(t).copied() {
-            let s = ov.to_screen(p);
+        if let Some(Some(p)) = track.poses.get(t).copied() {
+            let s = ov.to_screen(p.xy());
             ctx.set_fill_style_str(&speed_color(track.speed(t, scene.dt).unwrap_or(0.0)));
             ctx.fill_rect(s.x - 1.5, s.y - 1.5, 3.0, 3.0);
         }

@@ -1,30 +1,31 @@
 //! What the explorer draws: per-track poses over time, from a logged scenario or a rollout.
 
-use glam::DVec2;
+use glam::{DVec2, DVec3};
+use stopgo_core::geometry::Pose;
 use stopgo_core::scenario::{MapFeatureKind, RoadLineType};
 use stopgo_core::{ObjectType, Scenario};
 
 /// One object's drawable history.
 #[derive(Debug, Clone, PartialEq)]
-pub struct SceneTrack {
+pub struct DrawnTrack {
     pub id: i32,
     pub object_type: ObjectType,
     /// Length, width (m).
     pub size: [f64; 2],
-    /// Per step: centre and heading, `None` where unobserved.
-    pub poses: Vec<Option<(DVec2, f64)>>,
+    /// Per step: box centre and heading, `None` where unobserved.
+    pub poses: Vec<Option<Pose>>,
 }
 
-impl SceneTrack {
+impl DrawnTrack {
     /// Speed at `step` (m/s) from the neighbouring valid poses, if any.
     pub fn speed(&self, step: usize, dt: f64) -> Option<f64> {
         let here = self.poses.get(step).copied().flatten()?;
         let prev = step.checked_sub(1).and_then(|s| self.poses[s]);
         let next = self.poses.get(step + 1).copied().flatten();
         match (prev, next) {
-            (Some(p), Some(n)) => Some((n.0 - p.0).length() / (2.0 * dt)),
-            (Some(p), None) => Some((here.0 - p.0).length() / dt),
-            (None, Some(n)) => Some((n.0 - here.0).length() / dt),
+            (Some(p), Some(n)) => Some((n.xy() - p.xy()).length() / (2.0 * dt)),
+            (Some(p), None) => Some((here.xy() - p.xy()).length() / dt),
+            (None, Some(n)) => Some((n.xy() - here.xy()).length() / dt),
             (None, None) => None,
         }
     }
@@ -49,15 +50,15 @@ pub enum LineStyle {
 
 /// A logged or simulated scene ready to draw.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Scene {
+pub struct DrawnScene {
     pub id: String,
     pub dt: f64,
     pub current_index: usize,
-    pub tracks: Vec<SceneTrack>,
+    pub tracks: Vec<DrawnTrack>,
     pub map: Vec<(LineStyle, Vec<DVec2>)>,
 }
 
-impl Scene {
+impl DrawnScene {
     /// The logged scene of a scenario.
     pub fn from_log(s: &Scenario) -> Self {
         let tracks = s
@@ -69,7 +70,7 @@ impl Scene {
                     .get(s.current_index)
                     .filter(|st| st.valid)
                     .or_else(|| t.states.iter().find(|st| st.valid));
-                SceneTrack {
+                DrawnTrack {
                     id: t.id,
                     object_type: t.object_type,
                     size: first.map_or([4.5, 1.8], |st| {
@@ -79,14 +80,16 @@ impl Scene {
                         .states
                         .iter()
                         .map(|st| {
-                            st.valid
-                                .then(|| (st.center.truncate(), f64::from(st.heading)))
+                            st.valid.then(|| Pose {
+                                position: st.center,
+                                heading: f64::from(st.heading),
+                            })
                         })
                         .collect(),
                 }
             })
             .collect();
-        Scene {
+        DrawnScene {
             id: s.id.clone(),
             dt: 0.1,
             current_index: s.current_index,
@@ -100,7 +103,7 @@ impl Scene {
     /// a horizon longer than the log extends the scene.
     pub fn from_rollout(s: &Scenario, r: &stopgo_core::ScenarioRollouts, k: usize) -> Option<Self> {
         let scene = r.joint_scenes.get(k)?;
-        let mut out = Scene::from_log(s);
+        let mut out = DrawnScene::from_log(s);
         out.id = format!("{} (rollout {k})", s.id);
         let horizon = scene
             .trajectories
@@ -116,11 +119,13 @@ impl Scene {
                 let f = step - s.current_index - 1;
                 *pose = sim
                     .filter(|t| f < t.x.len() && f < t.y.len() && f < t.heading.len())
-                    .map(|t| {
-                        (
-                            DVec2::new(f64::from(t.x[f]), f64::from(t.y[f])),
-                            f64::from(t.heading[f]),
-                        )
+                    .map(|t| Pose {
+                        position: DVec3::new(
+                            f64::from(t.x[f]),
+                            f64::from(t.y[f]),
+                            t.z.get(f).copied().map_or(0.0, f64::from),
+                        ),
+                        heading: f64::from(t.heading[f]),
                     });
             }
         }
@@ -132,31 +137,35 @@ impl Scene {
         self.tracks.iter().map(|t| t.poses.len()).max().unwrap_or(0)
     }
 
+    /// Bumper gap (m) from object `id` to the nearest object ahead within half a lane sideways.
+    pub fn gap_to_leader(&self, id: i32, t: usize) -> Option<f64> {
+        let me = self.tracks.iter().find(|tr| tr.id == id)?;
+        let me_pose = me.poses.get(t).copied().flatten()?;
+        let (c, h) = (me_pose.xy(), me_pose.heading);
+        let fwd = DVec2::from_angle(h);
+        self.tracks
+            .iter()
+            .filter(|o| o.id != id)
+            .filter_map(|o| {
+                let d = o.poses.get(t).copied().flatten()?.xy() - c;
+                let along = d.dot(fwd);
+                (along > 0.0 && d.perp_dot(fwd).abs() < 1.8)
+                    .then(|| along - me.size[0] / 2.0 - o.size[0] / 2.0)
+            })
+            .min_by(f64::total_cmp)
+    }
+
     /// Bounding box of the map and all valid poses.
     pub fn bounds(&self) -> Option<(DVec2, DVec2)> {
         let pts = self.map.iter().flat_map(|(_, l)| l.iter().copied()).chain(
             self.tracks
                 .iter()
-                .flat_map(|t| t.poses.iter().flatten().map(|p| p.0)),
+                .flat_map(|t| t.poses.iter().flatten().map(|p| p.xy())),
         );
         pts.fold(None, |acc, p| match acc {
             None => Some((p, p)),
             Some((lo, hi)) => Some((lo.min(p), hi.max(p))),
         })
-    }
-
-    /// Unit vector of the dominant direction of travel (for the time-space axis).
-    pub fn travel_axis(&self) -> DVec2 {
-        let mut sum = DVec2::ZERO;
-        for t in &self.tracks {
-            let valid: Vec<DVec2> = t.poses.iter().flatten().map(|p| p.0).collect();
-            if let (Some(a), Some(b)) = (valid.first(), valid.last()) {
-                let d = *b - *a;
-                // fold opposite directions onto one axis (both carriageways count)
-                sum += if d.dot(sum) < 0.0 { -d } else { d };
-            }
-        }
-        sum.try_normalize().unwrap_or(DVec2::X)
     }
 }
 
@@ -227,12 +236,17 @@ mod tests {
 
     #[test]
     fn speed_from_neighbouring_poses() {
-        let t = SceneTrack {
+        let t = DrawnTrack {
             id: 1,
             object_type: ObjectType::Vehicle,
             size: [4.0, 2.0],
             poses: (0..5)
-                .map(|i| Some((DVec2::new(2.0 * f64::from(i), 0.0), 0.0)))
+                .map(|i| {
+                    Some(Pose {
+                        position: DVec3::new(2.0 * f64::from(i), 0.0, 0.0),
+                        heading: 0.0,
+                    })
+                })
                 .collect(),
         };
         assert!((t.speed(2, 0.1).unwrap() - 20.0).abs() < 1e-9);

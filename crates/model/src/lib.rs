@@ -6,19 +6,21 @@
 
 pub mod backend;
 pub mod config;
-pub mod graph;
 pub mod loss;
+pub mod neighbour_slots;
 pub mod smart;
 
 pub use burn;
 pub use config::SmartConfig;
 pub use smart::Smart;
 pub mod batch;
+#[cfg(any(test, feature = "testing"))]
 pub mod bench;
 pub mod bundle;
+pub mod f16_file;
 pub mod flops;
 pub mod policy;
-pub mod precision;
+#[cfg(any(test, feature = "testing"))]
 pub mod testdata;
 #[cfg(feature = "train")]
 pub mod train;

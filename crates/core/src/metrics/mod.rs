@@ -22,6 +22,7 @@ pub mod bootstrap;
 pub mod config;
 pub mod estimators;
 pub mod features;
+#[cfg(any(test, feature = "testing"))]
 pub mod fixture;
 pub mod scene;
 

@@ -10,25 +10,19 @@ pub mod constant_speed;
 pub mod idm;
 pub mod log_replay;
 pub mod ngram;
+pub mod registry;
 pub mod token_replay;
 
 pub use constant_speed::ConstantSpeed;
 pub use idm::{IdmParams, IdmPolicy, PositionUpdate};
 pub use log_replay::LogReplay;
 pub use ngram::TokenNgram;
+pub use registry::{PolicyEntry, PolicyError, PolicyRegistry};
 pub use token_replay::TokenizedLog;
 
 use crate::error::Error;
+pub use crate::geometry::Pose;
 use crate::scenario::Scenario;
-use glam::DVec3;
-use serde::{Deserialize, Serialize};
-
-/// Where an agent is: box centre (metres, scenario frame) and yaw (radians, CCW from +x).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Pose {
-    pub position: DVec3,
-    pub heading: f64,
-}
 
 /// Poses of the simulated agents for global steps `0..=last_step()`: logged history up to the
 /// scenario's current index, then whatever the controller produced.
