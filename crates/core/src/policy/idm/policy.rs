@@ -411,17 +411,9 @@ mod tests {
         assert!(speed(2, 90) > speed(1, 90) + 3.0);
     }
 
-    #[test]
-    fn followers_react_to_a_what_if_brake() {
+    /// 8 s of IDM with the what-if brake of object 100 (6 m/s² from step 20).
+    fn run_with_leader_braking(sc: &Scenario) -> SimTrace {
         use crate::policy::whatif::{Braking, HardBrake};
-        // Leader 50 m ahead of its follower in lane 1, both at 20 m/s; the leader brakes.
-        let mut sc = with_lanes(straight_scenario(&[(20.0, true), (20.0, true)]));
-        for s in &mut sc.tracks[0].states {
-            (s.center.x, s.center.y) = (s.center.x + 50.0, 0.0);
-        }
-        for s in &mut sc.tracks[1].states {
-            s.center.y = 0.0;
-        }
         let brake = HardBrake {
             object_id: 100,
             from_step: 20,
@@ -433,12 +425,26 @@ mod tests {
             brake,
         };
         let agents = sc.sim_agent_indices();
-        let mut trace = SimTrace::from_history(&sc, &agents);
-        let mut c = policy.begin(&sc, &agents, 7).unwrap();
+        let mut trace = SimTrace::from_history(sc, &agents);
+        let mut c = policy.begin(sc, &agents, 7).unwrap();
         for _ in 0..80 {
             let next = c.step(&trace);
             trace.push(&next);
         }
+        trace
+    }
+
+    #[test]
+    fn followers_react_to_a_what_if_brake() {
+        // Leader 50 m ahead of its follower in lane 1, both at 20 m/s; the leader brakes.
+        let mut sc = with_lanes(straight_scenario(&[(20.0, true), (20.0, true)]));
+        for s in &mut sc.tracks[0].states {
+            (s.center.x, s.center.y) = (s.center.x + 50.0, 0.0);
+        }
+        for s in &mut sc.tracks[1].states {
+            s.center.y = 0.0;
+        }
+        let trace = run_with_leader_braking(&sc);
         let x = |a: usize, t: usize| trace.poses[a][t].position.x;
         assert!((x(0, 90) - x(0, 89)).abs() < 1e-9, "the leader stopped");
         assert!(x(0, 90) - x(1, 90) > 4.5, "no collision");
@@ -456,29 +462,13 @@ mod tests {
     /// follower slows later than the one ahead of it, the drop travelling upstream.
     #[test]
     fn a_brake_travels_upstream_through_a_platoon() {
-        use crate::policy::whatif::{Braking, HardBrake};
         let mut sc = with_lanes(straight_scenario(&[(20.0, true); 5]));
         for (i, track) in sc.tracks.iter_mut().enumerate() {
             for s in &mut track.states {
                 (s.center.x, s.center.y) = (s.center.x + 100.0 - 30.0 * i as f64, 0.0);
             }
         }
-        let policy = Braking {
-            inner: IdmPolicy::new(IdmParams::default()).unwrap(),
-            brake: HardBrake {
-                object_id: 100,
-                from_step: 20,
-                decel: 6.0,
-                hold_steps: 0,
-            },
-        };
-        let agents = sc.sim_agent_indices();
-        let mut trace = SimTrace::from_history(&sc, &agents);
-        let mut c = policy.begin(&sc, &agents, 7).unwrap();
-        for _ in 0..80 {
-            let next = c.step(&trace);
-            trace.push(&next);
-        }
+        let trace = run_with_leader_braking(&sc);
         let v = |a: usize, t: usize| {
             (trace.poses[a][t].position.x - trace.poses[a][t - 1].position.x) / 0.1
         };
