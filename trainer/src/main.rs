@@ -2,6 +2,7 @@
 //! One file per subcommand; each parses its arguments and calls into the libraries.
 
 mod calibrate;
+mod curve;
 mod data;
 mod data_compare;
 mod data_synth;
@@ -54,6 +55,9 @@ enum Command {
     /// Noise-robustness sweep: train each loss on clean / i24-like / heavy observations and
     /// plot realism on the clean test split against the noise level.
     Sweep(sweep::Args),
+    /// Learning curves of a training run: validation cross-entropy and test realism of its
+    /// snapshots against training scenes seen, beside the trigram, constant speed and IDM.
+    Curve(curve::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -92,6 +96,7 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Data(a) => data::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Sweep(a) => sweep::run(a),
+        Command::Curve(a) => curve::run(a),
     }
 }
 

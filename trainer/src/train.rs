@@ -61,6 +61,12 @@ pub struct Args {
     /// Steps between checkpoints (may change on --resume: it does not change the run).
     #[arg(long, default_value_t = TrainJob::CHECKPOINT_EVERY)]
     pub checkpoint_every: u64,
+    /// Also keep an f16 snapshot of the model every N steps in OUT/snapshots/step-NNNNNN (one
+    /// is always kept after each epoch's validation pass; 0: only those). Snapshots are what
+    /// `stopgo curve` scores to draw learning curves; each is about 2.5 MB for nano. May
+    /// change on --resume.
+    #[arg(long, default_value_t = 0)]
+    pub snapshot_every: u64,
     /// Continue from OUT/checkpoint (bit-identical to an uninterrupted run).
     #[arg(long, conflicts_with = "overwrite")]
     pub resume: bool,
@@ -128,6 +134,8 @@ pub struct TrainJob {
     /// Training scenarios used at most.
     pub max_scenarios: Option<usize>,
     pub checkpoint_every: u64,
+    /// Extra snapshot interval in steps (0: a snapshot after each epoch only).
+    pub snapshot_every: u64,
     pub backend: Backend,
     /// Data-parallel shards per step.
     pub devices: usize,
@@ -155,6 +163,7 @@ impl TrainJob {
             dropout: true,
             max_scenarios: None,
             checkpoint_every: Self::CHECKPOINT_EVERY,
+            snapshot_every: 0,
             backend: Backend::Flex,
             devices: 1,
             overwrite: false,
@@ -182,6 +191,7 @@ impl Args {
         job.dropout = !self.no_dropout;
         job.max_scenarios = self.max_scenarios;
         job.checkpoint_every = self.checkpoint_every;
+        job.snapshot_every = self.snapshot_every;
         job.backend = Backend::parse(&self.backend).context("unknown backend")?;
         // One shard by default: threaded shards on a CPU backend measured 0.66–1.15× here
         // (burn's autodiff registers every operation under one process-wide lock;
@@ -194,7 +204,8 @@ impl Args {
 }
 
 /// Files and folders of a run in OUT (what `--overwrite` deletes).
-const RUN_FILES: [&str; 10] = [
+const RUN_FILES: [&str; 11] = [
+    SNAPSHOTS_DIR,
     "checkpoint",
     "checkpoint.old",
     "checkpoint.tmp",
@@ -820,6 +831,9 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
             metrics.flush()?;
             plot_curve(&job.out.join("loss.png"), &curve, &val_curve)?;
         }
+        if epoch_done || (job.snapshot_every > 0 && step % job.snapshot_every == 0) {
+            save_snapshot(&trainer, &job.out, step)?;
+        }
         if step % job.checkpoint_every == 0 {
             metrics.flush()?;
             trainer.save_checkpoint(&ckpt)?;
@@ -848,6 +862,24 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
         metrics_path.display()
     );
     Ok(())
+}
+
+/// Folder of a run's model snapshots (`step-NNNNNN`, f16 bundles).
+pub const SNAPSHOTS_DIR: &str = "snapshots";
+
+/// The snapshot folder of `step` in run `out`.
+pub fn snapshot_dir(out: &Path, step: u64) -> PathBuf {
+    out.join(SNAPSHOTS_DIR).join(format!("step-{step:06}"))
+}
+
+/// Keeps the model at `step` as an f16 bundle in OUT/snapshots (replaced atomically).
+fn save_snapshot(t: &Trainer, out: &Path, step: u64) -> Result<()> {
+    let dir = snapshot_dir(out, step);
+    std::fs::create_dir_all(out.join(SNAPSHOTS_DIR))
+        .with_context(|| format!("creating {}", out.join(SNAPSHOTS_DIR).display()))?;
+    t.bundle()
+        .save_dir(&dir, true)
+        .with_context(|| format!("writing the snapshot {}", dir.display()))
 }
 
 fn burn_params(t: &Trainer) -> usize {

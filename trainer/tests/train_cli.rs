@@ -103,6 +103,19 @@ fn train_resume_export() {
     assert_eq!(val.lines().count(), 4, "{val}");
     assert!(std::fs::metadata(out.join("loss.png")).expect("png").len() > 100);
     assert!(out.join("model/config.json").exists());
+    // an f16 snapshot after every validation pass (steps 2, 3 and 4), for learning curves
+    let mut snaps: Vec<String> = std::fs::read_dir(out.join("snapshots"))
+        .expect("snapshots")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    snaps.sort();
+    assert_eq!(snaps, ["step-000002", "step-000003", "step-000004"]);
+    let snap_cfg =
+        std::fs::read_to_string(out.join("snapshots/step-000003/config.json")).expect("config");
+    assert!(
+        snap_cfg.contains("\"steps\": 3") && snap_cfg.contains("\"f16\""),
+        "{snap_cfg}"
+    );
     // --validate reports the checkpoint's plain cross-entropy, the number val.csv's last row
     // (the pass at step 4) recorded, and writes nothing
     let records = || {

@@ -9,8 +9,9 @@ use std::path::Path;
 use stopgo_core::Scenario;
 use stopgo_core::metrics::bootstrap::{self, BucketIntervals};
 use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics};
+use stopgo_core::policy::Policy;
 use stopgo_core::rollout::{self, RolloutConfig, SubmissionWriter};
-use stopgo_core::submission::SubmissionMeta;
+use stopgo_core::submission::{ScenarioRollouts, SubmissionMeta};
 
 /// One method's scores on a test target.
 #[derive(Debug, Clone, Serialize)]
@@ -54,10 +55,32 @@ pub(crate) fn evaluate(
     test: &[Scenario],
     sub_dir: &Path,
 ) -> Result<MethodScores> {
-    let (rollouts, seed, quiet) = (exp.rollouts, exp.seed, exp.quiet);
     let policy = crate::rollout::policy_from_spec(spec)?;
     let file = sub_dir.join(format!("{}.binproto", slug(label)));
     let mut writer = SubmissionWriter::create(&file, &SubmissionMeta::for_method(label, 0))?;
+    let scores = score_policy(
+        policy.as_ref(),
+        label,
+        test,
+        (exp.rollouts, exp.seed),
+        exp.quiet,
+        |r| Ok(writer.push(r)?),
+    )?;
+    writer.finish()?;
+    Ok(scores)
+}
+
+/// Scores `rollouts` rollouts (seeded by `seed`) of `policy` on every scenario of `test`:
+/// the 2025 and freeway metrics with 95 % bootstrap intervals; `keep` sees each scenario's
+/// rollouts (e.g. to write a submission).
+pub(crate) fn score_policy(
+    policy: &dyn Policy,
+    label: &str,
+    test: &[Scenario],
+    (rollouts, seed): (usize, u64),
+    quiet: bool,
+    mut keep: impl FnMut(&ScenarioRollouts) -> Result<()>,
+) -> Result<MethodScores> {
     let cfg = RolloutConfig {
         rollouts,
         seed,
@@ -71,15 +94,14 @@ pub(crate) fn evaluate(
     let mut standard: Vec<ScenarioMetrics> = Vec::new();
     let mut freeway: Vec<ScenarioMetrics> = Vec::new();
     for s in test {
-        let r = rollout::run(policy.as_ref(), s, &cfg)?.to_scenario_rollouts();
-        writer.push(&r)?;
+        let r = rollout::run(policy, s, &cfg)?.to_scenario_rollouts();
+        keep(&r)?;
         let features = metrics::scenario_features(s, &r, true)?;
         standard.push(metrics::score_features(&s.id, &features, &std_cfg));
         freeway.push(metrics::score_features(&s.id, &features, &fw_cfg));
         bar.inc(1);
     }
     bar.finish_and_clear();
-    writer.finish()?;
     let resamples = bootstrap::DEFAULT_RESAMPLES;
     Ok(MethodScores {
         method: label.to_string(),
