@@ -19,6 +19,8 @@ fn write_shards(dir: &Path) {
         .collect();
     stopgo_core::io::write_scenarios(&dir.join("train-00000.tfrecord"), &train).expect("train");
     stopgo_core::io::write_scenarios(&dir.join("val-00000.tfrecord"), &val).expect("val");
+    let test = [stopgo_model::testdata::freeway(20, 2, 2)];
+    stopgo_core::io::write_scenarios(&dir.join("test-00000.tfrecord"), &test).expect("test");
 }
 
 /// `stopgo train` of a nano model on the shards in `data`, batches of 2, 32 tokens, quiet.
@@ -115,6 +117,33 @@ fn train_resume_export() {
     assert!(
         snap_cfg.contains("\"steps\": 3") && snap_cfg.contains("\"f16\""),
         "{snap_cfg}"
+    );
+    // `stopgo curve` scores each snapshot on the test split and reads val.csv's CE
+    let r = stopgo(&[
+        "curve",
+        "--run",
+        o,
+        "--data",
+        d,
+        "--scenarios",
+        "1",
+        "--rollouts",
+        "2",
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let csv = std::fs::read_to_string(out.join("curve/curve.csv")).expect("curve.csv");
+    let rows = |kind: &str| csv.lines().filter(|l| l.starts_with(kind)).count();
+    assert_eq!((rows("val_ce,"), rows("test_realism,")), (3, 3), "{csv}");
+    // scenes seen = steps × batch size (2)
+    assert!(csv.contains("test_realism,4,8,"), "{csv}");
+    let md = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        md.contains("| constant speed |") && md.contains("realism above IDM"),
+        "{md}"
+    );
+    assert!(
+        out.join("curve/curve-realism.png").exists() && out.join("curve/curve-ce.png").exists()
     );
     // --validate reports the checkpoint's plain cross-entropy, the number val.csv's last row
     // (the pass at step 4) recorded, and writes nothing
