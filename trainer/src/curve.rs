@@ -197,7 +197,7 @@ pub fn run(a: Args) -> Result<()> {
             );
         }
         let policy = crate::rollout::policy_from_spec(spec)?;
-        let s = score_policy(
+        let (s, _) = score_policy(
             policy.as_ref(),
             label,
             &test,

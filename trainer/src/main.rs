@@ -17,6 +17,7 @@ mod rollout;
 mod sweep;
 mod timespace;
 mod train;
+mod tune;
 mod vocab;
 
 use clap::{Parser, Subcommand};
@@ -58,6 +59,8 @@ enum Command {
     /// Learning curves of a training run: validation cross-entropy and test realism of its
     /// snapshots against training scenes seen, beside the trigram, constant speed and IDM.
     Curve(curve::Args),
+    /// Choose SMART's sampling (top-k, top-p, temperature) on the validation split.
+    Tune(tune::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -97,6 +100,7 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(a),
         Command::Sweep(a) => sweep::run(a),
         Command::Curve(a) => curve::run(a),
+        Command::Tune(a) => tune::run(a),
     }
 }
 

@@ -145,6 +145,42 @@ fn train_resume_export() {
     assert!(
         out.join("curve/curve-realism.png").exists() && out.join("curve/curve-ce.png").exists()
     );
+    // `stopgo tune` ranks sampling settings on the validation split, paired with the default
+    let model = out.join("model");
+    let m = model.to_str().expect("utf8");
+    let tune = |extra: &[&str]| {
+        let base = [
+            "tune",
+            "--model",
+            m,
+            "--data",
+            d,
+            "--scenarios",
+            "2",
+            "--rollouts",
+            "2",
+        ];
+        stopgo(&[base.as_slice(), extra, &["--quiet"]].concat())
+    };
+    let r = tune(&["--top-k", "1,3", "--temperature", "1"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let table = String::from_utf8_lossy(&r.stdout);
+    assert_eq!(
+        table.lines().filter(|l| l.starts_with("| top_k=")).count(),
+        2,
+        "{table}"
+    );
+    assert!(
+        table.contains("| model's own |") && table.contains("on 2 validation scenarios"),
+        "{table}"
+    );
+    let r = tune(&["--top-k", "0"]);
+    assert!(!r.status.success());
+    assert!(
+        stderr(&r).contains("top-k must be at least 1"),
+        "{}",
+        stderr(&r)
+    );
     // --validate reports the checkpoint's plain cross-entropy, the number val.csv's last row
     // (the pass at step 4) recorded, and writes nothing
     let records = || {

@@ -58,7 +58,7 @@ pub(crate) fn evaluate(
     let policy = crate::rollout::policy_from_spec(spec)?;
     let file = sub_dir.join(format!("{}.binproto", slug(label)));
     let mut writer = SubmissionWriter::create(&file, &SubmissionMeta::for_method(label, 0))?;
-    let scores = score_policy(
+    let (scores, _) = score_policy(
         policy.as_ref(),
         label,
         test,
@@ -72,7 +72,8 @@ pub(crate) fn evaluate(
 
 /// Scores `rollouts` rollouts (seeded by `seed`) of `policy` on every scenario of `test`:
 /// the 2025 and freeway metrics with 95 % bootstrap intervals; `keep` sees each scenario's
-/// rollouts (e.g. to write a submission).
+/// rollouts (e.g. to write a submission). Also returns each scenario's 2025 realism, in the
+/// order of `test` (for paired comparisons).
 pub(crate) fn score_policy(
     policy: &dyn Policy,
     label: &str,
@@ -80,7 +81,7 @@ pub(crate) fn score_policy(
     (rollouts, seed): (usize, u64),
     quiet: bool,
     mut keep: impl FnMut(&ScenarioRollouts) -> Result<()>,
-) -> Result<MethodScores> {
+) -> Result<(MethodScores, Vec<f64>)> {
     let cfg = RolloutConfig {
         rollouts,
         seed,
@@ -103,13 +104,15 @@ pub(crate) fn score_policy(
     }
     bar.finish_and_clear();
     let resamples = bootstrap::DEFAULT_RESAMPLES;
-    Ok(MethodScores {
+    let per_scenario = standard.iter().map(|m| f64::from(m.metametric)).collect();
+    let scores = MethodScores {
         method: label.to_string(),
         challenge_2025: metrics::aggregate(&standard, &std_cfg),
         freeway: metrics::aggregate(&freeway, &fw_cfg),
         intervals: bootstrap::bucket_intervals(&standard, &std_cfg, resamples, seed),
         freeway_intervals: bootstrap::bucket_intervals(&freeway, &fw_cfg, resamples, seed),
-    })
+    };
+    Ok((scores, per_scenario))
 }
 
 pub(crate) fn slug(label: &str) -> String {
