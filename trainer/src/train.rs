@@ -32,9 +32,10 @@ pub struct Args {
     /// A resumed run keeps its loss.
     #[arg(long, value_parser = ["ce", "ls", "focal", "sce"])]
     pub loss: Option<String>,
-    /// Model size: paper (≈ 8 M parameters), tiny (the default) or nano (≈ 1 M). A resumed
+    /// Model size: paper (≈ 8 M parameters), tiny (the default), nano (≈ 1 M) or freeway
+    /// (nano with 16 Fourier bands and 8 map tokens per agent: cheaper per scene). A resumed
     /// run keeps its model.
-    #[arg(long, value_parser = ["paper", "tiny", "nano"])]
+    #[arg(long, value_parser = ["paper", "tiny", "nano", "freeway"])]
     pub config: Option<String>,
     /// Output directory. One that already holds a run is refused unless `--resume` continues
     /// it or `--overwrite` replaces it.

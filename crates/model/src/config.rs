@@ -125,9 +125,22 @@ impl SmartConfig {
         }
     }
 
+    /// nano made cheaper for straight freeways: 16 Fourier bands per relative-position input
+    /// (64 in nano, where those embeddings are about half of an agent step's FLOPs) and the 8
+    /// nearest map tokens per agent (16 in nano); same width, layers and radii.
+    pub fn freeway() -> Self {
+        SmartConfig {
+            name: "freeway".into(),
+            fourier_bands: 16,
+            pl2a_neighbours: 8,
+            ..Self::nano()
+        }
+    }
+
     /// Preset by name.
     pub fn preset(name: &str) -> Option<Self> {
         match name {
+            "freeway" => Some(Self::freeway()),
             "paper" => Some(Self::paper()),
             "tiny" => Some(Self::tiny()),
             "nano" => Some(Self::nano()),
@@ -219,7 +232,7 @@ mod tests {
 
     #[test]
     fn presets_validate_and_bad_fields_get_one_line() {
-        for name in ["paper", "tiny", "nano", "smart-tiny-7m"] {
+        for name in ["paper", "tiny", "nano", "freeway", "smart-tiny-7m"] {
             SmartConfig::preset(name)
                 .expect("preset")
                 .validate()
