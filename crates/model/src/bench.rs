@@ -81,6 +81,7 @@ pub fn run(
             loss: "bench".into(),
             steps: 0,
             precision: "f32".into(),
+            sampling: None,
         },
         vocab: vocab.clone(),
         model,

@@ -2,6 +2,7 @@
 //! motion vocabulary it predicts) and `model.bpk` (burnpack parameters in f32, or our f16 pack).
 
 use crate::config::SmartConfig;
+use crate::policy::Sampling;
 use crate::smart::Smart;
 use burn::module::Module;
 use burn::store::ModuleRecord;
@@ -44,6 +45,10 @@ pub struct BundleMeta {
     pub steps: u64,
     /// `f32` or `f16` (the stored parameter precision).
     pub precision: String,
+    /// How rollouts sample by default (`stopgo export --sampling`); absent: top-5 at
+    /// temperature 1 ([`Sampling::default`]), and the field is not written.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sampling: Option<Sampling>,
 }
 
 /// Model + vocabulary + metadata.
@@ -292,6 +297,7 @@ mod tests {
                 loss: "ls".into(),
                 steps: 3,
                 precision: "f32".into(),
+                sampling: None,
             },
             vocab,
             model: Smart::new(&cfg, &device),
@@ -408,6 +414,79 @@ mod tests {
         // more GPUs than the machine has: an error naming the missing one, not a panic
         let err = devices(Backend::Wgpu, 64).expect_err("64 discrete GPUs");
         assert!(err.contains("discrete GPU"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// The shipped models were saved before a stored sampling existed: they load with none
+    /// (top-5 at temperature 1), and a bundle without one writes the same bytes as before.
+    #[test]
+    fn a_config_without_sampling_loads_and_writes_the_same_bytes() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        for f in ["web/assets/smart/config.json", "models/ls/config.json"] {
+            let path = root.join(f);
+            let text = std::fs::read_to_string(&path).expect(f);
+            assert!(!text.contains("sampling"), "{f}");
+            let meta = parse_meta(text.as_bytes(), &path).expect(f);
+            assert_eq!(meta.sampling, None, "{f}");
+            assert_eq!(meta.sampling.unwrap_or_default(), Sampling::default());
+            let again = serde_json::to_string_pretty(&meta).expect("json");
+            assert_eq!(again, text, "{f} written again differs");
+        }
+    }
+
+    /// A stored sampling is written, read back, and checked like `Sampling::parse` checks it:
+    /// a bad value is an error naming `config.json`.
+    #[test]
+    fn a_stored_sampling_round_trips_and_a_bad_one_names_the_file() {
+        let device = default_device().expect("backend");
+        let dir = std::env::temp_dir().join(format!("stopgo-sampling-{}", std::process::id()));
+        let (mut b, _) = fixture();
+        let stored = Sampling::parse("top_k=3,top_p=0.9,temperature=0.8").expect("parse");
+        b.meta.sampling = Some(stored);
+        b.save(&dir, false).expect("save");
+        let loaded = Bundle::load(&dir, &device).expect("load");
+        assert_eq!(loaded.meta.sampling, Some(stored));
+        let cfg = dir.join(CONFIG_FILE);
+        let text = std::fs::read_to_string(&cfg).expect("config");
+        let mut v: serde_json::Value = serde_json::from_str(&text).expect("json");
+        assert_eq!(v["sampling"]["top_k"], 3);
+        for (field, value, want) in [
+            ("top_k", serde_json::json!(0), "top-k must be at least 1"),
+            ("top_p", serde_json::json!(1.5), "top-p must be in (0, 1]"),
+            (
+                "temperature",
+                serde_json::json!(0),
+                "temperature must be positive",
+            ),
+            ("beam", serde_json::json!(2), "unknown field `beam`"),
+        ] {
+            let mut bad = v.clone();
+            bad["sampling"][field] = value;
+            std::fs::write(&cfg, serde_json::to_string_pretty(&bad).expect("json")).expect("write");
+            stopgo_core::io::manifest::Manifest::of_files(&dir, &FILES)
+                .expect("sums")
+                .write(&dir)
+                .expect("write sums");
+            let err = Bundle::load(&dir, &device).expect_err(field).to_string();
+            assert!(
+                err.contains(&cfg.display().to_string()) && err.contains(want),
+                "{field}: {err}"
+            );
+            assert!(matches!(
+                parse_meta(bad.to_string().as_bytes(), &cfg),
+                Err(BundleError::Format { .. })
+            ));
+        }
+        // fields left out take the default
+        v["sampling"] = serde_json::json!({ "top_k": 2 });
+        let meta = parse_meta(v.to_string().as_bytes(), &cfg).expect("partial");
+        assert_eq!(
+            meta.sampling,
+            Some(Sampling {
+                top_k: 2,
+                ..Sampling::default()
+            })
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

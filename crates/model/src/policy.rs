@@ -13,6 +13,7 @@ use burn::tensor::{Device, Tensor};
 use glam::{DVec2, DVec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use stopgo_core::Scenario;
 use stopgo_core::error::Error;
@@ -21,8 +22,11 @@ use stopgo_core::policy::registry::Argument;
 use stopgo_core::policy::{BatchController, Controller, Policy, PolicyEntry, SimTrace};
 use stopgo_core::tokenizer::{STEPS_PER_TOKEN, tokenize_agents, tokenize_map};
 
-/// How next tokens are drawn.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// How next tokens are drawn. Stored in a model's `config.json` as
+/// `{"top_k": 5, "temperature": 1.0, "top_p": 1.0}` (a missing field takes the default; the
+/// ranges are checked on load).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "StoredSampling")]
 pub struct Sampling {
     /// Keep the `top_k` most likely tokens (docs/smart.md §7: 5 by default; WOSAC runs used 48–64).
     pub top_k: usize,
@@ -43,11 +47,51 @@ impl Default for Sampling {
     }
 }
 
+/// [`Sampling`] as read, before its ranges are checked.
+#[derive(Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct StoredSampling {
+    top_k: usize,
+    temperature: f32,
+    top_p: f32,
+}
+
+impl Default for StoredSampling {
+    fn default() -> Self {
+        let s = Sampling::default();
+        StoredSampling {
+            top_k: s.top_k,
+            temperature: s.temperature,
+            top_p: s.top_p,
+        }
+    }
+}
+
+impl TryFrom<StoredSampling> for Sampling {
+    type Error = Error;
+
+    fn try_from(v: StoredSampling) -> Result<Self, Error> {
+        let s = Sampling {
+            top_k: v.top_k,
+            temperature: v.temperature,
+            top_p: v.top_p,
+        };
+        s.validate()?;
+        Ok(s)
+    }
+}
+
 impl Sampling {
     /// Parses `top_k=8,top_p=0.95,temperature=0.9` (any subset; the rest default) and checks
     /// the ranges.
     pub fn parse(text: &str) -> Result<Sampling, Error> {
-        let mut s = Sampling::default();
+        Sampling::parse_over(text, Sampling::default())
+    }
+
+    /// Like [`Sampling::parse`], but the settings not given keep `base`'s values (a model's
+    /// stored sampling).
+    pub fn parse_over(text: &str, base: Sampling) -> Result<Sampling, Error> {
+        let mut s = base;
         for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             let bad = |why: String| Error::invalid("sampling", why);
             let (k, v) = part
@@ -76,6 +120,22 @@ impl Sampling {
         }
         s.validate()?;
         Ok(s)
+    }
+
+    /// The settings that differ from `base`, as [`Sampling::parse`] reads them
+    /// (`top_k=1,temperature=0.5`); empty when none does.
+    pub fn changes_from(&self, base: &Sampling) -> String {
+        let mut parts = Vec::new();
+        if self.top_k != base.top_k {
+            parts.push(format!("top_k={}", self.top_k));
+        }
+        if self.top_p != base.top_p {
+            parts.push(format!("top_p={}", self.top_p));
+        }
+        if self.temperature != base.temperature {
+            parts.push(format!("temperature={}", self.temperature));
+        }
+        parts.join(",")
     }
 
     /// Checks the ranges: top-k ≥ 1, temperature > 0, top-p in (0, 1].
@@ -533,11 +593,34 @@ impl SmartPolicy {
     ) -> Result<Self, crate::bundle::BundleError> {
         Ok(Self::new(Bundle::load(dir, &device)?, sampling, device))
     }
+
+    /// The policy of a spec `MODEL_DIR[@top_k=K,top_p=P,temperature=T]`: the model's stored
+    /// sampling (top-5 at temperature 1 where it has none), with the settings after `@`
+    /// replacing its values one by one.
+    pub fn from_spec(spec: &str, device: Device) -> Result<Self, String> {
+        let (dir, settings) = match spec.rsplit_once('@') {
+            Some((d, opts)) if opts.contains('=') => (d, Some(opts)),
+            _ => (spec, None),
+        };
+        // a bad setting is named before the model loads (the ranges do not depend on it)
+        if let Some(opts) = settings {
+            Sampling::parse(opts).map_err(|e| e.to_string())?;
+        }
+        let bundle = Bundle::load(std::path::Path::new(dir), &device)
+            .map_err(|e| format!("loading the SMART model: {e}"))?;
+        let stored = bundle.meta.sampling.unwrap_or_default();
+        let sampling = match settings {
+            Some(opts) => Sampling::parse_over(opts, stored).map_err(|e| e.to_string())?,
+            None => stored,
+        };
+        Ok(Self::new(bundle, sampling, device))
+    }
 }
 
 /// The registry entry `smart:MODEL_DIR[@top_k=K,top_p=P,temperature=T]`: a model of `stopgo
-/// train` or an export, on this build's default CPU backend (top-5 sampling at temperature 1
-/// unless set after `@`).
+/// train` or an export, on this build's default CPU backend, sampling as the model stores it
+/// (`stopgo export --sampling`; top-5 at temperature 1 where it stores none); settings after
+/// `@` replace the model's, each one given (the others keep the model's values).
 pub fn registry_entry() -> PolicyEntry {
     PolicyEntry::new(
         "smart",
@@ -546,18 +629,16 @@ pub fn registry_entry() -> PolicyEntry {
             placeholder: "MODEL_DIR[@top_k=K,top_p=P,temperature=T]",
             what: "a model directory (e.g. `smart:RUN/model`)",
         },
-        "SMART next-token rollouts from a trained or exported model",
+        "SMART next-token rollouts from a trained or exported model (sampling: the model's \
+         stored setting, else top-5 at temperature 1; each setting after `@` replaces the \
+         model's)",
         |arg| {
-            let arg = arg.unwrap_or_default();
-            let (dir, sampling) = match arg.rsplit_once('@') {
-                Some((d, opts)) if opts.contains('=') => (d, Sampling::parse(opts)?),
-                _ => (arg, Sampling::default()),
-            };
             let device = crate::backend::default_device()
                 .ok_or("this build has no CPU backend for SMART")?;
-            let policy = SmartPolicy::load(std::path::Path::new(dir), sampling, device)
-                .map_err(|e| format!("loading the SMART model: {e}"))?;
-            Ok(Box::new(policy))
+            Ok(Box::new(SmartPolicy::from_spec(
+                arg.unwrap_or_default(),
+                device,
+            )?))
         },
     )
 }
@@ -645,6 +726,7 @@ mod tests {
                 loss: "ce".into(),
                 steps: 0,
                 precision: "f32".into(),
+                sampling: None,
             },
             vocab,
             model: Smart::new(&cfg, &device),
@@ -750,6 +832,52 @@ mod tests {
         assert!(gap > 5.0, "{gap}");
         // and the others get a different input, so a different rollout
         assert!((0..lead).any(|a| free[a] != braked[a]));
+    }
+
+    /// `smart:DIR` samples as the model stores it; `@...` replaces only the settings given.
+    #[test]
+    fn a_spec_uses_the_stored_sampling_and_overrides_it_setting_by_setting() {
+        let sc = freeway(3, 2, 3);
+        let p = untrained_policy(std::slice::from_ref(&sc));
+        let root = std::env::temp_dir().join(format!("stopgo-spec-{}", std::process::id()));
+        let (plain, tuned) = (root.join("plain"), root.join("tuned"));
+        p.bundle.save(&plain, false).expect("save");
+        let stored = Sampling::parse("top_k=3,top_p=0.9,temperature=0.8").expect("parse");
+        let mut b = p.bundle.clone();
+        b.meta.sampling = Some(stored);
+        b.save(&tuned, false).expect("save");
+        let spec = |s: String| SmartPolicy::from_spec(&s, p.device.clone()).map(|q| q.sampling);
+        let (plain, tuned) = (plain.display(), tuned.display());
+        assert_eq!(spec(format!("{plain}")), Ok(Sampling::default()));
+        assert_eq!(spec(format!("{tuned}")), Ok(stored));
+        assert_eq!(
+            spec(format!("{tuned}@temperature=0.5")),
+            Ok(Sampling {
+                temperature: 0.5,
+                ..stored
+            })
+        );
+        assert_eq!(
+            spec(format!("{plain}@temperature=0.5")),
+            Ok(Sampling {
+                temperature: 0.5,
+                ..Sampling::default()
+            })
+        );
+        let e = spec(format!("{tuned}@top_k=0")).unwrap_err();
+        assert!(e.contains("top-k must be at least 1"), "{e}");
+        let e = spec("/no/such/model@top_k=0".into()).unwrap_err();
+        assert!(e.contains("top-k"), "a bad setting is named first: {e}");
+        let e = spec("/no/such/model".into()).unwrap_err();
+        assert!(e.contains("/no/such/model"), "{e}");
+        let s = Sampling::parse_over("top_k=1,temperature=0.5,top_p=0.9", stored).expect("parse");
+        assert_eq!(s.changes_from(&stored), "top_k=1,temperature=0.5");
+        assert_eq!(stored.changes_from(&stored), "");
+        assert_eq!(
+            Sampling::parse_over(&s.changes_from(&stored), stored).ok(),
+            Some(s)
+        );
+        let _ = std::fs::remove_dir_all(&root);
     }
 
     #[test]

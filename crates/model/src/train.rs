@@ -509,6 +509,7 @@ impl Trainer {
                 loss: self.cfg.loss.name().into(),
                 steps: self.state.step,
                 precision: "f32".into(),
+                sampling: None,
             },
             vocab: self.vocab.clone(),
             model: self.model.valid(),
