@@ -4,6 +4,7 @@ use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use stopgo_model::backend::default_device;
 use stopgo_model::bundle::{Bundle, CONFIG_FILE, MODEL_FILE, VOCAB_FILE};
+use stopgo_model::policy::Sampling;
 use stopgo_model::train::{OPTIM_FILE, STATE_FILE};
 
 /// Export a checkpoint (or a `model/` bundle) for the web explorer: writes `model.bpk`
@@ -23,14 +24,29 @@ pub struct Args {
     /// Store parameters in half precision (half the size; logits change by ~1e-3).
     #[arg(long)]
     pub half: bool,
+    /// The model's default sampling, stored in its config.json: `top_k=K,top_p=P,temperature=T`
+    /// (any subset; a setting not given keeps the checkpoint's value, else top-5, top-p 1,
+    /// temperature 1). `--policy smart:DIR` and the page sample this way unless told otherwise.
+    #[arg(long, value_name = "top_k=K,top_p=P,temperature=T")]
+    pub sampling: Option<String>,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    export(&args.checkpoint, &args.out, args.half)
+    export(
+        &args.checkpoint,
+        &args.out,
+        args.half,
+        args.sampling.as_deref(),
+    )
 }
 
-/// Writes the bundle of `checkpoint` into `out` (f16 parameters when `half`).
-pub fn export(checkpoint: &Path, out: &Path, half: bool) -> Result<()> {
+/// Writes the bundle of `checkpoint` into `out` (f16 parameters when `half`), storing the
+/// sampling `settings` over the checkpoint's (see [`Args::sampling`]).
+pub fn export(checkpoint: &Path, out: &Path, half: bool, settings: Option<&str>) -> Result<()> {
+    // a bad setting is named before anything is loaded or written
+    if let Some(text) = settings {
+        Sampling::parse(text).context("--sampling")?;
+    }
     // a model bundle's files and checksums written into a checkpoint would leave its optimizer
     // state unlisted (and its weights from another run): never export into one
     for f in [OPTIM_FILE, STATE_FILE] {
@@ -43,8 +59,12 @@ pub fn export(checkpoint: &Path, out: &Path, half: bool) -> Result<()> {
         }
     }
     let device = default_device().context("this build has no CPU backend")?;
-    let bundle = Bundle::load(checkpoint, &device)
+    let mut bundle = Bundle::load(checkpoint, &device)
         .with_context(|| format!("loading {}", checkpoint.display()))?;
+    if let Some(text) = settings {
+        let stored = bundle.meta.sampling.unwrap_or_default();
+        bundle.meta.sampling = Some(Sampling::parse_over(text, stored).context("--sampling")?);
+    }
     bundle
         .save(out, half)
         .with_context(|| format!("writing {}", out.display()))?;
@@ -89,4 +109,108 @@ fn copy_run_records(checkpoint: &std::path::Path, out: &std::path::Path) -> Resu
         }
     }
     Ok(copied)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use stopgo_core::rollout::rollout_once;
+    use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
+    use stopgo_model::bundle::BundleMeta;
+    use stopgo_model::config::SmartConfig;
+    use stopgo_model::policy::SmartPolicy;
+    use stopgo_model::smart::Smart;
+    use stopgo_model::testdata::freeway;
+
+    /// An untrained nano bundle saved in `dir` (as `stopgo train` leaves RUN/model).
+    fn save_untrained(dir: &Path, scene: &stopgo_core::Scenario) {
+        let device = default_device().expect("backend");
+        let vocab = MotionVocab::build(
+            std::slice::from_ref(scene),
+            &VocabConfig {
+                size: 32,
+                ..VocabConfig::default()
+            },
+        )
+        .expect("vocab");
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        Bundle {
+            meta: BundleMeta {
+                model: cfg.clone(),
+                map_tokens: MapTokenConfig::default(),
+                loss: "ce".into(),
+                steps: 0,
+                precision: "f32".into(),
+                sampling: None,
+            },
+            vocab,
+            model: Smart::new(&cfg, &device),
+        }
+        .save(dir, false)
+        .expect("save");
+    }
+
+    #[test]
+    fn export_stores_the_sampling_that_smart_dir_then_uses() {
+        let root =
+            std::env::temp_dir().join(format!("stopgo-export-sampling-{}", std::process::id()));
+        let (ck, greedy, warmer) = (root.join("model"), root.join("greedy"), root.join("warmer"));
+        let sc = freeway(3, 2, 3);
+        save_untrained(&ck, &sc);
+        let sampling = |dir: &Path| {
+            SmartPolicy::from_spec(&dir.display().to_string(), default_device().unwrap())
+                .expect("policy")
+                .sampling
+        };
+        assert_eq!(sampling(&ck), Sampling::default());
+
+        export(&ck, &greedy, false, Some("top_k=1,temperature=0.5")).expect("export");
+        let text = std::fs::read_to_string(greedy.join(CONFIG_FILE)).expect("config");
+        let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+        assert_eq!(v["sampling"]["top_k"], 1, "{text}");
+        // the manifest lists the new config.json: a checked load passes
+        assert!(greedy.join("checksums.json").exists());
+        Bundle::load(&greedy, &default_device().unwrap()).expect("checked load");
+        let want = Sampling {
+            top_k: 1,
+            temperature: 0.5,
+            ..Sampling::default()
+        };
+        assert_eq!(sampling(&greedy), want);
+        // an export of it keeps its sampling; --sampling replaces only what it names
+        export(&greedy, &warmer, false, Some("temperature=0.9")).expect("export");
+        assert_eq!(
+            sampling(&warmer),
+            Sampling {
+                temperature: 0.9,
+                ..want
+            }
+        );
+
+        // through the registry: top-1 rolls every seed out alike, `@top_k=5` does not
+        let agents = sc.sim_agent_indices();
+        let two_seeds = |spec: String| {
+            let p = crate::rollout::policy_from_spec(&spec).expect("policy");
+            let run = |seed| rollout_once(p.as_ref(), &sc, &agents, seed, 40).expect("rollout");
+            (run(1), run(2))
+        };
+        let (a, b) = two_seeds(format!("smart:{}", greedy.display()));
+        assert_eq!(a, b, "top-1 sampling is deterministic");
+        let (a, b) = two_seeds(format!("smart:{}@top_k=5", greedy.display()));
+        assert_ne!(a, b, "top-5 sampling depends on the seed");
+
+        // a bad setting is refused before anything is written
+        let bad = root.join("bad");
+        let e = format!(
+            "{:#}",
+            export(&ck, &bad, false, Some("top_k=0")).unwrap_err()
+        );
+        assert!(
+            e.contains("--sampling") && e.contains("top-k must be at least 1"),
+            "{e}"
+        );
+        assert!(!bad.exists());
+        let _ = std::fs::remove_dir_all(&root);
+    }
 }

@@ -19,8 +19,10 @@ use stopgo_core::submission::SubmissionMeta;
 pub struct Args {
     /// Policy: `cv` (constant speed), `idm` (SUMO default IDM parameters),
     /// `idm:PARAMS.json` (parameters written by `stopgo calibrate idm`) or `smart:MODEL_DIR`
-    /// (a model of `stopgo train`, e.g. RUN/model, or an export; top-5 sampling at
-    /// temperature 1 unless set as `smart:DIR@top_k=8,top_p=0.95,temperature=0.9`). Reference
+    /// (a model of `stopgo train`, e.g. RUN/model, or an export; it samples as the model
+    /// stores it, `stopgo export --sampling`, else top-5 at temperature 1;
+    /// `smart:DIR@top_k=8,top_p=0.95,temperature=0.9` replaces the settings given, and those
+    /// not given keep the model's values). Reference
     /// rows: `log` (log replay, the metric's ceiling), `log-via-vocab:VOCAB.json` (the logged
     /// future tokenized and decoded back: the tokenizer's ceiling) and `ngram:FILE` (a token
     /// trigram of `stopgo vocab ngram`).

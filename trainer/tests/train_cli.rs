@@ -193,6 +193,58 @@ fn train_resume_export() {
             .iter()
             .all(|t| t.x.len() == 80 && t.x.iter().all(|v| v.is_finite()))
     );
+    // an export with a stored sampling: `smart:DIR` samples that way (top-1 rolls every
+    // seed out alike, where the default top-5 does not)
+    let greedy = root.join("greedy");
+    let g = greedy.to_str().expect("utf8");
+    let ckm = ck.to_str().expect("utf8");
+    let r = stopgo(&[
+        "export",
+        "--checkpoint",
+        ckm,
+        "--out",
+        g,
+        "--sampling",
+        "top_k=0",
+    ]);
+    assert!(
+        !r.status.success() && stderr(&r).contains("top-k must be at least 1"),
+        "{}",
+        stderr(&r)
+    );
+    assert!(!greedy.exists());
+    let r = stopgo(&[
+        "export",
+        "--checkpoint",
+        ckm,
+        "--out",
+        g,
+        "--sampling",
+        "top_k=1",
+    ]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let cfg = std::fs::read_to_string(greedy.join("config.json")).expect("config");
+    assert!(cfg.contains("\"sampling\""), "{cfg}");
+    let greedy_sub = root.join("greedy.binproto");
+    let r = stopgo(&[
+        "rollout",
+        "--policy",
+        &format!("smart:{g}"),
+        "--data",
+        data.join("val-00000.tfrecord").to_str().expect("utf8"),
+        "--rollouts",
+        "2",
+        "--out",
+        greedy_sub.to_str().expect("utf8"),
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let greedy_sub = stopgo_core::io::read_submission(&greedy_sub).expect("submission");
+    let scenes = &greedy_sub.scenario_rollouts[0].joint_scenes;
+    assert_eq!(scenes[0].trajectories, scenes[1].trajectories);
+    let scenes = &sub.scenario_rollouts[0].joint_scenes;
+    assert_ne!(scenes[0].trajectories, scenes[1].trajectories);
+
     // a model folder saved before checksums existed: rolls out after a warning naming it,
     // and an export in place writes its checksums (an export into a checkpoint is refused)
     std::fs::remove_file(web.join("checksums.json")).expect("remove checksums");

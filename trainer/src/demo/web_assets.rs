@@ -27,5 +27,5 @@ pub(crate) fn export_web(
     if exp.plan.config != "nano" || !a.losses.contains(&ls) {
         train(exp, ls, "nano", &nano)?;
     }
-    crate::export::export(&nano.join("model"), &a.web_assets.join("smart"), true)
+    crate::export::export(&nano.join("model"), &a.web_assets.join("smart"), true, None)
 }
