@@ -329,6 +329,18 @@ try {
 let job = 0, lastRollouts = null, lastJob = null, idmParams = "";
 fetch("assets/idm_params.json").then((r) => (r.ok ? r.text() : "")).then((t) => { idmParams = t; });
 
+// --- SMART sampling: the inputs start at the model's stored sampling (its config.json);
+// Rust checks them (Sampling::parse) and names the settings that differ from the model's.
+let smartConfig = "";
+function fillSampling() {
+  let s;
+  try { s = JSON.parse(wasm.smartSampling(smartConfig)); } catch (e) { console.warn(errText(e)); s = JSON.parse(wasm.smartSampling("")); }
+  $("top-k").value = s.top_k; $("top-p").value = s.top_p; $("temperature").value = s.temperature;
+}
+fillSampling();
+const samplingFilled = fetch("assets/smart/config.json").then((r) => (r.ok ? r.text() : "")).catch(() => "").then((t) => { smartConfig = t; fillSampling(); });
+const samplingChanges = () => wasm.smartSamplingChanges(`top_k=${$("top-k").value},top_p=${$("top-p").value},temperature=${$("temperature").value}`, smartConfig);
+
 // Concatenated ScenarioRollouts encodings are one message with all joint scenes (protobuf
 // appends repeated fields), so rollouts merge without decoding.
 function concat(parts) {
@@ -347,14 +359,16 @@ function scoreInWorker(scenario, rollouts, method) {
   });
 }
 
-// Runs `rollouts` rollouts over the pool; onRollout(k, bytes, done) as each one lands.
-function simulate(method, rollouts, seed, brake, horizon, onRollout = () => {}) {
-  const setup = { scenario: ex.scenario_bytes(), method, rollouts, seed, idm: method === "idm" ? idmParams : "", brake: brake ? JSON.stringify(brake) : "", horizon };
+// Runs `rollouts` rollouts over the pool; onRollout(k, bytes, done) as each one lands;
+// `sampling`: SMART's settings that differ from the model's (see samplingChanges).
+function simulate(method, rollouts, seed, brake, horizon, onRollout = () => {}, sampling = "") {
+  const argument = method === "idm" ? idmParams : method === "smart" ? sampling : "";
+  const setup = { scenario: ex.scenario_bytes(), method, rollouts, seed, argument, brake: brake ? JSON.stringify(brake) : "", horizon };
   const t0 = performance.now();
   if (!pool.length) {
     // No module workers: run in the page (blocks while it runs).
     return (method === "smart" ? ensureSmart(wasm) : Promise.resolve(null)).then(() => {
-      const run = new wasm.SimRun(setup.scenario, method, rollouts, BigInt(seed), setup.idm, setup.brake, horizon);
+      const run = new wasm.SimRun(setup.scenario, method, rollouts, BigInt(seed), setup.argument, setup.brake, horizon);
       const parts = [];
       for (let k = 0; k < rollouts; k++) { parts.push(run.run_one(k)); onRollout(k, parts[k], k + 1); }
       const all = concat(parts);
@@ -438,6 +452,12 @@ const horizonSteps = () => {
 };
 
 async function runAndShow(method, brake) {
+  // a sampling setting out of range is Rust's message, and nothing runs
+  let sampling = "";
+  if (method === "smart") {
+    await samplingFilled;
+    try { sampling = samplingChanges(); } catch (e) { return showError(errText(e)); }
+  }
   const rollouts = Number($("nroll").value), seed = Number($("seed").value);
   $("run").disabled = $("brake-run").disabled = true;
   $("simprog").max = rollouts; $("simprog").value = 0; $("simcount").textContent = `0/${rollouts} rollouts`;
@@ -453,12 +473,14 @@ async function runAndShow(method, brake) {
       }
     };
     window.stopgo.firstRolloutAt = null;
-    const d = await simulate(method, rollouts, seed, brake, horizon, onRollout);
+    const d = await simulate(method, rollouts, seed, brake, horizon, onRollout, sampling);
     lastRollouts = d.rollouts;
     ex.show_rollout(lastRollouts, want());
-    const label = brake ? `${method} + brake #${brake.object_id}${horizon !== 80 ? ` (${horizon / 10} s)` : ""}` : `${method}${horizon !== 80 ? ` (${horizon / 10} s)` : ""}`;
+    // settings other than the model's own get rows of their own: `smart@top_k=1,temperature=0.5`
+    const name = sampling ? `${method}@${sampling}` : method;
+    const label = brake ? `${name} + brake #${brake.object_id}${horizon !== 80 ? ` (${horizon / 10} s)` : ""}` : `${name}${horizon !== 80 ? ` (${horizon / 10} s)` : ""}`;
     addScores(label, d);
-    lastJob = { method, rollouts, ms: d.ms, workers: d.workers };
+    lastJob = { method, sampling, rollouts, ms: d.ms, workers: d.workers };
     if (brake) showWave(brake);
     showError(""); fillLanes(); sync();
   } catch (e) { showError(errText(e)); }
@@ -535,7 +557,7 @@ matchMedia(`(resolution: ${window.devicePixelRatio}dppx)`).addEventListener?.("c
 
 window.stopgo = {
   get ex() { return ex; }, get wasm() { return wasm; }, loadFile, simulate, poolSize: pool.length, firstRolloutAt: null, lastWave: null,
-  get lastJob() { return lastJob; }, get recoveries() { return recoveries; }, get workerRestarts() { return workerRestarts; },
+  get lastJob() { return lastJob; }, get lastRollouts() { return lastRollouts; }, get recoveries() { return recoveries; }, get workerRestarts() { return workerRestarts; },
   // Test hooks (tests/e2e): a real Rust panic, through the page's own error paths.
   testHooks: {
     // inside an Explorer method (its object stays borrowed, as after a bug); resolves when

@@ -1,6 +1,7 @@
 // One worker of the page's pool (one per core, each with its own wasm instance and SMART
 // model). Messages in:
-//   {job, setup: {scenario, method, rollouts, seed, idm, brake, horizon}}  prepare a batch
+//   {job, setup: {scenario, method, rollouts, seed, argument, brake, horizon}}  prepare a batch
+//     (argument: IDM parameters for idm, sampling settings for smart)
 //   {job, k, n}                                         run rollouts k..k+n of it (one batch)
 //   {job, score: {scenario, rollouts, method}}                            WOSAC scores
 //   {job, testHookPanic: text}                                            panic in Rust (tests/e2e)
@@ -24,7 +25,7 @@ onmessage = async (ev) => {
         if (info) postMessage({ job: m.job, model: info });
       }
       batch?.run.free();
-      batch = { job: m.job, run: new wasm.SimRun(s.scenario, s.method, s.rollouts, BigInt(s.seed), s.idm ?? "", s.brake ?? "", s.horizon ?? 0) };
+      batch = { job: m.job, run: new wasm.SimRun(s.scenario, s.method, s.rollouts, BigInt(s.seed), s.argument ?? "", s.brake ?? "", s.horizon ?? 0) };
       postMessage({ job: m.job, ready: true });
     } else if (m.k !== undefined) {
       if (!batch || batch.job !== m.job) throw new Error(`rollout ${m.k} of job ${m.job} before its setup`);

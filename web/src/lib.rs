@@ -40,8 +40,9 @@ pub struct SimRun(sim::RolloutJob);
 #[wasm_bindgen]
 impl SimRun {
     /// `scenario` is one encoded Scenario (from `Explorer::scenario_bytes`); `method` a name
-    /// of [`sim::policy_registry`] (`log`, `cv`, `idm`, `smart`); `idm_json` its argument, IDM
-    /// parameters as JSON for `idm` (empty: defaults; the page sends none otherwise); `brake_json` an
+    /// of [`sim::policy_registry`] (`log`, `cv`, `idm`, `smart`); `argument` its argument: IDM
+    /// parameters as JSON for `idm`, sampling settings `top_k=K,top_p=P,temperature=T` for
+    /// `smart` (empty: defaults; the page sends none otherwise); `brake_json` an
     /// optional what-if `{"object_id":..,"from_step":..,"decel":..,"hold_steps":..}`;
     /// `horizon_steps` the simulated future (0: the log's).
     #[wasm_bindgen(constructor)]
@@ -50,7 +51,7 @@ impl SimRun {
         method: &str,
         rollouts: usize,
         seed: u64,
-        idm_json: &str,
+        argument: &str,
         brake_json: &str,
         horizon_steps: usize,
     ) -> Result<SimRun, JsError> {
@@ -64,7 +65,7 @@ impl SimRun {
                     .map_err(|e| JsError::new(&format!("what-if: {e}")))?,
             )
         };
-        let policy = sim::make_policy(method, idm_json, brake).map_err(|e| JsError::new(&e))?;
+        let policy = sim::make_policy(method, argument, brake).map_err(|e| JsError::new(&e))?;
         let horizon = (horizon_steps > 0).then_some(horizon_steps);
         sim::RolloutJob::new(scenario, policy, rollouts, seed, horizon)
             .map(SimRun)
@@ -170,6 +171,23 @@ pub fn load_smart(
 pub fn test_hook_panic(msg: &str) {
     panic_hook::install();
     panic!("{msg}");
+}
+
+/// The sampling the SMART model's `config.json` text stores (top-5 at temperature 1 where
+/// it stores none, or for an empty text), as JSON `{"top_k":..,"temperature":..,"top_p":..}`:
+/// what the page's sampling inputs start from.
+#[wasm_bindgen(js_name = smartSampling)]
+pub fn smart_sampling(config_json: &str) -> Result<String, JsError> {
+    let s = smart::stored_sampling(config_json).map_err(|e| JsError::new(&e))?;
+    serde_json::to_string(&s).map_err(|e| JsError::new(&e.to_string()))
+}
+
+/// Checks sampling `settings` (`top_k=K,top_p=P,temperature=T`) over the model's stored
+/// sampling and returns the settings that differ from it (empty: the model's own), or the
+/// range message.
+#[wasm_bindgen(js_name = smartSamplingChanges)]
+pub fn smart_sampling_changes(settings: &str, config_json: &str) -> Result<String, JsError> {
+    smart::sampling_changes(settings, config_json).map_err(|e| JsError::new(&e))
 }
 
 /// Whether a SMART model is loaded in this wasm instance.

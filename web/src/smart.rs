@@ -78,6 +78,7 @@ pub fn load(
         "precision": bundle.meta.precision,
         "backend": backend.name(),
         "checked": checked,
+        "sampling": bundle.meta.sampling.unwrap_or_default(),
     })
     .to_string();
     MODEL.with(|m| {
@@ -95,15 +96,51 @@ pub fn loaded() -> bool {
     MODEL.with(|m| m.borrow().is_some())
 }
 
-/// The registry entry `smart`: the model loaded in this page (top-5 sampling, temperature 1).
+/// The registry entry `smart[:top_k=K,top_p=P,temperature=T]`: the model loaded in this page,
+/// sampling as it stores it (else top-5 at temperature 1); the settings given replace the
+/// model's one by one, as after `@` in `stopgo rollout --policy smart:DIR@...`.
 pub fn registry_entry() -> PolicyEntry {
     PolicyEntry::new(
         "smart",
         &[],
-        Argument::None,
-        "SMART next-token rollouts from the model loaded in the page",
-        |_| Ok(policy(Sampling::default())?),
+        Argument::Optional {
+            placeholder: "top_k=K,top_p=P,temperature=T",
+        },
+        "SMART next-token rollouts from the model loaded in the page (sampling: the model's \
+         stored setting, else top-5 at temperature 1; each setting given replaces the model's)",
+        |settings| {
+            let base = MODEL
+                .with(|m| m.borrow().as_ref().map(|l| l.bundle.meta.sampling))
+                .flatten()
+                .unwrap_or_default();
+            let sampling = match settings {
+                Some(text) => Sampling::parse_over(text, base)?,
+                None => base,
+            };
+            Ok(policy(sampling)?)
+        },
     )
+}
+
+/// The sampling a model's `config.json` text stores (top-5 at temperature 1 where it stores
+/// none, or for an empty text: the page could not fetch the file).
+pub fn stored_sampling(config_json: &str) -> Result<Sampling, String> {
+    if config_json.trim().is_empty() {
+        return Ok(Sampling::default());
+    }
+    let path = std::path::Path::new(ASSET_DIR).join(stopgo_model::bundle::CONFIG_FILE);
+    let meta = stopgo_model::bundle::parse_meta(config_json.as_bytes(), &path)
+        .map_err(|e| format!("SMART model: {e}"))?;
+    Ok(meta.sampling.unwrap_or_default())
+}
+
+/// Checks the page's sampling `settings` (`top_k=K,top_p=P,temperature=T`) over the model's
+/// stored sampling (from its `config_json`) and returns those that differ from it, the
+/// argument of the `smart` entry (empty: the model's own).
+pub fn sampling_changes(settings: &str, config_json: &str) -> Result<String, String> {
+    let base = stored_sampling(config_json)?;
+    let chosen = Sampling::parse_over(settings, base).map_err(|e| e.to_string())?;
+    Ok(chosen.changes_from(&base))
 }
 
 /// A rollout policy driven by the loaded model.
@@ -192,6 +229,41 @@ mod tests {
 
     /// The shipped export carries its checksums (native loads check them, and so does the
     /// page through `check_files`); a flipped byte is an error naming the file.
+    /// The page's sampling inputs are checked by `Sampling::parse` over the model's stored
+    /// sampling; the `smart` entry then samples with the settings that differ.
+    #[test]
+    fn page_sampling_is_checked_in_rust_over_the_models_own() {
+        let config = std::fs::read_to_string(web_dir().join("assets/smart/config.json"))
+            .expect("web/assets/smart/config.json");
+        assert_eq!(stored_sampling(&config), Ok(Sampling::default()));
+        assert_eq!(stored_sampling(""), Ok(Sampling::default()));
+        let mut v: serde_json::Value = serde_json::from_str(&config).expect("json");
+        v["sampling"] = serde_json::json!({"top_k": 3, "top_p": 0.9, "temperature": 0.8});
+        let tuned = v.to_string();
+        let defaults = "top_k=3,top_p=0.9,temperature=0.8";
+        assert_eq!(sampling_changes(defaults, &tuned).as_deref(), Ok(""));
+        assert_eq!(
+            sampling_changes("top_k=1,top_p=0.9,temperature=0.5", &tuned).as_deref(),
+            Ok("top_k=1,temperature=0.5")
+        );
+        assert_eq!(
+            sampling_changes("top_k=5,top_p=1,temperature=1", &config).as_deref(),
+            Ok("")
+        );
+        let e = sampling_changes("top_k=0,top_p=1,temperature=1", &config).unwrap_err();
+        assert!(e.contains("top-k must be at least 1"), "{e}");
+        let e = sampling_changes("top_k=,top_p=1,temperature=1", &config).unwrap_err();
+        assert!(e.contains("top_k"), "{e}");
+        v["sampling"]["top_k"] = 0.into();
+        let e = stored_sampling(&v.to_string()).unwrap_err();
+        assert!(e.contains("assets/smart/config.json"), "{e}");
+        // the registry: a bad setting is the entry's message, without a model loaded too
+        let e = crate::sim::make_policy("smart", "top_p=2", None)
+            .err()
+            .unwrap();
+        assert!(e.contains("top-p must be in (0, 1]"), "{e}");
+    }
+
     #[test]
     fn shipped_model_carries_checksums_and_a_flipped_byte_is_named() {
         let dir = web_dir().join("assets/smart");
