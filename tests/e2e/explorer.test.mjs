@@ -1,8 +1,9 @@
 // End-to-end: the built page (web/dist) on localhost, driven in Debian's Chromium.
 // Viewing (default zoom, buttons, pan, fit road, follow by click, hover, lanes, resize, DPR),
 // the worker pool (IDM and 32 SMART rollouts, timed), a what-if wave over a 20 s horizon, the
-// score table, a WOSAC submission scored on its scenario, a large scenario list, bad input,
-// and a Rust panic in the page and in a worker (message shown, the scene stays usable).
+// score table, SMART's sampling inputs, a WOSAC submission scored on its scenario, a large
+// scenario list, bad input, and a Rust panic in the page and in a worker (message shown, the
+// scene stays usable).
 // Usage: node explorer.test.mjs [DIST_DIR] (default ../../web/dist); screenshots go to
 // $E2E_OUT (default tests/e2e/out); prints a `timing {...}` line and "N passed, N failed".
 // E2E_SMOKE=1 runs only the first checks (page, sample, viewing, IDM pool, panics).
@@ -297,6 +298,12 @@ try {
   const smartRow = await page.locator("#scores tbody tr", { hasText: /^smart/ }).first().locator("td").allTextContents().catch(() => []);
   const status = await page.locator("#status").textContent();
   check("SMART: 32 rollouts over the pool are scored", smart.err === "" && smartRow[1] === "32" && Number(smartRow[2]) > 0 && /in each of \d+ workers/.test(status), `(${smart.err || `realism ${smartRow[2]}, ${smart.ms?.toFixed(0)} ms, ${smart.workers} workers`}; ${status})`);
+  // its joint scenes (one per seed), for the sampling checks below
+  const jointScenes = async () => {
+    const b64 = await page.evaluate(() => { const b = window.stopgo.lastRollouts; let s = ""; for (let i = 0; i < b.length; i += 0x8000) s += String.fromCharCode(...b.subarray(i, i + 0x8000)); return btoa(s); });
+    return fields(Buffer.from(b64, "base64")).filter(([k]) => k === 2).map(([, b]) => b.toString("base64"));
+  };
+  const defaultScenes = await jointScenes();
   timing.smart_32_rollouts_ms = Math.round(smart.ms ?? -1);
   timing.smart_first_rollout_ms = Math.round(smart.first);
   timing.workers = smart.workers;
@@ -321,6 +328,40 @@ try {
   await page.check("#components");
   const comp = await page.evaluate(() => [...document.querySelectorAll("#scores tbody tr:first-child td.comp")].map((td) => [getComputedStyle(td).display, Number(td.textContent)]));
   check("per-component likelihoods on request", table.compShown === "none" && comp.length === 6 && comp.every(([d, v]) => d !== "none" && v >= 0 && v <= 1), JSON.stringify(comp));
+
+  // --- SMART sampling: the inputs start at the model's stored sampling; Rust checks them;
+  // other settings get a row of their own
+  const samplingInputs = () => page.evaluate(() => ["top-k", "top-p", "temperature"].map((id) => document.getElementById(id).value));
+  const stored = await page.evaluate(async () => (await (await fetch("assets/smart/config.json")).json()).sampling ?? null);
+  const defaults = stored ? [stored.top_k, stored.top_p, stored.temperature].map(String) : ["5", "1", "1"];
+  const shown = await samplingInputs();
+  check("sampling inputs show the model's defaults (top-k, top-p, temperature)", JSON.stringify(shown) === JSON.stringify(defaults), `(${shown.join(" / ")}; model ${stored ? JSON.stringify(stored) : "stores none"})`);
+  await page.click("#showlog");
+  await page.fill("#horizon", "8");
+  await page.selectOption("#method", "smart");
+  const tableRows = () => page.evaluate(() => [...document.querySelectorAll("#scores tbody tr")].map((r) => [...r.children].map((td) => td.textContent)));
+  const rowsBeforeBad = await tableRows(), jobBeforeBad = JSON.stringify(await page.evaluate(() => window.stopgo.lastJob));
+  await page.fill("#top-k", "0");
+  await page.click("#run");
+  await page.waitForFunction(() => !document.getElementById("error").hidden, null, { timeout: 30000 }).catch(() => {});
+  const kmsg = (await page.locator("#error").isVisible()) ? await page.locator("#error").textContent() : "";
+  const ranNothing = JSON.stringify(await tableRows()) === JSON.stringify(rowsBeforeBad) && JSON.stringify(await page.evaluate(() => window.stopgo.lastJob)) === jobBeforeBad;
+  check("top-k 0 shows Rust's range message and runs nothing", /invalid sampling: top-k must be at least 1/.test(kmsg) && ranNothing, `(${kmsg.slice(0, 120)})`);
+  await page.fill("#top-k", "1");
+  await page.fill("#temperature", "0.5");
+  const want = [defaults[0] !== "1" ? "top_k=1" : "", defaults[2] !== "0.5" ? "temperature=0.5" : ""].filter(Boolean).join(",");
+  const label = `smart@${want}`;
+  const tuned = await runTimed("smart", 8);
+  const tunedRow = (await tableRows()).find((r) => r[0] === label && r[1] === "8");
+  const defaultRow = (await tableRows()).find((r) => r[0] === "smart" && r[1] === "32");
+  const tunedScenes = await jointScenes();
+  const distinct = (xs) => new Set(xs).size;
+  // top-1 is greedy: every seed gives the same rollout, where top-5 gives one per seed
+  const same = tunedScenes.filter((x) => x === tunedScenes[0]).length;
+  check(`top-k 1, temperature 0.5: a row of its own (${label}), every seed rolls out alike`, tuned.err === "" && !!tunedRow && Number(tunedRow[2]) > 0 && !!defaultRow && tunedScenes.length === 8 && same >= 7 && distinct(defaultScenes.slice(0, 8)) === 8, `(${tuned.err || `realism ${tunedRow?.[2]} vs default ${defaultRow?.[2]}; ${same}/8 equal to the first, default ${distinct(defaultScenes.slice(0, 8))}/8 distinct`})`);
+  timing.smart_top1_8_rollouts_ms = Math.round(tuned.ms ?? -1);
+  for (const [id, v] of [["top-k", defaults[0]], ["top-p", defaults[1]], ["temperature", defaults[2]]]) await page.fill(`#${id}`, v);
+  await page.selectOption("#method", "cv");
 
   // --- a WOSAC submission (the official test submission) scored on its scenario
   const womd = join(shared, "womd/motion_data_one_scenario.tfrecord"), sub = join(shared, "womd/test_submission.binproto");
