@@ -309,6 +309,8 @@ requestAnimationFrame(frame);
 // --- worker pool: one worker per core, each with its own wasm instance (and SMART model)
 // `?workers=N` overrides the pool size (e.g. 1 to compare with a single worker).
 const poolSize = Math.max(1, Math.min(Number(new URLSearchParams(location.search).get("workers")) || navigator.hardwareConcurrency || 1, 16));
+// SMART rollouts per worker message (one network batch); `?chunk=N` overrides, for timing.
+const smartChunk = Math.max(1, Math.min(Number(new URLSearchParams(location.search).get("chunk")) || 8, 32));
 // A worker whose wasm trapped (a Rust panic) answers with the message and is replaced by a
 // fresh one; its job fails with that message, the others run on.
 const pool = [];
@@ -382,7 +384,7 @@ function simulate(method, rollouts, seed, brake, horizon, onRollout = () => {}, 
     const used = pool.slice(0, Math.min(pool.length, rollouts));
     // SMART runs several rollouts as one batch through the network: a worker takes up to 8
     // at a time (results still stream in as each batch lands); the other methods go singly.
-    const chunk = method === "smart" ? Math.max(1, Math.min(8, Math.ceil(rollouts / used.length))) : 1;
+    const chunk = method === "smart" ? Math.max(1, Math.min(smartChunk, Math.ceil(rollouts / used.length))) : 1;
     handlers.set(id, (d, w) => {
       if (failed) return;
       if (d.error) { failed = true; handlers.delete(id); return reject(new Error(d.error)); }
