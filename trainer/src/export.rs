@@ -15,7 +15,8 @@ use stopgo_model::train::{OPTIM_FILE, STATE_FILE};
 /// present beside it) are copied along, so a shipped model keeps its curves and command.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Checkpoint directory (OUT/checkpoint or OUT/model of `stopgo train`).
+    /// Checkpoint directory (OUT/checkpoint, OUT/model or a snapshot OUT/snapshots/step-N of
+    /// `stopgo train`).
     #[arg(long)]
     pub checkpoint: PathBuf,
     /// Output directory.
@@ -92,9 +93,17 @@ const RUN_RECORDS: [&str; 4] = ["metrics.csv", "val.csv", "loss.png", "RUN.md"];
 /// Copies the records of the run folder holding `checkpoint` into `out` (unless `out` is that
 /// folder); returns the names copied.
 fn copy_run_records(checkpoint: &std::path::Path, out: &std::path::Path) -> Result<Vec<String>> {
-    let Some(run) = checkpoint.parent() else {
+    let Some(mut run) = checkpoint.parent() else {
         return Ok(Vec::new());
     };
+    // a snapshot (RUN/snapshots/step-N) belongs to the run two levels up
+    if run
+        .file_name()
+        .is_some_and(|n| n == crate::train::SNAPSHOTS_DIR)
+        && let Some(up) = run.parent()
+    {
+        run = up;
+    }
     let same = |a: &std::path::Path, b: &std::path::Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y);
     if same(run, out) {
         return Ok(Vec::new());

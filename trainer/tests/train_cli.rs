@@ -118,6 +118,20 @@ fn train_resume_export() {
         snap_cfg.contains("\"steps\": 3") && snap_cfg.contains("\"f16\""),
         "{snap_cfg}"
     );
+    // a snapshot exports like a checkpoint, with its run's records
+    let snap_out = root.join("snap-export");
+    let r = stopgo(&[
+        "export",
+        "--checkpoint",
+        out.join("snapshots/step-000003").to_str().expect("utf8"),
+        "--out",
+        snap_out.to_str().expect("utf8"),
+        "--half",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let exported = std::fs::read_to_string(snap_out.join("config.json")).expect("config");
+    assert!(exported.contains("\"steps\": 3"), "{exported}");
+    assert!(snap_out.join("val.csv").is_file() && snap_out.join("metrics.csv").is_file());
     // `stopgo curve` scores each snapshot on the test split and reads val.csv's CE
     let r = stopgo(&[
         "curve",
