@@ -341,14 +341,21 @@ fn report(
             p.method, p.realism, p.lo, p.hi, p.min_ade
         );
     }
-    let _ = writeln!(t, "\n**Crossings** (first step past the reference):\n");
-    let last = |steps: &[u64]| steps.last().map_or(0, |s| *s);
+    let _ = writeln!(
+        t,
+        "\n**Crossings** (first step whose point estimate passes the reference):\n"
+    );
+    let not_yet = |what: &str, steps: &[u64]| {
+        steps.last().map_or(format!("no {what} yet"), |s| {
+            format!("not yet (last {what} at step {s})")
+        })
+    };
     if let Some(line) = trigram_ce {
         let pts: Vec<(u64, f64)> = val.iter().map(|v| (v.step, v.ce)).collect();
         let when = first_crossing(&pts, line, true).map_or(
-            format!(
-                "not yet (last pass at step {})",
-                last(&val.iter().map(|v| v.step).collect::<Vec<_>>())
+            not_yet(
+                "validation pass with a CE",
+                &val.iter().map(|v| v.step).collect::<Vec<_>>(),
             ),
             |s| format!("step {s} ({} scenes)", s * batch),
         );
@@ -360,10 +367,7 @@ fn report(
     let pts: Vec<(u64, f64)> = smart.iter().map(|(s, p)| (*s, p.realism)).collect();
     for r in refs {
         let when = first_crossing(&pts, r.realism, false).map_or(
-            format!(
-                "not yet (last snapshot at step {})",
-                last(&smart.iter().map(|s| s.0).collect::<Vec<_>>())
-            ),
+            not_yet("snapshot", &smart.iter().map(|s| s.0).collect::<Vec<_>>()),
             |s| format!("step {s} ({} scenes)", s * batch),
         );
         let _ = writeln!(t, "- realism above {} ({:.3}): {when}", r.method, r.realism);
