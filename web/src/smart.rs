@@ -235,7 +235,13 @@ mod tests {
     fn page_sampling_is_checked_in_rust_over_the_models_own() {
         let config = std::fs::read_to_string(web_dir().join("assets/smart/config.json"))
             .expect("web/assets/smart/config.json");
-        assert_eq!(stored_sampling(&config), Ok(Sampling::default()));
+        // the shipped model stores the sampling chosen on the validation split (models/README.md)
+        let shipped = Sampling {
+            top_k: 5,
+            temperature: 0.7,
+            top_p: 1.0,
+        };
+        assert_eq!(stored_sampling(&config), Ok(shipped));
         assert_eq!(stored_sampling(""), Ok(Sampling::default()));
         let mut v: serde_json::Value = serde_json::from_str(&config).expect("json");
         v["sampling"] = serde_json::json!({"top_k": 3, "top_p": 0.9, "temperature": 0.8});
@@ -247,8 +253,12 @@ mod tests {
             Ok("top_k=1,temperature=0.5")
         );
         assert_eq!(
-            sampling_changes("top_k=5,top_p=1,temperature=1", &config).as_deref(),
+            sampling_changes("top_k=5,top_p=1,temperature=0.7", &config).as_deref(),
             Ok("")
+        );
+        assert_eq!(
+            sampling_changes("top_k=5,top_p=1,temperature=1", &config).as_deref(),
+            Ok("temperature=1")
         );
         let e = sampling_changes("top_k=0,top_p=1,temperature=1", &config).unwrap_err();
         assert!(e.contains("top-k must be at least 1"), "{e}");
