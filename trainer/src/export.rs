@@ -124,40 +124,15 @@ fn copy_run_records(checkpoint: &std::path::Path, out: &std::path::Path) -> Resu
 mod tests {
     use super::*;
     use stopgo_core::rollout::rollout_once;
-    use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
-    use stopgo_model::bundle::BundleMeta;
-    use stopgo_model::config::SmartConfig;
     use stopgo_model::policy::SmartPolicy;
-    use stopgo_model::smart::Smart;
     use stopgo_model::testdata::freeway;
 
     /// An untrained nano bundle saved in `dir` (as `stopgo train` leaves RUN/model).
     fn save_untrained(dir: &Path, scene: &stopgo_core::Scenario) {
         let device = default_device().expect("backend");
-        let vocab = MotionVocab::build(
-            std::slice::from_ref(scene),
-            &VocabConfig {
-                size: 32,
-                ..VocabConfig::default()
-            },
-        )
-        .expect("vocab");
-        let mut cfg = SmartConfig::nano();
-        cfg.vocab_size = vocab.len();
-        Bundle {
-            meta: BundleMeta {
-                model: cfg.clone(),
-                map_tokens: MapTokenConfig::default(),
-                loss: "ce".into(),
-                steps: 0,
-                precision: "f32".into(),
-                sampling: None,
-            },
-            vocab,
-            model: Smart::new(&cfg, &device),
-        }
-        .save(dir, false)
-        .expect("save");
+        stopgo_model::testdata::untrained_bundle(std::slice::from_ref(scene), 32, &device)
+            .save(dir, false)
+            .expect("save");
     }
 
     #[test]

@@ -647,11 +647,7 @@ pub fn registry_entry() -> PolicyEntry {
 mod tests {
     use super::*;
     use crate::backend::default_device;
-    use crate::bundle::BundleMeta;
-    use crate::config::SmartConfig;
-    use crate::smart::Smart;
     use crate::testdata::freeway;
-    use stopgo_core::tokenizer::{MapTokenConfig, VocabConfig};
 
     #[test]
     fn top_k_sampling_stays_in_top_k_and_follows_temperature() {
@@ -709,28 +705,7 @@ mod tests {
 
     pub(crate) fn untrained_policy(scenarios: &[Scenario]) -> SmartPolicy {
         let device = default_device().expect("backend");
-        let vocab = MotionVocab::build(
-            scenarios,
-            &VocabConfig {
-                size: 64,
-                ..VocabConfig::default()
-            },
-        )
-        .expect("vocab");
-        let mut cfg = SmartConfig::nano();
-        cfg.vocab_size = vocab.len();
-        let bundle = Bundle {
-            meta: BundleMeta {
-                model: cfg.clone(),
-                map_tokens: MapTokenConfig::default(),
-                loss: "ce".into(),
-                steps: 0,
-                precision: "f32".into(),
-                sampling: None,
-            },
-            vocab,
-            model: Smart::new(&cfg, &device),
-        };
+        let bundle = crate::testdata::untrained_bundle(scenarios, 64, &device);
         SmartPolicy::new(bundle, Sampling::default(), device)
     }
 
@@ -747,8 +722,6 @@ mod tests {
         }
         out
     }
-
-    use stopgo_core::tokenizer::MotionVocab;
 
     #[test]
     fn rollouts_are_seeded_continuous_and_follow_the_vocabulary() {

@@ -94,3 +94,35 @@ pub fn freeway(seed: u64, lanes: usize, vehicles_per_lane: usize) -> Scenario {
         sensors: SensorExtras::default(),
     }
 }
+
+/// An untrained nano bundle (seeded init of the backend) with a `vocab_size`-token vocabulary
+/// built from `scenes`: what `stopgo train` would save at step 0.
+pub fn untrained_bundle(
+    scenes: &[Scenario],
+    vocab_size: usize,
+    device: &burn::tensor::Device,
+) -> crate::bundle::Bundle {
+    use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
+    let vocab = MotionVocab::build(
+        scenes,
+        &VocabConfig {
+            size: vocab_size,
+            ..VocabConfig::default()
+        },
+    )
+    .expect("vocabulary of the test scenes");
+    let mut cfg = crate::config::SmartConfig::nano();
+    cfg.vocab_size = vocab.len();
+    crate::bundle::Bundle {
+        meta: crate::bundle::BundleMeta {
+            model: cfg.clone(),
+            map_tokens: MapTokenConfig::default(),
+            loss: "ce".into(),
+            steps: 0,
+            precision: "f32".into(),
+            sampling: None,
+        },
+        vocab,
+        model: crate::smart::Smart::new(&cfg, device),
+    }
+}
