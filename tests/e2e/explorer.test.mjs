@@ -8,9 +8,9 @@
 // $E2E_OUT (default tests/e2e/out); prints a `timing {...}` line and "N passed, N failed".
 // E2E_SMOKE=1 runs only the first checks (page, sample, viewing, IDM pool, panics).
 import { chromium } from "playwright-core";
-import { createServer } from "node:http";
+import { serve } from "./serve.mjs";
 import { readFile, writeFile, mkdir, access } from "node:fs/promises";
-import { join, extname, resolve } from "node:path";
+import { join, resolve } from "node:path";
 import { gzipSync } from "node:zlib";
 
 const here = new URL(".", import.meta.url).pathname;
@@ -18,17 +18,7 @@ const dist = resolve(process.argv[2] ?? join(here, "../../web/dist"));
 const out = resolve(process.env.E2E_OUT ?? join(here, "out"));
 const shared = resolve(process.env.STOPGO_SHARED ?? join(here, "../../../shared"), "data");
 await mkdir(out, { recursive: true });
-const types = { ".html": "text/html", ".js": "text/javascript", ".wasm": "application/wasm", ".css": "text/css", ".json": "application/json" };
-const server = createServer(async (req, res) => {
-  const path = join(dist, decodeURIComponent(new URL(req.url, "http://x").pathname).replace(/\/$/, "/index.html"));
-  try {
-    const body = await readFile(path);
-    res.writeHead(200, { "content-type": types[extname(path)] ?? "application/octet-stream" });
-    res.end(body);
-  } catch { res.writeHead(404); res.end(); }
-});
-await new Promise((r) => server.listen(0, "127.0.0.1", r));
-const url = `http://127.0.0.1:${server.address().port}/`;
+const { url, close: closeServer } = await serve(dist);
 
 let passed = 0, failed = 0;
 function check(name, ok, detail = "") {
@@ -493,7 +483,7 @@ try {
   console.log(`screenshots in ${out}: ${shots}`);
 } finally {
   await browser.close();
-  server.close();
+  closeServer();
 }
 console.log(`${passed} passed, ${failed} failed`);
 process.exit(failed === 0 ? 0 : 1);

@@ -2,24 +2,13 @@
 // (workers, chunk) pair given as arguments, e.g. `node smart-timing.mjs ../../web/dist 2:8 2:16 1:32`.
 // Prints one `timing {...}` line per pair. Not a test: run it on an otherwise idle machine.
 import { chromium } from "playwright-core";
-import { createServer } from "node:http";
-import { readFile } from "node:fs/promises";
-import { join, extname, resolve } from "node:path";
+import { serve } from "./serve.mjs";
+import { join, resolve } from "node:path";
 
 const here = new URL(".", import.meta.url).pathname;
 const dist = resolve(process.argv[2] ?? join(here, "../../web/dist"));
 const pairs = process.argv.slice(3).length ? process.argv.slice(3) : ["2:8", "2:16", "1:8", "1:32"];
-const types = { ".html": "text/html", ".js": "text/javascript", ".wasm": "application/wasm", ".css": "text/css", ".json": "application/json" };
-const server = createServer(async (req, res) => {
-  const path = join(dist, decodeURIComponent(new URL(req.url, "http://x").pathname).replace(/\/$/, "/index.html"));
-  try {
-    const body = await readFile(path);
-    res.writeHead(200, { "content-type": types[extname(path)] ?? "application/octet-stream" });
-    res.end(body);
-  } catch { res.writeHead(404); res.end(); }
-});
-await new Promise((r) => server.listen(0, "127.0.0.1", r));
-const url = `http://127.0.0.1:${server.address().port}/`;
+const { url, close: closeServer } = await serve(dist);
 const browser = await chromium.launch({ executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium", args: ["--no-sandbox"] });
 for (const pair of pairs) {
   const [workers, chunk] = pair.split(":").map(Number);
@@ -45,4 +34,4 @@ for (const pair of pairs) {
   await page.close();
 }
 await browser.close();
-server.close();
+closeServer();

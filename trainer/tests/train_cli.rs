@@ -290,30 +290,25 @@ fn train_resume_export() {
     let greedy = root.join("greedy");
     let g = greedy.to_str().expect("utf8");
     let ckm = ck.to_str().expect("utf8");
-    let r = stopgo(&[
-        "export",
-        "--checkpoint",
-        ckm,
-        "--out",
-        g,
-        "--sampling",
-        "top_k=0",
-    ]);
+    let export_sampling = |spec: &str| {
+        stopgo(&[
+            "export",
+            "--checkpoint",
+            ckm,
+            "--out",
+            g,
+            "--sampling",
+            spec,
+        ])
+    };
+    let r = export_sampling("top_k=0");
     assert!(
         !r.status.success() && stderr(&r).contains("top-k must be at least 1"),
         "{}",
         stderr(&r)
     );
     assert!(!greedy.exists());
-    let r = stopgo(&[
-        "export",
-        "--checkpoint",
-        ckm,
-        "--out",
-        g,
-        "--sampling",
-        "top_k=1",
-    ]);
+    let r = export_sampling("top_k=1");
     assert!(r.status.success(), "{}", stderr(&r));
     let cfg = std::fs::read_to_string(greedy.join("config.json")).expect("config");
     assert!(cfg.contains("\"sampling\""), "{cfg}");
