@@ -417,20 +417,31 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
-    /// The shipped models were saved before a stored sampling existed: they load with none
-    /// (top-5 at temperature 1), and a bundle without one writes the same bytes as before.
+    /// Shipped configs read and write back byte for byte; the same config with its `sampling`
+    /// removed (as saved before a stored sampling existed) loads with none (top-5 at
+    /// temperature 1) and also writes back the bytes it was read from.
     #[test]
     fn a_config_without_sampling_loads_and_writes_the_same_bytes() {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         for f in ["web/assets/smart/config.json", "models/ls/config.json"] {
             let path = root.join(f);
             let text = std::fs::read_to_string(&path).expect(f);
-            assert!(!text.contains("sampling"), "{f}");
             let meta = parse_meta(text.as_bytes(), &path).expect(f);
+            let again = serde_json::to_string_pretty(&meta).expect("json");
+            assert_eq!(again, text, "{f} written again differs");
+
+            // `sampling` is the last field: the older file is this one cut before it
+            let mut older = meta.clone();
+            older.sampling = None;
+            let old = serde_json::to_string_pretty(&older).expect("json");
+            assert!(!old.contains("sampling"), "{f}");
+            let cut = text.find(",\n  \"sampling\"").expect("sampling last");
+            assert_eq!(old, format!("{}\n}}", &text[..cut]), "{f}");
+            let meta = parse_meta(old.as_bytes(), &path).expect(f);
             assert_eq!(meta.sampling, None, "{f}");
             assert_eq!(meta.sampling.unwrap_or_default(), Sampling::default());
             let again = serde_json::to_string_pretty(&meta).expect("json");
-            assert_eq!(again, text, "{f} written again differs");
+            assert_eq!(again, old, "{f} without sampling written again differs");
         }
     }
 
