@@ -96,6 +96,10 @@ pub struct Args {
     /// Disable dropout (and history dropout), e.g. to overfit. A resumed run keeps its dropout.
     #[arg(long)]
     pub no_dropout: bool,
+    /// Give every motion token a learned embedding row of its own, added to the one computed
+    /// from its contour (a new run's model; a resumed run keeps its model).
+    #[arg(long)]
+    pub token_ids: bool,
     #[arg(long)]
     pub quiet: bool,
     /// Measure instead of training (synthetic 32-vehicle scenes, every compiled CPU backend):
@@ -132,6 +136,8 @@ pub struct TrainJob {
     pub vocab_size: usize,
     /// Dropout and history dropout as the preset has them (off: both zero).
     pub dropout: bool,
+    /// Per-token learned embedding rows (`SmartConfig::token_ids`) in a new run's model.
+    pub token_ids: bool,
     /// Training scenarios used at most.
     pub max_scenarios: Option<usize>,
     pub checkpoint_every: u64,
@@ -162,6 +168,7 @@ impl TrainJob {
             },
             vocab_size: DEFAULT_VOCAB_SIZE,
             dropout: true,
+            token_ids: false,
             max_scenarios: None,
             checkpoint_every: Self::CHECKPOINT_EVERY,
             snapshot_every: 0,
@@ -190,6 +197,7 @@ impl Args {
         t.seed = self.seed.unwrap_or(t.seed);
         job.vocab_size = self.vocab_size.unwrap_or(job.vocab_size);
         job.dropout = !self.no_dropout;
+        job.token_ids = self.token_ids;
         job.max_scenarios = self.max_scenarios;
         job.checkpoint_every = self.checkpoint_every;
         job.snapshot_every = self.snapshot_every;
@@ -350,6 +358,10 @@ fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
             t.model_cfg.dropout, t.model_cfg.hist_drop_prob
         );
         return Err(kept("--no-dropout", "", "dropout", &saved, ckpt));
+    }
+    if args.token_ids && !t.model_cfg.token_ids {
+        let saved = "a model without per-token rows";
+        return Err(kept("--token-ids", "", "model", saved, ckpt));
     }
     let step = t.state.step;
     let (old_total, old_lr) = (t.total_steps(), t.lr_at(step, t.total_steps()));
@@ -706,6 +718,7 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
             model_cfg.dropout = 0.0;
             model_cfg.hist_drop_prob = 0.0;
         }
+        model_cfg.token_ids = job.token_ids;
         Trainer::new(
             model_cfg,
             job.train.clone(),

@@ -42,6 +42,11 @@ pub struct SmartConfig {
     pub time_span: usize,
     /// Probability of dropping a history node from the temporal graph while training.
     pub hist_drop_prob: f64,
+    /// Also give every token a learned embedding row of its own, added to the one computed
+    /// from its contour (which alone must resolve centimetre differences through an MLP).
+    /// Absent in older config files, which read as `false`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub token_ids: bool,
 }
 
 impl SmartConfig {
@@ -69,6 +74,7 @@ impl SmartConfig {
             a2a_neighbours: 16,
             time_span: 6,
             hist_drop_prob: 0.1,
+            token_ids: false,
         }
     }
 

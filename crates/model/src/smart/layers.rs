@@ -72,11 +72,13 @@ fn layer_norm(d: usize, device: &Device) -> LayerNorm {
 
 /// Embedding table initialised N(0, 0.02).
 pub fn embedding(rows: usize, d: usize, device: &Device) -> Embedding {
+    embedding_std(rows, d, 0.02, device)
+}
+
+/// Embedding table initialised N(0, std).
+pub fn embedding_std(rows: usize, d: usize, std: f64, device: &Device) -> Embedding {
     EmbeddingConfig::new(rows, d)
-        .with_initializer(Initializer::Normal {
-            mean: 0.0,
-            std: 0.02,
-        })
+        .with_initializer(Initializer::Normal { mean: 0.0, std })
         .init(device)
 }
 

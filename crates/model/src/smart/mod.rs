@@ -21,6 +21,9 @@ use layers::{AttentionLayer, FourierEmbedding, MlpEmbedding, MlpLayer, SourceKv,
 
 /// Inputs per token feature (last-frame box contour, 4 corners × 2).
 pub const TOKEN_FEATURES: usize = 8;
+/// Initial spread of the per-token rows: about the contour MLP's output scale, so a token's
+/// identity is distinguishable from the first step.
+const TOKEN_ID_STD: f64 = 0.5;
 
 /// Dense neighbour slots of `n` destination nodes: source indices (`n·k`, into the source node
 /// tensor; anything where masked), `mask` `[n, k]` and relative features `rel` `[n, k, c]`.
@@ -84,6 +87,8 @@ pub struct Smart {
     map_rel: FourierEmbedding,
     map_layers: Vec<AttentionLayer>,
     token_emb: Vec<MlpEmbedding>,
+    /// Per-token learned rows `[tables·V, d]` (`SmartConfig::token_ids`).
+    token_id: Option<Embedding>,
     type_emb: Embedding,
     shape_emb: MlpLayer,
     motion_emb: FourierEmbedding,
@@ -154,6 +159,9 @@ impl Smart {
             token_emb: (0..cfg.token_tables)
                 .map(|_| MlpEmbedding::new(TOKEN_FEATURES, d, device))
                 .collect(),
+            token_id: cfg.token_ids.then(|| {
+                layers::embedding_std(cfg.token_tables * cfg.vocab_size, d, TOKEN_ID_STD, device)
+            }),
             type_emb: embedding(AGENT_TYPES, d, device),
             shape_emb: MlpLayer::new(3, d, d, device),
             motion_emb: FourierEmbedding::new(2, d, f, device),
@@ -186,15 +194,20 @@ impl Smart {
         x
     }
 
-    /// Stacked token embedding tables `[tables·V, d]` from per-token features `[V, 8]`.
+    /// Stacked token embedding tables `[tables·V, d]` from per-token features `[V, 8]`, plus
+    /// the per-token rows when the model has them.
     pub fn token_table(&self, token_features: Tensor<2>) -> Tensor<2> {
-        Tensor::cat(
+        let table = Tensor::cat(
             self.token_emb
                 .iter()
                 .map(|e| e.forward(token_features.clone()))
                 .collect(),
             0,
-        )
+        );
+        match &self.token_id {
+            Some(ids) => table + ids.weight.val(),
+            None => table,
+        }
     }
 
     fn embed_agents(&self, table: &Tensor<2>, a: &AgentInput) -> Tensor<2> {
@@ -346,6 +359,32 @@ mod tests {
         println!("nano {nano}, tiny {tiny}");
         assert!((900_000..=1_200_000).contains(&nano), "{nano}");
         assert!(tiny < count(&SmartConfig::paper()));
+        // per-token rows: one d-wide row per token and table
+        let ids = SmartConfig {
+            token_ids: true,
+            ..SmartConfig::nano()
+        };
+        assert_eq!(count(&ids) - nano, 3 * 512 * 64);
+    }
+
+    /// Two tokens of one contour share their embedding unless the model has per-token rows.
+    #[test]
+    fn per_token_rows_tell_apart_tokens_of_one_contour() {
+        let device = default_device().expect("backend");
+        let mut cfg = SmartConfig::tiny();
+        cfg.vocab_size = 4;
+        let same = Tensor::<2>::ones([4, TOKEN_FEATURES], &device);
+        let rows = |ids: bool| {
+            let c = SmartConfig {
+                token_ids: ids,
+                ..cfg.clone()
+            };
+            let t = Smart::seeded(&c, &device, 3).token_table(same.clone());
+            let gap = (t.clone().slice([0..1]) - t.slice([1..2])).abs().max();
+            gap.into_scalar::<f32>()
+        };
+        assert_eq!(rows(false), 0.0);
+        assert!(rows(true) > 0.1, "{}", rows(true));
     }
 
     /// Small vocabulary + two tokenized synthetic scenes.
@@ -378,6 +417,7 @@ mod tests {
         let (vocab, samples) = samples(1, 64);
         let mut cfg = SmartConfig::tiny();
         cfg.vocab_size = vocab.len();
+        cfg.token_ids = true;
         let model = Smart::new(&cfg, &device);
         let table = model.token_table(token_features(&vocab, &device));
         let b = build_batch::<ChaCha8Rng>(&[&samples[0]], &cfg, None, &device);
