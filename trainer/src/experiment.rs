@@ -2,6 +2,7 @@
 //! and noise, the seed, and the sizes derived from the budget ([`Plan`]). Losses travel as the
 //! model crate's typed [`Loss`].
 
+use crate::train::DEFAULT_BATCH_SIZE;
 use anyhow::{Result, bail};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -95,8 +96,9 @@ impl Plan {
             Plan {
                 // at least half an hour: three cycles of ten 60 s blocks, so three test blocks
                 synth_hours: b.clamp(0.5, 100.0),
-                // flex trains nano at ≈ 1.3 scenes/s on 2 cores: 100 steps × 8 ≈ 10 min per loss
-                train_steps: Some(((100.0 * b).round() as u64).max(4)),
+                // 800 scenes per loss in batches of 2: flex trains nano at ≈ 0.9 scenes/s per
+                // process, two losses at once (`--train-jobs 2`): ≈ 30 min for four losses
+                train_steps: Some(((800.0 * b / DEFAULT_BATCH_SIZE as f64).round() as u64).max(4)),
                 train_scenarios: Some(((3000.0 * b).round() as usize).max(8)),
                 epochs: 32,
                 // a seeded sample over the whole test split (48 at budget 1)

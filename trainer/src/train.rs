@@ -45,10 +45,11 @@ pub struct Args {
     /// count: the run, and its cosine schedule, then end at the new total.
     #[arg(long)]
     pub epochs: Option<usize>,
-    /// Scenes per optimizer step (default 8). A resumed run keeps its batch size.
+    /// Scenes per optimizer step (default 2: per scene seen, batches of 2 learn far faster
+    /// than 8 at the same speed, runs/RECIPE.md). A resumed run keeps its batch size.
     #[arg(long)]
     pub batch_size: Option<usize>,
-    /// Peak learning rate (default 5e-4); given with --resume it replaces the saved one.
+    /// Peak learning rate (default 1e-3); given with --resume it replaces the saved one.
     #[arg(long, allow_negative_numbers = true)]
     pub lr: Option<f64>,
     /// Seed of the initialisation, the epoch shuffles and dropout (default 817). A resumed run
@@ -118,7 +119,7 @@ pub struct Args {
 
 const DEFAULT_LOSS: &str = "ls";
 const DEFAULT_CONFIG: &str = "tiny";
-const DEFAULT_BATCH_SIZE: usize = 8;
+pub(crate) const DEFAULT_BATCH_SIZE: usize = 2;
 const DEFAULT_VOCAB_SIZE: usize = 512;
 
 /// One training run, typed: what `stopgo train` runs once its flags have their defaults, and

@@ -83,6 +83,22 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
     png(&out.join("timespace-simulated-idm.png"));
     let stages = parse_json(&out.join("stages.json"));
     assert!(stages["stages"].as_array().unwrap().len() >= 5);
+    // the two losses trained at once, each in its own `stopgo train` process with its log
+    let names: Vec<&str> = stages["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s[0].as_str().unwrap())
+        .collect();
+    assert!(
+        names.contains(&"train SMART (ce, ls), one process each"),
+        "{names:?}"
+    );
+    for loss in ["ce", "ls"] {
+        let log = std::fs::read_to_string(out.join(format!("models/{loss}-nano/train.log")))
+            .expect("train.log");
+        assert!(log.contains("model nano"), "{log}");
+    }
     let summary = parse_json(&out.join("data/summary.json"));
     assert!(summary["splits"]["test"]["scenarios"].as_u64().unwrap() > 0);
     let sub = stopgo_core::io::read_submission(&out.join("submissions/idm.binproto")).unwrap();

@@ -64,7 +64,7 @@ fn train_resume_export() {
     assert!(out.join("checkpoint/model.bpk").exists());
     assert!(out.join("checkpoint/optim.bpk").exists());
     // The 3-step cap is the schedule's length: the third step runs at lr_at(2 of 3), a
-    // quarter of the way from the floor to the peak (2.5e-4 if the cap were ignored), and
+    // quarter of the way from the floor to the peak (near the peak if the cap were ignored), and
     // the capped run ends with a validation pass (epoch 1 at step 2, then step 3).
     let metrics = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics");
     let lrs: Vec<f64> = metrics
@@ -78,7 +78,7 @@ fn train_resume_export() {
         })
         .collect();
     assert_eq!(lrs.len(), 3);
-    let expect = 5e-6 + (5e-4 - 5e-6) * 0.25;
+    let expect = 1e-5 + (1e-3 - 1e-5) * 0.25;
     assert!((lrs[2] - expect).abs() < 1e-7, "{lrs:?}");
     let val = std::fs::read_to_string(out.join("val.csv")).expect("val");
     assert_eq!(val.lines().count(), 3, "{val}");

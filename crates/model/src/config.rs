@@ -111,7 +111,9 @@ impl SmartConfig {
     /// SMART-nano-1M's shape (d 64, 4×8 heads, 2 map + 4 agent layers, 2 s window) with the
     /// 512-token head: ≈ 1.06 M parameters, the browser model. Radii 10/20/60 m: at freeway
     /// gaps the same-lane leader is beyond 20 m for most agents, so agents see each other to
-    /// 60 m (nano's original 20 m reached the leader for 1.4 % of training agents).
+    /// 60 m (nano's original 20 m reached the leader for 1.4 % of training agents). Per-token
+    /// embedding rows (+98,304 parameters): with them the first-pass training loss at 400–800
+    /// scenes seen fell from 4.21 to 3.75 (batch 2, runs/RECIPE.md).
     pub fn nano() -> Self {
         SmartConfig {
             name: "nano".into(),
@@ -127,6 +129,7 @@ impl SmartConfig {
             pl2pl_neighbours: 8,
             pl2a_neighbours: 16,
             a2a_neighbours: 8,
+            token_ids: true,
             ..Self::paper()
         }
     }

@@ -52,12 +52,12 @@ impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
             loss: Loss::LabelSmoothing { epsilon: 0.1 },
-            lr: 5e-4,
+            lr: 1e-3,
             min_lr_ratio: 0.01,
             warmup_steps: 100,
             weight_decay: 0.01,
             grad_clip: 0.5,
-            batch_size: 8,
+            batch_size: 2,
             epochs: 32,
             max_steps: None,
             seed: 817,
@@ -977,7 +977,10 @@ mod tests {
         let device = default_device().expect("backend");
         let mut t = Trainer::new(
             cfg,
-            TrainConfig::default(),
+            TrainConfig {
+                lr: 5e-4,
+                ..TrainConfig::default()
+            },
             vocab,
             MapTokenConfig::default(),
             &device,

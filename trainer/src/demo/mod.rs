@@ -87,6 +87,12 @@ pub struct Args {
     /// the report says which data the fit used).
     #[arg(long)]
     pub ngsim: Option<PathBuf>,
+    /// Losses trained at once, each in its own `stopgo train` process (its log in
+    /// `<model dir>/train.log`). Burn's autodiff serialises the threads of one process, so
+    /// separate processes are what put both cores to work; 1 trains the losses one after
+    /// another inside this process.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub train_jobs: u32,
     #[arg(long)]
     pub quiet: bool,
 }
@@ -261,6 +267,7 @@ pub fn run(a: Args) -> Result<()> {
             run_vocab.get_or_insert(dir.join("vocab.json"));
         }
     } else if !a.baselines_only {
+        let mut to_train = Vec::new();
         for &loss in &a.losses {
             let dir = exp.model_dir(loss, &plan.config);
             if same_data && trained_already(&dir, loss, &plan) {
@@ -270,10 +277,25 @@ pub fn run(a: Args) -> Result<()> {
                     dir.display()
                 );
             } else {
+                to_train.push((loss, dir));
+            }
+        }
+        let jobs = a.train_jobs as usize;
+        if jobs == 1 {
+            for (loss, dir) in &to_train {
                 stages.time(&format!("train SMART ({})", loss.name()), || {
-                    train(&exp, loss, &plan.config, &dir)
+                    train(&exp, *loss, &plan.config, dir)
                 })?;
             }
+        } else {
+            for group in to_train.chunks(jobs) {
+                let names: Vec<&str> = group.iter().map(|(l, _)| l.name()).collect();
+                let name = format!("train SMART ({}), one process each", names.join(", "));
+                stages.time(&name, || train_in_processes(&exp, &plan.config, group))?;
+            }
+        }
+        for &loss in &a.losses {
+            let dir = exp.model_dir(loss, &plan.config);
             smart_methods.push((
                 smart_label(loss),
                 format!("smart:{}", dir.join("model").display()),

@@ -359,12 +359,12 @@ mod tests {
         println!("nano {nano}, tiny {tiny}");
         assert!((900_000..=1_200_000).contains(&nano), "{nano}");
         assert!(tiny < count(&SmartConfig::paper()));
-        // per-token rows: one d-wide row per token and table
-        let ids = SmartConfig {
-            token_ids: true,
+        // per-token rows (on in nano): one d-wide row per token and table
+        let plain = SmartConfig {
+            token_ids: false,
             ..SmartConfig::nano()
         };
-        assert_eq!(count(&ids) - nano, 3 * 512 * 64);
+        assert_eq!(nano - count(&plain), 3 * 512 * 64);
     }
 
     /// Two tokens of one contour share their embedding unless the model has per-token rows.
