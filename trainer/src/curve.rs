@@ -139,6 +139,30 @@ pub fn snapshots(run: &Path) -> Result<Vec<(u64, PathBuf)>> {
     Ok(out)
 }
 
+/// Scores cached in `out` as `step-N.json` for the sample `key` (scenarios, rollouts, seed).
+fn cached_scores(out: &Path, key: (usize, usize, u64)) -> Result<Vec<(u64, Point)>> {
+    let mut found = Vec::new();
+    for e in std::fs::read_dir(out).with_context(|| format!("listing {}", out.display()))? {
+        let path = e
+            .with_context(|| format!("listing {}", out.display()))?
+            .path();
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+        let Some(step) = name
+            .as_deref()
+            .and_then(|n| n.strip_prefix("step-")?.strip_suffix(".json")?.parse().ok())
+        else {
+            continue;
+        };
+        if let Ok(text) = std::fs::read_to_string(&path)
+            && let Ok(p) = serde_json::from_str::<Point>(&text)
+            && (p.scenarios, p.rollouts, p.seed) == key
+        {
+            found.push((step, p));
+        }
+    }
+    Ok(found)
+}
+
 /// The first step at which `values` (step, value) pass `line` (`below`: drop under it).
 pub fn first_crossing(values: &[(u64, f64)], line: f64, below: bool) -> Option<u64> {
     values
@@ -234,6 +258,20 @@ pub fn run(a: Args) -> Result<()> {
             score(&label, &spec, &out.join(format!("step-{step:06}.json")))?,
         ));
     }
+    // Snapshots are not committed: a step scored earlier whose folder is gone keeps its point.
+    let gone = cached_scores(&out, key)?
+        .into_iter()
+        .filter(|(step, _)| !snaps.iter().any(|(s, _)| s == step))
+        .collect::<Vec<_>>();
+    if !gone.is_empty() && !a.quiet {
+        let steps: Vec<String> = gone.iter().map(|(s, _)| s.to_string()).collect();
+        eprintln!(
+            "steps {} come from their cached scores (snapshot folders gone)",
+            steps.join(", ")
+        );
+    }
+    smart.extend(gone);
+    smart.sort_by_key(|(step, _)| *step);
     let trigram_ce = match &a.ngram {
         Some(ng) if !splits.val.is_empty() => Some(trigram_val_ce(ng, &splits.val, &out)?),
         _ => None,
@@ -475,6 +513,36 @@ mod tests {
         std::fs::write(&p, "epoch,step,val_ce\n1,x,2.0\n").unwrap();
         let e = read_val_ce(&p).unwrap_err();
         assert!(format!("{e:#}").contains("line 2"), "{e:#}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// A cached step score is found by its file name, only for the same sample; other files
+    /// and other samples are left out.
+    #[test]
+    fn cached_step_scores_are_kept_for_their_own_sample() {
+        let dir = std::env::temp_dir().join(format!("stopgo-curve-cache-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let point = |scenarios, realism| Point {
+            method: "SMART".into(),
+            scenarios,
+            rollouts: 32,
+            seed: 7,
+            realism,
+            lo: realism - 0.03,
+            hi: realism + 0.03,
+            min_ade: 1.7,
+        };
+        let put = |name: &str, p: &Point| {
+            std::fs::write(dir.join(name), serde_json::to_string(p).unwrap()).unwrap();
+        };
+        put("step-000400.json", &point(24, 0.74));
+        put("step-002000.json", &point(24, 0.82));
+        put("step-000800.json", &point(16, 0.78));
+        put("ref-idm.json", &point(24, 0.89));
+        std::fs::write(dir.join("step-001200.json"), "{ not json").unwrap();
+        let mut got = cached_scores(&dir, (24, 32, 7)).unwrap();
+        got.sort_by_key(|(s, _)| *s);
+        assert_eq!(got, [(400, point(24, 0.74)), (2000, point(24, 0.82))]);
         std::fs::remove_dir_all(&dir).ok();
     }
 
