@@ -979,6 +979,8 @@ mod tests {
             cfg,
             TrainConfig {
                 lr: 5e-4,
+                // batches of 8: 20 scenes make 3 steps per epoch
+                batch_size: 8,
                 ..TrainConfig::default()
             },
             vocab,
