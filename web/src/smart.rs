@@ -238,7 +238,7 @@ mod tests {
         // the shipped model stores the sampling chosen on the validation split (models/README.md)
         let shipped = Sampling {
             top_k: 5,
-            temperature: 0.7,
+            temperature: 1.0,
             top_p: 1.0,
         };
         assert_eq!(stored_sampling(&config), Ok(shipped));
@@ -253,12 +253,12 @@ mod tests {
             Ok("top_k=1,temperature=0.5")
         );
         assert_eq!(
-            sampling_changes("top_k=5,top_p=1,temperature=0.7", &config).as_deref(),
+            sampling_changes("top_k=5,top_p=1,temperature=1", &config).as_deref(),
             Ok("")
         );
         assert_eq!(
-            sampling_changes("top_k=5,top_p=1,temperature=1", &config).as_deref(),
-            Ok("temperature=1")
+            sampling_changes("top_k=5,top_p=1,temperature=0.7", &config).as_deref(),
+            Ok("temperature=0.7")
         );
         let e = sampling_changes("top_k=0,top_p=1,temperature=1", &config).unwrap_err();
         assert!(e.contains("top-k must be at least 1"), "{e}");
