@@ -380,7 +380,7 @@ mod tests {
                 ..cfg.clone()
             };
             let t = Smart::seeded(&c, &device, 3).token_table(same.clone());
-            let gap = (t.clone().slice([0..1]) - t.slice([1..2])).abs().max();
+            let gap = (t.clone().narrow(0, 0, 1) - t.narrow(0, 1, 1)).abs().max();
             gap.into_scalar::<f32>()
         };
         assert_eq!(rows(false), 0.0);
