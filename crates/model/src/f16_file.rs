@@ -255,9 +255,9 @@ mod tests {
     use std::io::Write;
 
     /// Every float parameter, flattened in visit order.
-    struct Values(Vec<f32>);
+    struct Flatten(Vec<f32>);
 
-    impl ModuleVisitor for Values {
+    impl ModuleVisitor for Flatten {
         fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
             let data = param.val().into_data().convert::<f32>();
             self.0.extend(data.iter::<f32>());
@@ -265,7 +265,7 @@ mod tests {
     }
 
     fn values(m: &Smart) -> Vec<f32> {
-        let mut v = Values(Vec::new());
+        let mut v = Flatten(Vec::new());
         m.visit(&mut v);
         v.0
     }
