@@ -75,6 +75,14 @@ pub struct Args {
     /// Delete the run already in OUT (checkpoint, model, metrics) and start afresh.
     #[arg(long)]
     pub overwrite: bool,
+    /// Start this run from another run's checkpoint (RUN/checkpoint): its model, optimizer
+    /// state, step, vocabulary, seed and learning-rate schedule, then train on from there with
+    /// --loss (the one setting it changes; --lr, --epochs and --max-steps act as with
+    /// --resume). OUT gets the source's metrics up to that step and `warm_start.json` naming
+    /// it. The same command continues the branch later, like --resume. Used to compare losses
+    /// from one shared start.
+    #[arg(long, value_name = "RUN", conflicts_with_all = ["resume", "validate", "bench"])]
+    pub warm_start: Option<PathBuf>,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -214,10 +222,11 @@ impl Args {
 }
 
 /// Files and folders of a run in OUT (what `--overwrite` deletes).
-const RUN_FILES: [&str; 11] = [
+const RUN_FILES: [&str; 12] = [
     SNAPSHOTS_DIR,
     "checkpoint",
     "checkpoint.old",
+    WARM_START_FILE,
     "checkpoint.tmp",
     "model",
     "model.old",
@@ -680,7 +689,82 @@ pub fn run(args: Args) -> Result<()> {
     if args.validate {
         return validate_only(&job);
     }
+    if let Some(from) = &args.warm_start {
+        branch_from(&job, from, args.loss.is_some())?;
+        return train(&job, Some(&args));
+    }
     train(&job, args.resume.then_some(&args))
+}
+
+/// What `warm_start.json` in a branched run records.
+#[derive(serde::Serialize, serde::Deserialize, Debug, PartialEq)]
+struct WarmStart {
+    /// The source run's folder, as given.
+    from: PathBuf,
+    /// The source checkpoint's step, where the branch starts.
+    step: u64,
+    /// The source's loss and the branch's.
+    from_loss: String,
+    loss: String,
+}
+
+const WARM_START_FILE: &str = "warm_start.json";
+
+/// `--warm-start FROM`: writes `job.out/checkpoint` as a copy of FROM's checkpoint with the
+/// job's loss (the source's when `loss_given` is false), with FROM's metrics up to its step, so
+/// that [`train`] resumes it. A branch already in OUT from the same source is left as it is and
+/// continued.
+fn branch_from(job: &TrainJob, from: &Path, loss_given: bool) -> Result<()> {
+    let record_path = job.out.join(WARM_START_FILE);
+    let ckpt = job.out.join("checkpoint");
+    if let Ok(text) = std::fs::read_to_string(&record_path) {
+        let record: WarmStart = serde_json::from_str(&text)
+            .with_context(|| format!("reading {}", record_path.display()))?;
+        if record.from == from && !job.overwrite && ckpt.exists() {
+            eprintln!(
+                "continuing the branch in {} (warm-started from {} at step {})",
+                job.out.display(),
+                from.display(),
+                record.step
+            );
+            return Ok(());
+        }
+    }
+    claim_out(&job.out, false, job.overwrite)?;
+    let src = from.join("checkpoint");
+    let dev = device(job.backend).context("no device for the backend")?;
+    let mut t = Trainer::load_checkpoint(&src, &dev)
+        .with_context(|| format!("--warm-start: loading {}", src.display()))?;
+    let from_loss = t.cfg.loss.name().to_string();
+    if loss_given {
+        t.cfg.loss = job.train.loss;
+    }
+    std::fs::create_dir_all(&job.out).with_context(|| format!("creating {}", job.out.display()))?;
+    for f in ["metrics.csv", "val.csv"] {
+        let p = from.join(f);
+        if p.exists() {
+            std::fs::copy(&p, job.out.join(f))
+                .with_context(|| format!("--warm-start: copying {}", p.display()))?;
+        }
+    }
+    t.save_checkpoint(&ckpt)
+        .with_context(|| format!("writing {}", ckpt.display()))?;
+    let record = WarmStart {
+        from: from.to_path_buf(),
+        step: t.state.step,
+        from_loss,
+        loss: t.cfg.loss.name().to_string(),
+    };
+    std::fs::write(&record_path, serde_json::to_string_pretty(&record)?)?;
+    eprintln!(
+        "warm start: {} continues {} from step {} with loss {} (was {})",
+        job.out.display(),
+        from.display(),
+        record.step,
+        record.loss,
+        record.from_loss
+    );
+    Ok(())
 }
 
 /// Trains `job`: a new run, or with `resumed_with` (the flags given with `--resume`) the run

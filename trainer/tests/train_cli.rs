@@ -759,3 +759,117 @@ fn resume_applies_or_refuses_every_flag() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The data rows of a run's metrics.csv without the speed column (the last), by step.
+fn metric_rows(run: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(run.join("metrics.csv")).expect("metrics");
+    text.lines()
+        .skip(1)
+        .map(|l| l.rsplit_once(',').expect("columns").0.to_string())
+        .collect()
+}
+
+/// `--warm-start` branches a run at its checkpoint: the branch keeps the source's schedule,
+/// vocabulary and history and trains on with its own loss; with the source's loss it is the
+/// source resumed, step for step; the same command continues it; a folder holding another run
+/// is refused.
+#[test]
+fn a_warm_start_branches_a_run_with_another_loss() {
+    let root = std::env::temp_dir().join(format!("stopgo-train-branch-{}", std::process::id()));
+    let data = root.join("data");
+    std::fs::create_dir_all(&data).expect("mkdir");
+    write_shards(&data);
+    let d = data.to_str().expect("utf8");
+    let path = |name: &str| root.join(name).to_str().expect("utf8").to_string();
+    let (src, ce, ls) = (path("src"), path("ce"), path("ls"));
+    let base = ["--loss", "ls", "--epochs", "2", "--seed", "3"];
+    let r = stopgo(&[nano_train(d, &src, &base).as_slice(), &["--max-steps", "2"]].concat());
+    assert!(r.status.success(), "{}", stderr(&r));
+    let branch = |from: &str, out: &str, loss: &str| {
+        let mut v = nano_train(d, out, &["--loss", loss, "--max-steps", "4"]);
+        v.extend(["--warm-start", from]);
+        stopgo(&v)
+    };
+    let r = branch(&src, &ce, "ce");
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(
+        stderr(&r).contains("with loss ce (was ls)"),
+        "{}",
+        stderr(&r)
+    );
+    let r = branch(&src, &ls, "ls");
+    assert!(r.status.success(), "{}", stderr(&r));
+    // the source itself resumed to the same end
+    let r = stopgo(
+        &[
+            nano_train(d, &src, &base).as_slice(),
+            &["--resume", "--max-steps", "4"],
+        ]
+        .concat(),
+    );
+    assert!(r.status.success(), "{}", stderr(&r));
+
+    let (src_rows, ce_rows, ls_rows) = (
+        metric_rows(Path::new(&src)),
+        metric_rows(Path::new(&ce)),
+        metric_rows(Path::new(&ls)),
+    );
+    assert_eq!(src_rows.len(), 4, "{src_rows:?}");
+    assert_eq!(
+        ls_rows, src_rows,
+        "a branch with the source's loss is the source resumed"
+    );
+    assert_eq!(
+        ce_rows[..2],
+        src_rows[..2],
+        "the branch keeps the source's history"
+    );
+    let lr = |row: &str| row.split(',').nth(4).expect("lr").to_string();
+    let loss = |row: &str| row.split(',').nth(2).expect("loss").to_string();
+    for i in 2..4 {
+        assert_eq!(lr(&ce_rows[i]), lr(&src_rows[i]), "same schedule");
+        assert_ne!(loss(&ce_rows[i]), loss(&src_rows[i]), "another loss");
+    }
+    let cfg = std::fs::read_to_string(root.join("ce/checkpoint/train_config.json")).expect("cfg");
+    assert!(cfg.contains("\"Ce\""), "{cfg}");
+    let state = std::fs::read_to_string(root.join("ce/checkpoint/train_state.json")).expect("st");
+    assert!(state.contains("\"step\": 4"), "{state}");
+    let record = std::fs::read_to_string(root.join("ce/warm_start.json")).expect("record");
+    assert!(
+        record.contains("\"step\": 2") && record.contains("\"from_loss\": \"ls\""),
+        "{record}"
+    );
+    assert_eq!(
+        std::fs::read(root.join("src/checkpoint/train_state.json")).expect("src state"),
+        std::fs::read(root.join("ls/checkpoint/train_state.json")).expect("ls state"),
+    );
+
+    // the same command again continues the finished branch and loses nothing
+    let before = std::fs::read(root.join("ce/checkpoint/model.bpk")).expect("model");
+    let r = branch(&src, &ce, "ce");
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(
+        stderr(&r).contains("continuing the branch"),
+        "{}",
+        stderr(&r)
+    );
+    assert_eq!(metric_rows(Path::new(&ce)), ce_rows);
+    assert_eq!(
+        std::fs::read(root.join("ce/checkpoint/model.bpk")).expect("model"),
+        before
+    );
+    // a folder holding a run that is not this branch (here the source's own) is refused
+    let r = branch(&src, &src, "ce");
+    assert!(!r.status.success());
+    assert!(
+        stderr(&r).contains("already holds a training run"),
+        "{}",
+        stderr(&r)
+    );
+    assert_eq!(metric_rows(Path::new(&src)), src_rows);
+    // a source without a checkpoint is named
+    let r = branch(&path("nowhere"), &path("new"), "ce");
+    assert!(!r.status.success());
+    assert!(stderr(&r).contains("nowhere"), "{}", stderr(&r));
+    let _ = std::fs::remove_dir_all(&root);
+}
