@@ -5,7 +5,7 @@
 //! `sweep.png` (realism against noise level, one line per loss).
 
 use crate::demo::{self, MethodScores};
-use crate::experiment::{Experiment, Plan, parse_loss, smart_label};
+use crate::experiment::{Experiment, Plan, parse_loss, smart_label, trained_already};
 use crate::plots;
 use anyhow::{Context, Result};
 use serde::Serialize;
@@ -31,6 +31,10 @@ pub struct Args {
     pub rollouts: usize,
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
+    /// Losses trained at once, each in its own `stopgo train` process (as for `stopgo
+    /// demo`); 1 trains them one after another inside this process.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub train_jobs: u32,
     #[arg(long)]
     pub quiet: bool,
 }
@@ -56,14 +60,45 @@ pub fn run(a: Args) -> Result<()> {
             plan: Plan::new(a.budget, false, a.config.as_deref())?,
         };
         let data = exp.data_dir();
-        eprintln!("== noise {noise}: data");
-        demo::prepare_data(&exp, &data)?;
+        // a folder made by `stopgo demo` (or an earlier sweep) with the same settings keeps
+        // its data and its finished models
+        let same_data = demo::data_is_current(&exp);
+        if same_data {
+            eprintln!("== noise {noise}: reusing the data in {}", data.display());
+        } else {
+            eprintln!("== noise {noise}: data");
+            demo::prepare_data(&exp, &data)?;
+            demo::record_data_key(&exp)?;
+        }
         let splits = demo::split_files(&data)?;
         let test = demo::sample_scenarios(&splits.test, exp.plan.eval_scenarios, a.seed)?;
+        let config = exp.plan.config.clone();
+        let mut to_train = Vec::new();
         for &loss in &a.losses {
-            eprintln!("== noise {noise}: train {}", loss.name());
-            let dir = exp.model_dir(loss, &exp.plan.config);
-            demo::train(&exp, loss, &exp.plan.config, &dir)?;
+            let dir = exp.model_dir(loss, &config);
+            if same_data && trained_already(&dir, loss, &exp.plan) {
+                eprintln!(
+                    "== noise {noise}: reusing {} ({})",
+                    dir.display(),
+                    loss.name()
+                );
+            } else {
+                to_train.push((loss, dir));
+            }
+        }
+        for group in to_train.chunks(a.train_jobs as usize) {
+            let names: Vec<&str> = group.iter().map(|(l, _)| l.name()).collect();
+            eprintln!("== noise {noise}: train {}", names.join(", "));
+            if let [(loss, dir)] = group
+                && a.train_jobs == 1
+            {
+                demo::train(&exp, *loss, &config, dir)?;
+            } else {
+                demo::train_in_processes(&exp, &config, group)?;
+            }
+        }
+        for &loss in &a.losses {
+            let dir = exp.model_dir(loss, &config);
             let spec = format!("smart:{}", dir.join("model").display());
             let subs = exp.out.join("submissions");
             std::fs::create_dir_all(&subs)?;
@@ -88,10 +123,12 @@ pub fn run(a: Args) -> Result<()> {
     for &loss in &a.losses {
         md.push_str(&format!("| {} |", smart_label(loss)));
         for noise in &a.noise {
-            let r = realism(&cells, noise, loss.name());
+            let cell = cells
+                .iter()
+                .find(|c| c.noise == *noise && c.loss == loss.name());
             md.push_str(&format!(
                 " {} |",
-                r.map_or("-".into(), |r| format!("{r:.4}"))
+                cell.map_or("-".into(), realism_with_interval)
             ));
         }
         md.push('\n');
@@ -100,6 +137,15 @@ pub fn run(a: Args) -> Result<()> {
     plot(&a.out.join("sweep.png"), &a, &cells)?;
     println!("realism on the clean test split by training noise:\n\n{md}");
     Ok(())
+}
+
+/// A cell's realism with its 95 % bootstrap interval over the test scenarios.
+fn realism_with_interval(c: &Cell) -> String {
+    let r = c.scores.challenge_2025.bucketed_metrics.realism_meta_metric;
+    match &c.scores.intervals.realism_meta_metric {
+        Some(i) => format!("{r:.4} [{:.3}, {:.3}]", i.lo, i.hi),
+        None => format!("{r:.4}"),
+    }
 }
 
 fn realism(cells: &[Cell], noise: &str, loss: &str) -> Option<f32> {

@@ -212,7 +212,49 @@ fn sweep_at_a_tiny_budget_scores_every_noise_level() {
     assert_ne!(curve("clean"), curve("heavy"));
     let md = std::fs::read_to_string(out.join("sweep.md")).unwrap();
     assert!(md.contains("| SMART (CE) |"), "{md}");
+    assert!(md.contains(" ["), "realism with its interval: {md}");
     png(&out.join("sweep.png"));
+
+    // Rerun into the same folder: data and models are kept, not made again, and the scores
+    // are the same seeded rollouts of the same models.
+    let model = |n: &str| out.join(n).join("models/ce-nano/model/model.bpk");
+    let stamp = |n: &str| std::fs::metadata(model(n)).unwrap().modified().unwrap();
+    let before: Vec<_> = ["clean", "i24-like", "heavy"].map(stamp).into();
+    let first = parse_json(&out.join("sweep.json"));
+    let rerun = stopgo()
+        .args([
+            "sweep",
+            "--budget",
+            "0.02",
+            "--losses",
+            "ce",
+            "--rollouts",
+            "2",
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("runs stopgo");
+    assert!(rerun.status.success());
+    let log = String::from_utf8_lossy(&rerun.stderr);
+    assert_eq!(log.matches("reusing the data").count(), 3, "{log}");
+    assert_eq!(log.matches("models/ce-nano (ce)").count(), 3, "{log}");
+    let after: Vec<_> = ["clean", "i24-like", "heavy"].map(stamp).into();
+    assert_eq!(before, after, "the models were not trained again");
+    let again = parse_json(&out.join("sweep.json"));
+    let realism = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|c| {
+                c["scores"]["challenge_2025"]["bucketed_metrics"]["realism_meta_metric"]
+                    .as_f64()
+                    .unwrap()
+            })
+            .collect()
+    };
+    assert_eq!(realism(&again), realism(&first));
     std::fs::remove_dir_all(&out).ok();
 }
 

@@ -127,6 +127,31 @@ impl Stages {
     }
 }
 
+/// What the data of `exp` is made from: source, hours, seed and noise.
+fn data_key(exp: &Experiment) -> serde_json::Value {
+    serde_json::json!({
+        "data": exp.data, "hours": exp.plan.synth_hours, "seed": exp.seed, "noise": exp.noise,
+    })
+}
+
+const DATA_KEY_FILE: &str = "demo_data.json";
+
+/// Whether `exp`'s data folder holds data made the way `exp` makes it (recorded by
+/// [`record_data_key`] after it was made).
+pub(crate) fn data_is_current(exp: &Experiment) -> bool {
+    std::fs::read_to_string(exp.data_dir().join(DATA_KEY_FILE))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|k| k == data_key(exp))
+}
+
+/// Records how `exp`'s data folder was made, once it is complete.
+pub(crate) fn record_data_key(exp: &Experiment) -> Result<()> {
+    let path = exp.data_dir().join(DATA_KEY_FILE);
+    std::fs::write(&path, data_key(exp).to_string())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
 pub fn run(a: Args) -> Result<()> {
     let exp = a.experiment()?;
     let plan = exp.plan.clone();
@@ -135,14 +160,7 @@ pub fn run(a: Args) -> Result<()> {
     let data_dir = exp.data_dir();
 
     // 1. data (kept from an earlier run into the same folder when made the same way)
-    let data_key = serde_json::json!({
-        "data": a.data, "hours": plan.synth_hours, "seed": a.seed, "noise": a.noise,
-    });
-    let key_file = data_dir.join("demo_data.json");
-    let same_data = std::fs::read_to_string(&key_file)
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .is_some_and(|k| k == data_key);
+    let same_data = data_is_current(&exp);
     if same_data {
         eprintln!(
             "== data: reusing {} (same source, hours, seed, noise)",
@@ -150,7 +168,7 @@ pub fn run(a: Args) -> Result<()> {
         );
     } else {
         stages.time("data", || prepare_data(&exp, &data_dir))?;
-        std::fs::write(&key_file, data_key.to_string())?;
+        record_data_key(&exp)?;
     }
     let splits = split_files(&data_dir)?;
     let test = sample_scenarios(&splits.test, plan.eval_scenarios, a.seed)?;
