@@ -49,6 +49,7 @@ struct Cell {
 pub fn run(a: Args) -> Result<()> {
     std::fs::create_dir_all(&a.out)?;
     let mut cells = Vec::new();
+    let mut md = String::new();
     for noise in &a.noise {
         let exp = Experiment {
             out: a.out.join(noise),
@@ -110,10 +111,18 @@ pub fn run(a: Args) -> Result<()> {
                 scores,
             });
         }
+        md = write_outputs(&a, &cells)?;
     }
+    println!("realism on the clean test split by training noise:\n\n{md}");
+    Ok(())
+}
+
+/// Writes `sweep.json`, `sweep.md` and `sweep.png` with the cells scored so far (after each
+/// noise level, so a sweep stopped later keeps them); returns the table.
+fn write_outputs(a: &Args, cells: &[Cell]) -> Result<String> {
     std::fs::write(
         a.out.join("sweep.json"),
-        serde_json::to_string_pretty(&cells)?,
+        serde_json::to_string_pretty(cells)?,
     )?;
     let mut md = format!(
         "| loss | {} |\n|---|{}\n",
@@ -134,9 +143,8 @@ pub fn run(a: Args) -> Result<()> {
         md.push('\n');
     }
     std::fs::write(a.out.join("sweep.md"), &md)?;
-    plot(&a.out.join("sweep.png"), &a, &cells)?;
-    println!("realism on the clean test split by training noise:\n\n{md}");
-    Ok(())
+    plot(&a.out.join("sweep.png"), a, cells)?;
+    Ok(md)
 }
 
 /// A cell's realism with its 95 % bootstrap interval over the test scenarios.
