@@ -179,8 +179,9 @@ fn demo_at_a_tiny_budget_writes_every_artefact() {
 #[test]
 fn sweep_at_a_tiny_budget_scores_every_noise_level() {
     let out = std::env::temp_dir().join(format!("stopgo-sweep-e2e-{}", std::process::id()));
-    let status = stopgo()
-        .args([
+    let sweep = || {
+        let mut c = stopgo();
+        c.args([
             "sweep",
             "--budget",
             "0.02",
@@ -191,9 +192,10 @@ fn sweep_at_a_tiny_budget_scores_every_noise_level() {
             "--quiet",
         ])
         .arg("--out")
-        .arg(&out)
-        .status()
-        .expect("runs stopgo");
+        .arg(&out);
+        c
+    };
+    let status = sweep().status().expect("runs stopgo");
     assert!(status.success());
     let cells = parse_json(&out.join("sweep.json"));
     let cells = cells.as_array().unwrap();
@@ -221,21 +223,7 @@ fn sweep_at_a_tiny_budget_scores_every_noise_level() {
     let stamp = |n: &str| std::fs::metadata(model(n)).unwrap().modified().unwrap();
     let before: Vec<_> = ["clean", "i24-like", "heavy"].map(stamp).into();
     let first = parse_json(&out.join("sweep.json"));
-    let rerun = stopgo()
-        .args([
-            "sweep",
-            "--budget",
-            "0.02",
-            "--losses",
-            "ce",
-            "--rollouts",
-            "2",
-            "--quiet",
-        ])
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .expect("runs stopgo");
+    let rerun = sweep().output().expect("runs stopgo");
     assert!(rerun.status.success());
     let log = String::from_utf8_lossy(&rerun.stderr);
     assert_eq!(log.matches("reusing the data").count(), 3, "{log}");
