@@ -165,6 +165,8 @@ pub(crate) fn read_limited(files: &[PathBuf], limit: Option<usize>) -> Result<Ve
 /// The experiment's data as split shards in `dir`: the built-in set generated, or the user's
 /// data imported and split.
 pub(crate) fn prepare_data(exp: &Experiment, dir: &Path) -> Result<()> {
+    // the folder is being remade: it is no longer the data its old key names, even if this fails
+    super::forget_data_key(exp)?;
     let plan = &exp.plan;
     if exp.data.is_empty() {
         let noise = stopgo_core::noise::NoiseConfig::preset(&exp.noise)?;

@@ -145,6 +145,17 @@ pub(crate) fn data_is_current(exp: &Experiment) -> bool {
         .is_some_and(|k| k == data_key(exp))
 }
 
+/// Drops the record of how `exp`'s data folder was made (before it is remade).
+pub(crate) fn forget_data_key(exp: &Experiment) -> Result<()> {
+    let path = exp.data_dir().join(DATA_KEY_FILE);
+    match std::fs::remove_file(&path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(e).with_context(|| format!("removing {}", path.display()))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Records how `exp`'s data folder was made, once it is complete.
 pub(crate) fn record_data_key(exp: &Experiment) -> Result<()> {
     let path = exp.data_dir().join(DATA_KEY_FILE);

@@ -129,3 +129,26 @@ fn pretrained_models_are_found_per_loss() {
     assert!(err.contains("\"sce\", not ce"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The data key says a folder is current only between a completed make and the next remake.
+#[test]
+fn the_data_key_is_dropped_when_the_folder_is_remade() {
+    let out = std::env::temp_dir().join(format!("stopgo-data-key-{}", std::process::id()));
+    let exp = Experiment {
+        out: out.clone(),
+        data: vec![out.join("missing.tfrecord")],
+        noise: "i24-like".into(),
+        seed: 7,
+        rollouts: 2,
+        quiet: true,
+        plan: Plan::new(0.02, false, None).unwrap(),
+    };
+    std::fs::create_dir_all(exp.data_dir()).unwrap();
+    assert!(!data_is_current(&exp));
+    record_data_key(&exp).unwrap();
+    assert!(data_is_current(&exp));
+    // a remake that fails (here: the user file does not exist) leaves the folder not current
+    assert!(prepare_data(&exp, &exp.data_dir()).is_err());
+    assert!(!data_is_current(&exp));
+    std::fs::remove_dir_all(&out).ok();
+}
