@@ -2,6 +2,7 @@
 //! One file per subcommand; each parses its arguments and calls into the libraries.
 
 mod calibrate;
+mod compare;
 mod curve;
 mod data;
 mod data_compare;
@@ -37,6 +38,9 @@ enum Command {
     Inspect(inspect::Args),
     /// Score a submission's rollouts with the WOSAC realism metrics (2025/2024/custom config).
     Eval(eval::Args),
+    /// Paired difference of two evaluations of the same scenarios (e.g. a loss against CE),
+    /// with a bootstrap interval; also differences of differences.
+    Compare(compare::Args),
     /// Roll out a policy (cv, idm, smart, log, log-via-vocab, ngram) and write a WOSAC submission.
     Rollout(rollout::Args),
     /// Calibrate a baseline (IDM) to logged car following.
@@ -91,6 +95,7 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Inspect(a) => inspect::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Compare(a) => compare::run(a),
         Command::Rollout(a) => rollout::run(a),
         Command::Calibrate(a) => calibrate::run(a),
         Command::Train(a) => train::run(a),
