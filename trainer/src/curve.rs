@@ -4,9 +4,10 @@
 
 use crate::demo::{MethodScores, sample_scenarios, score_policy, slug};
 use crate::plots::{Labels, line_chart};
-use crate::train::SNAPSHOTS_DIR;
+use crate::train::{SNAPSHOTS_DIR, WarmStart, warm_start_of};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use stopgo_core::data::SplitFiles;
@@ -16,7 +17,9 @@ use stopgo_core::policy::ngram::TokenNgram;
 /// epoch and every `--snapshot-every` steps) on a seeded sample of the clean test split, read
 /// the run's validation cross-entropy from `val.csv`, and write `curve.csv`, `curve.md`,
 /// `curve-ce.png` and `curve-realism.png`. Scores are cached per snapshot in the output
-/// folder, so running it again after more training scores only the new snapshots.
+/// folder, so running it again after more training scores only the new snapshots. A run branched
+/// with `stopgo train --warm-start` starts its curve with its trunk: the source run's points up
+/// to the branch step (the source's own cached scores are reused).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Run folder of `stopgo train` (with `snapshots/`, `val.csv`, `checkpoint/`).
@@ -139,6 +142,47 @@ pub fn snapshots(run: &Path) -> Result<Vec<(u64, PathBuf)>> {
     Ok(out)
 }
 
+/// The point cached in `file` if it was scored on the sample `key` (scenarios, rollouts, seed).
+fn cached_point(file: &Path, key: (usize, usize, u64)) -> Option<Point> {
+    let text = std::fs::read_to_string(file).ok()?;
+    let p = serde_json::from_str::<Point>(&text).ok()?;
+    ((p.scenarios, p.rollouts, p.seed) == key).then_some(p)
+}
+
+/// The trunk of a warm-started branch: the source run's points up to the branch step. Its
+/// snapshots are scored by `score(step, snapshot, cache file)`, with the source's own curve cache
+/// as the file where it holds this sample; cached source scores whose snapshots are gone are kept.
+fn trunk_points(
+    ws: &WarmStart,
+    out: &Path,
+    key: (usize, usize, u64),
+    mut score: impl FnMut(u64, &Path, &Path) -> Result<Point>,
+) -> Result<BTreeMap<u64, Point>> {
+    let src_curve = ws.from.join("curve");
+    let mut points = BTreeMap::new();
+    for (step, dir) in snapshots(&ws.from)?
+        .into_iter()
+        .filter(|(s, _)| *s <= ws.step)
+    {
+        let name = format!("step-{step:06}.json");
+        let cached = src_curve.join(&name);
+        let file = if cached_point(&cached, key).is_some() {
+            cached
+        } else {
+            out.join(&name)
+        };
+        points.insert(step, score(step, &dir, &file)?);
+    }
+    if src_curve.is_dir() {
+        for (step, p) in cached_scores(&src_curve, key)? {
+            if step <= ws.step {
+                points.entry(step).or_insert(p);
+            }
+        }
+    }
+    Ok(points)
+}
+
 /// Scores cached in `out` as `step-N.json` for the sample `key` (scenarios, rollouts, seed).
 fn cached_scores(out: &Path, key: (usize, usize, u64)) -> Result<Vec<(u64, Point)>> {
     let mut found = Vec::new();
@@ -208,10 +252,7 @@ pub fn run(a: Args) -> Result<()> {
     let key = (n, a.rollouts, a.seed);
     // One cached score per method and sample; a cache of another sample is recomputed.
     let score = |label: &str, spec: &str, file: &Path| -> Result<Point> {
-        if let Ok(text) = std::fs::read_to_string(file)
-            && let Ok(p) = serde_json::from_str::<Point>(&text)
-            && (p.scenarios, p.rollouts, p.seed) == key
-        {
+        if let Some(p) = cached_point(file, key) {
             return Ok(p);
         }
         if !a.quiet {
@@ -249,19 +290,36 @@ pub fn run(a: Args) -> Result<()> {
             &out.join(format!("ref-{}.json", slug(label))),
         )?);
     }
-    let mut smart: Vec<(u64, Point)> = Vec::new();
+    let trunk = warm_start_of(&a.run)?;
+    let mut points = match &trunk {
+        Some(ws) => {
+            let p = trunk_points(ws, &out, key, |step, dir, file| {
+                let spec = format!("smart:{}", dir.display());
+                score(&format!("SMART step {step} (trunk)"), &spec, file)
+            })?;
+            if p.is_empty() {
+                eprintln!(
+                    "warning: {} was branched from {} at step {}, which has no snapshots or \
+                     cached scores here: the curve starts at the branch",
+                    a.run.display(),
+                    ws.from.display(),
+                    ws.step
+                );
+            }
+            p
+        }
+        None => BTreeMap::new(),
+    };
     for (step, dir) in &snaps {
         let label = format!("SMART step {step}");
         let spec = format!("smart:{}", dir.display());
-        smart.push((
-            *step,
-            score(&label, &spec, &out.join(format!("step-{step:06}.json")))?,
-        ));
+        let p = score(&label, &spec, &out.join(format!("step-{step:06}.json")))?;
+        points.insert(*step, p);
     }
     // Snapshots are not committed: a step scored earlier whose folder is gone keeps its point.
     let gone = cached_scores(&out, key)?
         .into_iter()
-        .filter(|(step, _)| !snaps.iter().any(|(s, _)| s == step))
+        .filter(|(step, _)| !points.contains_key(step))
         .collect::<Vec<_>>();
     if !gone.is_empty() && !a.quiet {
         let steps: Vec<String> = gone.iter().map(|(s, _)| s.to_string()).collect();
@@ -270,15 +328,24 @@ pub fn run(a: Args) -> Result<()> {
             steps.join(", ")
         );
     }
-    smart.extend(gone);
-    smart.sort_by_key(|(step, _)| *step);
+    points.extend(gone);
+    let smart: Vec<(u64, Point)> = points.into_iter().collect();
     let trigram_ce = match &a.ngram {
         Some(ng) if !splits.val.is_empty() => Some(trigram_val_ce(ng, &splits.val, &out)?),
         _ => None,
     };
-    let table = report(&a, batch, &val, &smart, &refs, trigram_ce, n);
+    let table = report(
+        &a,
+        trunk.as_ref(),
+        batch,
+        &val,
+        &smart,
+        &refs,
+        trigram_ce,
+        n,
+    );
     write_csv(&out.join("curve.csv"), batch, &val, &smart)?;
-    plot(&out, batch, &val, &smart, &refs, trigram_ce)?;
+    plot(&out, trunk.as_ref(), batch, &val, &smart, &refs, trigram_ce)?;
     stopgo_core::io::write_atomic(&out.join("curve.md"), table.as_bytes())?;
     print!("{table}");
     eprintln!("curves in {}", out.display());
@@ -319,8 +386,10 @@ fn trigram_val_ce(ngram: &Path, val: &[PathBuf], out: &Path) -> Result<f64> {
     Ok(ce.trigram)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn report(
     a: &Args,
+    trunk: Option<&WarmStart>,
     batch: u64,
     val: &[ValPoint],
     smart: &[(u64, Point)],
@@ -338,6 +407,17 @@ fn report(
         a.seed,
         a.rollouts
     );
+    if let Some(ws) = trunk {
+        let _ = writeln!(
+            t,
+            "Warm start: steps up to {} are the trunk {} (loss {}); later steps are this \
+             branch (loss {}).\n",
+            ws.step,
+            ws.from.display(),
+            ws.from_loss,
+            ws.loss
+        );
+    }
     let _ = writeln!(
         t,
         "| step | scenes seen | val CE | realism | 95 % interval | minADE |"
@@ -434,6 +514,7 @@ fn write_csv(path: &Path, batch: u64, val: &[ValPoint], smart: &[(u64, Point)]) 
 
 fn plot(
     out: &Path,
+    trunk: Option<&WarmStart>,
     batch: u64,
     val: &[ValPoint],
     smart: &[(u64, Point)],
@@ -464,13 +545,32 @@ fn plot(
         y: "nats per token",
     };
     line_chart(&out.join("curve-ce.png"), (800, 450), &labels, &ce, false)?;
-    let mut real = vec![(
-        "SMART test realism".to_string(),
+    let realism = |keep: &dyn Fn(u64) -> bool| -> Vec<(f64, f64)> {
         smart
             .iter()
+            .filter(|(s, _)| keep(*s))
             .map(|(s, p)| (x(*s), p.realism))
-            .collect::<Vec<_>>(),
-    )];
+            .collect()
+    };
+    let mut real = match trunk {
+        // the branch's line starts at the trunk's last point, so the two join
+        Some(ws) => {
+            let trunk_line = realism(&|s| s <= ws.step);
+            let mut branch_line: Vec<(f64, f64)> = trunk_line.last().copied().into_iter().collect();
+            branch_line.extend(realism(&|s| s > ws.step));
+            vec![
+                (
+                    format!("SMART test realism, trunk ({})", ws.from_loss),
+                    trunk_line,
+                ),
+                (
+                    format!("SMART test realism, branch ({})", ws.loss),
+                    branch_line,
+                ),
+            ]
+        }
+        None => vec![("SMART test realism".to_string(), realism(&|_| true))],
+    };
     for r in refs {
         real.push((format!("{} {:.3}", r.method, r.realism), flat(r.realism)));
     }
@@ -544,6 +644,82 @@ mod tests {
         got.sort_by_key(|(s, _)| *s);
         assert_eq!(got, [(400, point(24, 0.74)), (2000, point(24, 0.82))]);
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// A branch's trunk is the source's points up to the branch step: its snapshots scored
+    /// (into the source's cache when that holds the sample, else the branch's), and cached
+    /// scores whose snapshots are gone; later source points belong to the source, not the trunk.
+    #[test]
+    fn a_branch_curve_starts_with_its_trunk_up_to_the_branch_step() {
+        let root = std::env::temp_dir().join(format!("stopgo-curve-trunk-{}", std::process::id()));
+        let (src, out) = (root.join("source"), root.join("branch-curve"));
+        for d in [
+            "snapshots/step-000400",
+            "snapshots/step-000800",
+            "snapshots/step-004300",
+            "curve",
+        ] {
+            std::fs::create_dir_all(src.join(d)).unwrap();
+        }
+        std::fs::create_dir_all(&out).unwrap();
+        let point = |scenarios, realism| Point {
+            method: "SMART".into(),
+            scenarios,
+            rollouts: 32,
+            seed: 7,
+            realism,
+            lo: realism - 0.03,
+            hi: realism + 0.03,
+            min_ade: 1.5,
+        };
+        let put = |name: &str, p: &Point| {
+            let file = src.join("curve").join(name);
+            std::fs::write(file, serde_json::to_string(p).unwrap()).unwrap();
+        };
+        put("step-000400.json", &point(24, 0.74)); // this sample: scored into the source's cache
+        put("step-000800.json", &point(16, 0.78)); // another sample: scored into the branch's
+        put("step-002000.json", &point(24, 0.82)); // snapshot gone: its cached point is kept
+        put("step-004400.json", &point(24, 0.89)); // after the branch step: not the trunk's
+        let ws = WarmStart {
+            from: src.clone(),
+            step: 4207,
+            from_loss: "ls".into(),
+            loss: "ce".into(),
+        };
+        let mut scored = Vec::new();
+        let got = trunk_points(&ws, &out, (24, 32, 7), |step, dir, file| {
+            assert!(
+                dir.ends_with(format!("step-{step:06}")),
+                "{}",
+                dir.display()
+            );
+            scored.push((step, file.to_path_buf()));
+            Ok(point(24, 0.70 + step as f64 * 1e-5))
+        })
+        .unwrap();
+        assert_eq!(
+            scored,
+            [
+                (400, src.join("curve/step-000400.json")),
+                (800, out.join("step-000800.json"))
+            ]
+        );
+        let steps: Vec<u64> = got.keys().copied().collect();
+        assert_eq!(steps, [400, 800, 2000]);
+        assert!((got[&2000].realism - 0.82).abs() < 1e-12);
+        assert!((got[&800].realism - 0.708).abs() < 1e-12);
+
+        // a source that is not here gives an empty trunk, not an error
+        let gone = WarmStart {
+            from: root.join("elsewhere"),
+            ..ws
+        };
+        assert!(
+            trunk_points(&gone, &out, (24, 32, 7), |_, _, _| unreachable!())
+                .unwrap()
+                .is_empty()
+        );
+        std::fs::remove_dir_all(&root).ok();
     }
 
     #[test]

@@ -698,17 +698,29 @@ pub fn run(args: Args) -> Result<()> {
 
 /// What `warm_start.json` in a branched run records.
 #[derive(serde::Serialize, serde::Deserialize, Debug, PartialEq)]
-struct WarmStart {
+pub(crate) struct WarmStart {
     /// The source run's folder, as given.
-    from: PathBuf,
+    pub from: PathBuf,
     /// The source checkpoint's step, where the branch starts.
-    step: u64,
+    pub step: u64,
     /// The source's loss and the branch's.
-    from_loss: String,
-    loss: String,
+    pub from_loss: String,
+    pub loss: String,
 }
 
 const WARM_START_FILE: &str = "warm_start.json";
+
+/// The warm start a run was branched from (`None` for a run trained from scratch).
+pub(crate) fn warm_start_of(run: &Path) -> Result<Option<WarmStart>> {
+    let path = run.join(WARM_START_FILE);
+    match std::fs::read_to_string(&path) {
+        Ok(text) => Ok(Some(
+            serde_json::from_str(&text).with_context(|| format!("reading {}", path.display()))?,
+        )),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
+}
 
 /// `--warm-start FROM`: writes `job.out/checkpoint` as a copy of FROM's checkpoint with the
 /// job's loss (the source's when `loss_given` is false), with FROM's metrics up to its step, so
