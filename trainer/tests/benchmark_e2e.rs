@@ -171,6 +171,85 @@ fn demo_scores_reference_rows_with_intervals_on_every_target() {
     );
     assert_eq!(iv["n"].as_u64(), Some(n));
 
+    // `stopgo compare` pairs per-scenario reports of `stopgo eval`: its mean differences are
+    // the table's realism differences, with an interval around them.
+    let per_scenario = |sub: &str| -> std::path::PathBuf {
+        let eval = stopgo()
+            .args([
+                "eval",
+                "--json",
+                "--per-scenario",
+                "--quiet",
+                "--submission",
+            ])
+            .arg(out.join("submissions").join(sub))
+            .arg("--scenarios")
+            .args(&test_file)
+            .output()
+            .expect("runs stopgo");
+        assert!(
+            eval.status.success(),
+            "{}",
+            String::from_utf8_lossy(&eval.stderr)
+        );
+        let file = out.join(sub.replace(".binproto", ".json"));
+        std::fs::write(&file, &eval.stdout).unwrap();
+        file
+    };
+    let (idm, cv, log) = (
+        per_scenario("idm.binproto"),
+        per_scenario("constant-speed.binproto"),
+        per_scenario("log-replay.binproto"),
+    );
+    let compare = stopgo()
+        .arg("compare")
+        .args([&log, &idm])
+        .arg("--less")
+        .args([&idm, &cv])
+        .arg("--json")
+        .output()
+        .expect("runs stopgo");
+    assert!(
+        compare.status.success(),
+        "{}",
+        String::from_utf8_lossy(&compare.stderr)
+    );
+    let cmp: Value = serde_json::from_slice(&compare.stdout).unwrap();
+    assert_eq!(cmp["scenarios"].as_u64(), Some(n), "{cmp}");
+    let (r_log, r_idm, r_cv) = (
+        realism(&table, "clean", "log replay"),
+        realism(&table, "clean", "IDM"),
+        realism(&table, "clean", "constant speed"),
+    );
+    let diffs = cmp["differences"].as_array().unwrap();
+    assert_eq!(diffs.len(), 3, "{cmp}");
+    for (d, want) in diffs
+        .iter()
+        .zip([r_log - r_idm, r_idm - r_cv, r_log - 2.0 * r_idm + r_cv])
+    {
+        let i = &d["difference"];
+        let (mean, lo, hi) = (
+            i["mean"].as_f64().unwrap(),
+            i["lo"].as_f64().unwrap(),
+            i["hi"].as_f64().unwrap(),
+        );
+        assert!((mean - want).abs() < 1e-5, "{d}: want {want}");
+        assert!(lo <= mean && mean <= hi && lo < hi, "{d}");
+    }
+    // log replay scores above IDM on every resample of these scenarios
+    assert!(
+        diffs[0]["difference"]["lo"].as_f64().unwrap() > 0.0,
+        "{cmp}"
+    );
+    let mismatch = stopgo()
+        .args(["compare", "--metric", "no_such_field"])
+        .args([&idm, &cv])
+        .output()
+        .expect("runs stopgo");
+    assert!(!mismatch.status.success());
+    let err = String::from_utf8_lossy(&mismatch.stderr);
+    assert!(err.contains("no numeric field \"no_such_field\""), "{err}");
+
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("paper's setting"), "{report}");
     if real.is_some() {
