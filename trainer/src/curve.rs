@@ -592,6 +592,20 @@ fn plot(
 mod tests {
     use super::*;
 
+    /// A cached SMART point on the sample (`scenarios`, 32 rollouts, seed 7).
+    fn point(scenarios: usize, realism: f64) -> Point {
+        Point {
+            method: "SMART".into(),
+            scenarios,
+            rollouts: 32,
+            seed: 7,
+            realism,
+            lo: realism - 0.03,
+            hi: realism + 0.03,
+            min_ade: 1.5,
+        }
+    }
+
     #[test]
     fn val_ce_rows_skip_passes_without_it() {
         let dir = std::env::temp_dir().join(format!("stopgo-curve-{}", std::process::id()));
@@ -622,16 +636,6 @@ mod tests {
     fn cached_step_scores_are_kept_for_their_own_sample() {
         let dir = std::env::temp_dir().join(format!("stopgo-curve-cache-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let point = |scenarios, realism| Point {
-            method: "SMART".into(),
-            scenarios,
-            rollouts: 32,
-            seed: 7,
-            realism,
-            lo: realism - 0.03,
-            hi: realism + 0.03,
-            min_ade: 1.7,
-        };
         let put = |name: &str, p: &Point| {
             std::fs::write(dir.join(name), serde_json::to_string(p).unwrap()).unwrap();
         };
@@ -662,16 +666,6 @@ mod tests {
             std::fs::create_dir_all(src.join(d)).unwrap();
         }
         std::fs::create_dir_all(&out).unwrap();
-        let point = |scenarios, realism| Point {
-            method: "SMART".into(),
-            scenarios,
-            rollouts: 32,
-            seed: 7,
-            realism,
-            lo: realism - 0.03,
-            hi: realism + 0.03,
-            min_ade: 1.5,
-        };
         let put = |name: &str, p: &Point| {
             let file = src.join("curve").join(name);
             std::fs::write(file, serde_json::to_string(p).unwrap()).unwrap();

@@ -145,19 +145,24 @@ fn demo_scores_reference_rows_with_intervals_on_every_target() {
         .into_iter()
         .filter(|f| f.file_name().unwrap().to_string_lossy().starts_with("test"))
         .collect::<Vec<_>>();
-    let eval = stopgo()
-        .args(["eval", "--json", "--quiet", "--submission"])
-        .arg(out.join("submissions/idm.binproto"))
-        .arg("--scenarios")
-        .args(&test_file)
-        .output()
-        .expect("runs stopgo");
-    assert!(
-        eval.status.success(),
-        "{}",
-        String::from_utf8_lossy(&eval.stderr)
-    );
-    let ev: Value = serde_json::from_slice(&eval.stdout).unwrap();
+    // `stopgo eval SUB` on the test shards (`extra` flags), its JSON report
+    let eval = |sub: &str, extra: &[&str]| -> Vec<u8> {
+        let eval = stopgo()
+            .args(["eval", "--json", "--quiet", "--submission"])
+            .arg(out.join("submissions").join(sub))
+            .args(extra)
+            .arg("--scenarios")
+            .args(&test_file)
+            .output()
+            .expect("runs stopgo");
+        assert!(
+            eval.status.success(),
+            "{}",
+            String::from_utf8_lossy(&eval.stderr)
+        );
+        eval.stdout
+    };
+    let ev: Value = serde_json::from_slice(&eval("idm.binproto", &[])).unwrap();
     let n = table["clean"]["scenarios"].as_u64().unwrap();
     assert_eq!(ev["num_scenarios"].as_u64(), Some(n), "{ev}");
     let r = ev["bucketed_metrics"]["realism_meta_metric"]
@@ -174,26 +179,8 @@ fn demo_scores_reference_rows_with_intervals_on_every_target() {
     // `stopgo compare` pairs per-scenario reports of `stopgo eval`: its mean differences are
     // the table's realism differences, with an interval around them.
     let per_scenario = |sub: &str| -> std::path::PathBuf {
-        let eval = stopgo()
-            .args([
-                "eval",
-                "--json",
-                "--per-scenario",
-                "--quiet",
-                "--submission",
-            ])
-            .arg(out.join("submissions").join(sub))
-            .arg("--scenarios")
-            .args(&test_file)
-            .output()
-            .expect("runs stopgo");
-        assert!(
-            eval.status.success(),
-            "{}",
-            String::from_utf8_lossy(&eval.stderr)
-        );
         let file = out.join(sub.replace(".binproto", ".json"));
-        std::fs::write(&file, &eval.stdout).unwrap();
+        std::fs::write(&file, eval(sub, &["--per-scenario"])).unwrap();
         file
     };
     let (idm, cv, log) = (
