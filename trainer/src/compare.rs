@@ -122,8 +122,8 @@ fn parse(path: &Path, doc: &serde_json::Value, field: &str) -> Result<Scores> {
 }
 
 /// The scenario ids of `reports`, which must all score the same scenarios (sorted).
-fn common_ids(reports: &[&Scores]) -> Result<Vec<String>> {
-    let first = reports[0];
+fn common_ids(reports: &[Scores]) -> Result<Vec<String>> {
+    let first = &reports[0];
     for r in &reports[1..] {
         if let Some(id) = first.by_id.keys().find(|id| !r.by_id.contains_key(*id)) {
             bail!(
@@ -160,8 +160,7 @@ fn differences(
     resamples: usize,
     seed: u64,
 ) -> Result<(usize, Vec<Difference>)> {
-    let refs: Vec<&Scores> = reports.iter().collect();
-    let ids = common_ids(&refs)?;
+    let ids = common_ids(reports)?;
     let column = |r: &Scores| -> Vec<f64> { ids.iter().map(|id| r.by_id[id]).collect() };
     let cols: Vec<Vec<f64>> = reports.iter().map(column).collect();
     let gap = |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(x, y)| x - y).collect() };
