@@ -10,6 +10,8 @@
 //!   generator, the I24-MSD scenario pipeline, driving statistics), [`tokenizer`] (motion and
 //!   map tokens), [`policy`] (constant speed, IDM, n-gram, replays), [`rollout`] (the rollout
 //!   engine, submission files) and [`metrics`] (WOSAC features, estimators, scores).
+//! * [`whatif`] (the what-if braking benchmark: leader selection, braked rollouts, platoon
+//!   measures and their report), on top of policies, rollouts and metrics.
 //!
 //! Nothing here depends on Burn, and the crate builds for `wasm32-unknown-unknown`.
 //!
@@ -33,6 +35,7 @@ pub mod rollout;
 pub mod scenario;
 pub mod submission;
 pub mod tokenizer;
+pub mod whatif;
 
 pub use error::{Error, Result};
 pub use scenario::{ObjectState, ObjectType, Scenario, Track};
