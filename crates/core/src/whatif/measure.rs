@@ -8,9 +8,9 @@
 //! direction of travel at that step; the wave speed is the least-squares slope of those
 //! (position, time) points over the followers that entered ([`wave_speed_kmh`]), negative
 //! when the wave travels upstream. For IDM (no reaction delay) behind a 6 m/s² stop this is
-//! about −20 km/h, the jam front of traffic-flow theory. The *onset* wave does the same with
-//! the first step at which a follower's speed is 1 m/s below its speed before the event: the
-//! front of the first reactions, which travels faster (about −50 km/h for IDM).
+//! about −20 km/h, the jam front of traffic-flow theory. (The front of the first reactions,
+//! 1 m/s speed drops, is no measure of it: a policy without reaction delay passes it back
+//! almost at once, and its fitted speed is dominated by noise in the onset times.)
 //!
 //! Kinematics (steps `k = 0..=H`, `k = 0` the current step, 10 Hz): `s_k` is the position along
 //! the direction of travel; the raw speed is `r_k = (s_k − s_{k−1}) / 0.1 s` (`r_0` the logged
@@ -29,11 +29,9 @@ use glam::{DVec2, Vec3};
 pub const DT: f64 = 0.1;
 /// Steps of the trailing speed mean.
 pub const SMOOTH_STEPS: usize = 5;
-/// A follower responds when its acceleration first falls below this, m/s².
+/// Follower 1 responds when its acceleration first falls below this (m/s²), or, when it was
+/// already decelerating the step before the event, this much below that deceleration.
 pub const RESPONSE_ACCEL: f64 = -1.0;
-/// A follower's first reaction (the onset wave): its speed first 1 m/s below its speed before
-/// the event.
-pub const ONSET_DROP: f64 = 1.0;
 /// Share of the initial speed below which a follower counts as stopped (follower 1's stop
 /// share) and as inside the wave (the wave speed).
 pub const STOP_FRACTION: f64 = 0.3;
@@ -194,8 +192,10 @@ impl SceneFrame {
             .any(|k| boxes_overlap(&self.state(0, pose(0, k)), &self.state(1, pose(1, k))));
         let min_f1 = f1.min_speed_from(kb);
         let stopped = min_f1 < STOP_FRACTION * v0[1];
+        // a follower already braking before the event responds when it brakes 1 m/s² harder
+        let respond_below = RESPONSE_ACCEL + f1.a[kb - 1].min(0.0);
         let response_delay = (kb..=end)
-            .find(|&k| f1.a[k] < RESPONSE_ACCEL)
+            .find(|&k| f1.a[k] < respond_below)
             .map(|k| (k - kb) as f64 * DT);
         let gaps: Vec<f64> = (kb..=end).map(|k| self.gap(lead, f1, k, 0, 1)).collect();
         let min_gap = gaps.iter().copied().fold(f64::INFINITY, f64::min);
@@ -211,18 +211,13 @@ impl SceneFrame {
         let drops: Vec<f64> = (1..kin.len())
             .map(|m| v0[m] - kin[m].min_speed_from(kb))
             .collect();
-        // (position, seconds since the event) at which each follower's speed first falls
-        // `drop` below its speed before the event
-        let entries = |drop: &dyn Fn(f64) -> f64| -> Vec<(f64, f64)> {
-            (1..kin.len())
-                .filter_map(|m| {
-                    let k = kin[m].onset(kb, v0[m], drop(v0[m]))?;
-                    Some((kin[m].s[k], (k - kb) as f64 * DT))
-                })
-                .collect()
-        };
-        let jam = entries(&|v| (1.0 - STOP_FRACTION) * v);
-        let onset = entries(&|_| ONSET_DROP);
+        // (position, seconds since the event) at which each follower enters the wave
+        let jam: Vec<(f64, f64)> = (1..kin.len())
+            .filter_map(|m| {
+                let k = kin[m].onset(kb, v0[m], (1.0 - STOP_FRACTION) * v0[m])?;
+                Some((kin[m].s[k], (k - kb) as f64 * DT))
+            })
+            .collect();
         RolloutMeasure {
             collision,
             stopped,
@@ -234,7 +229,6 @@ impl SceneFrame {
             speed_drops: drops,
             wave_kmh: wave_speed_kmh(&jam),
             wave_followers: jam.len(),
-            onset_wave_kmh: wave_speed_kmh(&onset),
             speeds: kin.into_iter().map(|q| q.v).collect(),
         }
     }
@@ -269,7 +263,8 @@ pub struct RolloutMeasure {
     pub collision: bool,
     /// Follower 1's least speed after the event is below 30 % of its speed before it.
     pub stopped: bool,
-    /// Seconds from the event to follower 1's first acceleration below −1 m/s².
+    /// Seconds from the event to follower 1's first acceleration below −1 m/s² (below its
+    /// acceleration before the event − 1 m/s² when that was negative).
     pub response_delay: Option<f64>,
     /// Least bumper gap leader → follower 1 after the event, m (negative: overlap).
     pub min_gap: f64,
@@ -286,8 +281,6 @@ pub struct RolloutMeasure {
     pub wave_kmh: Option<f64>,
     /// How many followers entered that wave.
     pub wave_followers: usize,
-    /// The onset wave (first 1 m/s drops), km/h.
-    pub onset_wave_kmh: Option<f64>,
     /// Per member (leader first): the speed at steps `0..=H`, m/s.
     pub speeds: Vec<Vec<f64>>,
 }

@@ -159,7 +159,7 @@ impl WhatifConfig {
         if self.leader_id.is_some() && self.scenario_id.is_none() {
             return bad(
                 "leader id",
-                format!("{:?}", self.leader_id),
+                self.leader_id.map_or_else(String::new, |l| l.to_string()),
                 "a scenario id beside it (--scenario-id)".into(),
             );
         }

@@ -56,7 +56,6 @@ pub struct ScenarioSummary {
     pub logged_speed_drop: Vec<Option<f64>>,
     pub wave_speed_kmh: Option<f64>,
     pub wave_rollouts: usize,
-    pub onset_wave_kmh: Option<f64>,
     pub realism_non_platoon: Option<f64>,
     pub realism_non_platoon_no_brake: Option<f64>,
 }
@@ -80,8 +79,9 @@ pub struct MethodReport {
     pub first_follower_stop_share_interval: Option<Interval>,
     pub first_follower_stop_share_no_brake: f64,
     pub first_follower_stop_share_no_brake_interval: Option<Interval>,
-    /// Seconds from the event to follower 1's first acceleration below −1 m/s², over the
-    /// rollouts with such a response.
+    /// Seconds from the event to follower 1's first acceleration below −1 m/s² (1 m/s² below
+    /// its acceleration before the event when it was already braking), over the rollouts with
+    /// such a response.
     pub response_delay_s: Option<Interval>,
     pub responses: usize,
     pub no_response: usize,
@@ -104,8 +104,6 @@ pub struct MethodReport {
     /// followers entered it.
     pub wave_speed_kmh: Option<Interval>,
     pub wave_rollouts: usize,
-    /// The onset wave (first 1 m/s speed drops), km/h, over the rollouts with ≥ 2 onsets.
-    pub onset_wave_kmh: Option<Interval>,
     /// WOSAC 2025 realism meta-metric of the agents outside the platoon.
     pub realism_non_platoon: Option<Interval>,
     pub realism_non_platoon_no_brake: Option<Interval>,
@@ -150,7 +148,6 @@ fn summary(run: &SceneRun) -> ScenarioSummary {
     };
     let responses: Vec<f64> = run.with.iter().filter_map(|m| m.response_delay).collect();
     let waves: Vec<f64> = run.with.iter().filter_map(|m| m.wave_kmh).collect();
-    let onset_waves = run.with.iter().filter_map(|m| m.onset_wave_kmh);
     ScenarioSummary {
         scenario_id: p.scenario_id.clone(),
         leader_id: p.leader_id,
@@ -171,7 +168,6 @@ fn summary(run: &SceneRun) -> ScenarioSummary {
         logged_speed_drop: run.logged_drops.clone(),
         wave_speed_kmh: mean(waves.iter().copied()),
         wave_rollouts: waves.len(),
-        onset_wave_kmh: mean(onset_waves),
         realism_non_platoon: run.realism,
         realism_non_platoon_no_brake: run.realism_no_brake,
     }
@@ -281,7 +277,6 @@ pub(crate) fn method_report(method: String, cfg: &WhatifConfig, runs: &[SceneRun
         Vec::new()
     };
     let wave = iv(some(&|s| s.wave_speed_kmh));
-    let onset_wave = iv(some(&|s| s.onset_wave_kmh));
     let realism = iv(some(&|s| s.realism_non_platoon));
     let realism_nb = iv(some(&|s| s.realism_non_platoon_no_brake));
     let responses: usize = per.iter().map(|s| s.responses).sum();
@@ -312,7 +307,6 @@ pub(crate) fn method_report(method: String, cfg: &WhatifConfig, runs: &[SceneRun
         logged_speed_drop: logged,
         wave_speed_kmh: wave,
         wave_rollouts: per.iter().map(|s| s.wave_rollouts).sum(),
-        onset_wave_kmh: onset_wave,
         realism_non_platoon: realism,
         realism_non_platoon_no_brake: realism_nb,
         realism_unscored: runs.iter().filter(|r| r.realism_error.is_some()).count(),
@@ -413,10 +407,8 @@ impl WhatifReport {
                 rule.push_str("---|");
             }
         }
-        head.push_str(
-            " wave km/h (rollouts) | onset wave km/h | realism non-platoon | realism (no brake) |",
-        );
-        rule.push_str("---|---|---|---|");
+        head.push_str(" wave km/h (rollouts) | realism non-platoon | realism (no brake) |");
+        rule.push_str("---|---|---|");
         let _ = writeln!(s, "{head}\n{rule}");
         for m in &self.methods {
             let mut row = format!("| {} |", m.method);
@@ -437,10 +429,9 @@ impl WhatifReport {
             }
             let _ = write!(
                 row,
-                " {} ({}) | {} | {} | {} |",
+                " {} ({}) | {} | {} |",
                 interval_cell(m.wave_speed_kmh, 1),
                 m.wave_rollouts,
-                interval_cell(m.onset_wave_kmh, 1),
                 interval_cell(m.realism_non_platoon, 3),
                 interval_cell(m.realism_non_platoon_no_brake, 3)
             );

@@ -261,17 +261,14 @@ fn idm_stops_the_first_follower_and_constant_speed_runs_into_the_leader() {
     assert!(val(cv.speed_drop[0]).abs() < 1e-6);
     // each follower drops less or as much as the one ahead, and the wave runs upstream
     let drops: Vec<f64> = idm.speed_drop.iter().map(|d| val(*d)).collect();
-    assert!(drops[2] > 3.0, "{drops:?}");
+    assert!(
+        drops[0] >= drops[1] && drops[1] >= drops[2] && drops[2] > 3.0,
+        "{drops:?}"
+    );
     let wave = val(idm.wave_speed_kmh);
     assert!((-40.0..=-5.0).contains(&wave), "IDM wave {wave} km/h");
     assert_eq!(idm.wave_rollouts, 2);
-    // the first reactions travel upstream faster than the jam front
-    let onset = val(idm.onset_wave_kmh);
-    assert!(
-        onset < wave - 10.0 && onset > -150.0,
-        "onset wave {onset} km/h"
-    );
-    assert!(cv.wave_speed_kmh.is_none() && cv.onset_wave_kmh.is_none());
+    assert!(cv.wave_speed_kmh.is_none());
     // realism of the one agent outside the platoon (object 200), braked or not
     for m in [&idm, &cv] {
         for r in [m.realism_non_platoon, m.realism_non_platoon_no_brake] {
