@@ -20,6 +20,7 @@ mod timespace;
 mod train;
 mod tune;
 mod vocab;
+mod whatif;
 
 use clap::{Parser, Subcommand};
 
@@ -65,6 +66,9 @@ enum Command {
     Curve(curve::Args),
     /// Choose SMART's sampling (top-k, top-p, temperature) on the validation split.
     Tune(tune::Args),
+    /// What-if braking benchmark: a leader brakes hard (or replays its logged slow-down) and
+    /// the platoon behind it is scored per policy (collisions, stops, delays, gaps, waves).
+    Whatif(whatif::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -106,6 +110,7 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Sweep(a) => sweep::run(a),
         Command::Curve(a) => curve::run(a),
         Command::Tune(a) => tune::run(a),
+        Command::Whatif(a) => whatif::run(a),
     }
 }
 
