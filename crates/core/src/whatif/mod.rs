@@ -18,6 +18,11 @@
 //! bootstraps ([`crate::metrics::bootstrap::bootstrap_mean`]) of those scenario values.
 //! Definitions of the per-rollout measurements are in [`measure`].
 //!
+//! **Use**: [`select_scenes`] (scenarios → the sampled [`Selection`]), then
+//! [`evaluate_policy`] per policy (→ its [`MethodReport`]) and [`WhatifReport::new`], or
+//! [`run`] for several policies at once; the report serialises with serde (JSON) and renders
+//! with [`WhatifReport::to_markdown`].
+//!
 //! **Realism outside the platoon**: the WOSAC 2025 realism meta-metric of a copy of the
 //! scenario whose evaluated objects are the simulated agents that are neither the leader nor a
 //! follower (no SDC; `tracks_to_predict` = those agents), cut to the rollout horizon; only

@@ -356,17 +356,25 @@ impl WhatifReport {
             ),
             LeaderMode::Log => "leader drives its logged future".to_string(),
         };
+        let used = self.scenes.iter().map(|p| p.horizon_steps).max();
+        let horizon = match used {
+            Some(h) if h != c.horizon_steps => format!(
+                "{:.1} s (capped to the log; {:.1} s asked)",
+                h as f64 * DT,
+                c.horizon_steps as f64 * DT
+            ),
+            _ => format!("{:.1} s", c.horizon_steps as f64 * DT),
+        };
         let _ = writeln!(
             s,
             "What-if braking: {mode}; {} scenarios (of {} with a leader among {} read), {} \
-             rollouts each, horizon {:.1} s, seed {}. Means over scenarios with 95 % \
+             rollouts each, horizon {horizon}, seed {}. Means over scenarios with 95 % \
              bootstrap intervals; \"no brake\": the same policy, scenes and seeds without the \
              override.\n",
             self.scenes.len(),
             self.eligible,
             self.scanned,
             c.rollouts,
-            c.horizon_steps as f64 * DT,
             c.seed
         );
         let _ = writeln!(

@@ -385,6 +385,12 @@ fn log_leader_mode_replays_the_logged_leader_and_reports_the_logs_drop() {
             assert!(drop.abs() < 1e-6);
         }
     }
+    let md = WhatifReport::new(&c, &sel, vec![]).to_markdown();
+    assert!(
+        md.contains("leader drives its logged future")
+            && md.contains("horizon 8.0 s (capped to the log; 30.0 s asked)"),
+        "{md}"
+    );
     // a leader whose log does not slow down is no log-mode leader
     let e = select_leader(&platoon("steady"), &c)
         .unwrap_err()
