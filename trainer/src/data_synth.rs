@@ -3,6 +3,7 @@
 use crate::progress;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
+use stopgo_core::data::synth::Incidents;
 use stopgo_core::data::synth::dataset::{DatasetConfig, generate};
 use stopgo_core::noise::NoiseConfig;
 
@@ -35,6 +36,11 @@ pub struct Args {
     /// Vehicles per scenario at most.
     #[arg(long, default_value_t = Synth::MAX_AGENTS)]
     pub max_agents: usize,
+    /// Unprovoked hard brakes to a stop per km of road and hour (3–8 m/s², standing 1–6 s,
+    /// then driving on), so that a model sees leaders stop and followers react; the default
+    /// traffic never brakes harder than about 2 m/s². 0 (the default) adds none.
+    #[arg(long, default_value_t = 0.0, value_name = "PER_KM_HOUR")]
+    pub incidents: f64,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -51,6 +57,8 @@ pub struct Synth {
     pub noise: NoiseConfig,
     pub per_shard: usize,
     pub max_agents: usize,
+    /// Hard brakes per km and hour (0: none).
+    pub incidents: f64,
     pub quiet: bool,
 }
 
@@ -69,6 +77,7 @@ impl Synth {
             noise,
             per_shard: Self::PER_SHARD,
             max_agents: Self::MAX_AGENTS,
+            incidents: 0.0,
             quiet: false,
         }
     }
@@ -97,6 +106,7 @@ impl Args {
             noise,
             per_shard: self.per_shard,
             max_agents: self.max_agents,
+            incidents: self.incidents,
             quiet: self.quiet,
         })
     }
@@ -111,6 +121,10 @@ pub fn synthesize(job: &Synth) -> Result<()> {
     let mut cfg = DatasetConfig::i24(job.seed, job.hours, job.noise);
     cfg.per_shard = job.per_shard.max(1);
     cfg.pipeline.max_agents = job.max_agents.max(1);
+    cfg.synth.incidents = Incidents::at_rate(job.incidents);
+    cfg.synth
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--incidents {}: {e}", job.incidents))?;
     let bar = progress::items(1000, "simulating");
     if job.quiet {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());

@@ -2,7 +2,7 @@
 //! clean, cut scenarios with the I24-MSD pipeline and write TFRecord shards plus `summary.json`.
 //! Shards are written chunk by chunk, so memory stays bounded for long runs.
 
-use super::{SynthConfig, SynthOutcome, run};
+use super::{Incidents, SynthConfig, SynthOutcome, run};
 use crate::data::pipeline::{
     FilterSummary, PipelineConfig, Split, SplitConfig, build_scenarios_with, split_by_time,
 };
@@ -123,6 +123,9 @@ pub struct DatasetSummary {
     pub noise: NoiseConfig,
     /// Wall-clock seconds the generation took.
     pub generation_seconds: f64,
+    /// Hard brakes the generator injected and their settings (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub incidents: Option<(u64, Incidents)>,
 }
 
 /// A shard writer that rolls over every `per_shard` scenarios; files get their final
@@ -326,6 +329,8 @@ pub fn generate(
         filters,
         noise: cfg.noise,
         generation_seconds: started.elapsed().as_secs_f64(),
+        incidents: (cfg.synth.incidents.per_km_hour > 0.0)
+            .then_some((outcome.incidents, cfg.synth.incidents)),
     };
     let json = serde_json::to_vec_pretty(&summary)
         .map_err(|e| Error::invalid("summary", e.to_string()))?;

@@ -36,6 +36,71 @@ pub struct SynthConfig {
     /// Speed-field cell size, metres and seconds.
     pub field_ds: f64,
     pub field_dt: f64,
+    /// Unprovoked hard brakes to a stop (none by default).
+    #[serde(default)]
+    pub incidents: Incidents,
+}
+
+/// Hard brakes to a stop that the generator injects, so that a model sees leaders stop and
+/// followers react (the default drivers never brake harder than about 2 m/s²): at
+/// `per_km_hour` × road length a random main-lane vehicle at `min_speed` or more brakes at a
+/// deceleration drawn from `decel`, stands for a time drawn from `hold_s`, then drives on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Incidents {
+    pub per_km_hour: f64,
+    /// Uniform range, m/s².
+    pub decel: (f64, f64),
+    /// Uniform range, s.
+    pub hold_s: (f64, f64),
+    /// Only vehicles at least this fast (m/s) start one.
+    pub min_speed: f64,
+}
+
+impl Default for Incidents {
+    fn default() -> Self {
+        Incidents {
+            per_km_hour: 0.0,
+            decel: (3.0, 8.0),
+            hold_s: (1.0, 6.0),
+            min_speed: 8.0,
+        }
+    }
+}
+
+impl Incidents {
+    /// The default ranges at `per_km_hour`.
+    pub fn at_rate(per_km_hour: f64) -> Self {
+        Incidents {
+            per_km_hour,
+            ..Incidents::default()
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let ok = self.per_km_hour.is_finite()
+            && self.per_km_hour >= 0.0
+            && self.decel.0.is_finite()
+            && self.decel.0 > 0.0
+            && self.decel.1 >= self.decel.0
+            && self.decel.1 <= 9.0
+            && self.hold_s.0.is_finite()
+            && self.hold_s.0 >= 0.0
+            && self.hold_s.1 >= self.hold_s.0
+            && self.hold_s.1 <= 600.0
+            && self.min_speed.is_finite()
+            && self.min_speed >= 0.0;
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::invalid(
+                "synthetic incidents",
+                format!(
+                    "rate must be ≥ 0 per km·h, decelerations in (0, 9] m/s² (low ≤ high), \
+                     hold times in [0, 600] s (low ≤ high), min speed ≥ 0; got {self:?}"
+                ),
+            ))
+        }
+    }
 }
 
 impl SynthConfig {
@@ -63,6 +128,7 @@ impl SynthConfig {
             demand: Demand::default(),
             field_ds: 25.0,
             field_dt: 1.0,
+            incidents: Incidents::default(),
         }
     }
 
@@ -112,6 +178,7 @@ impl SynthConfig {
         if !(pos(self.field_ds) && pos(self.field_dt)) {
             return Err(Error::invalid("speed field", "cell sizes must be positive"));
         }
+        self.incidents.validate()?;
         self.demand.validate()
     }
 }
@@ -134,6 +201,8 @@ pub struct SynthOutcome {
     pub share_below_3: f64,
     /// Main-lane speeds of the whole recorded run.
     pub field: SpeedField,
+    /// Hard brakes injected ([`Incidents`]), warm-up included.
+    pub incidents: u64,
     pub chunks: usize,
 }
 
@@ -268,6 +337,7 @@ pub fn run(
     let vehicles = sim.recorded_vehicles();
     progress(1.0);
     Ok(SynthOutcome {
+        incidents: sim.incidents_started,
         vehicles,
         mean_speed: if n_samples > 0 {
             speed_sum / n_samples as f64
@@ -398,6 +468,78 @@ mod tests {
             }
         }
         assert!(min_gap > 0.0, "bumper-to-bumper gap {min_gap}");
+    }
+
+    /// Hardest deceleration held over 1 s (m/s², positive) of every track.
+    fn peak_decels(sets: &[TrajectorySet]) -> Vec<f64> {
+        sets.iter()
+            .flat_map(|s| &s.tracks)
+            .map(|t| {
+                t.states
+                    .windows(11)
+                    .map(|w| f64::from(w[0].velocity.length() - w[10].velocity.length()))
+                    .fold(0.0, f64::max)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn incidents_add_hard_brakes_to_a_stop_and_followers_stop_too() {
+        let mut cfg = short_congested(4, 5.0);
+        cfg.demand = Demand::constant_peak(1100.0, 300.0);
+        let (calm, _) = collect(&cfg);
+        cfg.incidents = Incidents::at_rate(20.0);
+        let mut sim = TrafficSimulation::new(&cfg);
+        let mut min_gap = f64::INFINITY;
+        for _ in 0..((cfg.total_s() / sim::DT) as usize) {
+            sim.advance();
+            let mut by_lane: Vec<Vec<(f64, f64)>> = vec![Vec::new(); cfg.road.lanes + 1];
+            sim.for_each_vehicle(|s, len, lane, _| by_lane[lane].push((s, len)));
+            for lane in &by_lane {
+                for w in lane.windows(2) {
+                    min_gap = min_gap.min((w[1].0 - w[1].1) - w[0].0);
+                }
+            }
+        }
+        // 20 per km·h on 3.2 km over 7 min (warm-up included): about 7.5 expected
+        assert!(
+            (2..=16).contains(&sim.incidents_started),
+            "{}",
+            sim.incidents_started
+        );
+        assert!(min_gap > 0.0, "bumper-to-bumper gap {min_gap}");
+        let (hard, _) = collect(&cfg);
+        let over =
+            |sets: &[TrajectorySet], a: f64| peak_decels(sets).iter().filter(|&&d| d > a).count();
+        let (calm3, hard3) = (over(&calm, 3.0), over(&hard, 3.0));
+        println!("braking > 3 m/s² for 1 s: {calm3} tracks calm, {hard3} with incidents");
+        // the braking vehicles, and followers too: more tracks than incidents
+        assert!(hard3 >= 3 * calm3.max(1), "{hard3} vs {calm3}");
+        assert!(
+            hard3 > calm3 + sim.incidents_started as usize,
+            "{hard3} vs {calm3}"
+        );
+        let stops = |sets: &[TrajectorySet]| {
+            sets.iter()
+                .flat_map(|s| &s.tracks)
+                .filter(|t| {
+                    let v: Vec<f32> = t.states.iter().map(|s| s.velocity.length()).collect();
+                    v.first().is_some_and(|&v0| v0 > 8.0) && v.iter().any(|&x| x < 0.5)
+                })
+                .count()
+        };
+        assert!(
+            stops(&hard) > stops(&calm) + 2,
+            "{} vs {}",
+            stops(&hard),
+            stops(&calm)
+        );
+        // the default leaves runs unchanged, and bad ranges are refused
+        let mut bad = cfg.clone();
+        bad.incidents.decel = (5.0, 12.0);
+        assert!(bad.validate().is_err());
+        bad.incidents = Incidents::at_rate(f64::NAN);
+        assert!(bad.validate().is_err());
     }
 
     #[test]

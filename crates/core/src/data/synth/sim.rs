@@ -2,9 +2,9 @@
 //! Lanes are kept sorted by position, so leaders are neighbours in a lane list and adjacent-lane
 //! gaps are binary searches: a step costs O(n) plus O(n log n) for the lane-change checks.
 
-use super::SynthConfig;
 use super::demand::Demand;
 use super::driver::{Driver, DriverMix, MAX_BRAKE};
+use super::{Incidents, SynthConfig};
 use crate::rng::{normal, stream};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -112,6 +112,17 @@ struct Vehicle {
     rec_first: u64,
     rec: Vec<Sample>,
     counted: bool,
+    /// A hard brake to a stop in progress (see [`Incidents`]).
+    incident: Option<Incident>,
+}
+
+/// A vehicle's unprovoked hard brake: decelerate at `decel` to a stop, stand `hold_steps`,
+/// then drive on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Incident {
+    decel: f64,
+    hold_steps: u64,
+    stopped_at: Option<u64>,
 }
 
 impl Vehicle {
@@ -121,6 +132,27 @@ impl Vehicle {
 
     fn changing(&self) -> bool {
         self.lc_elapsed < self.drv.change_duration_s
+    }
+
+    /// Speed after one step of an incident, and whether the incident is over (the vehicle
+    /// stood its hold time and drives on from the next step).
+    fn incident_speed(&mut self, step: u64) -> Option<f64> {
+        let inc = self.incident.as_mut()?;
+        match inc.stopped_at {
+            Some(at) if step >= at + inc.hold_steps => {
+                self.incident = None;
+                self.held_acc = f64::NAN;
+                None
+            }
+            Some(_) => Some(0.0),
+            None => {
+                let v = (self.v - inc.decel * DT).max(0.0);
+                if v == 0.0 {
+                    inc.stopped_at = Some(step);
+                }
+                Some(v)
+            }
+        }
     }
 
     /// Position and speed `k` steps ago (clamped to the vehicle's life).
@@ -151,6 +183,10 @@ pub struct TrafficSimulation {
     /// Vehicles that left the road so far.
     pub exited: u64,
     recorded: usize,
+    incidents: Incidents,
+    incident_rng: ChaCha8Rng,
+    /// Hard brakes started so far.
+    pub incidents_started: u64,
 }
 
 /// (gap, leader speed) ahead of position `s` in a lane, from slot `ahead` if any.
@@ -175,6 +211,9 @@ impl TrafficSimulation {
             recording: false,
             exited: 0,
             recorded: 0,
+            incidents: cfg.incidents,
+            incident_rng: stream(cfg.seed, 0x1c1d, 0),
+            incidents_started: 0,
         }
     }
 
@@ -254,6 +293,7 @@ impl TrafficSimulation {
     /// Advances one step: car following, lane changes, exits, entries.
     pub fn advance(&mut self) {
         let step = self.step;
+        self.start_incident();
         // 1. Accelerations from delayed perception, all computed before anyone moves.
         let mut new_v: Vec<(usize, f64)> = Vec::with_capacity(self.vehicle_count());
         let mut plans: Vec<(usize, bool, f64, f64)> = Vec::with_capacity(self.vehicle_count());
@@ -277,6 +317,11 @@ impl TrafficSimulation {
                     }
                     (p, n) => p.or(n),
                 };
+                if me.incident.is_some() {
+                    plans.push((i, false, 0.0, 0.0));
+                    new_v.push((i, f64::NAN));
+                    continue;
+                }
                 let wanted = Self::accel_with(&me.drv, me.v, perceived);
                 let dv = perceived.map_or(0.0, |(_, vl)| vl - me.v);
                 // Action points: re-plan when the relative speed changed past the driver's
@@ -311,6 +356,12 @@ impl TrafficSimulation {
         let kick = (1.0 - corr * corr).sqrt();
         for (i, v_new) in new_v {
             let veh = self.slots[i].as_mut().expect("live slot");
+            let v_new = if v_new.is_nan() {
+                // an incident: its own speed, or the driver's law again once it is over
+                veh.incident_speed(step).unwrap_or(veh.v)
+            } else {
+                v_new
+            };
             veh.s += 0.5 * (veh.v + v_new) * DT;
             veh.v = v_new;
             let sd = veh.drv.noise_sd;
@@ -352,6 +403,46 @@ impl TrafficSimulation {
         self.lane_changes();
         self.exits();
         self.entries();
+    }
+
+    /// Starts a hard brake on a random main-lane vehicle at speed, at the configured rate
+    /// (no random draw at all when the rate is zero, so such runs are unchanged).
+    fn start_incident(&mut self) {
+        let inc = self.incidents;
+        if inc.per_km_hour <= 0.0 {
+            return;
+        }
+        let p = inc.per_km_hour * self.layout.length / 1000.0 * DT / 3600.0;
+        if !self.incident_rng.random_bool(p.min(1.0)) {
+            return;
+        }
+        let lanes = self.layout.lanes;
+        let candidates: Vec<usize> = self.lanes[..lanes]
+            .iter()
+            .flatten()
+            .copied()
+            .filter(|&i| {
+                let v = self.veh(i);
+                v.v >= inc.min_speed && !v.changing() && v.incident.is_none()
+            })
+            .collect();
+        if candidates.is_empty() {
+            return;
+        }
+        let pick = candidates[self.incident_rng.random_range(0..candidates.len())];
+        let decel = self
+            .incident_rng
+            .random_range(inc.decel.0..=inc.decel.1.max(inc.decel.0));
+        let hold_s = self
+            .incident_rng
+            .random_range(inc.hold_s.0..=inc.hold_s.1.max(inc.hold_s.0));
+        let veh = self.slots[pick].as_mut().expect("live slot");
+        veh.incident = Some(Incident {
+            decel,
+            hold_steps: (hold_s / DT).round() as u64,
+            stopped_at: None,
+        });
+        self.incidents_started += 1;
     }
 
     /// Finds where `s` would sit in `lane`: (follower, leader).
@@ -445,7 +536,11 @@ impl TrafficSimulation {
             for &i in list {
                 let v = self.veh(i);
                 let moving = v.v > 1.0 || v.lane == self.layout.lanes;
-                if (step + v.phase).is_multiple_of(DECISION_EVERY) && !v.changing() && moving {
+                if (step + v.phase).is_multiple_of(DECISION_EVERY)
+                    && !v.changing()
+                    && moving
+                    && v.incident.is_none()
+                {
                     candidates.push(i);
                 }
             }
@@ -594,6 +689,7 @@ impl TrafficSimulation {
             rec_first: 0,
             rec: Vec::new(),
             counted: false,
+            incident: None,
         };
         let slot = match self.free.pop() {
             Some(f) => {
