@@ -13,6 +13,7 @@ use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
 use stopgo_model::SmartConfig;
 use stopgo_model::backend::{Backend, device, devices};
 use stopgo_model::batch::SceneSample;
+use stopgo_model::closed_loop::ClosedLoop;
 use stopgo_model::loss::Loss;
 use stopgo_model::train::{StepStats, TrainConfig, Trainer};
 
@@ -28,8 +29,8 @@ pub struct Args {
     /// Directory of scenario TFRecord shards (train*, val*).
     #[arg(long, required_unless_present = "bench")]
     pub data: Option<PathBuf>,
-    /// Loss: ce, ls (label smoothing 0.1, the default), focal (γ 2) or sce (symmetric CE).
-    /// A resumed run keeps its loss.
+    /// Loss: ce, ls (label smoothing 0.1, the default; ce with --closed-loop), focal (γ 2) or
+    /// sce (symmetric CE). A resumed run keeps its loss.
     #[arg(long, value_parser = ["ce", "ls", "focal", "sce"])]
     pub loss: Option<String>,
     /// Model size: paper (≈ 8 M parameters), tiny (the default), nano (≈ 1 M) or freeway
@@ -83,6 +84,26 @@ pub struct Args {
     /// from one shared start.
     #[arg(long, value_name = "RUN", conflicts_with_all = ["resume", "validate", "bench"])]
     pub warm_start: Option<PathBuf>,
+    /// Fine-tune a trained model: a new run (step 0, fresh AdamW, this command's schedule,
+    /// 1 epoch by default) that starts from the parameters, model and vocabulary of MODEL (an
+    /// exported model folder such as models/ls, or RUN/checkpoint). The data is tokenized with
+    /// MODEL's vocabulary. OUT gets `fine_tune.json` naming MODEL; the same command continues
+    /// the run later, like --resume. Usually with --closed-loop and a small --lr (5e-5).
+    #[arg(long, value_name = "MODEL", conflicts_with_all = ["resume", "warm_start", "validate", "bench", "config", "vocab_size", "token_ids"])]
+    pub fine_tune: Option<PathBuf>,
+    /// Closed-loop supervised fine-tuning as in CAT-K: at every token step the model drives
+    /// the scene on its own rollout, rolls on with the one of its top-k tokens nearest the
+    /// logged next pose, and is trained (cross-entropy) on the token nearest the log from the
+    /// rollout's pose. Only the agent blocks' attention and the head are trained unless
+    /// --closed-loop-all-params. A resumed run keeps its setting.
+    #[arg(long)]
+    pub closed_loop: bool,
+    /// Candidate tokens per closed-loop step (CAT-K: 32).
+    #[arg(long, default_value_t = 32, requires = "closed_loop")]
+    pub closed_loop_top_k: usize,
+    /// Closed-loop training updates every parameter, not only attention and head.
+    #[arg(long, requires = "closed_loop")]
+    pub closed_loop_all_params: bool,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -158,6 +179,8 @@ pub struct TrainJob {
     /// Delete a run already in `out` and start afresh.
     pub overwrite: bool,
     pub quiet: bool,
+    /// Start a new run from this model's parameters ([`Trainer::fine_tune`]).
+    pub fine_tune: Option<PathBuf>,
 }
 
 impl TrainJob {
@@ -185,6 +208,7 @@ impl TrainJob {
             devices: 1,
             overwrite: false,
             quiet: false,
+            fine_tune: None,
         }
     }
 }
@@ -194,8 +218,10 @@ impl Args {
     /// checkpoint separately).
     fn job(&self) -> Result<TrainJob> {
         let data = self.data.clone().context("--data is required")?;
+        // CAT-K fine-tunes with plain cross-entropy
+        let default_loss = if self.closed_loop { "ce" } else { DEFAULT_LOSS };
         let loss =
-            Loss::parse(self.loss.as_deref().unwrap_or(DEFAULT_LOSS)).context("unknown loss")?;
+            Loss::parse(self.loss.as_deref().unwrap_or(default_loss)).context("unknown loss")?;
         let config = self.config.as_deref().unwrap_or(DEFAULT_CONFIG);
         let mut job = TrainJob::new(data, self.out.clone(), loss, config);
         let t = &mut job.train;
@@ -217,16 +243,26 @@ impl Args {
         job.devices = self.devices.unwrap_or(1);
         job.overwrite = self.overwrite;
         job.quiet = self.quiet;
+        job.fine_tune = self.fine_tune.clone();
+        let t = &mut job.train;
+        if self.fine_tune.is_some() && self.epochs.is_none() {
+            t.epochs = 1;
+        }
+        t.closed_loop = self.closed_loop.then_some(ClosedLoop {
+            top_k: self.closed_loop_top_k,
+            all_params: self.closed_loop_all_params,
+        });
         Ok(job)
     }
 }
 
 /// Files and folders of a run in OUT (what `--overwrite` deletes).
-const RUN_FILES: [&str; 12] = [
+const RUN_FILES: [&str; 13] = [
     SNAPSHOTS_DIR,
     "checkpoint",
     "checkpoint.old",
     WARM_START_FILE,
+    FINE_TUNE_FILE,
     "checkpoint.tmp",
     "model",
     "model.old",
@@ -290,6 +326,9 @@ fn check_args(args: &Args) -> Result<()> {
         && !(lr.is_finite() && lr > 0.0)
     {
         bail!("--lr must be a positive number, got {lr}");
+    }
+    if args.closed_loop && args.closed_loop_top_k == 0 {
+        bail!("--closed-loop-top-k must be at least 1");
     }
     Ok(())
 }
@@ -372,6 +411,15 @@ fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
     if args.token_ids && !t.model_cfg.token_ids {
         let saved = "a model without per-token rows";
         return Err(kept("--token-ids", "", "model", saved, ckpt));
+    }
+    if args.closed_loop && t.cfg.closed_loop.is_none() {
+        return Err(kept(
+            "--closed-loop",
+            "",
+            "training",
+            "teacher forcing",
+            ckpt,
+        ));
     }
     let step = t.state.step;
     let (old_total, old_lr) = (t.total_steps(), t.lr_at(step, t.total_steps()));
@@ -693,7 +741,63 @@ pub fn run(args: Args) -> Result<()> {
         branch_from(&job, from, args.loss.is_some())?;
         return train(&job, Some(&args));
     }
+    if let Some(from) = &args.fine_tune
+        && fine_tune_continues(&job, from)?
+    {
+        return train(&job, Some(&args));
+    }
     train(&job, args.resume.then_some(&args))
+}
+
+const FINE_TUNE_FILE: &str = "fine_tune.json";
+
+/// What `fine_tune.json` in a fine-tuning run records.
+#[derive(serde::Serialize, serde::Deserialize, Debug, PartialEq)]
+pub(crate) struct FineTune {
+    /// The model the run started from, as given.
+    pub from: PathBuf,
+    /// Its optimizer steps (`config.json`).
+    pub from_steps: u64,
+}
+
+/// Optimizer steps a model folder's `config.json` records.
+fn model_steps(dir: &Path) -> Option<u64> {
+    let p = dir.join(stopgo_model::bundle::CONFIG_FILE);
+    let bytes = std::fs::read(&p).ok()?;
+    stopgo_model::bundle::parse_meta(&bytes, &p)
+        .ok()
+        .map(|m| m.steps)
+}
+
+/// Whether OUT already holds a fine-tuning run from `from` to continue (otherwise a new one
+/// starts, or OUT holding another run is refused by [`claim_out`]).
+fn fine_tune_continues(job: &TrainJob, from: &Path) -> Result<bool> {
+    let path = job.out.join(FINE_TUNE_FILE);
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(false);
+    };
+    let record: FineTune =
+        serde_json::from_str(&text).with_context(|| format!("reading {}", path.display()))?;
+    if job.overwrite {
+        return Ok(false);
+    }
+    if record.from != from {
+        bail!(
+            "{} is fine-tuning {}, not {}: give that model, another --out, or --overwrite",
+            job.out.display(),
+            record.from.display(),
+            from.display()
+        );
+    }
+    let go_on = job.out.join("checkpoint").exists();
+    if go_on {
+        eprintln!(
+            "continuing the fine-tuning in {} (from {})",
+            job.out.display(),
+            from.display()
+        );
+    }
+    Ok(go_on)
 }
 
 /// What `warm_start.json` in a branched run records.
@@ -800,6 +904,29 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
             .with_context(|| format!("resuming from {}", ckpt.display()))?;
         apply_resume_flags(args, &mut t, &ckpt)?;
         t
+    } else if let Some(from) = &job.fine_tune {
+        let t = Trainer::fine_tune(from, job.train.clone(), &dev)
+            .with_context(|| format!("--fine-tune: loading {}", from.display()))?;
+        let record = FineTune {
+            from: from.clone(),
+            from_steps: model_steps(from).unwrap_or(0),
+        };
+        std::fs::write(
+            job.out.join(FINE_TUNE_FILE),
+            serde_json::to_string_pretty(&record)?,
+        )
+        .with_context(|| format!("writing {}", job.out.join(FINE_TUNE_FILE).display()))?;
+        eprintln!(
+            "fine-tuning {} (step {}){}",
+            from.display(),
+            record.from_steps,
+            if t.cfg.closed_loop.is_some() {
+                ", closed loop (CAT-K)"
+            } else {
+                ""
+            }
+        );
+        t
     } else {
         let vocab = MotionVocab::build(
             &train_sc,
@@ -892,8 +1019,13 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
         epoch_stats.correct += s.correct;
         epoch_stats.counted += s.counted;
         pb.set_position(step);
+        let drift = if trainer.cfg.closed_loop.is_some() {
+            format!(" drift {:.2} m", s.drift_m)
+        } else {
+            String::new()
+        };
         pb.set_message(format!(
-            "loss {:.3} acc {:.1}% {sps:.1} scenes/s",
+            "loss {:.3} acc {:.1}%{drift} {sps:.1} scenes/s",
             s.loss,
             100.0 * s.accuracy()
         ));

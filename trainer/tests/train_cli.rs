@@ -873,3 +873,79 @@ fn a_warm_start_branches_a_run_with_another_loss() {
     assert!(stderr(&r).contains("nowhere"), "{}", stderr(&r));
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn a_fine_tune_starts_from_a_model_in_closed_loop_and_continues() {
+    let root = std::env::temp_dir().join(format!("stopgo-train-finetune-{}", std::process::id()));
+    let data = root.join("data");
+    std::fs::create_dir_all(&data).expect("mkdir");
+    write_shards(&data);
+    let d = data.to_str().expect("utf8");
+    let path = |name: &str| root.join(name).to_str().expect("utf8").to_string();
+    let (src, ft) = (path("src"), path("ft"));
+    let r = stopgo(&nano_train(d, &src, &["--loss", "ls", "--max-steps", "2"]));
+    assert!(r.status.success(), "{}", stderr(&r));
+    let model = format!("{src}/model");
+    let fine = |extra: &[&str]| {
+        let mut v = vec![
+            "train",
+            "--data",
+            d,
+            "--out",
+            &ft,
+            "--fine-tune",
+            &model,
+            "--loss",
+            "ce",
+            "--lr",
+            "5e-5",
+            "--closed-loop",
+            "--closed-loop-top-k",
+            "8",
+            "--quiet",
+        ];
+        v.extend_from_slice(extra);
+        stopgo(&v)
+    };
+    let r = fine(&["--max-steps", "1"]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(stderr(&r).contains("closed loop (CAT-K)"), "{}", stderr(&r));
+    let cfg = std::fs::read_to_string(root.join("ft/checkpoint/train_config.json")).expect("cfg");
+    assert!(
+        cfg.contains("\"closed_loop\"") && cfg.contains("\"top_k\": 8"),
+        "{cfg}"
+    );
+    // a new run: step 1 of its own schedule, with the source's vocabulary
+    assert_eq!(metric_rows(Path::new(&ft)).len(), 1);
+    assert_eq!(
+        std::fs::read(root.join("src/model/vocab.json")).expect("src vocab"),
+        std::fs::read(root.join("ft/checkpoint/vocab.json")).expect("ft vocab"),
+    );
+    let record = std::fs::read_to_string(root.join("ft/fine_tune.json")).expect("record");
+    assert!(record.contains("\"from_steps\": 2"), "{record}");
+    // the same command with a later end continues it
+    let r = fine(&["--max-steps", "2"]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(
+        stderr(&r).contains("continuing the fine-tuning"),
+        "{}",
+        stderr(&r)
+    );
+    assert_eq!(metric_rows(Path::new(&ft)).len(), 2);
+    // another source into the same folder is refused and leaves the run as it was
+    let other = format!("{src}/checkpoint");
+    let r = stopgo(&[
+        "train",
+        "--data",
+        d,
+        "--out",
+        &ft,
+        "--fine-tune",
+        &other,
+        "--quiet",
+    ]);
+    assert!(!r.status.success());
+    assert!(stderr(&r).contains("is fine-tuning"), "{}", stderr(&r));
+    assert_eq!(metric_rows(Path::new(&ft)).len(), 2);
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -90,6 +90,9 @@ pub struct AgentSample {
     /// `[k]`, k ≤ K: pose at boundary k.
     pub poses: Vec<PlanePose>,
     pub pose_valid: Vec<bool>,
+    /// `[k]` training target of token step k when it is not `tokens[k]` (closed-loop samples,
+    /// [`crate::closed_loop`]); `None` in an entry masks that target.
+    pub targets: Option<Vec<Option<u32>>>,
 }
 
 /// One tokenized scenario, positions relative to `origin`.
@@ -196,6 +199,7 @@ impl SceneSample {
                     .map(|p| shift(p.x, p.y, p.heading))
                     .collect(),
                 pose_valid: agents.pose_valid[a].clone(),
+                targets: None,
             })
             .collect();
         SceneSample {
@@ -480,8 +484,12 @@ pub fn build_batch_with<R: Rng>(
                     size: a.size,
                     motion,
                 });
-                let trained = valid && t + 1 >= FIRST_TARGET && a.token_valid[t + 1];
-                let target = a.tokens[t + 1].min(cfg.vocab_size as u32 - 1);
+                let target = match &a.targets {
+                    Some(tg) => tg[t + 1],
+                    None => a.token_valid[t + 1].then_some(a.tokens[t + 1]),
+                };
+                let trained = valid && t + 1 >= FIRST_TARGET && target.is_some();
+                let target = target.unwrap_or(0).min(cfg.vocab_size as u32 - 1);
                 targets.push(if trained { i64::from(target) } else { 0 });
                 mask.push(if trained { 1.0f32 } else { 0.0 });
                 group.push(base + ai * steps + t);

@@ -17,6 +17,7 @@ pub mod batch;
 #[cfg(any(test, feature = "testing"))]
 pub mod bench;
 pub mod bundle;
+pub mod closed_loop;
 pub mod f16_file;
 pub mod flops;
 pub mod policy;

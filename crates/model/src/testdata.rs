@@ -126,3 +126,37 @@ pub fn untrained_bundle(
         model: crate::smart::Smart::new(&cfg, device),
     }
 }
+
+/// A small vocabulary built on `n` seeded freeway scenes (3 lanes × 3 vehicles) and those scenes
+/// tokenized.
+pub fn tokenized(
+    n: usize,
+    vocab_size: usize,
+) -> (
+    stopgo_core::tokenizer::MotionVocab,
+    Vec<crate::batch::SceneSample>,
+) {
+    use stopgo_core::tokenizer::{
+        MapTokenConfig, MotionVocab, VocabConfig, tokenize_agents, tokenize_map, vehicle_agents,
+    };
+    let scenarios: Vec<_> = (0..n as u64).map(|s| freeway(s, 3, 3)).collect();
+    let vocab = MotionVocab::build(
+        &scenarios,
+        &VocabConfig {
+            size: vocab_size,
+            ..VocabConfig::default()
+        },
+    )
+    .expect("vocab");
+    let samples = scenarios
+        .iter()
+        .map(|s| {
+            let agents = vehicle_agents(s);
+            crate::batch::SceneSample::from_tokens(
+                &tokenize_agents(s, &vocab, &agents),
+                &tokenize_map(s, &MapTokenConfig::default()),
+            )
+        })
+        .collect();
+    (vocab, samples)
+}

@@ -9,6 +9,7 @@
 
 use crate::batch::{Batch, SceneSample, build_batch, token_features};
 use crate::bundle::{Bundle, BundleError, BundleMeta, load_model, write_atomic};
+use crate::closed_loop::{ClosedLoop, DriftStats, closed_loop_sample};
 use crate::config::SmartConfig;
 use crate::loss::{Loss, ScalarExt, token_accuracy};
 use crate::smart::Smart;
@@ -46,6 +47,9 @@ pub struct TrainConfig {
     #[serde(default)]
     pub max_steps: Option<u64>,
     pub seed: u64,
+    /// Closed-loop fine-tuning (CAT-K, [`crate::closed_loop`]) instead of teacher forcing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub closed_loop: Option<ClosedLoop>,
 }
 
 impl Default for TrainConfig {
@@ -61,6 +65,7 @@ impl Default for TrainConfig {
             epochs: 32,
             max_steps: None,
             seed: 817,
+            closed_loop: None,
         }
     }
 }
@@ -101,6 +106,9 @@ impl TrainConfig {
         if self.max_steps == Some(0) {
             return Err("max_steps must be at least 1".into());
         }
+        if self.closed_loop.is_some_and(|c| c.top_k == 0) {
+            return Err("closed-loop top-k must be at least 1".into());
+        }
         Ok(())
     }
 }
@@ -130,6 +138,9 @@ pub struct StepStats {
     pub correct: f64,
     pub counted: f64,
     pub scenes: usize,
+    /// Closed-loop steps: mean distance of the rollouts from the log, metres (0 when
+    /// teacher-forced).
+    pub drift_m: f64,
 }
 
 impl StepStats {
@@ -239,6 +250,22 @@ impl Trainer {
         Self::with_model(model, model_cfg, cfg, vocab, map_tokens, device)
     }
 
+    /// A new run (step 0, fresh optimizer, `cfg`'s schedule) that starts from the parameters,
+    /// model settings, vocabulary and map tokens of the bundle in `dir` (an exported model or
+    /// a checkpoint): fine-tuning.
+    pub fn fine_tune(dir: &Path, cfg: TrainConfig, device: &Device) -> Result<Self, BundleError> {
+        let device = device.clone().autodiff();
+        let b = Bundle::load(dir, &device)?;
+        Ok(Self::with_model(
+            b.model.train(),
+            b.meta.model,
+            cfg,
+            b.vocab,
+            b.meta.map_tokens,
+            device,
+        ))
+    }
+
     fn with_model(
         model: Smart,
         model_cfg: SmartConfig,
@@ -325,7 +352,11 @@ impl Trainer {
         }
         let step = self.state.step;
         let idx = self.batch_indices(step, train.len());
-        let scenes: Vec<&SceneSample> = idx.iter().map(|&i| &train[i]).collect();
+        let (rolled, drift) = self.closed_loop_samples(&idx, train);
+        let scenes: Vec<&SceneSample> = match &rolled {
+            Some(r) => r.iter().collect(),
+            None => idx.iter().map(|&i| &train[i]).collect(),
+        };
         let step_seed = sub_seed(self.cfg.seed ^ 0x5EED, step);
         let _rng = crate::backend::backend_rng_lock();
         self.device.seed(step_seed);
@@ -346,9 +377,43 @@ impl Trainer {
             )]
         };
         let lr = self.lr_at(step, self.total_steps());
-        let stats = self.step_on_shards(&batches, lr);
+        let mut stats = self.step_on_shards(&batches, lr);
+        stats.drift_m = drift.mean_m();
         self.state.step += 1;
         stats
+    }
+
+    /// With closed-loop training on, the scenes `idx` of `train` rolled out by the current
+    /// model ([`closed_loop_sample`]) and how far the rollouts drifted from the log.
+    fn closed_loop_samples(
+        &self,
+        idx: &[usize],
+        train: &[SceneSample],
+    ) -> (Option<Vec<SceneSample>>, DriftStats) {
+        let mut drift = DriftStats::default();
+        let Some(setting) = self.cfg.closed_loop else {
+            return (None, drift);
+        };
+        let model = self.model.valid();
+        let device = self.device.clone().without_autodiff();
+        let table = model.token_table(token_features(&self.vocab, &device));
+        let rolled = idx
+            .iter()
+            .map(|&i| {
+                let (s, d) = closed_loop_sample(
+                    &model,
+                    &table,
+                    &self.vocab,
+                    &self.model_cfg,
+                    &train[i],
+                    setting,
+                    &device,
+                );
+                drift.add(d);
+                s
+            })
+            .collect();
+        (Some(rolled), drift)
     }
 
     /// Forward, backward, clip and AdamW update on one batch.
@@ -457,8 +522,16 @@ impl Trainer {
             counted,
             loss: loss.clone().detach().into_scalar_f64(),
             ce: 0.0,
+            drift_m: 0.0,
         };
-        let mut g = GradientsParams::from_grads(loss.backward(), &model);
+        let mut raw = loss.backward();
+        let mut g = match self.cfg.closed_loop {
+            // CAT-K trains the attention of every agent block and the head only
+            Some(c) if !c.all_params => {
+                GradientsParams::from_params(&mut raw, &model, &model.closed_loop_params())
+            }
+            _ => GradientsParams::from_grads(raw, &model),
+        };
         if !local {
             g = g.to_device(&self.device, &model);
         }
@@ -732,6 +805,80 @@ mod tests {
     /// bands, one map layer, two agent blocks and halved neighbour caps (4 map→map, 8
     /// map→agent: the 600 m synthetic roads make map edges most of the cost), so it passes
     /// 93 % in ≈ 130 steps, about a minute on 2 cores in the dev profile.
+    /// Every float parameter's values by id.
+    fn params_by_id(m: &Smart) -> Vec<(burn::module::ParamId, Vec<f32>)> {
+        struct All(Vec<(burn::module::ParamId, Vec<f32>)>);
+        impl ModuleVisitor for All {
+            fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+                let v = p
+                    .val()
+                    .into_data()
+                    .convert::<f32>()
+                    .to_vec::<f32>()
+                    .unwrap();
+                self.0.push((p.id, v));
+            }
+        }
+        let mut all = All(Vec::new());
+        m.visit(&mut all);
+        all.0
+    }
+
+    #[test]
+    fn closed_loop_fine_tuning_trains_only_attention_and_head_and_cuts_the_drift() {
+        let (vocab, scenes) = data(2, 64);
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        cfg.dropout = 0.0;
+        cfg.hist_drop_prob = 0.0;
+        cfg.fourier_bands = 16;
+        cfg.map_layers = 1;
+        cfg.agent_layers = 2;
+        let tc = TrainConfig {
+            loss: Loss::Ce,
+            lr: 3e-3,
+            warmup_steps: 0,
+            min_lr_ratio: 1.0,
+            batch_size: 2,
+            epochs: 200,
+            closed_loop: Some(ClosedLoop {
+                top_k: 8,
+                all_params: false,
+            }),
+            ..TrainConfig::default()
+        };
+        let device = default_device().expect("backend");
+        let mut t = Trainer::new(cfg, tc, vocab, MapTokenConfig::default(), &device);
+        let before = params_by_id(&t.model);
+        let first = t.train_step(&scenes);
+        let mut last = first;
+        for _ in 0..60 {
+            last = t.train_step(&scenes);
+        }
+        println!(
+            "closed loop: drift {:.2} m → {:.2} m",
+            first.drift_m, last.drift_m
+        );
+        assert!(first.drift_m > 0.3, "{first:?}");
+        assert!(last.drift_m < 0.6 * first.drift_m, "{first:?} → {last:?}");
+        let trained = t.model.closed_loop_params();
+        let after = params_by_id(&t.model);
+        let (mut moved, mut kept) = (0, 0);
+        for ((id, a), (_, b)) in before.iter().zip(&after) {
+            if trained.contains(id) {
+                moved += usize::from(a != b);
+            } else {
+                assert_eq!(a, b, "a frozen parameter changed");
+                kept += 1;
+            }
+        }
+        assert!(
+            moved * 2 > trained.len() && kept > 10,
+            "{moved} of {}, {kept}",
+            trained.len()
+        );
+    }
+
     #[test]
     fn overfits_eight_scenarios() {
         let (vocab, scenes) = data(8, 128);

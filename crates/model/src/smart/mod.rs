@@ -140,6 +140,21 @@ impl Smart {
         Self::build(cfg, device).materialized()
     }
 
+    /// Parameters that closed-loop fine-tuning trains (CAT-K): the temporal, map→agent and
+    /// agent↔agent attention of every agent block, and the head.
+    pub fn closed_loop_params(&self) -> Vec<burn::module::ParamId> {
+        struct Ids(Vec<burn::module::ParamId>);
+        impl burn::module::ModuleVisitor for Ids {
+            fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+                self.0.push(param.id);
+            }
+        }
+        let mut ids = Ids(Vec::new());
+        self.blocks.visit(&mut ids);
+        self.head.visit(&mut ids);
+        ids.0
+    }
+
     fn materialized(self) -> Self {
         self.visit(&mut Materialize);
         self
@@ -324,13 +339,9 @@ fn embed_rows(e: &Embedding, idx: Tensor<1, Int>) -> Tensor<2> {
 mod tests {
     use super::*;
     use crate::backend::default_device;
-    use crate::batch::{SceneSample, build_batch, token_features};
-    use crate::testdata::freeway;
+    use crate::batch::{build_batch, token_features};
     use burn::tensor::Tolerance;
     use rand_chacha::ChaCha8Rng;
-    use stopgo_core::tokenizer::{
-        MapTokenConfig, MotionVocab, VocabConfig, tokenize_agents, tokenize_map, vehicle_agents,
-    };
 
     fn count(cfg: &SmartConfig) -> usize {
         Smart::new(cfg, &default_device().expect("backend")).num_params()
@@ -387,34 +398,10 @@ mod tests {
         assert!(rows(true) > 0.1, "{}", rows(true));
     }
 
-    /// Small vocabulary + two tokenized synthetic scenes.
-    pub(crate) fn samples(n: usize, vocab_size: usize) -> (MotionVocab, Vec<SceneSample>) {
-        let scenarios: Vec<_> = (0..n as u64).map(|s| freeway(s, 3, 3)).collect();
-        let vocab = MotionVocab::build(
-            &scenarios,
-            &VocabConfig {
-                size: vocab_size,
-                ..VocabConfig::default()
-            },
-        )
-        .expect("vocab");
-        let samples = scenarios
-            .iter()
-            .map(|s| {
-                let agents = vehicle_agents(s);
-                SceneSample::from_tokens(
-                    &tokenize_agents(s, &vocab, &agents),
-                    &tokenize_map(s, &MapTokenConfig::default()),
-                )
-            })
-            .collect();
-        (vocab, samples)
-    }
-
     #[test]
     fn cached_steps_reproduce_the_full_forward() {
         let device = default_device().expect("backend");
-        let (vocab, samples) = samples(1, 64);
+        let (vocab, samples) = crate::testdata::tokenized(1, 64);
         let mut cfg = SmartConfig::tiny();
         cfg.vocab_size = vocab.len();
         cfg.token_ids = true;
