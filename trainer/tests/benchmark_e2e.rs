@@ -1,6 +1,6 @@
 //! Table 2 as a fair benchmark, end to end at a tiny budget (baselines and reference rows only):
 //! reference rows, bootstrap intervals and scenario counts, the clean and observed test targets
-//! side by side, and a separate table on the real I-24 fixtures.
+//! side by side, a separate table on the real I-24 fixtures, and the what-if braking benchmark.
 
 use serde_json::Value;
 use std::path::Path;
@@ -96,7 +96,14 @@ fn demo_scores_reference_rows_with_intervals_on_every_target() {
     let real = stopgo_tests::fixture("i24/REC_i_RT_LINEAR_ST30.json");
     let mut cmd = stopgo();
     cmd.args(["demo", "--budget", "0.02", "--rollouts", "4", "--quiet"])
-        .args(["--seed", "3", "--baselines-only", "--out"])
+        .args([
+            "--seed",
+            "3",
+            "--baselines-only",
+            "--whatif-scenarios",
+            "4",
+            "--out",
+        ])
         .arg(&out)
         .arg("--web-assets")
         .arg(out.join("web"));
@@ -239,6 +246,58 @@ fn demo_scores_reference_rows_with_intervals_on_every_target() {
 
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("paper's setting"), "{report}");
+
+    // The what-if braking benchmark on the clean test split: IDM stops behind a leader braking
+    // to a stop, constant speed runs into it.
+    let whatif = parse_json(&out.join("whatif.json"));
+    let md = std::fs::read_to_string(out.join("whatif.md")).unwrap();
+    let png = std::fs::read(out.join("whatif.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"));
+    assert_eq!(whatif["config"]["seed"].as_u64(), Some(3));
+    let scenes = whatif["scenes"].as_array().unwrap().len();
+    assert!((1..=4).contains(&scenes), "{scenes} what-if scenes");
+    let row = |m: &str| -> &Value {
+        whatif["methods"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["method"] == m)
+            .unwrap_or_else(|| panic!("no what-if row {m}: {md}"))
+    };
+    let field = |m: &str, k: &str| row(m)[k].as_f64().unwrap_or_else(|| panic!("{m}: {k}"));
+    assert_eq!(whatif["methods"].as_array().unwrap().len(), 2, "{md}");
+    assert!(
+        field("IDM", "first_follower_stop_share")
+            > field("constant speed", "first_follower_stop_share"),
+        "{md}"
+    );
+    assert!(
+        field("constant speed", "first_follower_collision_rate")
+            > field("IDM", "first_follower_collision_rate"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| IDM | ") && md.contains("| constant speed | "),
+        "{md}"
+    );
+    assert!(
+        report.contains("## What-if braking") && report.contains("(whatif.png)"),
+        "{report}"
+    );
+    let idm_row = md.lines().find(|l| l.starts_with("| IDM | ")).unwrap();
+    assert!(
+        report.contains(idm_row),
+        "the table in the report: {report}"
+    );
+    let stages = parse_json(&out.join("stages.json"));
+    assert!(
+        stages["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s[0] == "what-if braking"),
+        "{stages}"
+    );
     if real.is_some() {
         let t = parse_json(&out.join("table2_real_i24.json"));
         assert_eq!(t.as_object().unwrap().len(), 1);

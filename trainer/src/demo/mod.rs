@@ -4,15 +4,19 @@
 //! → 32 × 80 rollouts of every method (with the reference rows log replay, the log through the
 //! vocabulary and the trigram) on a seeded sample of the clean test split, on its noisy
 //! observation (`data/observed/`, when present) and on real I-24 data (`--real-test`) → WOSAC
-//! scores with bootstrap intervals → Table 2 (markdown, JSON, PNG) and a report → web assets
-//! (exported `nano` model, sample scenarios, IDM parameters). Each stage calls the function its
-//! own subcommand runs, with typed arguments.
+//! scores with bootstrap intervals → the what-if braking benchmark (`stopgo whatif`) of IDM,
+//! constant speed and every SMART model on the clean test split → Table 2 (markdown, JSON, PNG),
+//! the what-if table and plot, and a report → web assets (exported `nano` model, sample
+//! scenarios, IDM parameters). Each stage calls the function its own subcommand runs, with
+//! typed arguments.
 
+mod braking;
 mod data;
 mod evaluate;
 mod report;
 mod web_assets;
 
+pub(crate) use braking::*;
 pub(crate) use data::*;
 pub(crate) use evaluate::*;
 pub(crate) use report::*;
@@ -93,6 +97,11 @@ pub struct Args {
     /// another inside this process.
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub train_jobs: u32,
+    /// Scenarios of the what-if braking benchmark (`stopgo whatif` with its defaults on the
+    /// clean test split: IDM, constant speed and every SMART model; whatif.md/json/png); 0
+    /// skips it.
+    #[arg(long, default_value_t = stopgo_core::whatif::WhatifConfig::default().scenarios)]
+    pub whatif_scenarios: usize,
     #[arg(long)]
     pub quiet: bool,
 }
@@ -356,14 +365,21 @@ pub fn run(a: Args) -> Result<()> {
         a.out.join("ngram_summary.json"),
         serde_json::to_string_pretty(&ngram)?,
     )?;
+    let constant_speed: (String, String) = ("constant speed".into(), "cv".into());
+    let idm: (String, String) = ("IDM".into(), format!("idm:{}", idm_params.display()));
+    // the what-if braking benchmark's methods: IDM, constant speed and every SMART model
+    let whatif_methods: Vec<(String, String)> = [idm.clone(), constant_speed.clone()]
+        .into_iter()
+        .chain(smart_methods.iter().cloned())
+        .collect();
     let mut methods: Vec<(String, String)> = vec![
         (LOG_REPLAY.into(), "log".into()),
         (
             LOG_VIA_VOCAB.into(),
             format!("log-via-vocab:{}", vocab_file.display()),
         ),
-        ("constant speed".into(), "cv".into()),
-        ("IDM".into(), format!("idm:{}", idm_params.display())),
+        constant_speed,
+        idm,
         (TRIGRAM.into(), format!("ngram:{}", ngram_file.display())),
     ];
     methods.extend(smart_methods);
@@ -395,6 +411,18 @@ pub fn run(a: Args) -> Result<()> {
     let real_table: Option<(&Target, &[MethodScores])> =
         real.as_ref().map(|t| (t, scores[targets.len()].as_slice()));
 
+    // 5b. the what-if braking benchmark on the clean test split (seeded on its own streams; it
+    // writes only whatif.md/json/png)
+    let whatif = if a.whatif_scenarios == 0 {
+        eprintln!("== what-if braking: skipped (--whatif-scenarios 0)");
+        None
+    } else {
+        let cfg = whatif_config(a.whatif_scenarios, a.seed);
+        stages.time("what-if braking", || {
+            whatif_stage(&data_dir, &whatif_methods, &cfg, &a.out, a.quiet)
+        })?
+    };
+
     // 6. table, chart, report (the report lists the stage times so far)
     eprintln!("== table + report");
     let started = Instant::now();
@@ -409,6 +437,7 @@ pub fn run(a: Args) -> Result<()> {
         synthetic: &synthetic,
         real: real_table,
         ngram: &ngram,
+        whatif: whatif.as_ref(),
         stages: &stages,
     };
     write_report(&a, &plan, &report)?;
@@ -436,7 +465,7 @@ pub fn run(a: Args) -> Result<()> {
         a.out.join("stages.json"),
         serde_json::to_string_pretty(&serde_json::json!({ "plan": plan, "stages": stages }))?,
     )?;
-    print_summary(&a, &scores[0], &stages);
+    print_summary(&a, &scores[0], whatif.as_ref(), &stages);
     Ok(())
 }
 
@@ -499,7 +528,12 @@ pub(crate) const LOG_REPLAY: &str = "log replay";
 pub(crate) const LOG_VIA_VOCAB: &str = "log via vocabulary";
 pub(crate) const TRIGRAM: &str = "token trigram";
 
-pub(crate) fn print_summary(a: &Args, scores: &[MethodScores], stages: &Stages) {
+pub(crate) fn print_summary(
+    a: &Args,
+    scores: &[MethodScores],
+    whatif: Option<&stopgo_core::whatif::WhatifReport>,
+    stages: &Stages,
+) {
     println!("\nTable 2 (WOSAC 2025 config):\n");
     if let Ok(md) = std::fs::read_to_string(a.out.join("table2.md")) {
         println!("{md}");
@@ -508,13 +542,29 @@ pub(crate) fn print_summary(a: &Args, scores: &[MethodScores], stages: &Stages) 
         println!("Table 2 on real I-24 data (separate):\n\n{md}");
     }
     print!("{}", ordering_verdict(scores));
+    if let Some(w) = whatif {
+        println!(
+            "\nWhat-if braking ({}; {} scenarios × {} rollouts; whatif.md):",
+            leader_words(w),
+            w.scenes.len(),
+            w.config.rollouts
+        );
+        for m in &w.methods {
+            println!("  {}", first_follower_line(m));
+        }
+    }
     println!("\nstage wall times:");
     for (name, s) in &stages.0 {
         println!("  {name:<40} {s:>8.1} s");
     }
     println!(
-        "\nartefacts in {}: table2.md/json/png, report.md, submissions/, models/, data/",
-        a.out.display()
+        "\nartefacts in {}: table2.md/json/png, {}report.md, submissions/, models/, data/",
+        a.out.display(),
+        if whatif.is_some() {
+            "whatif.md/json/png, "
+        } else {
+            ""
+        }
     );
     println!(
         "open the explorer: scripts/build-web.sh && python3 -m http.server 8000 -d web/dist  →  http://127.0.0.1:8000/\n(or, with trunk installed by scripts/tools.sh --trunk: cd web && trunk serve)"

@@ -271,6 +271,8 @@ pub(crate) struct ReportInputs<'a> {
     pub(crate) synthetic: &'a [(&'a Target, &'a [MethodScores])],
     pub(crate) real: Option<(&'a Target, &'a [MethodScores])>,
     pub(crate) ngram: &'a crate::vocab::NgramSummary,
+    /// The what-if braking benchmark, unless skipped or without a scene.
+    pub(crate) whatif: Option<&'a stopgo_core::whatif::WhatifReport>,
     pub(crate) stages: &'a Stages,
 }
 
@@ -362,6 +364,7 @@ pub(crate) fn write_report(a: &Args, plan: &Plan, inp: &ReportInputs) -> Result<
         r.push_str(&std::fs::read_to_string(a.out.join("table2_real_i24.md"))?);
         r.push_str("\n![Table 2 on real I-24](table2_real_i24.png)\n");
     }
+    r.push_str(&whatif_section(a, inp.whatif));
     r.push_str("\n## Dataset\n\n");
     match std::fs::read_to_string(data_dir.join("summary.json")) {
         Ok(s) => {
@@ -420,6 +423,35 @@ pub(crate) fn write_report(a: &Args, plan: &Plan, inp: &ReportInputs) -> Result<
     }
     std::fs::write(a.out.join("report.md"), r)?;
     Ok(())
+}
+
+/// The report's what-if braking section: what was run, links, the table and the plot.
+pub(crate) fn whatif_section(
+    a: &Args,
+    whatif: Option<&stopgo_core::whatif::WhatifReport>,
+) -> String {
+    let mut r = String::from("\n## What-if braking (`stopgo whatif`)\n\n");
+    let Some(w) = whatif else {
+        r.push_str(&if a.whatif_scenarios == 0 {
+            "Skipped (`--whatif-scenarios 0`).\n".to_string()
+        } else {
+            let cfg = whatif_config(a.whatif_scenarios, a.seed);
+            format!(
+                "Left out: no scenario of the clean test split has a leader ({}).\n",
+                cfg.rule.describe(cfg.leader)
+            )
+        });
+        return r;
+    };
+    r.push_str(&format!(
+        "On the clean test split, {} while each method drives everyone else; F1 is the first \
+         follower. Table: [whatif.md](whatif.md) (every number in [whatif.json](whatif.json)); \
+         followers' speed against time, one panel per method: [whatif.png](whatif.png).\n\n",
+        leader_words(w)
+    ));
+    r.push_str(&w.to_markdown());
+    r.push_str("\n![What-if braking: followers' speed against time](whatif.png)\n");
+    r
 }
 
 /// IDM's realism against log replay's, in words.

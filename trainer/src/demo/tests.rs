@@ -152,3 +152,89 @@ fn the_data_key_is_dropped_when_the_folder_is_remade() {
     assert!(!data_is_current(&exp));
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// The what-if stage runs `stopgo whatif`'s defaults (with the demo's seed) unless
+/// `--whatif-scenarios` says otherwise, and 0 skips it.
+#[test]
+fn the_whatif_stage_takes_the_benchmark_defaults_and_the_demo_seed() {
+    use stopgo_core::whatif::WhatifConfig;
+    let parse = |words: &[&str]| {
+        let crate::Command::Demo(a) = crate::parse_words(words) else {
+            panic!("not demo");
+        };
+        a
+    };
+    let a = parse(&["demo", "--seed", "3"]);
+    assert_eq!(a.whatif_scenarios, WhatifConfig::default().scenarios);
+    assert_eq!(
+        whatif_config(a.whatif_scenarios, a.seed),
+        WhatifConfig {
+            seed: 3,
+            ..WhatifConfig::default()
+        }
+    );
+    let off = parse(&["demo", "--whatif-scenarios", "0"]);
+    assert_eq!(off.whatif_scenarios, 0);
+    assert!(whatif_section(&off, None).contains("Skipped (`--whatif-scenarios 0`)"));
+    assert!(whatif_section(&a, None).contains("no scenario of the clean test split has a leader"));
+}
+
+/// The stage reads only the test shards, labels the rows as Table 2 does, writes the three
+/// files, and the report section embeds the table.
+#[test]
+fn the_whatif_stage_writes_the_table_and_plot_with_table2_labels() {
+    use stopgo_core::tokenizer::synthetic::freeway_scenario;
+    let dir = std::env::temp_dir().join(format!("stopgo-demo-whatif-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenes = |first: u64, n: usize| -> Vec<Scenario> {
+        (0..n)
+            .map(|i| {
+                let mut s = freeway_scenario(first + i as u64, 40, (18.0, 30.0));
+                s.id = format!("s{first}-{i}");
+                s
+            })
+            .collect()
+    };
+    io::write_scenarios(&dir.join("test.tfrecord-00000-of-00001"), &scenes(100, 4)).unwrap();
+    io::write_scenarios(&dir.join("train.tfrecord-00000-of-00001"), &scenes(200, 2)).unwrap();
+    let methods = [
+        ("IDM".to_string(), "idm".to_string()),
+        ("constant speed".to_string(), "cv".to_string()),
+    ];
+    let mut cfg = whatif_config(2, 5);
+    cfg.rollouts = 2;
+    let out = dir.join("out");
+    let report = whatif_stage(&dir, &methods, &cfg, &out, true)
+        .unwrap()
+        .expect("the freeway scenes have leaders");
+    assert_eq!(report.scanned, 4, "the test shard only");
+    assert_eq!(report.scenes.len(), 2);
+    let names: Vec<&str> = report.methods.iter().map(|m| m.method.as_str()).collect();
+    assert_eq!(names, ["IDM", "constant speed"]);
+    let md = std::fs::read_to_string(out.join("whatif.md")).unwrap();
+    assert_eq!(md, report.to_markdown());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("whatif.json")).unwrap()).unwrap();
+    assert_eq!(json["methods"][0]["method"], "IDM");
+    assert_eq!(
+        &std::fs::read(out.join("whatif.png")).unwrap()[1..4],
+        b"PNG"
+    );
+    // IDM stops its first follower every time, constant speed never does
+    let idm = first_follower_line(&report.methods[0]);
+    assert!(
+        idm.starts_with("IDM: first-follower collision rate 0.00"),
+        "{idm}"
+    );
+    assert!(idm.contains("stop share 1.00"), "{idm}");
+    let cv = first_follower_line(&report.methods[1]);
+    assert!(cv.ends_with("stop share 0.00 [0.00, 0.00]"), "{cv}");
+    let crate::Command::Demo(a) = crate::parse_words(&["demo"]) else {
+        panic!("not demo");
+    };
+    let section = whatif_section(&a, Some(&report));
+    assert!(section.contains("[whatif.md](whatif.md)") && section.contains("(whatif.png)"));
+    assert!(section.contains(&md), "{section}");
+    std::fs::remove_dir_all(&dir).ok();
+}
