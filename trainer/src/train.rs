@@ -98,6 +98,11 @@ pub struct Args {
     /// --closed-loop-all-params. A resumed run keeps its setting.
     #[arg(long)]
     pub closed_loop: bool,
+    /// With --fine-tune: agent↔agent neighbours per agent (the model's own otherwise; nano
+    /// has 8). The attention weights do not depend on it; more slots let a follower see its
+    /// leader past the vehicles beside it.
+    #[arg(long, requires = "fine_tune")]
+    pub a2a_neighbours: Option<usize>,
     /// Candidate tokens per closed-loop step (CAT-K: 32).
     #[arg(long, default_value_t = 32, requires = "closed_loop")]
     pub closed_loop_top_k: usize,
@@ -181,6 +186,8 @@ pub struct TrainJob {
     pub quiet: bool,
     /// Start a new run from this model's parameters ([`Trainer::fine_tune`]).
     pub fine_tune: Option<PathBuf>,
+    /// Agent↔agent slots of the fine-tuned model (the source's when `None`).
+    pub a2a_neighbours: Option<usize>,
 }
 
 impl TrainJob {
@@ -209,6 +216,7 @@ impl TrainJob {
             overwrite: false,
             quiet: false,
             fine_tune: None,
+            a2a_neighbours: None,
         }
     }
 }
@@ -244,6 +252,7 @@ impl Args {
         job.overwrite = self.overwrite;
         job.quiet = self.quiet;
         job.fine_tune = self.fine_tune.clone();
+        job.a2a_neighbours = self.a2a_neighbours;
         let t = &mut job.train;
         if self.fine_tune.is_some() && self.epochs.is_none() {
             t.epochs = 1;
@@ -326,6 +335,9 @@ fn check_args(args: &Args) -> Result<()> {
         && !(lr.is_finite() && lr > 0.0)
     {
         bail!("--lr must be a positive number, got {lr}");
+    }
+    if args.a2a_neighbours.is_some_and(|k| !(1..=64).contains(&k)) {
+        bail!("--a2a-neighbours must be in 1..=64");
     }
     if args.closed_loop && args.closed_loop_top_k == 0 {
         bail!("--closed-loop-top-k must be at least 1");
@@ -905,7 +917,7 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
         apply_resume_flags(args, &mut t, &ckpt)?;
         t
     } else if let Some(from) = &job.fine_tune {
-        let t = Trainer::fine_tune(from, job.train.clone(), &dev)
+        let t = Trainer::fine_tune(from, job.train.clone(), job.a2a_neighbours, &dev)
             .with_context(|| format!("--fine-tune: loading {}", from.display()))?;
         let record = FineTune {
             from: from.clone(),

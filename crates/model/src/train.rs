@@ -253,12 +253,23 @@ impl Trainer {
     /// A new run (step 0, fresh optimizer, `cfg`'s schedule) that starts from the parameters,
     /// model settings, vocabulary and map tokens of the bundle in `dir` (an exported model or
     /// a checkpoint): fine-tuning.
-    pub fn fine_tune(dir: &Path, cfg: TrainConfig, device: &Device) -> Result<Self, BundleError> {
+    /// `a2a_neighbours` replaces the model's agent↔agent slot count (the weights do not depend
+    /// on it).
+    pub fn fine_tune(
+        dir: &Path,
+        cfg: TrainConfig,
+        a2a_neighbours: Option<usize>,
+        device: &Device,
+    ) -> Result<Self, BundleError> {
         let device = device.clone().autodiff();
         let b = Bundle::load(dir, &device)?;
+        let mut model_cfg = b.meta.model;
+        if let Some(k) = a2a_neighbours {
+            model_cfg.a2a_neighbours = k;
+        }
         Ok(Self::with_model(
             b.model.train(),
-            b.meta.model,
+            model_cfg,
             cfg,
             b.vocab,
             b.meta.map_tokens,
