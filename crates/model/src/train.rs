@@ -816,6 +816,19 @@ mod tests {
     /// bands, one map layer, two agent blocks and halved neighbour caps (4 map→map, 8
     /// map→agent: the 600 m synthetic roads make map edges most of the cost), so it passes
     /// 93 % in ≈ 130 steps, about a minute on 2 cores in the dev profile.
+    /// nano with fewer layers and bands and no dropout: quick to train in a test.
+    fn small_nano(vocab_size: usize) -> SmartConfig {
+        SmartConfig {
+            vocab_size,
+            dropout: 0.0,
+            hist_drop_prob: 0.0,
+            fourier_bands: 16,
+            map_layers: 1,
+            agent_layers: 2,
+            ..SmartConfig::nano()
+        }
+    }
+
     /// Every float parameter's values by id.
     fn params_by_id(m: &Smart) -> Vec<(burn::module::ParamId, Vec<f32>)> {
         struct All(Vec<(burn::module::ParamId, Vec<f32>)>);
@@ -838,13 +851,7 @@ mod tests {
     #[test]
     fn closed_loop_fine_tuning_trains_only_attention_and_head_and_cuts_the_drift() {
         let (vocab, scenes) = data(2, 64);
-        let mut cfg = SmartConfig::nano();
-        cfg.vocab_size = vocab.len();
-        cfg.dropout = 0.0;
-        cfg.hist_drop_prob = 0.0;
-        cfg.fourier_bands = 16;
-        cfg.map_layers = 1;
-        cfg.agent_layers = 2;
+        let cfg = small_nano(vocab.len());
         let tc = TrainConfig {
             loss: Loss::Ce,
             lr: 3e-3,
@@ -893,13 +900,7 @@ mod tests {
     #[test]
     fn overfits_eight_scenarios() {
         let (vocab, scenes) = data(8, 128);
-        let mut cfg = SmartConfig::nano();
-        cfg.vocab_size = vocab.len();
-        cfg.dropout = 0.0;
-        cfg.hist_drop_prob = 0.0;
-        cfg.fourier_bands = 16;
-        cfg.map_layers = 1;
-        cfg.agent_layers = 2;
+        let mut cfg = small_nano(vocab.len());
         cfg.pl2pl_neighbours = 4;
         cfg.pl2a_neighbours = 8;
         let max_steps = 260;

@@ -452,10 +452,8 @@ mod tests {
         assert!(lane_changes > 50, "{lane_changes} lane changes");
     }
 
-    #[test]
-    fn no_two_vehicles_overlap_in_a_lane() {
-        let cfg = short_congested(8, 8.0);
-        let mut sim = TrafficSimulation::new(&cfg);
+    /// Runs `sim` to the end of `cfg` and returns the smallest bumper-to-bumper gap in a lane.
+    fn run_min_gap(sim: &mut TrafficSimulation, cfg: &SynthConfig) -> f64 {
         let mut min_gap = f64::INFINITY;
         for _ in 0..((cfg.total_s() / sim::DT) as usize) {
             sim.advance();
@@ -467,6 +465,14 @@ mod tests {
                 }
             }
         }
+        min_gap
+    }
+
+    #[test]
+    fn no_two_vehicles_overlap_in_a_lane() {
+        let cfg = short_congested(8, 8.0);
+        let mut sim = TrafficSimulation::new(&cfg);
+        let min_gap = run_min_gap(&mut sim, &cfg);
         assert!(min_gap > 0.0, "bumper-to-bumper gap {min_gap}");
     }
 
@@ -490,17 +496,7 @@ mod tests {
         let (calm, _) = collect(&cfg);
         cfg.incidents = Incidents::at_rate(20.0);
         let mut sim = TrafficSimulation::new(&cfg);
-        let mut min_gap = f64::INFINITY;
-        for _ in 0..((cfg.total_s() / sim::DT) as usize) {
-            sim.advance();
-            let mut by_lane: Vec<Vec<(f64, f64)>> = vec![Vec::new(); cfg.road.lanes + 1];
-            sim.for_each_vehicle(|s, len, lane, _| by_lane[lane].push((s, len)));
-            for lane in &by_lane {
-                for w in lane.windows(2) {
-                    min_gap = min_gap.min((w[1].0 - w[1].1) - w[0].0);
-                }
-            }
-        }
+        let min_gap = run_min_gap(&mut sim, &cfg);
         // 20 per km·h on 3.2 km over 7 min (warm-up included): about 7.5 expected
         assert!(
             (2..=16).contains(&sim.incidents_started),
