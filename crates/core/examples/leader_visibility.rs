@@ -3,8 +3,10 @@
 use stopgo_core::whatif::{WhatifConfig, select_scenes};
 fn main() {
     let files: Vec<String> = std::env::args().skip(1).collect();
-    let mut cfg = WhatifConfig::default();
-    cfg.scenarios = 200;
+    let cfg = WhatifConfig {
+        scenarios: 200,
+        ..WhatifConfig::default()
+    };
     let all = files
         .iter()
         .flat_map(|f| stopgo_core::io::read_scenarios(std::path::Path::new(f)).unwrap());

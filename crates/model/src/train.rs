@@ -838,7 +838,7 @@ mod tests {
                     .val()
                     .into_data()
                     .convert::<f32>()
-                    .to_vec::<f32>()
+                    .try_to_vec::<f32>()
                     .unwrap();
                 self.0.push((p.id, v));
             }
