@@ -22,6 +22,7 @@ CHROMEDRIVER="$(command -v chromedriver)" cargo test -p stopgo-web --target wasm
 echo "== explorer end to end (built page on localhost, Debian chromium via playwright-core)"
 scripts/build-web.sh
 ( cd tests/e2e && npm ci --no-audit --no-fund --silent && node explorer.test.mjs ../../web/dist )
+( cd tests/e2e && node hostile.test.mjs ../../web/dist )
 
 echo "== the same page built by trunk (web/Trunk.toml), smoke-tested so that path cannot rot"
 trunk_dist="$CARGO_TARGET_DIR/trunk-dist"

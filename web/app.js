@@ -3,10 +3,12 @@
 // The bindings live in pkg/ in both builds (scripts/build-web.sh and trunk, web/Trunk.toml).
 // `tag` (a query string) gives a fresh module instance, with its own wasm memory: the page
 // starts one after a Rust panic (see recoverAfterPanic).
+// `wasmMemory` is the instance's memory (its size is what tests/e2e/hostile.test.mjs bounds).
+let wasmMemory = null;
 async function loadWasm(tag = "") {
   try {
     const m = await import(`./pkg/stopgo-web.js${tag}`);
-    await m.default();
+    wasmMemory = (await m.default()).memory;
     return m;
   } catch (e) {
     document.getElementById("status").textContent = `could not load pkg/stopgo-web.js: ${e.message ?? e}`;
@@ -573,6 +575,16 @@ window.stopgo = {
         handlers.set(id, (d) => { handlers.delete(id); showError(d.error); resolve(d.error); });
         pool[0].postMessage({ job: id, testHookPanic: text });
       });
+    },
+    // bytes of wasm memory in the page's instance and in each worker's (memory never shrinks,
+    // so a file that made wasm allocate its declared length shows here)
+    async memory() {
+      const workers = await Promise.all(pool.map((w) => new Promise((resolve) => {
+        const id = ++job;
+        handlers.set(id, (d) => { handlers.delete(id); resolve(d.memory ?? -1); });
+        w.postMessage({ job: id, memory: true });
+      })));
+      return { page: wasmMemory?.buffer.byteLength ?? -1, workers, jsHeap: performance.memory?.usedJSHeapSize ?? -1 };
     },
   },
 };

@@ -5,7 +5,9 @@
 //   {job, k, n}                                         run rollouts k..k+n of it (one batch)
 //   {job, score: {scenario, rollouts, method}}                            WOSAC scores
 //   {job, testHookPanic: text}                                            panic in Rust (tests/e2e)
-// out: {job, model} (SMART loaded), {job, k, n, rollout, ms}, {job, scores, ms}, {job, error};
+//   {job, memory: true}                  bytes of this instance's wasm memory (tests/e2e)
+// out: {job, model} (SMART loaded), {job, k, n, rollout, ms}, {job, scores, ms}, {job, memory},
+// {job, error};
 // a Rust panic (a wasm trap) answers {job, error, panic: true} with the panic message, after
 // which the page replaces this worker: the trapped instance's state cannot be trusted.
 import init, * as wasm from "./pkg/stopgo-web.js";
@@ -37,6 +39,8 @@ onmessage = async (ev) => {
       const t0 = performance.now();
       const scores = wasm.scoreRollouts(m.score.scenario, m.score.rollouts, m.score.method);
       postMessage({ job: m.job, scores, ms: performance.now() - t0 });
+    } else if (m.memory) {
+      postMessage({ job: m.job, memory: (await ready).memory.buffer.byteLength });
     } else if (m.testHookPanic !== undefined) {
       wasm.testHookPanic(m.testHookPanic);
     }

@@ -46,13 +46,9 @@ pub fn log_horizon(scenario: &Scenario) -> Result<usize, String> {
         .ok_or_else(|| format!("scenario {} has no future steps to simulate", scenario.id))
 }
 
-/// WOSAC scores (2025 config and the freeway variant) of `r` on `scenario`, as JSON labelled
-/// `method`; rollouts longer than the log are scored on the log's horizon.
-pub fn score_json(
-    scenario: &Scenario,
-    r: &ScenarioRollouts,
-    method: &str,
-) -> Result<String, String> {
+/// The part of `r` WOSAC scores: every trajectory cut to the log's horizon (longer what-if
+/// rollouts keep their first 8 s), after checking that each reaches it.
+fn scored_part(scenario: &Scenario, r: &ScenarioRollouts) -> Result<ScenarioRollouts, String> {
     let steps = log_horizon(scenario)?;
     if let Some(n) = r
         .joint_scenes
@@ -78,6 +74,26 @@ pub fn score_json(
         }
         t.valid.truncate(steps);
     }
+    Ok(r)
+}
+
+/// Checks rollouts (a loaded submission's) by the rules they are scored by (the log's horizon,
+/// the scenario's sim agents once each, finite values; any number of joint scenes), every
+/// problem listed.
+pub fn check_rollouts(scenario: &Scenario, r: &ScenarioRollouts) -> Result<(), String> {
+    use stopgo_core::submission::{ValidationMode, validate_rollouts_with};
+    let r = scored_part(scenario, r)?;
+    validate_rollouts_with(scenario, &r, ValidationMode::Lenient).map_err(|e| e.to_string())
+}
+
+/// WOSAC scores (2025 config and the freeway variant) of `r` on `scenario`, as JSON labelled
+/// `method`; rollouts longer than the log are scored on the log's horizon.
+pub fn score_json(
+    scenario: &Scenario,
+    r: &ScenarioRollouts,
+    method: &str,
+) -> Result<String, String> {
+    let r = scored_part(scenario, r)?;
     let score = |c: &MetricsConfig| {
         metrics::score_scenario_single_threaded(scenario, &r, c).map_err(|e| e.to_string())
     };
@@ -290,6 +306,32 @@ mod tests {
             tracks_to_predict: vec![],
             sensors: Default::default(),
         }
+    }
+
+    /// Rollouts with a NaN coordinate (a hostile submission) are refused listing each,
+    /// longer ones are checked on the log's horizon, good ones pass.
+    #[test]
+    fn check_rollouts_lists_non_finite_values_and_passes_good_ones() {
+        let s = platoon();
+        let mut sim = RolloutJob::new(
+            s.clone(),
+            make_policy("cv", "", None).unwrap(),
+            2,
+            1,
+            Some(120),
+        )
+        .unwrap();
+        while sim.advance().unwrap() {}
+        let mut r = sim.rollouts();
+        assert_eq!(check_rollouts(&s, &r), Ok(()));
+        r.joint_scenes[1].trajectories[2].x[5] = f32::NAN;
+        r.joint_scenes[1].trajectories[2].x[100] = f32::NAN; // past the log's 8 s: not scored
+        let e = check_rollouts(&s, &r).unwrap_err();
+        assert!(e.contains("break the submission rules (1 problem)"), "{e}");
+        assert!(
+            e.contains("joint scene 1, object 3: center_x[5] is NaN"),
+            "{e}"
+        );
     }
 
     #[test]
