@@ -12,10 +12,10 @@ use stopgo_core::data::SplitFiles;
 use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
 use stopgo_model::SmartConfig;
 use stopgo_model::backend::{Backend, device, devices};
-use stopgo_model::batch::SceneSample;
+use stopgo_model::batch::{SceneSample, keyframe_share};
 use stopgo_model::closed_loop::ClosedLoop;
 use stopgo_model::loss::Loss;
-use stopgo_model::train::{StepStats, TrainConfig, Trainer};
+use stopgo_model::train::{Keyframes, StepStats, TrainConfig, Trainer};
 
 /// Train the SMART next-token model (AdamW, cosine schedule, gradient clipping 0.5).
 ///
@@ -109,6 +109,20 @@ pub struct Args {
     /// Closed-loop training updates every parameter, not only attention and head.
     #[arg(long, requires = "closed_loop")]
     pub closed_loop_all_params: bool,
+    /// Keyframe weighting against the copycat shortcut: logged targets whose speed differs
+    /// from the input token's by at least --keyframe-change m/s weigh W times the others
+    /// (the onsets of braking and starting, which repeating the last motion gets wrong).
+    /// 1 weighs all alike. A resumed run keeps its setting.
+    #[arg(long, value_name = "W")]
+    pub keyframe_weight: Option<f32>,
+    /// Speed change per token step (0.5 s) that makes a keyframe, in m/s (1 m/s is 2 m/s²).
+    #[arg(
+        long,
+        value_name = "M_PER_S",
+        default_value_t = 1.0,
+        requires = "keyframe_weight"
+    )]
+    pub keyframe_change: f32,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -261,6 +275,13 @@ impl Args {
             top_k: self.closed_loop_top_k,
             all_params: self.closed_loop_all_params,
         });
+        t.keyframes = self
+            .keyframe_weight
+            .filter(|&w| w != 1.0)
+            .map(|weight| Keyframes {
+                weight,
+                min_change: self.keyframe_change,
+            });
         Ok(job)
     }
 }
@@ -341,6 +362,17 @@ fn check_args(args: &Args) -> Result<()> {
     }
     if args.closed_loop && args.closed_loop_top_k == 0 {
         bail!("--closed-loop-top-k must be at least 1");
+    }
+    if let Some(w) = args.keyframe_weight
+        && !(w.is_finite() && w >= 1.0)
+    {
+        bail!("--keyframe-weight must be a number ≥ 1, got {w}");
+    }
+    if !(args.keyframe_change.is_finite() && args.keyframe_change > 0.0) {
+        bail!(
+            "--keyframe-change must be a positive number of m/s, got {}",
+            args.keyframe_change
+        );
     }
     Ok(())
 }
@@ -423,6 +455,23 @@ fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
     if args.token_ids && !t.model_cfg.token_ids {
         let saved = "a model without per-token rows";
         return Err(kept("--token-ids", "", "model", saved, ckpt));
+    }
+    if let Some(w) = args.keyframe_weight
+        && t.cfg.keyframes.map_or(1.0, |k| k.weight) != w
+    {
+        let saved = t
+            .cfg
+            .keyframes
+            .map_or("no keyframe weighting".to_string(), |k| {
+                format!("keyframe weight {}", k.weight)
+            });
+        return Err(kept(
+            "--keyframe-weight",
+            &format!(" {w}"),
+            "loss",
+            &saved,
+            ckpt,
+        ));
     }
     if args.closed_loop && t.cfg.closed_loop.is_none() {
         return Err(kept(
@@ -898,6 +947,7 @@ fn branch_from(job: &TrainJob, from: &Path, loss_given: bool) -> Result<()> {
 /// Trains `job`: a new run, or with `resumed_with` (the flags given with `--resume`) the run
 /// in `job.out/checkpoint` continued.
 pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
+    let _lock = crate::output_lock::lock_output(&job.out, "train")?;
     claim_out(&job.out, resumed_with.is_some(), job.overwrite)?;
     let backend = job.backend;
     let devs = devices(backend, job.devices).map_err(anyhow::Error::msg)?;
@@ -985,6 +1035,14 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
         trainer.state.steps_per_epoch = trainer.steps_for(train.len());
     }
     trainer.state.train_scenes.get_or_insert(train.len());
+    if let Some(k) = trainer.cfg.keyframes {
+        eprintln!(
+            "keyframes: {:.1} % of the training targets change speed by ≥ {} m/s and weigh {}×",
+            100.0 * keyframe_share(&train, k.min_change),
+            k.min_change,
+            k.weight
+        );
+    }
     let total = trainer.total_steps();
 
     let interrupted = interrupt_flag()?;

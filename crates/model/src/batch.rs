@@ -9,7 +9,8 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::Rng;
 use stopgo_core::geometry::PlanePose;
 use stopgo_core::tokenizer::{
-    AgentTokens, MapTokenConfig, MapTokens, MotionVocab, tokenize_agents, tokenize_map,
+    AgentTokens, MapTokenConfig, MapTokens, MotionVocab, STEPS_PER_TOKEN, tokenize_agents,
+    tokenize_map,
 };
 use stopgo_core::{ObjectType, Scenario};
 
@@ -93,6 +94,36 @@ pub struct AgentSample {
     /// `[k]` training target of token step k when it is not `tokens[k]` (closed-loop samples,
     /// [`crate::closed_loop`]); `None` in an entry masks that target.
     pub targets: Option<Vec<Option<u32>>>,
+}
+
+impl AgentSample {
+    /// |speed of token t+1 − speed of token t| in m/s where both are logged motions (not for
+    /// closed-loop targets): what repeating the last motion gets wrong at node t.
+    pub fn speed_change(&self, t: usize) -> Option<f32> {
+        let valid = |k: usize| self.pose_valid.get(k).copied().unwrap_or(false);
+        if self.targets.is_some() || !(valid(t) && valid(t + 1) && valid(t + 2)) {
+            return None;
+        }
+        let step = |p: PlanePose, q: PlanePose| (q.x - p.x).hypot(q.y - p.y);
+        let v_in = step(self.poses[t], self.poses[t + 1]);
+        let v_out = step(self.poses[t + 1], self.poses[t + 2]);
+        Some((v_out - v_in).abs() / (STEPS_PER_TOKEN as f32 * 0.1))
+    }
+}
+
+/// Share of the trained logged targets of `scenes` whose speed change reaches `min_change`
+/// m/s (the keyframes of [`Batch::keyframe_mask`]).
+pub fn keyframe_share(scenes: &[SceneSample], min_change: f32) -> f64 {
+    let (mut hits, mut all) = (0usize, 0usize);
+    for a in scenes.iter().flat_map(|s| &s.agents) {
+        for t in FIRST_TARGET.saturating_sub(1)..a.tokens.len().saturating_sub(1) {
+            if let Some(c) = a.speed_change(t) {
+                all += 1;
+                hits += usize::from(c >= min_change);
+            }
+        }
+    }
+    hits as f64 / all.max(1) as f64
 }
 
 /// One tokenized scenario, positions relative to `origin`.
@@ -421,6 +452,24 @@ pub struct Batch {
     /// Trained targets in the batch.
     pub targets_counted: usize,
     pub scenes: usize,
+    /// `[N]` on the host: |speed of the target token − speed of the input token| in m/s per
+    /// token step, where both are logged motions (0 elsewhere, and for closed-loop targets).
+    /// Large values are the targets that repeating the last motion gets wrong.
+    pub speed_change: Vec<f32>,
+}
+
+impl Batch {
+    /// `[N]` loss weights: the mask, times `weight` where the speed change reaches
+    /// `min_change` m/s per token step (keyframe weighting against copying the last motion).
+    pub fn keyframe_mask(&self, weight: f32, min_change: f32) -> Tensor<1> {
+        let w: Vec<f32> = self
+            .speed_change
+            .iter()
+            .map(|&c| if c >= min_change { weight } else { 1.0 })
+            .collect();
+        let n = w.len();
+        self.mask.clone() * Tensor::from_data(TensorData::new(w, [n]), &self.mask.device())
+    }
 }
 
 /// Row of the stacked token tables for an agent type.
@@ -457,6 +506,7 @@ pub fn build_batch_with<R: Rng>(
     let mut nodes = Vec::new();
     let mut targets = Vec::new();
     let mut mask = Vec::new();
+    let mut speed_change = Vec::new();
     let mut groups = Vec::new();
     let mut temporal = SlotBuilder::new(cfg.time_span, 4);
     let mut dropped = Vec::new();
@@ -492,6 +542,8 @@ pub fn build_batch_with<R: Rng>(
                 let target = target.unwrap_or(0).min(cfg.vocab_size as u32 - 1);
                 targets.push(if trained { i64::from(target) } else { 0 });
                 mask.push(if trained { 1.0f32 } else { 0.0 });
+                let change = trained.then(|| a.speed_change(t)).flatten();
+                speed_change.push(change.unwrap_or(0.0));
                 group.push(base + ai * steps + t);
                 let drop = match rng.as_deref_mut() {
                     Some(r) if cfg.hist_drop_prob > 0.0 => r.random_bool(cfg.hist_drop_prob),
@@ -547,6 +599,7 @@ pub fn build_batch_with<R: Rng>(
         mask: Tensor::from_data(TensorData::new(mask, [n]), device),
         targets_counted: counted,
         scenes: scenes.len(),
+        speed_change,
     }
 }
 /// Neighbour edges of one node: (source node, relative features).

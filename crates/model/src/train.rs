@@ -50,6 +50,38 @@ pub struct TrainConfig {
     /// Closed-loop fine-tuning (CAT-K, [`crate::closed_loop`]) instead of teacher forcing.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub closed_loop: Option<ClosedLoop>,
+    /// Keyframe weighting of the loss ([`Keyframes`]); none weighs every target alike.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub keyframes: Option<Keyframes>,
+}
+
+/// Keyframe weighting against the copycat shortcut (a model that repeats its last motion
+/// predicts most targets well and never reacts): targets whose speed differs from the input
+/// token's by at least `min_change` m/s weigh `weight` times the others in the masked mean.
+/// Onsets of braking and starting are such targets.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Keyframes {
+    pub weight: f32,
+    /// m/s per token step (0.5 s): 1 m/s is 2 m/s².
+    pub min_change: f32,
+}
+
+impl Keyframes {
+    fn validate(&self) -> Result<(), String> {
+        if !(self.weight.is_finite() && self.weight >= 1.0) {
+            return Err(format!(
+                "keyframe weight must be a number ≥ 1, got {}",
+                self.weight
+            ));
+        }
+        if !(self.min_change.is_finite() && self.min_change > 0.0) {
+            return Err(format!(
+                "keyframe speed change must be a positive number of m/s, got {}",
+                self.min_change
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for TrainConfig {
@@ -66,6 +98,7 @@ impl Default for TrainConfig {
             max_steps: None,
             seed: 817,
             closed_loop: None,
+            keyframes: None,
         }
     }
 }
@@ -108,6 +141,9 @@ impl TrainConfig {
         }
         if self.closed_loop.is_some_and(|c| c.top_k == 0) {
             return Err("closed-loop top-k must be at least 1".into());
+        }
+        if let Some(k) = &self.keyframes {
+            k.validate()?;
         }
         Ok(())
     }
@@ -229,6 +265,24 @@ pub fn clip_global_norm(model: &Smart, grads: &mut GradientsParams, max_norm: f6
         model.visit(&mut s);
     }
     norm
+}
+
+/// The burnpack `bytes` with their tensors in name order. burn writes an optimizer record in
+/// the order of a hash map, so the same state gave different bytes from run to run (issue 28).
+fn canonical_burnpack(bytes: Bytes) -> Result<Vec<u8>, burn_pack::Error> {
+    let reader = burn_pack::Reader::from_bytes(bytes)?;
+    let scalars = reader.scalars().clone();
+    let metadata = reader.metadata().clone();
+    let mut tensors = reader.into_tensors()?;
+    tensors.sort_by(|a, b| a.name.cmp(&b.name));
+    let mut writer = burn_pack::Writer::new(tensors);
+    for (k, v) in &scalars {
+        writer = writer.with_scalar(k, *v);
+    }
+    for (k, v) in &metadata {
+        writer = writer.with_metadata(k, v);
+    }
+    Ok(writer.into_bytes()?.to_vec())
 }
 
 /// Checkpoint files besides the bundle ones.
@@ -520,10 +574,11 @@ impl Trainer {
         let logits = model.forward(map_feat, &table, &b.agents);
         let (correct, counted) =
             token_accuracy(logits.clone().detach(), b.targets.clone(), b.mask.clone());
-        let mut loss = self
-            .cfg
-            .loss
-            .masked_mean(logits, b.targets.clone(), b.mask.clone());
+        let mask = match self.cfg.keyframes {
+            Some(k) => b.keyframe_mask(k.weight, k.min_change),
+            None => b.mask.clone(),
+        };
+        let mut loss = self.cfg.loss.masked_mean(logits, b.targets.clone(), mask);
         if weighted {
             loss = loss * share;
         }
@@ -621,6 +676,7 @@ impl Trainer {
                 reason: e,
             };
             let optim = self.optim.into_bytes().map_err(|e| fmt(e.to_string()))?;
+            let optim = canonical_burnpack(optim).map_err(|e| fmt(e.to_string()))?;
             write_atomic(&tmp.join(OPTIM_FILE), &optim)?;
             let state =
                 serde_json::to_string_pretty(&self.state).map_err(|e| fmt(e.to_string()))?;
