@@ -242,7 +242,7 @@ pub fn run(a: Args) -> Result<()> {
     if a.scenarios == 0 || a.rollouts == 0 {
         bail!("--scenarios and --rollouts must be at least 1");
     }
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let _lock = crate::output_lock::lock_output(&out, "curve")?;
     let splits = SplitFiles::in_dir(&a.data)?;
     if splits.test.is_empty() {
         bail!("{} has no test* shards", a.data.display());

@@ -304,6 +304,7 @@ impl ImportArgs {
 /// Imports `job.files` and writes their scenarios as split shards with a `summary.json`.
 pub fn import_i24(job: &Import) -> Result<()> {
     job.check()?;
+    let _lock = crate::output_lock::lock_output(&job.out, "data import-i24")?;
     let old = dataset_files(&job.out)?;
     if !old.is_empty() && !job.overwrite {
         bail!(

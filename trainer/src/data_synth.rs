@@ -125,6 +125,7 @@ pub fn synthesize(job: &Synth) -> Result<()> {
     cfg.synth
         .validate()
         .map_err(|e| anyhow::anyhow!("--incidents {}: {e}", job.incidents))?;
+    let _lock = crate::output_lock::lock_output(&job.out, "data synth")?;
     let bar = progress::items(1000, "simulating");
     if job.quiet {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());

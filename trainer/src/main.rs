@@ -12,6 +12,7 @@ mod eval;
 mod experiment;
 mod export;
 mod inspect;
+mod output_lock;
 mod plots;
 mod progress;
 mod rollout;

@@ -47,7 +47,7 @@ struct Cell {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    std::fs::create_dir_all(&a.out)?;
+    let _lock = crate::output_lock::lock_output(&a.out, "sweep")?;
     let mut cells = Vec::new();
     let mut md = String::new();
     for noise in &a.noise {

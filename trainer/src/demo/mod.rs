@@ -175,7 +175,7 @@ pub(crate) fn record_data_key(exp: &Experiment) -> Result<()> {
 pub fn run(a: Args) -> Result<()> {
     let exp = a.experiment()?;
     let plan = exp.plan.clone();
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let _lock = crate::output_lock::lock_output(&a.out, "demo")?;
     let mut stages = Stages::default();
     let data_dir = exp.data_dir();
 

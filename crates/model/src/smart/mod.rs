@@ -125,6 +125,45 @@ impl burn::module::ModuleVisitor for Materialize {
     }
 }
 
+/// Gives every parameter an id derived from its path in the model (FNV-1a of e.g.
+/// `blocks.0.agent.q.weight`), instead of burn's per-process random ids. Saved files store the
+/// ids, so with random ones the same seeded run gave different bytes (issue 28); the optimizer
+/// state is keyed by them too. Unique while paths are.
+#[derive(Default)]
+struct PathIds {
+    path: Vec<String>,
+}
+
+impl PathIds {
+    fn id(&self, leaf: &str) -> burn::module::ParamId {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for part in self.path.iter().map(String::as_str).chain([leaf]) {
+            for b in part.bytes().chain([b'.']) {
+                h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+        burn::module::ParamId::from(h)
+    }
+}
+
+impl burn::module::ModuleMapper for PathIds {
+    fn enter_module(&mut self, name: &str, _container_type: &str) {
+        self.path.push(name.to_string());
+    }
+
+    fn exit_module(&mut self, _name: &str, _container_type: &str) {
+        self.path.pop();
+    }
+
+    fn map_float<const D: usize>(
+        &mut self,
+        param: burn::module::Param<Tensor<D>>,
+    ) -> burn::module::Param<Tensor<D>> {
+        let (_, value, mapper) = param.consume();
+        burn::module::Param::from_mapped_value(self.id(""), value, mapper)
+    }
+}
+
 impl Smart {
     /// A freshly initialised model (parameters drawn from the backend RNG as it stands).
     pub fn new(cfg: &SmartConfig, device: &Device) -> Self {
@@ -157,7 +196,7 @@ impl Smart {
 
     fn materialized(self) -> Self {
         self.visit(&mut Materialize);
-        self
+        self.map(&mut PathIds::default())
     }
 
     fn build(cfg: &SmartConfig, device: &Device) -> Self {
@@ -345,6 +384,31 @@ mod tests {
 
     fn count(cfg: &SmartConfig) -> usize {
         Smart::new(cfg, &default_device().expect("backend")).num_params()
+    }
+
+    #[test]
+    fn parameter_ids_come_from_paths_unique_and_the_same_in_every_model() {
+        struct Ids(Vec<burn::module::ParamId>);
+        impl burn::module::ModuleVisitor for Ids {
+            fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<Tensor<D>>) {
+                self.0.push(p.id);
+            }
+        }
+        let ids = |m: &Smart| {
+            let mut v = Ids(Vec::new());
+            m.visit(&mut v);
+            v.0
+        };
+        let dev = default_device().expect("backend");
+        let cfg = SmartConfig::nano();
+        let (a, b) = (
+            ids(&Smart::new(&cfg, &dev)),
+            ids(&Smart::seeded(&cfg, &dev, 3)),
+        );
+        assert_eq!(a, b, "two models of one config get the same ids");
+        let unique: std::collections::HashSet<_> = a.iter().collect();
+        assert_eq!(unique.len(), a.len(), "every parameter its own id");
+        assert!(a.len() > 100, "{} parameters", a.len());
     }
 
     #[test]
