@@ -194,40 +194,32 @@ fn dataset_files(dir: &Path) -> Result<Vec<PathBuf>> {
         .filter(|p| {
             p.file_name()
                 .and_then(|n| n.to_str())
-                .is_some_and(|n| n.contains(".tfrecord") || n == "summary.json")
+                .is_some_and(is_dataset_file)
         })
         .collect();
     v.sort();
     Ok(v)
 }
 
-/// Writes a complete dataset into `NAME.tmpPID` beside `out`, then swaps it for the old set.
+/// Whether a file name belongs to a dataset (shards, summary), not to what else a folder holds.
+pub fn is_dataset_file(name: &str) -> bool {
+    name.contains(".tfrecord") || name == "summary.json"
+}
+
+/// Writes a complete dataset into `OUT.tmp`, then swaps it in for the old set in one step
+/// (the folder's other files are kept): a reader or a crash sees the old set or the new one.
 fn replace_dataset(
     out: &Path,
-    old: &[PathBuf],
     write: impl FnOnce(&Path) -> Result<Vec<PathBuf>>,
 ) -> Result<Vec<PathBuf>> {
-    let tmp = io::sibling(out, &format!(".tmp{}", std::process::id()));
-    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    let written = match write(&tmp) {
-        Ok(w) => w,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(e);
-        }
-    };
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    for f in old {
-        std::fs::remove_file(f)
-            .with_context(|| format!("--overwrite: removing {}", f.display()))?;
-    }
-    let mut moved = Vec::with_capacity(written.len());
-    for f in written {
-        let dest = out.join(f.file_name().context("file name")?);
-        std::fs::rename(&f, &dest).with_context(|| format!("moving {}", dest.display()))?;
-        moved.push(dest);
-    }
-    let _ = std::fs::remove_dir_all(&tmp);
+    let mut moved = Vec::new();
+    io::replace_dir_keeping(out, is_dataset_file, |tmp| -> Result<()> {
+        moved = write(tmp)?
+            .iter()
+            .filter_map(|p| p.file_name().map(|n| out.join(n)))
+            .collect();
+        Ok(())
+    })?;
     Ok(moved)
 }
 
@@ -383,7 +375,7 @@ pub fn import_i24(job: &Import) -> Result<()> {
         split: scfg,
     };
     let mut shards = 0;
-    replace_dataset(&job.out, &old, |tmp| {
+    replace_dataset(&job.out, |tmp| {
         let mut paths = write_splits(tmp, &all, job.per_shard)?;
         shards = paths.len();
         report.shards = paths

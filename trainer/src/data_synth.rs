@@ -46,6 +46,16 @@ pub struct Args {
     pub quiet: bool,
 }
 
+/// The time-space plot of a generated dataset.
+const TIMESPACE_PNG: &str = "timespace.png";
+
+/// What `data synth` writes into its folder (replaced as a whole; anything else is kept).
+fn is_synth_output(name: &str) -> bool {
+    crate::data::is_dataset_file(name)
+        || name == TIMESPACE_PNG
+        || name == stopgo_core::data::synth::dataset::OBSERVED_TEST_DIR
+}
+
 /// One built-in dataset to generate into `out`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Synth {
@@ -130,19 +140,24 @@ pub fn synthesize(job: &Synth) -> Result<()> {
     if job.quiet {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
-    let (summary, outcome) = generate(&cfg, &job.out, |f| bar.set_position((f * 1000.0) as u64))?;
+    // the whole dataset is written aside and swapped in at once: a crash leaves the old set
+    let mut summary = None;
+    stopgo_core::io::replace_dir_keeping(&job.out, is_synth_output, |tmp| -> Result<()> {
+        let (s, outcome) = generate(&cfg, tmp, |f| bar.set_position((f * 1000.0) as u64))?;
+        let mut marks = Vec::new();
+        if let Some(r) = cfg.synth.road.on_ramp {
+            marks.push((r.position, "on-ramp merge"));
+        }
+        let title = format!(
+            "synthetic I-24 WB, seed {}: mean speed over all lanes (m/s)",
+            job.seed
+        );
+        crate::timespace::write_png(&tmp.join(TIMESPACE_PNG), &outcome.field, &title, &marks)?;
+        summary = Some(s);
+        Ok(())
+    })?;
     bar.finish_and_clear();
-
-    let png = job.out.join("timespace.png");
-    let mut marks = Vec::new();
-    if let Some(r) = cfg.synth.road.on_ramp {
-        marks.push((r.position, "on-ramp merge"));
-    }
-    let title = format!(
-        "synthetic I-24 WB, seed {}: mean speed over all lanes (m/s)",
-        job.seed
-    );
-    crate::timespace::write_png(&png, &outcome.field, &title, &marks)?;
+    let summary = summary.context("the dataset was not written")?;
 
     println!("wrote {}", job.out.display());
     for (name, c) in &summary.splits {

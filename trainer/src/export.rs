@@ -2,8 +2,9 @@
 
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
+use stopgo_core::io::manifest::MANIFEST_FILE;
 use stopgo_model::backend::default_device;
-use stopgo_model::bundle::{Bundle, CONFIG_FILE, MODEL_FILE, VOCAB_FILE};
+use stopgo_model::bundle::{Bundle, CONFIG_FILE, FILES, MODEL_FILE, VOCAB_FILE};
 use stopgo_model::policy::Sampling;
 use stopgo_model::train::{OPTIM_FILE, STATE_FILE};
 
@@ -19,8 +20,9 @@ pub struct Args {
     /// `stopgo train`).
     #[arg(long)]
     pub checkpoint: PathBuf,
-    /// Output directory.
-    #[arg(long, default_value = "web/assets")]
+    /// Output directory (the page loads its SMART from web/assets/smart). It is replaced as a
+    /// whole: a crash leaves the old model or the new one; other files in it are kept.
+    #[arg(long, default_value = "web/assets/smart")]
     pub out: PathBuf,
     /// Store parameters in half precision (half the size; logits change by ~1e-3).
     #[arg(long)]
@@ -66,10 +68,21 @@ pub fn export(checkpoint: &Path, out: &Path, half: bool, settings: Option<&str>)
         let stored = bundle.meta.sampling.unwrap_or_default();
         bundle.meta.sampling = Some(Sampling::parse_over(text, stored).context("--sampling")?);
     }
-    bundle
-        .save(out, half)
-        .with_context(|| format!("writing {}", out.display()))?;
-    let copied = copy_run_records(checkpoint, out)?;
+    // the export is written aside and swapped in whole (the folder's other files are kept):
+    // a crash leaves the old model or the new one, never a mix
+    let _lock = crate::output_lock::lock_output(out, "export")?;
+    let records_are_output = run_folder(checkpoint).is_none_or(|run| !same_folder(run, out));
+    let is_export = |n: &str| {
+        FILES.contains(&n) || n == MANIFEST_FILE || (records_are_output && RUN_RECORDS.contains(&n))
+    };
+    let mut copied = Vec::new();
+    stopgo_core::io::replace_dir_keeping(out, is_export, |tmp| -> Result<()> {
+        bundle
+            .save(tmp, half)
+            .with_context(|| format!("writing {}", out.display()))?;
+        copied = copy_run_records(checkpoint, out, tmp)?;
+        Ok(())
+    })?;
     let size = |f: &str| std::fs::metadata(out.join(f)).map_or(0, |m| m.len());
     eprintln!(
         "exported {} ({} tokens, {}) to {}: {MODEL_FILE} {} B, {VOCAB_FILE} {} B, {CONFIG_FILE} {} B",
@@ -90,29 +103,37 @@ pub fn export(checkpoint: &Path, out: &Path, half: bool, settings: Option<&str>)
 /// Files of a training run kept beside a shipped model.
 const RUN_RECORDS: [&str; 4] = ["metrics.csv", "val.csv", "loss.png", "RUN.md"];
 
-/// Copies the records of the run folder holding `checkpoint` into `out` (unless `out` is that
-/// folder); returns the names copied.
-fn copy_run_records(checkpoint: &std::path::Path, out: &std::path::Path) -> Result<Vec<String>> {
-    let Some(mut run) = checkpoint.parent() else {
-        return Ok(Vec::new());
-    };
-    // a snapshot (RUN/snapshots/step-N) belongs to the run two levels up
+/// The run folder holding `checkpoint` (a snapshot RUN/snapshots/step-N belongs to RUN).
+fn run_folder(checkpoint: &Path) -> Option<&Path> {
+    let run = checkpoint.parent()?;
     if run
         .file_name()
         .is_some_and(|n| n == crate::train::SNAPSHOTS_DIR)
-        && let Some(up) = run.parent()
     {
-        run = up;
+        return run.parent();
     }
-    let same = |a: &std::path::Path, b: &std::path::Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y);
-    if same(run, out) {
+    Some(run)
+}
+
+/// Whether two paths name the same existing folder.
+fn same_folder(a: &Path, b: &Path) -> bool {
+    matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
+}
+
+/// Copies the records of the run folder holding `checkpoint` into `into` (unless `out`, where
+/// they are going, is that folder); returns the names copied.
+fn copy_run_records(checkpoint: &Path, out: &Path, into: &Path) -> Result<Vec<String>> {
+    let Some(run) = run_folder(checkpoint) else {
+        return Ok(Vec::new());
+    };
+    if same_folder(run, out) {
         return Ok(Vec::new());
     }
     let mut copied = Vec::new();
     for f in RUN_RECORDS {
         let src = run.join(f);
         if src.is_file() {
-            std::fs::copy(&src, out.join(f))
+            std::fs::copy(&src, into.join(f))
                 .with_context(|| format!("copying {} into {}", src.display(), out.display()))?;
             copied.push(f.to_string());
         }

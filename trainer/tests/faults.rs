@@ -222,3 +222,211 @@ fn train_killed_anywhere_resumes_to_the_same_bytes() {
     assert_eq!(rows(&reference), rows(&out));
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The output files of `dir` by relative path, leaving out the lock file and the files named
+/// in `volatile` (records with timings), which are only required to exist.
+fn outputs(dir: &Path, volatile: &[&str]) -> Vec<(String, Vec<u8>)> {
+    if !dir.exists() {
+        return Vec::new();
+    }
+    let all = tree(dir);
+    for v in volatile {
+        assert!(
+            all.iter().any(|(n, _)| n == v),
+            "{} lacks {v} after a kill",
+            dir.display()
+        );
+    }
+    all.into_iter()
+        .filter(|(n, _)| !n.ends_with(".stopgo.lock") && !volatile.contains(&n.as_str()))
+        .collect()
+}
+
+/// Kills `command(out)` with -9 at `points` seeded moments of its `span` seconds. After each
+/// kill, `out` must hold exactly the old output or exactly the new one; a last run finishes
+/// and leaves the new one. Returns (kills, kills that found the new output already there).
+fn kill_anywhere(
+    name: &str,
+    command: &dyn Fn(&Path) -> Command,
+    out: &Path,
+    new: &Path,
+    volatile: &[&str],
+    points: usize,
+) -> (usize, usize) {
+    let t0 = Instant::now();
+    let r = command(new).output().unwrap();
+    assert!(
+        r.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let span = t0.elapsed().as_secs_f64();
+    let (old_files, new_files) = (outputs(out, volatile), outputs(new, volatile));
+    assert!(
+        !old_files.is_empty() && old_files != new_files,
+        "{name}: old equals new"
+    );
+    let (mut kills, mut found_new, mut inside) = (0, 0, 0);
+    let staging = stopgo_core::io::sibling(out, ".tmp");
+    for i in 0..points {
+        let mut child = command(out).spawn().unwrap();
+        let u = (stopgo_core::rng::sub_seed(7, i as u64) % 10_000) as f64 / 10_000.0;
+        if i % 2 == 0 {
+            // while the new output is being written aside
+            let t = Instant::now();
+            while !staging.exists() && t.elapsed().as_secs_f64() < span * 3.0 + 1.0 {
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            std::thread::sleep(Duration::from_secs_f64(u * span / 4.0));
+        } else {
+            std::thread::sleep(Duration::from_secs_f64(u * span));
+        }
+        if child.try_wait().unwrap().is_none() {
+            inside += usize::from(staging.exists());
+            child.kill().unwrap();
+            kills += 1;
+        }
+        child.wait().unwrap();
+        let now = outputs(out, volatile);
+        assert!(
+            now == old_files || now == new_files,
+            "{name}: after kill {i} at {:.2} s the output is neither the old nor the new one: {:?}",
+            u * span,
+            now.iter().map(|(n, _)| n).collect::<Vec<_>>()
+        );
+        found_new += usize::from(now == new_files && now != old_files);
+        if now == new_files {
+            // start over from the old output, so that every kill can tear something
+            let _ = std::fs::remove_dir_all(out);
+            copy_tree(&old_files, out);
+            for v in volatile {
+                std::fs::write(out.join(v), b"{}").unwrap();
+            }
+        }
+    }
+    let r = command(out).output().unwrap();
+    assert!(
+        r.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(
+        outputs(out, volatile) == new_files,
+        "{name}: the rerun's output differs"
+    );
+    eprintln!(
+        "{name}: {kills} kills in {points} runs of {span:.2} s ({inside} while writing aside), \
+         {found_new} found the new output"
+    );
+    assert!(
+        inside >= 2,
+        "{name}: only {inside} kills while the output was being written"
+    );
+    (kills, found_new)
+}
+
+fn copy_tree(files: &[(String, Vec<u8>)], to: &Path) {
+    for (n, b) in files {
+        let p = to.join(n);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(p, b).unwrap();
+    }
+}
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_stopgo"));
+    c.stdout(Stdio::null()).stderr(Stdio::piped());
+    c
+}
+
+/// `data synth`, `export` and `data import-i24` killed with -9 at 6 points each: the folder
+/// holds the old complete output or the new one, never a mix, and a rerun finishes.
+#[cfg(unix)]
+#[test]
+fn outputs_killed_anywhere_are_old_or_new_never_a_mix() {
+    let root = scratch("kill-outputs");
+    // data synth: an old dataset (seed 1) replaced by another (seed 2, longer)
+    let synth = |seed: &'static str, hours: &'static str| {
+        move |out: &Path| {
+            let mut c = bin();
+            c.args(["data", "synth", "--out"]).arg(out);
+            c.args(["--hours", hours, "--seed", seed, "--quiet"]);
+            c
+        }
+    };
+    let data = root.join("data");
+    assert!(synth("1", "0.02")(&data).status().unwrap().success());
+    let (k, _) = kill_anywhere(
+        "data synth",
+        &synth("2", "0.04"),
+        &data,
+        &root.join("data-new"),
+        &["summary.json"],
+        6,
+    );
+    assert!(k >= 5, "{k} kills");
+
+    // export: an f32 model replaced by the f16 one of the same checkpoint
+    let run = root.join("run");
+    let shards = root.join("shards");
+    write_shards(&shards);
+    let r = train_cmd(&shards, &run, &["--max-steps", "2"])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let ckpt = run.join("model");
+    let export = |half: bool| {
+        let ckpt = ckpt.clone();
+        move |out: &Path| {
+            let mut c = bin();
+            c.args(["export", "--checkpoint"])
+                .arg(&ckpt)
+                .arg("--out")
+                .arg(out);
+            if half {
+                c.arg("--half");
+            }
+            c
+        }
+    };
+    let model = root.join("model");
+    assert!(export(false)(&model).status().unwrap().success());
+    let (k, _) = kill_anywhere(
+        "export",
+        &export(true),
+        &model,
+        &root.join("model-new"),
+        &[],
+        6,
+    );
+    assert!(k >= 5, "{k} kills");
+
+    // import-i24: a stride-30 import replaced (--overwrite) by a stride-20 one
+    if let Some(json) = stopgo_tests::fixture("i24/REC_i_RT_LINEAR_ST30.json") {
+        let import = |stride: &'static str| {
+            let json = json.clone();
+            move |out: &Path| {
+                let mut c = bin();
+                c.args(["data", "import-i24"])
+                    .arg(&json)
+                    .arg("--out")
+                    .arg(out);
+                c.args(["--stride", stride, "--overwrite"]);
+                c
+            }
+        };
+        let shards = root.join("i24");
+        assert!(import("30")(&shards).status().unwrap().success());
+        let new = root.join("i24-new");
+        let (k, _) = kill_anywhere(
+            "import-i24",
+            &import("20"),
+            &shards,
+            &new,
+            &["summary.json"],
+            6,
+        );
+        assert!(k >= 5, "{k} kills");
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}

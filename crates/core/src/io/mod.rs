@@ -268,10 +268,24 @@ pub fn sibling(dir: &Path, suffix: &str) -> PathBuf {
 }
 
 /// Writes a folder as a whole: `fill` writes into `DIR.tmp` (emptied first), which then
-/// replaces `dir`; the previous folder stays as `DIR.old` until the swap is done. On an error
-/// `dir` is untouched and the temporary folder is removed.
+/// replaces `dir` in one atomic swap where the OS has one (Linux), so a reader or a crash
+/// sees the old folder or the new one, never a mix and never none. Elsewhere the previous
+/// folder stays as `DIR.old` until the two renames are done. On an error `dir` is untouched
+/// and the temporary folder is removed.
 pub fn replace_dir<E: From<Error>>(
     dir: &Path,
+    fill: impl FnOnce(&Path) -> Result<(), E>,
+) -> Result<(), E> {
+    replace_dir_keeping(dir, |_| true, fill)
+}
+
+/// [`replace_dir`] for a folder that holds more than the output: entries of `dir` whose name
+/// `is_output` rejects (and that `fill` did not write) are carried into the new folder as
+/// hard links before the swap, so only the output is replaced. An OS file lock held on a
+/// carried file stays held: it belongs to the file, not to its name.
+pub fn replace_dir_keeping<E: From<Error>>(
+    dir: &Path,
+    is_output: impl Fn(&str) -> bool,
     fill: impl FnOnce(&Path) -> Result<(), E>,
 ) -> Result<(), E> {
     let tmp = sibling(dir, ".tmp");
@@ -280,9 +294,20 @@ pub fn replace_dir<E: From<Error>>(
         std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
     }
     std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-    if let Err(e) = fill(&tmp) {
+    let filled = fill(&tmp).and_then(|()| {
+        if dir.is_dir() {
+            link_others(dir, &tmp, &is_output)?;
+        }
+        Ok(())
+    });
+    if let Err(e) = filled {
         let _ = std::fs::remove_dir_all(&tmp);
         return Err(e);
+    }
+    if dir.exists() && exchange(&tmp, dir).is_ok() {
+        // `tmp` now holds the previous folder
+        std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        return Ok(());
     }
     if dir.exists() {
         if old.exists() {
@@ -295,6 +320,58 @@ pub fn replace_dir<E: From<Error>>(
         std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
     }
     Ok(())
+}
+
+/// Hard-links the entries of `from` that are not output and not in `to` into `to` (folders
+/// recursively).
+fn link_others(from: &Path, to: &Path, is_output: &dyn Fn(&str) -> bool) -> Result<(), Error> {
+    for e in std::fs::read_dir(from).map_err(|e| Error::io(from, e))? {
+        let e = e.map_err(|e| Error::io(from, e))?;
+        let name = e.file_name();
+        let (src, dst) = (e.path(), to.join(&name));
+        if is_output(&name.to_string_lossy()) || dst.exists() {
+            continue;
+        }
+        if src.is_dir() {
+            std::fs::create_dir_all(&dst).map_err(|e| Error::io(&dst, e))?;
+            link_others(&src, &dst, &|_| false)?;
+        } else {
+            std::fs::hard_link(&src, &dst).map_err(|e| Error::io(&dst, e))?;
+        }
+    }
+    Ok(())
+}
+
+/// Swaps two paths in one step (Linux `renameat2(RENAME_EXCHANGE)`).
+#[cfg(target_os = "linux")]
+fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+    use std::ffi::CString;
+    use std::os::unix::ffi::OsStrExt;
+    let c = |p: &Path| {
+        CString::new(p.as_os_str().as_bytes())
+            .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))
+    };
+    let (ca, cb) = (c(a)?, c(b)?);
+    // SAFETY: both are valid NUL-terminated paths that outlive the call.
+    let r = unsafe {
+        libc::renameat2(
+            libc::AT_FDCWD,
+            ca.as_ptr(),
+            libc::AT_FDCWD,
+            cb.as_ptr(),
+            libc::RENAME_EXCHANGE,
+        )
+    };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn exchange(_a: &Path, _b: &Path) -> std::io::Result<()> {
+    Err(std::io::Error::from(std::io::ErrorKind::Unsupported))
 }
 
 fn temp_path(path: &Path) -> PathBuf {
@@ -381,6 +458,34 @@ mod tests {
         assert!(failed.is_err());
         assert_eq!(std::fs::read_to_string(dir.join("a")).unwrap(), "two");
         assert!(!sibling(&dir, ".tmp").exists() && !sibling(&dir, ".old").exists());
+        std::fs::remove_dir_all(&root).ok();
+    }
+
+    #[test]
+    fn replace_dir_keeping_replaces_only_the_output_and_a_held_lock_stays_held() {
+        let root = std::env::temp_dir().join(format!("stopgo-keeping-{}", std::process::id()));
+        let dir = root.join("data");
+        std::fs::create_dir_all(dir.join("notes")).unwrap();
+        for (f, text) in [("a.tfrecord", "old"), ("b.tfrecord", "old"), ("notes/x", "mine")] {
+            std::fs::write(dir.join(f), text).unwrap();
+        }
+        let lock = std::fs::File::create(dir.join("held.lock")).unwrap();
+        lock.try_lock().unwrap();
+        let is_output = |n: &str| n.ends_with(".tfrecord");
+        replace_dir_keeping(&dir, is_output, |d: &Path| -> Result<(), Error> {
+            std::fs::write(d.join("a.tfrecord"), "new").map_err(|e| Error::io(d, e))
+        })
+        .unwrap();
+        assert_eq!(std::fs::read_to_string(dir.join("a.tfrecord")).unwrap(), "new");
+        assert!(!dir.join("b.tfrecord").exists(), "an old output not rewritten is gone");
+        assert_eq!(std::fs::read_to_string(dir.join("notes/x")).unwrap(), "mine");
+        let again = std::fs::File::open(dir.join("held.lock")).unwrap();
+        assert!(
+            matches!(again.try_lock(), Err(std::fs::TryLockError::WouldBlock)),
+            "the lock held on the carried file is still held"
+        );
+        assert!(!sibling(&dir, ".tmp").exists());
+        drop(lock);
         std::fs::remove_dir_all(&root).ok();
     }
 }
