@@ -130,6 +130,13 @@ fn error_line(e: &anyhow::Error) -> String {
         }
         out.push_str(&s);
     }
+    if out.contains("os error 28") {
+        // ENOSPC, however deep it was wrapped: say what to do
+        out.push_str(
+            " — the disk is full: free some space and run the same command again (what was \
+             already written is kept)",
+        );
+    }
     out
 }
 

@@ -53,13 +53,14 @@ pub fn lock_output(dir: &Path, command: &str) -> Result<OutputLock> {
             return Err(e).with_context(|| format!("locking {}", path.display()));
         }
     }
-    // who holds it, for the next writer's error (the lock itself is what counts)
+    // who holds it, for the next writer's error; best effort (the lock itself is what counts,
+    // and a full disk must fail where the output is written, not here)
     let note = format!("pid {}, stopgo {command}\n", std::process::id());
-    file.set_len(0)
+    let _ = file
+        .set_len(0)
         .and_then(|()| file.seek(SeekFrom::Start(0)).map(|_| ()))
         .and_then(|()| file.write_all(note.as_bytes()))
-        .and_then(|()| file.flush())
-        .with_context(|| format!("writing {}", path.display()))?;
+        .and_then(|()| file.flush());
     Ok(OutputLock { _file: file })
 }
 

@@ -1230,13 +1230,8 @@ fn csv_appender(
     }
     // the kept rows reach the disk before training goes on (a temporary file renamed over the
     // old one), so a run killed before its next flush loses no row it had
-    let tmp = path.with_extension("csv.tmp");
-    std::fs::write(
-        &tmp,
-        kept.iter().map(|l| format!("{l}\n")).collect::<String>(),
-    )
-    .with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("replacing {}", path.display()))?;
+    let text: String = kept.iter().map(|l| format!("{l}\n")).collect();
+    stopgo_core::io::write_atomic(path, text.as_bytes())?;
     let f = std::fs::OpenOptions::new()
         .append(true)
         .open(path)

@@ -430,3 +430,165 @@ fn outputs_killed_anywhere_are_old_or_new_never_a_mix() {
     }
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// A small tmpfs mounted for one test, unmounted when dropped.
+struct Tmpfs(PathBuf);
+
+impl Tmpfs {
+    /// `None` with a notice where the test cannot mount (not root, no mount rights).
+    fn mount(dir: &Path, megabytes: u32) -> Option<Tmpfs> {
+        std::fs::create_dir_all(dir).unwrap();
+        let ok = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={megabytes}m"), "tmpfs"])
+            .arg(dir)
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            eprintln!("notice: cannot mount a tmpfs here (needs root): full-disk test skipped");
+            return None;
+        }
+        Some(Tmpfs(dir.to_path_buf()))
+    }
+
+    /// Fills the file system to the last byte.
+    fn fill(&self) {
+        use std::io::Write;
+        let mut f = std::fs::File::create(self.0.join("filler")).unwrap();
+        let chunk = vec![0u8; 1 << 16];
+        while f.write_all(&chunk).and_then(|()| f.flush()).is_ok() {}
+        let mut byte = [0u8; 1];
+        while f.write_all(&byte).is_ok() {
+            byte[0] = 1;
+        }
+    }
+
+    fn free(&self) {
+        std::fs::remove_file(self.0.join("filler")).unwrap();
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+/// Temporary files left anywhere under `dir`.
+fn strays(dir: &Path) -> Vec<String> {
+    tree(dir)
+        .into_iter()
+        .map(|(n, _)| n)
+        .filter(|n| n.contains(".tmp") || n.contains(".part"))
+        .collect()
+}
+
+/// `train`, `export`, `rollout` and `data synth` on a full disk: each stops with an error that
+/// says the disk is full, and the previous checkpoint, model, submission and dataset are
+/// byte-for-byte intact, loadable, with no temporary files left; with space again the same
+/// training command goes on.
+#[cfg(unix)]
+#[test]
+fn a_full_disk_is_a_clear_error_and_the_previous_output_survives() {
+    let root = scratch("full-disk");
+    let Some(disk) = Tmpfs::mount(&root.join("disk"), 80) else {
+        if std::env::var("CI").is_ok_and(|v| v == "true") && is_root() {
+            panic!("CI runs as root but could not mount a tmpfs");
+        }
+        return;
+    };
+    let d = disk.0.clone();
+    let shards = d.join("shards");
+    write_shards(&shards);
+    let run = d.join("run");
+    let r = train_cmd(&shards, &run, &["--max-steps", "2"])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let ok = |mut c: Command| {
+        let r = c.output().unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    };
+    let export = |half: bool| {
+        let mut c = bin();
+        c.args(["export", "--checkpoint"]).arg(run.join("model"));
+        c.arg("--out").arg(d.join("export"));
+        if half {
+            c.arg("--half");
+        }
+        c
+    };
+    ok(export(false));
+    let val = shards.join("val-00000.tfrecord");
+    let rollout = |seed: &str| {
+        let mut c = bin();
+        c.args(["rollout", "--policy", "cv", "--data"]).arg(&val);
+        c.arg("--out").arg(d.join("sub.binproto"));
+        c.args(["--rollouts", "4", "--seed", seed, "--quiet"]);
+        c
+    };
+    ok(rollout("1"));
+    let synth = |seed: &str| {
+        let mut c = bin();
+        c.args(["data", "synth", "--out"]).arg(d.join("synth"));
+        c.args(["--hours", "0.02", "--seed", seed, "--quiet"]);
+        c
+    };
+    ok(synth("1"));
+    let before = tree(&d);
+
+    disk.fill();
+    let train_more = || train_cmd(&shards, &run, &["--resume", "--max-steps", "4"]);
+    for (name, mut c) in [
+        ("train", train_more()),
+        ("export", export(true)),
+        ("rollout", rollout("2")),
+        ("data synth", synth("2")),
+    ] {
+        let r = c.output().unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success(), "{name} succeeded on a full disk");
+        assert!(err.contains("the disk is full"), "{name}: {err}");
+        eprintln!("{name} on a full disk: {}", err.trim_end().lines().last().unwrap_or(""));
+        assert!(
+            err.contains(&d.display().to_string()),
+            "{name} names no path: {err}"
+        );
+        let ours = |n: &str| n != "filler" && !n.ends_with(".stopgo.lock");
+        let after: Vec<_> = tree(&d).into_iter().filter(|(n, _)| ours(n)).collect();
+        let kept: Vec<_> = before.iter().filter(|(n, _)| ours(n)).cloned().collect();
+        let changed: Vec<&String> = after
+            .iter()
+            .filter(|f| !kept.contains(f))
+            .chain(kept.iter().filter(|f| !after.contains(f)))
+            .map(|(n, _)| n)
+            .collect();
+        assert!(
+            changed.is_empty(),
+            "{name} changed what was there: {changed:?}"
+        );
+    }
+    assert!(strays(&d).is_empty(), "{:?}", strays(&d));
+    // still loadable: the checkpoint and the exported model export again elsewhere
+    let elsewhere = root.join("elsewhere");
+    for src in [run.join("checkpoint"), d.join("export")] {
+        let mut c = bin();
+        c.args(["export", "--checkpoint"])
+            .arg(&src)
+            .arg("--out")
+            .arg(&elsewhere);
+        ok(c);
+    }
+    disk.free();
+    let r = train_more().output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    drop(disk);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| o.stdout.starts_with(b"0\n"))
+}
