@@ -2,10 +2,12 @@
 # Installs the pinned tools stopgo's builds and tests need, only where missing.
 #   scripts/tools.sh          wasm32 target, wasm-bindgen-cli, Chromium + ChromeDriver
 #   scripts/tools.sh --trunk  also trunk (scripts/test.sh builds the explorer with it too)
+#   and, where the nightly toolchain is installed, cargo-fuzz
 set -euo pipefail
 
 WASM_BINDGEN=0.2.130   # must equal the wasm-bindgen crate pinned in Cargo.toml
 TRUNK=0.21.14          # newest trunk that builds on rustc 1.95
+CARGO_FUZZ=0.13.1      # cargo fuzz (libFuzzer) for scripts/test.sh's fuzz step; runs on nightly
 
 log() { printf '[tools] %s\n' "$*" >&2; }
 
@@ -30,4 +32,10 @@ fi
 if [ "${1:-}" = "--trunk" ] && [ "$(trunk --version 2>/dev/null)" != "trunk $TRUNK" ]; then
   log "installing trunk $TRUNK (about 13 minutes)"
   cargo install trunk --version "$TRUNK" --locked --force
+fi
+
+if rustup run nightly rustc --version >/dev/null 2>&1 \
+  && [ "$(cargo fuzz --version 2>/dev/null)" != "cargo-fuzz $CARGO_FUZZ" ]; then
+  log "installing cargo-fuzz $CARGO_FUZZ (about 3 minutes)"
+  cargo install cargo-fuzz --version "$CARGO_FUZZ" --locked --force
 fi

@@ -549,7 +549,10 @@ fn a_full_disk_is_a_clear_error_and_the_previous_output_survives() {
         let err = String::from_utf8_lossy(&r.stderr);
         assert!(!r.status.success(), "{name} succeeded on a full disk");
         assert!(err.contains("the disk is full"), "{name}: {err}");
-        eprintln!("{name} on a full disk: {}", err.trim_end().lines().last().unwrap_or(""));
+        eprintln!(
+            "{name} on a full disk: {}",
+            err.trim_end().lines().last().unwrap_or("")
+        );
         assert!(
             err.contains(&d.display().to_string()),
             "{name} names no path: {err}"

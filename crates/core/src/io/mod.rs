@@ -466,7 +466,11 @@ mod tests {
         let root = std::env::temp_dir().join(format!("stopgo-keeping-{}", std::process::id()));
         let dir = root.join("data");
         std::fs::create_dir_all(dir.join("notes")).unwrap();
-        for (f, text) in [("a.tfrecord", "old"), ("b.tfrecord", "old"), ("notes/x", "mine")] {
+        for (f, text) in [
+            ("a.tfrecord", "old"),
+            ("b.tfrecord", "old"),
+            ("notes/x", "mine"),
+        ] {
             std::fs::write(dir.join(f), text).unwrap();
         }
         let lock = std::fs::File::create(dir.join("held.lock")).unwrap();
@@ -476,9 +480,18 @@ mod tests {
             std::fs::write(d.join("a.tfrecord"), "new").map_err(|e| Error::io(d, e))
         })
         .unwrap();
-        assert_eq!(std::fs::read_to_string(dir.join("a.tfrecord")).unwrap(), "new");
-        assert!(!dir.join("b.tfrecord").exists(), "an old output not rewritten is gone");
-        assert_eq!(std::fs::read_to_string(dir.join("notes/x")).unwrap(), "mine");
+        assert_eq!(
+            std::fs::read_to_string(dir.join("a.tfrecord")).unwrap(),
+            "new"
+        );
+        assert!(
+            !dir.join("b.tfrecord").exists(),
+            "an old output not rewritten is gone"
+        );
+        assert_eq!(
+            std::fs::read_to_string(dir.join("notes/x")).unwrap(),
+            "mine"
+        );
         let again = std::fs::File::open(dir.join("held.lock")).unwrap();
         assert!(
             matches!(again.try_lock(), Err(std::fs::TryLockError::WouldBlock)),

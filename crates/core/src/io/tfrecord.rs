@@ -123,7 +123,8 @@ impl<R: Read> RecordReader<R> {
             })));
         }
         // Grow the buffer as bytes arrive rather than trusting the length up front.
-        let mut payload = Vec::with_capacity(length.min(1 << 26) as usize);
+        // (at most 1 MiB reserved: a corrupt length in a compressed file costs no memory)
+        let mut payload = Vec::with_capacity(length.min(1 << 20) as usize);
         let got = match (&mut self.src).take(length).read_to_end(&mut payload) {
             Ok(n) => n as u64,
             Err(e) => return Some(Err(self.fault(io(e)))),
