@@ -595,3 +595,55 @@ fn is_root() -> bool {
         .output()
         .is_ok_and(|o| o.stdout.starts_with(b"0\n"))
 }
+
+/// `demo` killed with -9 at 5 seeded points of its data stage: its data folder is empty or a
+/// complete dataset (every shard reads to the end, the summary is there), never a part; the
+/// same command then runs the whole demo.
+#[cfg(unix)]
+#[test]
+fn a_demo_killed_in_its_data_stage_leaves_no_partial_dataset_and_reruns() {
+    let root = scratch("kill-demo");
+    let (out, assets) = (root.join("demo"), root.join("assets"));
+    let demo = || {
+        let mut c = bin();
+        c.arg("demo")
+            .arg("--out")
+            .arg(&out)
+            .arg("--web-assets")
+            .arg(&assets);
+        c.args(["--baselines-only", "--budget", "0.01", "--rollouts", "4"]);
+        c
+    };
+    let data = out.join("data");
+    let staging = stopgo_core::io::sibling(&data, ".tmp");
+    let complete = |dir: &Path| {
+        let mut c = bin();
+        c.args(["inspect", "--json"]).arg(dir);
+        dir.join("summary.json").exists() && c.status().unwrap().success()
+    };
+    let mut kills = 0;
+    for i in 0..5u64 {
+        let mut child = demo().spawn().unwrap();
+        let t = Instant::now();
+        while !staging.exists() && t.elapsed() < Duration::from_secs(120) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let u = (stopgo_core::rng::sub_seed(5, i) % 10_000) as f64 / 10_000.0;
+        std::thread::sleep(Duration::from_secs_f64(u * 3.0));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap();
+            kills += 1;
+        }
+        child.wait().unwrap();
+        let empty = outputs(&data, &[]).is_empty(); // at most the lock file
+        assert!(
+            empty || complete(&data),
+            "after kill {i} the demo's data folder is a partial dataset"
+        );
+    }
+    assert!(kills >= 5, "{kills} kills");
+    let r = demo().output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(complete(&data) && out.join("table2.md").exists());
+    let _ = std::fs::remove_dir_all(&root);
+}
