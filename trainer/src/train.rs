@@ -747,8 +747,16 @@ fn validate_only(job: &TrainJob) -> Result<()> {
     let data = &job.data;
     let dev = devices(job.backend, 1).map_err(anyhow::Error::msg)?[0].clone();
     let ckpt = job.out.join("checkpoint");
-    let trainer = Trainer::load_checkpoint(&ckpt, &dev)
-        .with_context(|| format!("validating the run in {}", job.out.display()))?;
+    // a live run may swap in a new checkpoint while its files are read: read it again
+    let mut loaded = Trainer::load_checkpoint(&ckpt, &dev);
+    for _ in 0..3 {
+        if loaded.is_ok() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        loaded = Trainer::load_checkpoint(&ckpt, &dev);
+    }
+    let trainer = loaded.with_context(|| format!("validating the run in {}", job.out.display()))?;
     let (_, val_files) = split_files(data)?;
     let val_sc = load_split(&val_files, "validation", None)?;
     if val_sc.is_empty() {

@@ -83,6 +83,11 @@ fn write_shards(dir: &Path) {
 /// `stopgo train` of a 32-token nano on `data` for 40 steps (20 epochs of 2), a checkpoint
 /// after every step, one thread.
 fn train_cmd(data: &Path, out: &Path, extra: &[&str]) -> Command {
+    train_cmd_with(data, out, "20", "1", extra)
+}
+
+/// [`train_cmd`] for `epochs` epochs with a checkpoint every `every` steps.
+fn train_cmd_with(data: &Path, out: &Path, epochs: &str, every: &str, extra: &[&str]) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_stopgo"));
     c.args(["train", "--data", data.to_str().unwrap(), "--out"])
         .arg(out)
@@ -94,7 +99,7 @@ fn train_cmd(data: &Path, out: &Path, extra: &[&str]) -> Command {
             "--vocab-size",
             "32",
         ])
-        .args(["--epochs", "20", "--checkpoint-every", "1", "--quiet"])
+        .args(["--epochs", epochs, "--checkpoint-every", every, "--quiet"])
         .args(extra)
         .env("RAYON_NUM_THREADS", "1")
         .stdout(Stdio::null())
@@ -645,5 +650,61 @@ fn a_demo_killed_in_its_data_stage_leaves_no_partial_dataset_and_reruns() {
     let r = demo().output().unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert!(complete(&data) && out.join("table2.md").exists());
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// While `train` writes a run, a second `train --resume` into it is refused naming its pid
+/// (the finding), and readers of the run keep working: `train --validate` and an
+/// `export` of its checkpoint.
+#[cfg(unix)]
+#[test]
+fn a_live_run_refuses_a_second_trainer_and_serves_its_readers() {
+    let root = scratch("live-run");
+    let data = root.join("data");
+    write_shards(&data);
+    let run = root.join("run");
+    let r = train_cmd(&data, &run, &["--max-steps", "2"])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    // the live writer: a long run that saves no checkpoint while the readers read
+    let mut live = train_cmd_with(
+        &data,
+        &run,
+        "100000",
+        "100000",
+        &["--resume", "--max-steps", "100000"],
+    )
+    .spawn()
+    .unwrap();
+    wait_for_holder(&run, live.id());
+
+    let r = train_cmd(&data, &run, &["--resume"]).output().unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "a second trainer was accepted");
+    assert!(
+        err.contains(&format!("pid {}, stopgo train", live.id())),
+        "{err}"
+    );
+    assert!(err.contains(&run.display().to_string()), "{err}");
+
+    let r = train_cmd(&data, &run, &["--validate"]).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let mut export = bin();
+    export
+        .args(["export", "--checkpoint"])
+        .arg(run.join("checkpoint"));
+    export.arg("--out").arg(root.join("exported"));
+    let r = export.output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    if live.try_wait().unwrap().is_some() {
+        let r = live.wait_with_output().unwrap();
+        panic!(
+            "the live run stopped: {}",
+            String::from_utf8_lossy(&r.stderr)
+        );
+    }
+    live.kill().unwrap();
+    live.wait().unwrap();
     let _ = std::fs::remove_dir_all(&root);
 }
