@@ -83,6 +83,7 @@ fn import_inspect_and_stats() {
             .unwrap()
             .flatten()
             .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n != ".stopgo.lock") // the writer's lock (trainer/src/output_lock.rs)
             .collect();
         v.sort();
         v
