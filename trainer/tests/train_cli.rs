@@ -674,6 +674,7 @@ fn resume_applies_or_refuses_every_flag() {
         (&["--no-dropout"][..], "dropout"),
         (&["--max-scenarios", "2"][..], "4 scenes"),
         (&["--max-steps", "1"][..], "step 2"),
+        (&["--keyframe-weight", "10"][..], "no keyframe weighting"),
     ] {
         let r = resume(args);
         let e = stderr(&r);

@@ -659,6 +659,56 @@ mod tests {
         assert!(diff > 1e-4, "{diff}");
     }
 
+    #[test]
+    fn keyframes_are_the_targets_whose_speed_changes_and_weigh_more() {
+        let device = default_device().expect("backend");
+        let sc = freeway(3, 3, 4);
+        let vocab = MotionVocab::build(
+            std::slice::from_ref(&sc),
+            &VocabConfig {
+                size: 64,
+                ..VocabConfig::default()
+            },
+        )
+        .expect("vocab");
+        let mut sample = SceneSample::from_scenario(&sc, &vocab, &MapTokenConfig::default());
+        // agent 0 drives 10 m per token (20 m/s), then brakes to 7 m per token from boundary 3
+        let a = &mut sample.agents[0];
+        let mut x = 0.0;
+        for k in 0..a.poses.len() {
+            a.poses[k] = PlanePose {
+                x,
+                y: 0.0,
+                heading: 0.0,
+            };
+            a.pose_valid[k] = true;
+            x += if k < 3 { 10.0 } else { 7.0 };
+        }
+        a.token_valid.iter_mut().for_each(|v| *v = true);
+        let a = &sample.agents[0];
+        assert_eq!(a.speed_change(1), Some(0.0));
+        assert!(
+            (a.speed_change(2).unwrap() - 6.0).abs() < 1e-4,
+            "20 → 14 m/s"
+        );
+        assert_eq!(a.speed_change(3), Some(0.0));
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        let b = build_batch::<ChaCha8Rng>(&[&sample], &cfg, None, &device);
+        let w: Vec<f32> = b.keyframe_mask(10.0, 1.0).into_data().to_vec().unwrap();
+        let m: Vec<f32> = b.mask.clone().into_data().to_vec().unwrap();
+        // agent 0's nodes come first: node t predicts token t + 1
+        assert_eq!(&w[1..4], &[1.0, 10.0, 1.0]);
+        for (wi, mi) in w.iter().zip(&m) {
+            assert!(*mi == 0.0 && *wi == 0.0 || *mi == 1.0 && (*wi == 1.0 || *wi == 10.0));
+        }
+        assert!(keyframe_share(std::slice::from_ref(&sample), 1.0) > 0.0);
+        // closed-loop targets are not logged motions: no keyframes there
+        let mut cl = sample.clone();
+        cl.agents[0].targets = Some(vec![Some(0); cl.agents[0].tokens.len()]);
+        assert_eq!(cl.agents[0].speed_change(2), None);
+    }
+
     /// Boundary poses of the valid nodes (what build_batch prunes for).
     fn near_poses(s: &SceneSample) -> Vec<PlanePose> {
         let mut out = Vec::new();
