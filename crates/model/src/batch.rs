@@ -695,8 +695,12 @@ mod tests {
         let mut cfg = SmartConfig::nano();
         cfg.vocab_size = vocab.len();
         let b = build_batch::<ChaCha8Rng>(&[&sample], &cfg, None, &device);
-        let w: Vec<f32> = b.keyframe_mask(10.0, 1.0).into_data().to_vec().unwrap();
-        let m: Vec<f32> = b.mask.clone().into_data().to_vec().unwrap();
+        let w: Vec<f32> = b
+            .keyframe_mask(10.0, 1.0)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let m: Vec<f32> = b.mask.clone().into_data().try_to_vec::<f32>().unwrap();
         // agent 0's nodes come first: node t predicts token t + 1
         assert_eq!(&w[1..4], &[1.0, 10.0, 1.0]);
         for (wi, mi) in w.iter().zip(&m) {
