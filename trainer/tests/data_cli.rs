@@ -1,20 +1,9 @@
 //! `stopgo data import-i24` → `stopgo inspect` → `stopgo data stats` on a real I-24 fixture.
 
-use std::process::Command;
+mod common;
+use common::stopgo;
 
 use stopgo_tests::fixture;
-
-fn stopgo(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_stopgo"))
-        .args(args)
-        .output()
-        .expect("stopgo runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 #[test]
 fn import_inspect_and_stats() {

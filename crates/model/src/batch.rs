@@ -616,19 +616,22 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
     use stopgo_core::tokenizer::VocabConfig;
 
+    /// A 12-vehicle freeway scene tokenized with its own 64-token vocabulary.
+    fn freeway_sample() -> (MotionVocab, SceneSample) {
+        let sc = freeway(3, 3, 4);
+        let cfg = VocabConfig {
+            size: 64,
+            ..VocabConfig::default()
+        };
+        let vocab = MotionVocab::build(std::slice::from_ref(&sc), &cfg).expect("vocab");
+        let sample = SceneSample::from_scenario(&sc, &vocab, &MapTokenConfig::default());
+        (vocab, sample)
+    }
+
     #[test]
     fn encoding_only_reachable_map_tokens_keeps_the_logits() {
         let device = default_device().expect("backend");
-        let sc = freeway(3, 3, 4);
-        let vocab = MotionVocab::build(
-            std::slice::from_ref(&sc),
-            &VocabConfig {
-                size: 64,
-                ..VocabConfig::default()
-            },
-        )
-        .expect("vocab");
-        let mut sample = SceneSample::from_scenario(&sc, &vocab, &MapTokenConfig::default());
+        let (vocab, mut sample) = freeway_sample();
         // two agents on a road laid out for twelve: much of the map is out of their reach
         sample.agents.truncate(2);
         let mut cfg = SmartConfig::nano();
@@ -662,16 +665,7 @@ mod tests {
     #[test]
     fn keyframes_are_the_targets_whose_speed_changes_and_weigh_more() {
         let device = default_device().expect("backend");
-        let sc = freeway(3, 3, 4);
-        let vocab = MotionVocab::build(
-            std::slice::from_ref(&sc),
-            &VocabConfig {
-                size: 64,
-                ..VocabConfig::default()
-            },
-        )
-        .expect("vocab");
-        let mut sample = SceneSample::from_scenario(&sc, &vocab, &MapTokenConfig::default());
+        let (vocab, mut sample) = freeway_sample();
         // agent 0 drives 10 m per token (20 m/s), then brakes to 7 m per token from boundary 3
         let a = &mut sample.agents[0];
         let mut x = 0.0;
