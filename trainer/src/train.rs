@@ -12,10 +12,10 @@ use stopgo_core::data::SplitFiles;
 use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
 use stopgo_model::SmartConfig;
 use stopgo_model::backend::{Backend, device, devices};
-use stopgo_model::batch::{SceneSample, keyframe_share};
+use stopgo_model::batch::{SceneSample, keyframe_share, repeat_braking_scenes};
 use stopgo_model::closed_loop::ClosedLoop;
 use stopgo_model::loss::Loss;
-use stopgo_model::train::{Keyframes, StepStats, TrainConfig, Trainer};
+use stopgo_model::train::{BrakingScenes, Keyframes, StepStats, TrainConfig, Trainer};
 
 /// Train the SMART next-token model (AdamW, cosine schedule, gradient clipping 0.5).
 ///
@@ -123,6 +123,19 @@ pub struct Args {
         requires = "keyframe_weight"
     )]
     pub keyframe_change: f32,
+    /// Oversampling of the rare hard brakes: every training scene in which some vehicle's
+    /// logged future slows at --braking-decel m/s² or harder appears N times per epoch (1:
+    /// once, as every other scene). A resumed run keeps its setting.
+    #[arg(long, value_name = "N")]
+    pub braking_scenes: Option<usize>,
+    /// Deceleration between consecutive token steps that makes a braking scene, m/s².
+    #[arg(
+        long,
+        value_name = "M_PER_S2",
+        default_value_t = 3.0,
+        requires = "braking_scenes"
+    )]
+    pub braking_decel: f32,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -282,6 +295,13 @@ impl Args {
                 weight,
                 min_change: self.keyframe_change,
             });
+        t.braking_scenes = self
+            .braking_scenes
+            .filter(|&n| n > 1)
+            .map(|repeat| BrakingScenes {
+                repeat,
+                min_decel: self.braking_decel,
+            });
         Ok(job)
     }
 }
@@ -372,6 +392,15 @@ fn check_args(args: &Args) -> Result<()> {
         bail!(
             "--keyframe-change must be a positive number of m/s, got {}",
             args.keyframe_change
+        );
+    }
+    if args.braking_scenes == Some(0) {
+        bail!("--braking-scenes must be at least 1 (1 repeats nothing)");
+    }
+    if !(args.braking_decel.is_finite() && args.braking_decel > 0.0) {
+        bail!(
+            "--braking-decel must be a positive number of m/s², got {}",
+            args.braking_decel
         );
     }
     Ok(())
@@ -469,6 +498,23 @@ fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
             "--keyframe-weight",
             &format!(" {w}"),
             "loss",
+            &saved,
+            ckpt,
+        ));
+    }
+    if let Some(n) = args.braking_scenes
+        && t.cfg.braking_scenes.map_or(1, |b| b.repeat) != n
+    {
+        let saved = t
+            .cfg
+            .braking_scenes
+            .map_or("no braking-scene repeats".to_string(), |b| {
+                format!("braking scenes ×{}", b.repeat)
+            });
+        return Err(kept(
+            "--braking-scenes",
+            &format!(" {n}"),
+            "training set",
             &saved,
             ckpt,
         ));
@@ -1032,8 +1078,19 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
         devs.len()
     );
     let map_cfg = trainer.map_tokens.clone();
-    let train = tokenize_all(&train_sc, &trainer.vocab, &map_cfg, "tokenize", job.quiet);
+    let mut train = tokenize_all(&train_sc, &trainer.vocab, &map_cfg, "tokenize", job.quiet);
     let val = tokenize_all(&val_sc, &trainer.vocab, &map_cfg, "tokenize val", job.quiet);
+    if let Some(b) = trainer.cfg.braking_scenes {
+        let calm = train.len();
+        let braking = repeat_braking_scenes(&mut train, b.repeat, b.min_decel);
+        eprintln!(
+            "braking scenes: {braking} of {calm} training scenes brake at ≥ {} m/s², each \
+             seen {}× per epoch ({} scenes)",
+            b.min_decel,
+            b.repeat,
+            train.len()
+        );
+    }
     drop(train_sc);
     drop(val_sc);
     if resumed_with.is_some() {

@@ -675,6 +675,7 @@ fn resume_applies_or_refuses_every_flag() {
         (&["--max-scenarios", "2"][..], "4 scenes"),
         (&["--max-steps", "1"][..], "step 2"),
         (&["--keyframe-weight", "10"][..], "no keyframe weighting"),
+        (&["--braking-scenes", "4"][..], "no braking-scene repeats"),
     ] {
         let r = resume(args);
         let e = stderr(&r);

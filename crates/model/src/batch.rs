@@ -100,6 +100,11 @@ impl AgentSample {
     /// |speed of token t+1 − speed of token t| in m/s where both are logged motions (not for
     /// closed-loop targets): what repeating the last motion gets wrong at node t.
     pub fn speed_change(&self, t: usize) -> Option<f32> {
+        self.speed_delta(t).map(f32::abs)
+    }
+
+    /// Speed of token t+1 − speed of token t in m/s, logged motions only (negative: braking).
+    fn speed_delta(&self, t: usize) -> Option<f32> {
         let valid = |k: usize| self.pose_valid.get(k).copied().unwrap_or(false);
         if self.targets.is_some() || !(valid(t) && valid(t + 1) && valid(t + 2)) {
             return None;
@@ -107,8 +112,45 @@ impl AgentSample {
         let step = |p: PlanePose, q: PlanePose| (q.x - p.x).hypot(q.y - p.y);
         let v_in = step(self.poses[t], self.poses[t + 1]);
         let v_out = step(self.poses[t + 1], self.poses[t + 2]);
-        Some((v_out - v_in).abs() / (STEPS_PER_TOKEN as f32 * 0.1))
+        Some((v_out - v_in) / (STEPS_PER_TOKEN as f32 * 0.1))
     }
+
+    /// Hardest logged deceleration between consecutive token steps after the history, m/s²
+    /// (0 when it never slows).
+    pub fn peak_decel(&self) -> f32 {
+        let token_s = STEPS_PER_TOKEN as f32 * 0.1;
+        (FIRST_TARGET.saturating_sub(1)..self.tokens.len().saturating_sub(1))
+            .filter_map(|t| self.speed_delta(t))
+            .fold(0.0f32, |m, d| m.max(-d / token_s))
+    }
+}
+
+/// Whether some agent of `scene` brakes at `min_decel` m/s² or harder in its logged future
+/// (what `--braking-scenes` repeats).
+pub fn is_braking_scene(scene: &SceneSample, min_decel: f32) -> bool {
+    scene.agents.iter().any(|a| a.peak_decel() >= min_decel)
+}
+
+/// `scenes` with every braking scene ([`is_braking_scene`]) appearing `repeat` times in all,
+/// in place after its first appearance; returns how many scenes brake.
+pub fn repeat_braking_scenes(
+    scenes: &mut Vec<SceneSample>,
+    repeat: usize,
+    min_decel: f32,
+) -> usize {
+    let mut out = Vec::with_capacity(scenes.len());
+    let mut braking = 0;
+    for s in scenes.drain(..) {
+        if is_braking_scene(&s, min_decel) {
+            braking += 1;
+            for _ in 1..repeat.max(1) {
+                out.push(s.clone());
+            }
+        }
+        out.push(s);
+    }
+    *scenes = out;
+    braking
 }
 
 /// Share of the trained logged targets of `scenes` whose speed change reaches `min_change`
@@ -705,6 +747,39 @@ mod tests {
         let mut cl = sample.clone();
         cl.agents[0].targets = Some(vec![Some(0); cl.agents[0].tokens.len()]);
         assert_eq!(cl.agents[0].speed_change(2), None);
+    }
+
+    #[test]
+    fn braking_scenes_are_those_whose_logged_future_slows_hard_and_repeat() {
+        let (_, mut sample) = freeway_sample();
+        // every agent drives 10 m per token; agent 0 then 8 m per token from boundary 3
+        for (i, a) in sample.agents.iter_mut().enumerate() {
+            let mut x = 0.0;
+            for k in 0..a.poses.len() {
+                a.poses[k] = PlanePose {
+                    x,
+                    y: 4.0 * i as f32,
+                    heading: 0.0,
+                };
+                a.pose_valid[k] = true;
+                x += if i == 0 && k >= 3 { 8.0 } else { 10.0 };
+            }
+            a.targets = None;
+        }
+        // 20 → 16 m/s over one 0.5 s token: 8 m/s²
+        assert!((sample.agents[0].peak_decel() - 8.0).abs() < 1e-3);
+        assert_eq!(sample.agents[1].peak_decel(), 0.0);
+        assert!(is_braking_scene(&sample, 6.0));
+        assert!(!is_braking_scene(&sample, 9.0));
+        let mut calm = sample.clone();
+        calm.agents.remove(0);
+        assert!(!is_braking_scene(&calm, 1.0));
+        let mut scenes = vec![calm.clone(), sample.clone(), calm.clone()];
+        assert_eq!(repeat_braking_scenes(&mut scenes, 3, 6.0), 1);
+        assert_eq!(scenes.len(), 5);
+        assert_eq!(scenes[1], sample);
+        assert_eq!(scenes[3], sample);
+        assert_eq!(scenes[4], calm);
     }
 
     /// Boundary poses of the valid nodes (what build_batch prunes for).

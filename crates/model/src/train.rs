@@ -53,6 +53,34 @@ pub struct TrainConfig {
     /// Keyframe weighting of the loss ([`Keyframes`]); none weighs every target alike.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub keyframes: Option<Keyframes>,
+    /// Training scenes where some agent brakes hard, repeated ([`BrakingScenes`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub braking_scenes: Option<BrakingScenes>,
+}
+
+/// Oversampling of the rare scenes where a vehicle brakes hard: each training scene in which
+/// some agent's logged future slows at `min_decel` m/s² or harder appears `repeat` times per
+/// epoch ([`crate::batch::repeat_braking_scenes`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BrakingScenes {
+    pub repeat: usize,
+    /// m/s² between consecutive token steps.
+    pub min_decel: f32,
+}
+
+impl BrakingScenes {
+    fn validate(&self) -> Result<(), String> {
+        if self.repeat < 1 {
+            return Err("braking scenes must repeat at least once".into());
+        }
+        if !(self.min_decel.is_finite() && self.min_decel > 0.0) {
+            return Err(format!(
+                "braking-scene deceleration must be a positive number of m/s², got {}",
+                self.min_decel
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// Keyframe weighting against the copycat shortcut (a model that repeats its last motion
@@ -99,6 +127,7 @@ impl Default for TrainConfig {
             seed: 817,
             closed_loop: None,
             keyframes: None,
+            braking_scenes: None,
         }
     }
 }
@@ -144,6 +173,9 @@ impl TrainConfig {
         }
         if let Some(k) = &self.keyframes {
             k.validate()?;
+        }
+        if let Some(b) = &self.braking_scenes {
+            b.validate()?;
         }
         Ok(())
     }
