@@ -41,9 +41,21 @@ pub struct Args {
     /// traffic never brakes harder than about 2 m/s². 0 (the default) adds none.
     #[arg(long, default_value_t = 0.0, value_name = "PER_KM_HOUR")]
     pub incidents: f64,
+    /// Range of the incidents' decelerations, m/s², drawn uniformly (default 3,8; at most 9).
+    #[arg(long, value_name = "MIN,MAX", value_parser = parse_range, requires = "incidents")]
+    pub incident_decel: Option<(f64, f64)>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// `MIN,MAX` as two numbers.
+fn parse_range(text: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("expected MIN,MAX in m/s² (e.g. 5,8), got {text:?}");
+    let (a, b) = text.split_once(',').ok_or_else(bad)?;
+    let a: f64 = a.trim().parse().map_err(|_| bad())?;
+    let b: f64 = b.trim().parse().map_err(|_| bad())?;
+    Ok((a, b))
 }
 
 /// The time-space plot of a generated dataset.
@@ -69,6 +81,8 @@ pub struct Synth {
     pub max_agents: usize,
     /// Hard brakes per km and hour (0: none).
     pub incidents: f64,
+    /// Deceleration range of the incidents, m/s² (`None`: [`Incidents`]' default).
+    pub incident_decel: Option<(f64, f64)>,
     pub quiet: bool,
 }
 
@@ -88,6 +102,7 @@ impl Synth {
             per_shard: Self::PER_SHARD,
             max_agents: Self::MAX_AGENTS,
             incidents: 0.0,
+            incident_decel: None,
             quiet: false,
         }
     }
@@ -117,6 +132,7 @@ impl Args {
             per_shard: self.per_shard,
             max_agents: self.max_agents,
             incidents: self.incidents,
+            incident_decel: self.incident_decel,
             quiet: self.quiet,
         })
     }
@@ -132,9 +148,15 @@ pub fn synthesize(job: &Synth) -> Result<()> {
     cfg.per_shard = job.per_shard.max(1);
     cfg.pipeline.max_agents = job.max_agents.max(1);
     cfg.synth.incidents = Incidents::at_rate(job.incidents);
-    cfg.synth
-        .validate()
-        .map_err(|e| anyhow::anyhow!("--incidents {}: {e}", job.incidents))?;
+    if let Some(d) = job.incident_decel {
+        cfg.synth.incidents.decel = d;
+    }
+    cfg.synth.validate().map_err(|e| {
+        let decel = job
+            .incident_decel
+            .map_or(String::new(), |(a, b)| format!(" --incident-decel {a},{b}"));
+        anyhow::anyhow!("--incidents {}{decel}: {e}", job.incidents)
+    })?;
     let _lock = crate::output_lock::lock_output(&job.out, "data synth")?;
     let bar = progress::items(1000, "simulating");
     if job.quiet {
@@ -209,5 +231,35 @@ mod tests {
         };
         let want = Synth::new("o".into(), 1.0, 1, NoiseConfig::preset("i24-like").unwrap());
         assert_eq!(a.synth().unwrap(), want);
+    }
+
+    #[test]
+    fn incident_decelerations_are_set_and_bad_ranges_named() {
+        let synth = |words: &[&str]| {
+            let mut all = vec!["data", "synth", "--out"];
+            all.extend_from_slice(words);
+            let crate::Command::Data(d) = crate::parse_words(&all) else {
+                unreachable!()
+            };
+            let crate::data::DataCommand::Synth(a) = d.command else {
+                unreachable!()
+            };
+            a.synth().unwrap()
+        };
+        let dir = std::env::temp_dir().join(format!("stopgo-synth-decel-{}", std::process::id()));
+        let d = dir.to_str().unwrap();
+        let job = synth(&[d, "--incidents", "50", "--incident-decel", "5,8"]);
+        assert_eq!(job.incident_decel, Some((5.0, 8.0)));
+        for (range, _) in [("8,5", "low > high"), ("5,12", "above 9")] {
+            let job = synth(&[d, "--incidents", "50", "--incident-decel", range]);
+            let e = synthesize(&job).unwrap_err().to_string();
+            assert!(
+                e.contains(&format!("--incident-decel {range}")) && e.contains("(0, 9]"),
+                "{e}"
+            );
+            assert!(!dir.exists(), "nothing is written for a bad range");
+        }
+        assert!(parse_range("5").unwrap_err().contains("MIN,MAX"));
+        assert!(parse_range("a,8").is_err());
     }
 }

@@ -58,6 +58,15 @@ impl Manifest {
 
     /// `dir/checksums.json`, or `None` when the folder has none.
     pub fn read(dir: &Path) -> Result<Option<Self>, Error> {
+        // a missing folder is not an old one: say so instead of warning of missing checksums
+        if !dir.is_dir() {
+            let reason = if dir.exists() {
+                "is not a folder"
+            } else {
+                "no such folder"
+            };
+            return Err(Error::invalid(dir.display().to_string(), reason));
+        }
         let p = dir.join(MANIFEST_FILE);
         match std::fs::read(&p) {
             Ok(b) => serde_json::from_slice(&b)
@@ -162,6 +171,15 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("not listed"), "{e}");
+        // a mistyped folder is named as missing, with no warning of old checksums
+        let typo = d.join("step-200");
+        let e = read_or_warn(&typo).unwrap_err().to_string();
+        assert!(
+            e.contains("step-200") && e.contains("no such folder"),
+            "{e}"
+        );
+        let e = Manifest::read(&d.join("a.bin")).unwrap_err().to_string();
+        assert!(e.contains("not a folder"), "{e}");
         std::fs::remove_dir_all(&d).ok();
     }
 }
