@@ -109,9 +109,10 @@ pub struct Args {
     /// Closed-loop training updates every parameter, not only attention and head.
     #[arg(long, requires = "closed_loop")]
     pub closed_loop_all_params: bool,
-    /// Keyframe weighting against the copycat shortcut: logged targets whose speed differs
-    /// from the input token's by at least --keyframe-change m/s weigh W times the others
-    /// (the onsets of braking and starting, which repeating the last motion gets wrong).
+    /// Keyframe weighting against the copycat shortcut: targets whose speed differs from the
+    /// input token's by at least --keyframe-change m/s weigh W times the others (the onsets
+    /// of braking and starting, which repeating the last motion gets wrong); with
+    /// --closed-loop, measured from the rollout's pose to its target.
     /// 1 weighs all alike. A resumed run keeps its setting.
     #[arg(long, value_name = "W")]
     pub keyframe_weight: Option<f32>,

@@ -94,19 +94,32 @@ pub struct AgentSample {
     /// `[k]` training target of token step k when it is not `tokens[k]` (closed-loop samples,
     /// [`crate::closed_loop`]); `None` in an entry masks that target.
     pub targets: Option<Vec<Option<u32>>>,
+    /// `[t]` of a closed-loop sample: speed of node t's target − speed of its input token, m/s
+    /// (the target's end pose placed from the rollout's pose); empty for logged samples.
+    pub target_speed_delta: Vec<Option<f32>>,
 }
 
 impl AgentSample {
-    /// |speed of token t+1 − speed of token t| in m/s where both are logged motions (not for
-    /// closed-loop targets): what repeating the last motion gets wrong at node t.
+    /// |speed of token t+1 − speed of token t| in m/s, from the logged motions, or for a
+    /// closed-loop sample from its input and its target ([`Self::target_speed_delta`]): what
+    /// repeating the last motion gets wrong at node t.
     pub fn speed_change(&self, t: usize) -> Option<f32> {
         self.speed_delta(t).map(f32::abs)
     }
 
-    /// Speed of token t+1 − speed of token t in m/s, logged motions only (negative: braking).
+    /// Speed of token t+1 − speed of token t in m/s (negative: braking); a closed-loop sample
+    /// reads its stored target deltas.
     fn speed_delta(&self, t: usize) -> Option<f32> {
+        if self.targets.is_some() {
+            return self.target_speed_delta.get(t).copied().flatten();
+        }
+        self.logged_speed_delta(t)
+    }
+
+    /// Speed of token t+1 − speed of token t in m/s from the poses (logged motions).
+    pub fn logged_speed_delta(&self, t: usize) -> Option<f32> {
         let valid = |k: usize| self.pose_valid.get(k).copied().unwrap_or(false);
-        if self.targets.is_some() || !(valid(t) && valid(t + 1) && valid(t + 2)) {
+        if !(valid(t) && valid(t + 1) && valid(t + 2)) {
             return None;
         }
         let step = |p: PlanePose, q: PlanePose| (q.x - p.x).hypot(q.y - p.y);
@@ -273,6 +286,7 @@ impl SceneSample {
                     .collect(),
                 pose_valid: agents.pose_valid[a].clone(),
                 targets: None,
+                target_speed_delta: Vec::new(),
             })
             .collect();
         SceneSample {
@@ -743,10 +757,15 @@ mod tests {
             assert!(*mi == 0.0 && *wi == 0.0 || *mi == 1.0 && (*wi == 1.0 || *wi == 10.0));
         }
         assert!(keyframe_share(std::slice::from_ref(&sample), 1.0) > 0.0);
-        // closed-loop targets are not logged motions: no keyframes there
+        // closed-loop targets are not logged motions: their keyframes come from the stored
+        // target deltas only
         let mut cl = sample.clone();
         cl.agents[0].targets = Some(vec![Some(0); cl.agents[0].tokens.len()]);
         assert_eq!(cl.agents[0].speed_change(2), None);
+        cl.agents[0].target_speed_delta = vec![None, Some(-3.0), Some(0.5)];
+        assert_eq!(cl.agents[0].speed_change(1), Some(3.0));
+        assert_eq!(cl.agents[0].speed_change(2), Some(0.5));
+        assert_eq!(cl.agents[0].speed_change(3), None);
     }
 
     #[test]

@@ -95,6 +95,7 @@ pub fn closed_loop_sample(
         .collect();
     for (a, r) in out.agents.iter_mut().zip(&rolled) {
         // targets default to the logged tokens; rolled-out agents get theirs below
+        a.target_speed_delta = (0..k).map(|t| a.logged_speed_delta(t)).collect();
         a.targets = Some(
             (0..k)
                 .map(|t| a.token_valid[t].then_some(a.tokens[t]))
@@ -209,11 +210,22 @@ pub fn closed_loop_sample(
             if let Some(tg) = a.targets.as_mut() {
                 tg[next] = target;
             }
+            // the keyframe measure of node `next − 1`: its input is the motion into `from`
+            let speed = |p: PlanePose, q: PlanePose| distance(p, q) / TOKEN_S;
+            a.target_speed_delta[next - 1] = match (target, a.pose_valid[next - 1]) {
+                (Some(tg), true) => Some(
+                    speed(from, vocab.end_pose(tg as usize, from)) - speed(a.poses[next - 1], from),
+                ),
+                _ => None,
+            };
             a.poses[next + 1] = vocab.end_pose(chosen, from);
         }
     }
     (out, drift)
 }
+
+/// Seconds per token step.
+const TOKEN_S: f32 = stopgo_core::tokenizer::STEPS_PER_TOKEN as f32 * 0.1;
 
 fn distance(a: PlanePose, b: PlanePose) -> f32 {
     (a.x - b.x).hypot(a.y - b.y)
@@ -246,7 +258,7 @@ mod tests {
         let (cl, drift) =
             closed_loop_sample(&model, &table, &vocab, &cfg, &samples[0], all, &device);
         let s = &samples[0];
-        let mut checked = 0;
+        let (mut checked, mut deltas) = (0, 0);
         for (a, b) in cl.agents.iter().zip(&s.agents) {
             if !b.pose_valid[FIRST_TARGET] {
                 continue;
@@ -257,11 +269,19 @@ mod tests {
                     assert_eq!(a.targets.as_ref().unwrap()[t], Some(b.tokens[t]));
                     let d = distance(a.poses[t + 1], b.poses[t + 1]);
                     assert!(d < 1e-3, "boundary {}: {d} m", t + 1);
+                    // the keyframe measure of a target that is the log's is the log's
+                    if let (Some(cl), Some(log)) =
+                        (a.target_speed_delta[t - 1], b.logged_speed_delta(t - 1))
+                    {
+                        assert!((cl - log).abs() < 0.01, "node {}: {cl} vs {log}", t - 1);
+                        deltas += 1;
+                    }
                     checked += 1;
                 }
             }
         }
         assert!(checked > 20, "{checked}");
+        assert!(deltas > 20, "{deltas}");
         assert!(drift.mean_m() < 1e-3, "{drift:?}");
     }
 
