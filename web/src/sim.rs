@@ -250,10 +250,8 @@ mod tests {
         use glam::{DVec3, Vec2, Vec3};
         use stopgo_core::scenario::{Lane, LaneType, MapFeature, MapFeatureKind, RoadEdge};
         use stopgo_core::{ObjectState, ObjectType, Track};
-        let track = |id: i32, x0: f64, v: f64| Track {
-            id,
-            object_type: ObjectType::Vehicle,
-            states: (0..91)
+        let track = |id: i32, x0: f64, v: f64| {
+            let states = (0..91)
                 .map(|t| ObjectState {
                     center: DVec3::new(x0 + v * 0.1 * t as f64, 0.0, 0.0),
                     size: Vec3::new(4.5, 1.8, 1.5),
@@ -261,7 +259,8 @@ mod tests {
                     valid: true,
                     ..Default::default()
                 })
-                .collect(),
+                .collect();
+            Track::new(id, ObjectType::Vehicle, states)
         };
         let line = |y: f64| {
             (0..=40)
@@ -271,16 +270,13 @@ mod tests {
         let right = line(-1.83);
         let mut left = line(1.83);
         left.reverse();
+        let timestamps = (0..91).map(|t| t as f64 * 0.1).collect();
+        let tracks = vec![
+            track(1, 0.0, 25.0),
+            track(2, 40.0, 25.0),
+            track(3, 80.0, 25.0),
+        ];
         Scenario {
-            id: "platoon".into(),
-            timestamps: (0..91).map(|t| t as f64 * 0.1).collect(),
-            current_index: 10,
-            tracks: vec![
-                track(1, 0.0, 25.0),
-                track(2, 40.0, 25.0),
-                track(3, 80.0, 25.0),
-            ],
-            dynamic_map_states: vec![],
             map_features: vec![
                 MapFeature {
                     id: 1,
@@ -302,9 +298,7 @@ mod tests {
                 },
             ],
             sdc_track_index: Some(0),
-            objects_of_interest: vec![],
-            tracks_to_predict: vec![],
-            sensors: Default::default(),
+            ..Scenario::new("platoon", timestamps, 10, tracks)
         }
     }
 

@@ -16,21 +16,15 @@ fn scenario(id: &str) -> Scenario {
             ..Default::default()
         })
         .collect();
+    let timestamps = (0..91).map(|t| t as f64 * 0.1).collect();
     Scenario {
-        id: id.into(),
-        timestamps: (0..91).map(|t| t as f64 * 0.1).collect(),
-        current_index: 10,
-        tracks: vec![Track {
-            id: 7,
-            object_type: ObjectType::Vehicle,
-            states,
-        }],
-        dynamic_map_states: vec![],
-        map_features: vec![],
         sdc_track_index: Some(0),
-        objects_of_interest: vec![],
-        tracks_to_predict: vec![],
-        sensors: Default::default(),
+        ..Scenario::new(
+            id,
+            timestamps,
+            10,
+            vec![Track::new(7, ObjectType::Vehicle, states)],
+        )
     }
 }
 

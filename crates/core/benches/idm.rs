@@ -61,32 +61,25 @@ fn freeway_scenario() -> Scenario {
     let tracks = (0..VEHICLES)
         .map(|v| {
             let (k, x, speed) = vehicle(v);
-            Track {
-                id: v as i32,
-                object_type: ObjectType::Vehicle,
-                states: (0..steps)
-                    .map(|t| ObjectState {
-                        center: DVec3::new(
-                            x - speed * 0.1 * (steps - 1 - t) as f64,
-                            k as f64 * LANE_WIDTH + 0.2,
-                            0.8,
-                        ),
-                        size: Vec3::new(VEHICLE_LENGTH as f32, 1.9, 1.6),
-                        heading: 0.0,
-                        velocity: Vec2::new(speed as f32, 0.0),
-                        valid: true,
-                        present: Presence::ALL,
-                    })
-                    .collect(),
-            }
+            let states = (0..steps)
+                .map(|t| ObjectState {
+                    center: DVec3::new(
+                        x - speed * 0.1 * (steps - 1 - t) as f64,
+                        k as f64 * LANE_WIDTH + 0.2,
+                        0.8,
+                    ),
+                    size: Vec3::new(VEHICLE_LENGTH as f32, 1.9, 1.6),
+                    heading: 0.0,
+                    velocity: Vec2::new(speed as f32, 0.0),
+                    valid: true,
+                    present: Presence::ALL,
+                })
+                .collect();
+            Track::new(v as i32, ObjectType::Vehicle, states)
         })
         .collect();
+    let timestamps = (0..steps).map(|t| t as f64 * 0.1).collect();
     Scenario {
-        id: "freeway-3x4km".into(),
-        timestamps: (0..steps).map(|t| t as f64 * 0.1).collect(),
-        current_index: steps - 1,
-        tracks,
-        dynamic_map_states: vec![],
         map_features: lanes()
             .into_iter()
             .enumerate()
@@ -96,9 +89,7 @@ fn freeway_scenario() -> Scenario {
             })
             .collect(),
         sdc_track_index: Some(0),
-        objects_of_interest: vec![],
-        tracks_to_predict: vec![],
-        sensors: Default::default(),
+        ..Scenario::new("freeway-3x4km", timestamps, steps - 1, tracks)
     }
 }
 

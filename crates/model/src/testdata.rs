@@ -7,7 +7,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use stopgo_core::scenario::{
     Lane, LaneType, MapFeature, MapFeatureKind, ObjectState, ObjectType, RoadEdge, RoadEdgeType,
-    Scenario, SensorExtras, Track,
+    Scenario, Track,
 };
 
 /// Lane spacing, metres.
@@ -40,11 +40,7 @@ pub fn freeway(seed: u64, lanes: usize, vehicles_per_lane: usize) -> Scenario {
                     }
                 })
                 .collect();
-            tracks.push(Track {
-                id: tracks.len() as i32,
-                object_type: ObjectType::Vehicle,
-                states,
-            });
+            tracks.push(Track::new(tracks.len() as i32, ObjectType::Vehicle, states));
             x += v0 * rng.random_range(1.2..2.2) + 5.0;
         }
     }
@@ -81,17 +77,12 @@ pub fn freeway(seed: u64, lanes: usize, vehicles_per_lane: usize) -> Scenario {
             }),
         });
     }
+    let timestamps = (0..steps).map(|t| t as f64 * 0.1).collect();
     Scenario {
-        id: format!("synthetic-freeway-{seed}"),
-        timestamps: (0..steps).map(|t| t as f64 * 0.1).collect(),
-        current_index: 10,
-        tracks,
         dynamic_map_states: vec![Vec::new(); steps],
         map_features,
         sdc_track_index: Some(0),
-        objects_of_interest: Vec::new(),
-        tracks_to_predict: Vec::new(),
-        sensors: SensorExtras::default(),
+        ..Scenario::new(format!("synthetic-freeway-{seed}"), timestamps, 10, tracks)
     }
 }
 

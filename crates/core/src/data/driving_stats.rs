@@ -421,18 +421,8 @@ mod tests {
     /// A straight two-lane road along +x with vehicles given by `x(t)`, `y(t)`.
     fn scenario(paths: &[&dyn Fn(f64) -> (f64, f64)]) -> Scenario {
         let n = 91;
-        let mut s = Scenario {
-            id: "t".into(),
-            timestamps: (0..n).map(|i| i as f64 * STEP_SECONDS).collect(),
-            current_index: 10,
-            tracks: Vec::new(),
-            dynamic_map_states: Vec::new(),
-            map_features: Vec::new(),
-            sdc_track_index: None,
-            objects_of_interest: Vec::new(),
-            tracks_to_predict: Vec::new(),
-            sensors: Default::default(),
-        };
+        let timestamps = (0..n).map(|i| i as f64 * STEP_SECONDS).collect();
+        let mut s = Scenario::new("t", timestamps, 10, Vec::new());
         for (id, p) in paths.iter().enumerate() {
             let states = (0..n)
                 .map(|i| {
@@ -450,11 +440,8 @@ mod tests {
                     }
                 })
                 .collect();
-            s.tracks.push(Track {
-                id: id as i32,
-                object_type: ObjectType::Vehicle,
-                states,
-            });
+            s.tracks
+                .push(Track::new(id as i32, ObjectType::Vehicle, states));
         }
         s
     }

@@ -76,10 +76,8 @@ pub fn scenario() -> Scenario {
     let tracks = OBJECTS
         .iter()
         .enumerate()
-        .map(|(k, &(id, object_type, .., size))| Track {
-            id,
-            object_type,
-            states: (0..N_STEPS)
+        .map(|(k, &(id, object_type, .., size))| {
+            let states = (0..N_STEPS)
                 .map(|t| {
                     let (center, heading) = pose(k, t, 1.0, 0.0);
                     ObjectState {
@@ -90,7 +88,8 @@ pub fn scenario() -> Scenario {
                         ..Default::default()
                     }
                 })
-                .collect(),
+                .collect();
+            Track::new(id, object_type, states)
         })
         .collect();
     let line = |y: f64, x0: f64, x1: f64| -> Vec<DVec3> {
@@ -125,11 +124,8 @@ pub fn scenario() -> Scenario {
             kind: MapFeatureKind::Lane(Lane::new(LaneType::SurfaceStreet, line(2.0, 150.0, -50.0))),
         },
     ];
+    let timestamps = (0..N_STEPS).map(|t| t as f64 * 0.1).collect();
     Scenario {
-        id: "demo".into(),
-        timestamps: (0..N_STEPS).map(|t| t as f64 * 0.1).collect(),
-        current_index: CT,
-        tracks,
         dynamic_map_states: (0..N_STEPS)
             .map(|t| {
                 vec![TrafficSignal {
@@ -145,7 +141,6 @@ pub fn scenario() -> Scenario {
             .collect(),
         map_features,
         sdc_track_index: Some(0),
-        objects_of_interest: vec![],
         tracks_to_predict: vec![
             crate::scenario::RequiredPrediction {
                 track_index: 1,
@@ -156,7 +151,7 @@ pub fn scenario() -> Scenario {
                 difficulty: crate::scenario::Difficulty::Level1,
             },
         ],
-        sensors: Default::default(),
+        ..Scenario::new("demo", timestamps, CT, tracks)
     }
 }
 

@@ -55,33 +55,28 @@ pub(crate) fn clean_set() -> TrajectorySet {
 /// One 91-step scenario holding every track of the set (steps 100..191).
 pub(crate) fn scenario_of(set: &TrajectorySet) -> Scenario {
     let steps = 100usize..191;
+    let timestamps = steps.clone().map(|k| k as f64 * 0.1).collect();
+    let tracks = set
+        .tracks
+        .iter()
+        .map(|t| {
+            let states = steps
+                .clone()
+                .map(|k| {
+                    k.checked_sub(t.first_step)
+                        .and_then(|i| t.states.get(i))
+                        .copied()
+                        .unwrap_or_else(ObjectState::invalid)
+                })
+                .collect();
+            Track::new(t.id, t.object_type, states)
+        })
+        .collect();
     Scenario {
-        id: "unit-0".into(),
-        timestamps: steps.clone().map(|k| k as f64 * 0.1).collect(),
-        current_index: 10,
-        tracks: set
-            .tracks
-            .iter()
-            .map(|t| Track {
-                id: t.id,
-                object_type: t.object_type,
-                states: steps
-                    .clone()
-                    .map(|k| {
-                        k.checked_sub(t.first_step)
-                            .and_then(|i| t.states.get(i))
-                            .copied()
-                            .unwrap_or_else(ObjectState::invalid)
-                    })
-                    .collect(),
-            })
-            .collect(),
         dynamic_map_states: vec![vec![]; 91],
         map_features: set.map_features.clone(),
         sdc_track_index: Some(0),
-        objects_of_interest: vec![],
-        tracks_to_predict: vec![],
-        sensors: Default::default(),
+        ..Scenario::new("unit-0", timestamps, 10, tracks)
     }
 }
 

@@ -88,10 +88,8 @@ pub(crate) mod tests {
         let tracks = speeds
             .iter()
             .enumerate()
-            .map(|(i, &(v, with_velocity))| Track {
-                id: 100 + i as i32,
-                object_type: ObjectType::Vehicle,
-                states: (0..steps)
+            .map(|(i, &(v, with_velocity))| {
+                let states = (0..steps)
                     .map(|t| {
                         let mut s = ObjectState {
                             center: DVec3::new(v * t as f64 * 0.1, 4.0 * i as f64, 0.5),
@@ -106,20 +104,14 @@ pub(crate) mod tests {
                         }
                         s
                     })
-                    .collect(),
+                    .collect();
+                Track::new(100 + i as i32, ObjectType::Vehicle, states)
             })
             .collect();
+        let timestamps = (0..steps).map(|t| t as f64 * 0.1).collect();
         Scenario {
-            id: "straight".into(),
-            timestamps: (0..steps).map(|t| t as f64 * 0.1).collect(),
-            current_index: 10,
-            tracks,
-            dynamic_map_states: vec![],
-            map_features: vec![],
             sdc_track_index: Some(0),
-            objects_of_interest: vec![],
-            tracks_to_predict: vec![],
-            sensors: Default::default(),
+            ..Scenario::new("straight", timestamps, 10, tracks)
         }
     }
 

@@ -70,21 +70,15 @@ mod tests {
                 ..Default::default()
             })
             .collect();
+        let timestamps = (0..20).map(|t| t as f64 * 0.1).collect();
         let s = Scenario {
-            id: "replay".into(),
-            timestamps: (0..20).map(|t| t as f64 * 0.1).collect(),
-            current_index: 10,
-            tracks: vec![Track {
-                id: 3,
-                object_type: ObjectType::Vehicle,
-                states,
-            }],
-            dynamic_map_states: vec![],
-            map_features: vec![],
             sdc_track_index: Some(0),
-            objects_of_interest: vec![],
-            tracks_to_predict: vec![],
-            sensors: Default::default(),
+            ..Scenario::new(
+                "replay",
+                timestamps,
+                10,
+                vec![Track::new(3, ObjectType::Vehicle, states)],
+            )
         };
         let mut trace = SimTrace::from_history(&s, &[0]);
         let mut c = LogReplay.begin(&s, &[0], 1).unwrap();

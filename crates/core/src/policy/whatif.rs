@@ -311,10 +311,8 @@ mod tests {
     }
 
     fn scenario() -> Scenario {
-        let track = |id: i32, x0: f64| Track {
-            id,
-            object_type: ObjectType::Vehicle,
-            states: (0..91)
+        let track = |id: i32, x0: f64| {
+            let states = (0..91)
                 .map(|t| ObjectState {
                     center: DVec3::new(x0 + 2.0 * t as f64, 0.0, 0.0),
                     size: Vec3::new(4.5, 1.8, 1.5),
@@ -322,19 +320,14 @@ mod tests {
                     valid: true,
                     ..Default::default()
                 })
-                .collect(),
+                .collect();
+            Track::new(id, ObjectType::Vehicle, states)
         };
+        let timestamps = (0..91).map(|t| t as f64 * 0.1).collect();
+        let tracks = vec![track(1, 0.0), track(2, 50.0)];
         Scenario {
-            id: "whatif".into(),
-            timestamps: (0..91).map(|t| t as f64 * 0.1).collect(),
-            current_index: 10,
-            tracks: vec![track(1, 0.0), track(2, 50.0)],
-            dynamic_map_states: vec![],
-            map_features: vec![],
             sdc_track_index: Some(0),
-            objects_of_interest: vec![],
-            tracks_to_predict: vec![],
-            sensors: Default::default(),
+            ..Scenario::new("whatif", timestamps, 10, tracks)
         }
     }
 

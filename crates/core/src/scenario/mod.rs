@@ -145,6 +145,15 @@ pub struct Track {
 }
 
 impl Track {
+    /// A track of `states`: the one place tests and fixtures name every field.
+    pub fn new(id: i32, object_type: ObjectType, states: Vec<ObjectState>) -> Self {
+        Track {
+            id,
+            object_type,
+            states,
+        }
+    }
+
     /// Number of valid states.
     pub fn valid_steps(&self) -> usize {
         self.states.iter().filter(|s| s.valid).count()
@@ -202,6 +211,30 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// `tracks` on `timestamps` and nothing else: no signals, no map, no SDC, nothing to predict,
+    /// no sensors. Tests and fixtures add the rest by struct update,
+    /// `Scenario { map_features, ..Scenario::new(id, timestamps, 10, tracks) }`, so a new field
+    /// touches this function only.
+    pub fn new(
+        id: impl Into<String>,
+        timestamps: Vec<f64>,
+        current_index: usize,
+        tracks: Vec<Track>,
+    ) -> Self {
+        Scenario {
+            id: id.into(),
+            timestamps,
+            current_index,
+            tracks,
+            dynamic_map_states: Vec::new(),
+            map_features: Vec::new(),
+            sdc_track_index: None,
+            objects_of_interest: Vec::new(),
+            tracks_to_predict: Vec::new(),
+            sensors: SensorExtras::default(),
+        }
+    }
+
     /// Number of time steps.
     pub fn num_steps(&self) -> usize {
         self.timestamps.len()

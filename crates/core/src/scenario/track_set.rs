@@ -102,11 +102,8 @@ mod tests {
 
     #[test]
     fn window_and_from_track_are_inverse_on_the_covered_steps() {
-        let track = Track {
-            id: 7,
-            object_type: ObjectType::Vehicle,
-            states: vec![state(1.0, true), state(2.0, false), state(3.0, true)],
-        };
+        let states = vec![state(1.0, true), state(2.0, false), state(3.0, true)];
+        let track = Track::new(7, ObjectType::Vehicle, states);
         let raw = RawTrack::from_track(track.clone(), 5);
         assert_eq!(raw.end_step(), 8);
         assert_eq!(raw.state_at(5).map(|s| s.center.x), Some(1.0));

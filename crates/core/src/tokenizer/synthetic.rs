@@ -69,11 +69,7 @@ pub fn freeway_scenario(seed: u64, vehicles: usize, speed_range: (f32, f32)) -> 
             x += v * dt + 0.5 * a * dt * dt;
             v = (v + a * dt).max(0.0);
         }
-        tracks.push(Track {
-            id: id as i32,
-            object_type: ObjectType::Vehicle,
-            states,
-        });
+        tracks.push(Track::new(id as i32, ObjectType::Vehicle, states));
     }
     let mut map_features = Vec::new();
     let line = |y: f64| vec![DVec3::new(-100.0, y, 0.0), DVec3::new(1800.0, y, 0.0)];
@@ -97,16 +93,11 @@ pub fn freeway_scenario(seed: u64, vehicles: usize, speed_range: (f32, f32)) -> 
             }),
         });
     }
+    let timestamps = (0..steps).map(|i| i as f64 * dt).collect();
     Scenario {
-        id: format!("synthetic-freeway-{seed}"),
-        timestamps: (0..steps).map(|i| i as f64 * dt).collect(),
-        current_index: 10,
-        tracks,
         dynamic_map_states: vec![vec![]; steps],
         map_features,
         sdc_track_index: Some(0).filter(|_| vehicles > 0),
-        objects_of_interest: vec![],
-        tracks_to_predict: vec![],
-        sensors: Default::default(),
+        ..Scenario::new(format!("synthetic-freeway-{seed}"), timestamps, 10, tracks)
     }
 }

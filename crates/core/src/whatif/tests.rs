@@ -8,20 +8,17 @@ use glam::{DVec3, Vec2, Vec3};
 
 /// A vehicle at `x0` (current step 10), `y`, driving +x at `v` m/s throughout the log.
 fn vehicle(id: i32, x0: f64, y: f64, v: f64) -> Track {
-    Track {
-        id,
-        object_type: ObjectType::Vehicle,
-        states: (0..91)
-            .map(|t| ObjectState {
-                center: DVec3::new(x0 + v * (t as f64 - 10.0) * 0.1, y, 0.5),
-                size: Vec3::new(4.5, 2.0, 1.5),
-                heading: 0.0,
-                velocity: Vec2::new(v as f32, 0.0),
-                valid: true,
-                ..Default::default()
-            })
-            .collect(),
-    }
+    let states = (0..91)
+        .map(|t| ObjectState {
+            center: DVec3::new(x0 + v * (t as f64 - 10.0) * 0.1, y, 0.5),
+            size: Vec3::new(4.5, 2.0, 1.5),
+            heading: 0.0,
+            velocity: Vec2::new(v as f32, 0.0),
+            valid: true,
+            ..Default::default()
+        })
+        .collect();
+    Track::new(id, ObjectType::Vehicle, states)
 }
 
 /// Tracks on a straight two-lane freeway (lanes at y = 0 and y = 4, from x = −50 m; road
@@ -51,17 +48,11 @@ fn freeway(id: &str, tracks: Vec<Track>) -> Scenario {
     // the road lies on an edge's left
     map_features.push(edge(3, -50.0, 3000.0, -2.0));
     map_features.push(edge(4, 3000.0, -50.0, 6.0));
+    let timestamps = (0..91).map(|t| t as f64 * 0.1).collect();
     Scenario {
-        id: id.into(),
-        timestamps: (0..91).map(|t| t as f64 * 0.1).collect(),
-        current_index: 10,
-        tracks,
-        dynamic_map_states: vec![],
         map_features,
         sdc_track_index: Some(0),
-        objects_of_interest: vec![],
-        tracks_to_predict: vec![],
-        sensors: Default::default(),
+        ..Scenario::new(id, timestamps, 10, tracks)
     }
 }
 

@@ -257,15 +257,9 @@ mod tests {
                 ..Default::default()
             })
             .collect();
+        let timestamps = (0..n_steps).map(|t| t as f64 * 0.1).collect();
+        let tracks = vec![Track::new(1, ObjectType::Vehicle, states)];
         Scenario {
-            id: "tl".into(),
-            timestamps: (0..n_steps).map(|t| t as f64 * 0.1).collect(),
-            current_index: 2,
-            tracks: vec![Track {
-                id: 1,
-                object_type: ObjectType::Vehicle,
-                states,
-            }],
             dynamic_map_states: (0..n_steps)
                 .map(|_| {
                     vec![TrafficSignal {
@@ -277,9 +271,7 @@ mod tests {
                 .collect(),
             map_features: vec![lane, other],
             sdc_track_index: Some(0),
-            objects_of_interest: vec![],
-            tracks_to_predict: vec![],
-            sensors: Default::default(),
+            ..Scenario::new("tl", timestamps, 2, tracks)
         }
     }
 
