@@ -2,7 +2,7 @@
 //! panic, and never more than the documented limits allow (time span, road length).
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use stopgo_core::io::i24::{ImportConfig, limits, read_i24};
+use stopgo_core::data::i24::{ImportConfig, limits, read_i24};
 
 fuzz_target!(|data: &[u8]| {
     let Ok((sets, sum)) = read_i24(data, "fuzz.json", &ImportConfig::default(), &mut |_| {}) else {

@@ -1,8 +1,8 @@
 //! I-24 MOTION fixtures → 10 Hz trajectory sets → I24-MSD scenarios.
 
+use stopgo_core::data::i24::{ImportConfig, ImportSummary, import_i24_file};
 use stopgo_core::data::{DatasetStats, PipelineConfig, build_scenarios};
 use stopgo_core::geometry::boxes_overlap;
-use stopgo_core::io::i24::{ImportConfig, ImportSummary, import_i24_file};
 use stopgo_core::scenario::TrajectorySet;
 use stopgo_core::{Error, Scenario};
 use stopgo_tests::fixture;

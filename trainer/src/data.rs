@@ -5,13 +5,13 @@ use crate::progress;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
+use stopgo_core::data::i24::{ImportConfig, ImportSummary, import_i24_file};
 use stopgo_core::data::pipeline::{SplitScenarios, build_split_scenarios};
 use stopgo_core::data::{
     DatasetStats, FilterSummary, PipelineConfig, Split, SplitConfig, shifted_trajectory,
     write_shards,
 };
 use stopgo_core::io;
-use stopgo_core::io::i24::{ImportConfig, ImportSummary, import_i24_file};
 
 #[derive(clap::Args)]
 pub struct Args {

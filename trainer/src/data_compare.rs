@@ -9,8 +9,8 @@ use stopgo_core::Scenario;
 use stopgo_core::data::PipelineConfig;
 use stopgo_core::data::build_scenarios;
 use stopgo_core::data::driving_stats::{DrivingStats, DrivingStatsConfig, QUANTITIES, StatRow};
+use stopgo_core::data::i24::{ImportConfig, import_i24_file};
 use stopgo_core::io;
-use stopgo_core::io::i24::{ImportConfig, import_i24_file};
 
 /// Compare driving statistics of datasets: speed, acceleration, jerk, yaw rate, time headway,
 /// standstill gap, lane-change rate, platoon speed spread and track noise (residual from a

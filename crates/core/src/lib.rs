@@ -1,17 +1,22 @@
 //! stopgo core: everything that is not a neural network.
 //!
-//! The modules read as the data flow, ground floor first:
-//! * [`proto`] (Waymo wire types) → [`scenario`] (typed scenarios, long trajectory sets and the
-//!   cut between them) and [`submission`] (typed rollouts and the submission rules);
-//!   [`error`], [`rng`] (seeded streams, samplers), [`geometry`] (angles, boxes, travel axis).
-//! * [`io`] (TFRecord, gzip, I-24 MOTION JSON) and [`noise`] (the observation model ψ), which
-//!   import nothing from the floors above (held by `tests/layering.rs`).
-//! * [`map`] (freeway maps, lane geometry, map crop, lane fitting), [`data`] (synthetic
-//!   generator, the I24-MSD scenario pipeline, driving statistics), [`tokenizer`] (motion and
-//!   map tokens), [`policy`] (constant speed, IDM, n-gram, replays), [`rollout`] (the rollout
-//!   engine, submission files) and [`metrics`] (WOSAC features, estimators, scores).
-//! * [`whatif`] (the what-if braking benchmark: leader selection, braked rollouts, platoon
-//!   measures and their report), on top of policies, rollouts and metrics.
+//! The modules stand on floors, ground first; a module imports only from the floors below its
+//! own (held by `tests/layering.rs`, which carries the same table; its test code may also use
+//! `rollout` from `policy`):
+//! 0. [`error`], [`fixture`] (the shared test-data locator), [`proto`] (Waymo wire types),
+//!    [`rng`] (seeded streams, samplers).
+//! 1. [`scenario`]: typed scenarios, long trajectory sets and the cut between them.
+//! 2. [`geometry`] (angles, boxes, travel axis) and [`submission`] (typed rollouts and the
+//!    submission rules).
+//! 3. [`io`] (TFRecord, gzip, checksums) and [`noise`] (the observation model ψ).
+//! 4. [`map`] (freeway maps, lane geometry, map crop, lane fitting) and [`metrics`] (WOSAC
+//!    features, estimators, scores).
+//! 5. [`tokenizer`]: motion and map tokens.
+//! 6. [`policy`]: constant speed, IDM, n-gram, replays.
+//! 7. [`rollout`] (the rollout engine, submission files) and [`data`] (I-24 MOTION JSON import,
+//!    synthetic generator, the I24-MSD scenario pipeline, driving statistics).
+//! 8. [`whatif`]: the what-if braking benchmark (leader selection, braked rollouts, platoon
+//!    measures and their report), on top of policies, rollouts and metrics.
 //!
 //! Nothing here depends on Burn, and the crate builds for `wasm32-unknown-unknown`.
 //!

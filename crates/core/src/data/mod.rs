@@ -5,6 +5,7 @@
 //! scenario pipeline.
 
 pub mod driving_stats;
+pub mod i24;
 pub mod pipeline;
 pub mod stats;
 

@@ -1,6 +1,5 @@
 //! Reading and writing scenario files: TFRecord framing, transparent gzip, typed decoding.
 
-pub mod i24;
 pub mod manifest;
 pub mod tfrecord;
 
@@ -16,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];
+pub(crate) const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];
 
 /// Counts bytes pulled from the underlying (possibly compressed) source, for progress bars.
 #[derive(Debug, Clone, Default)]
@@ -29,9 +28,10 @@ impl ByteCounter {
     }
 }
 
-struct Counting<R> {
-    inner: R,
-    counter: ByteCounter,
+/// A reader that adds what it reads to a [`ByteCounter`].
+pub(crate) struct Counting<R> {
+    pub(crate) inner: R,
+    pub(crate) counter: ByteCounter,
 }
 
 impl<R: Read> Read for Counting<R> {

@@ -22,8 +22,8 @@ mod summary;
 pub use non_finite::NonFiniteAsNull;
 pub use summary::ImportSummary;
 
-use super::{ByteCounter, Counting, GZIP_MAGIC};
 use crate::error::{Error, Result};
+use crate::io::{ByteCounter, Counting, GZIP_MAGIC};
 use crate::map::lane_fit::{direction_freeway, fit_lanes};
 use crate::scenario::{ObjectType, RawTrack, TrajectorySet};
 use json::{Element, TopLevel};
