@@ -177,6 +177,25 @@ pub fn boxes_overlap(a: &ObjectState, b: &ObjectState) -> bool {
     true
 }
 
+/// Projection of `p` on the segment from `a` along `d` (`= b − a`): the ratio `t` of the foot
+/// `a + t·d` on the line (unclamped; NaN on a point segment) and the segment's point nearest
+/// to `p` (`t` clamped to [0, 1]). Float64, for map geometry.
+pub fn project_on_segment(p: DVec2, a: DVec2, d: DVec2) -> (f64, DVec2) {
+    let t = (p - a).dot(d) / d.length_squared();
+    (t, a + d * t.clamp(0.0, 1.0))
+}
+
+/// The ratio `t` of [`project_on_segment`] in float32, in the WOSAC metrics' order of
+/// operations, from `ps = p − a`; 0 on a point segment.
+pub fn segment_ratio_f32(ps: [f32; 2], d: [f32; 2]) -> f32 {
+    let den = d[0] * d[0] + d[1] * d[1];
+    if den == 0.0 {
+        0.0
+    } else {
+        (ps[0] * d[0] + ps[1] * d[1]) / den
+    }
+}
+
 /// Unit vector of the dominant direction of travel, from each track's (first, last) valid
 /// position; opposite directions fold onto one axis (both carriageways count). +x when
 /// nothing moves.
@@ -205,6 +224,52 @@ pub fn logged_travel_axis(s: &Scenario) -> DVec2 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn segment_projection_is_bit_identical_to_the_formulas_it_replaced() {
+        use rand::Rng;
+        let mut rng = crate::rng::stream(1, 2, 3);
+        let mut r = |k: f64| rng.random_range(-k..k);
+        for n in 0..2000 {
+            // some point segments, some far from the origin
+            let scale = if n % 3 == 0 { 5e3 } else { 50.0 };
+            let (p, a) = (
+                DVec2::new(r(scale), r(scale)),
+                DVec2::new(r(scale), r(scale)),
+            );
+            let d = if n % 50 == 0 {
+                DVec2::ZERO
+            } else {
+                DVec2::new(r(40.0), r(40.0))
+            };
+            let (t, foot) = project_on_segment(p, a, d);
+            // map/lanes.rs and map/edges.rs
+            let t0 = (p - a).dot(d) / d.length_squared();
+            assert_eq!(t.to_bits(), t0.to_bits());
+            let (c, e) = (a + d * t0.clamp(0.0, 1.0), a + t0.clamp(0.0, 1.0) * d);
+            for q in [c, e] {
+                assert_eq!(
+                    (foot.x.to_bits(), foot.y.to_bits()),
+                    (q.x.to_bits(), q.y.to_bits())
+                );
+            }
+            // metrics/features/{map,traffic_light}.rs
+            let (ps, d32) = (
+                [(p.x - a.x) as f32, (p.y - a.y) as f32],
+                [d.x as f32, d.y as f32],
+            );
+            let den = d32[0] * d32[0] + d32[1] * d32[1];
+            let t32 = if den == 0.0 {
+                0.0
+            } else {
+                (ps[0] * d32[0] + ps[1] * d32[1]) / den
+            };
+            assert_eq!(segment_ratio_f32(ps, d32).to_bits(), t32.to_bits());
+        }
+        let (t, foot) = project_on_segment(DVec2::new(3.0, 4.0), DVec2::ZERO, DVec2::X * 2.0);
+        assert_eq!((t, foot), (1.5, DVec2::new(2.0, 0.0)));
+        assert_eq!(segment_ratio_f32([1.0, 1.0], [0.0, 0.0]), 0.0);
+    }
 
     #[test]
     fn the_two_conventions_differ_only_at_pi() {

@@ -1,6 +1,7 @@
 //! Signed distance to road edges (WOSAC convention: the road lies left of each edge polyline,
 //! distances are negative on the road), with a uniform grid for fast nearest-segment queries.
 
+use crate::geometry::project_on_segment;
 use crate::scenario::{MapFeature, MapFeatureKind};
 use glam::{DVec2, DVec3};
 use std::collections::HashMap;
@@ -104,8 +105,8 @@ impl EdgeIndex {
 
     fn signed_t(&self, s: &Segment, p: DVec2) -> (f64, f64, f64) {
         let ab = s.b - s.a;
-        let t = ((p - s.a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
-        let q = s.a + t * ab;
+        let (t, q) = project_on_segment(p, s.a, ab);
+        let t = t.clamp(0.0, 1.0);
         let dist = (p - q).length();
         let u = ab / ab.length();
         // At a vertex shared with a neighbouring segment, use the pseudo-normal (sum of both

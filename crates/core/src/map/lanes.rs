@@ -2,7 +2,7 @@
 //! heading, and travel along successor lanes (`exit_lanes`). A uniform grid over segment samples
 //! is built once per map, so a query touches only nearby segments.
 
-use crate::geometry::wrap_angle_incl_pi;
+use crate::geometry::{project_on_segment, wrap_angle_incl_pi};
 use crate::scenario::{Lane, LaneType, MapFeatureKind, Scenario};
 use glam::{DVec2, DVec3};
 use std::collections::HashMap;
@@ -75,12 +75,10 @@ impl LaneGeometry {
     fn project_segment(&self, i: usize, p: DVec2) -> (f64, f64, f64) {
         let (a, b) = (self.points[i], self.points[i + 1]);
         let d = b - a;
-        let len2 = d.length_squared();
-        let t = (p - a).dot(d) / len2;
+        let (t, foot) = project_on_segment(p, a, d);
         let tc = t.clamp(0.0, 1.0);
-        let foot = a + d * tc;
         let distance = (p - foot).length();
-        let len = len2.sqrt();
+        let len = d.length_squared().sqrt();
         let lateral = d.perp_dot(p - a) / len;
         // Before the first / after the last point, arc length runs on along the extension.
         let t_s = if (i == 0 && t < 0.0) || (i + 1 == self.segments() && t > 1.0) {

@@ -3,6 +3,7 @@
 
 use super::grid::Grid;
 use crate::error::{Error, Result};
+use crate::geometry::segment_ratio_f32;
 use crate::metrics::scene::SceneTensors;
 use crate::scenario::{MapFeatureKind, Scenario};
 
@@ -135,13 +136,7 @@ impl RoadEdges {
     fn project(&self, k: usize, p: [f32; 3]) -> (f32, f32, f32) {
         let (s, e) = (self.start[k], self.end[k]);
         let d = self.dir(k);
-        let ps = [p[0] - s[0], p[1] - s[1]];
-        let den = d[0] * d[0] + d[1] * d[1];
-        let t = if den == 0.0 {
-            0.0
-        } else {
-            (ps[0] * d[0] + ps[1] * d[1]) / den
-        };
+        let t = segment_ratio_f32([p[0] - s[0], p[1] - s[1]], d);
         let c = t.clamp(0.0, 1.0);
         let q: [f32; 3] = std::array::from_fn(|i| s[i] + c * (e[i] - s[i]));
         let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], (p[2] - q[2]) * Z_STRETCH);

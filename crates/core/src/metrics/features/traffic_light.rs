@@ -6,6 +6,7 @@
 //! keep one extra segment from their last point to the padding point (0, 0).
 
 use super::grid::Grid;
+use crate::geometry::segment_ratio_f32;
 use crate::metrics::scene::SceneTensors;
 use crate::scenario::{LaneType, MapFeatureKind, Scenario, SignalState};
 
@@ -25,13 +26,7 @@ struct Lanes {
 fn plus_distance(p: [f32; 2], s: [f32; 2], e: [f32; 2]) -> f32 {
     let d = [e[0] - s[0], e[1] - s[1]];
     let ps = [p[0] - s[0], p[1] - s[1]];
-    let den = d[0] * d[0] + d[1] * d[1];
-    let t = if den == 0.0 {
-        0.0
-    } else {
-        (ps[0] * d[0] + ps[1] * d[1]) / den
-    };
-    let c = t.clamp(0.0, 1.0);
+    let c = segment_ratio_f32(ps, d).clamp(0.0, 1.0);
     let v = [ps[0] + c * d[0], ps[1] + c * d[1]];
     (v[0] * v[0] + v[1] * v[1]).sqrt()
 }
@@ -115,12 +110,7 @@ impl Lanes {
 }
 
 fn ratio(p: [f32; 2], s: [f32; 2], d: [f32; 2]) -> f32 {
-    let den = d[0] * d[0] + d[1] * d[1];
-    if den == 0.0 {
-        0.0
-    } else {
-        ((p[0] - s[0]) * d[0] + (p[1] - s[1]) * d[1]) / den
-    }
+    segment_ratio_f32([p[0] - s[0], p[1] - s[1]], d)
 }
 
 /// One signalised lane over all steps.
