@@ -260,6 +260,32 @@ struct Builder<'a> {
     next_id: i64,
 }
 
+/// The ramp road beside an auxiliary stretch: where it runs along the road (`approach` metres
+/// before an on-ramp's merge lane, after an off-ramp's diverge lane) and its centre offset
+/// d(s), curving from `off` beyond the auxiliary lane's centre `d_aux` onto it.
+fn ramp_road(
+    a: &AuxStretch,
+    approach: f64,
+    d_aux: f64,
+    off: f64,
+) -> (f64, f64, impl Fn(f64) -> f64 + Copy) {
+    let on_ramp = a.on_ramp;
+    let (r0, r1) = if on_ramp {
+        (a.start - approach, a.start)
+    } else {
+        (a.end, a.end + approach)
+    };
+    let centre = move |s: f64| {
+        let t = if on_ramp {
+            (s - r0) / (r1 - r0)
+        } else {
+            (r1 - s) / (r1 - r0)
+        };
+        d_aux - off * (1.0 - t.clamp(0.0, 1.0))
+    };
+    (r0, r1, centre)
+}
+
 /// A curve in road coordinates sampled along s.
 struct Curve {
     s: Vec<f64>,
@@ -403,19 +429,7 @@ impl<'a> Builder<'a> {
             let outer = Curve::new(a.start, a.end, sp, |s| fw.right_edge_d(s));
             self.line(&outer, RoadLineType::SolidSingleWhite);
             // The ramp road: both sides solid white around the gore.
-            let (r0, r1) = if a.on_ramp {
-                (a.start - approach, a.start)
-            } else {
-                (a.end, a.end + approach)
-            };
-            let centre = move |s: f64| {
-                let t = if a.on_ramp {
-                    (s - r0) / (r1 - r0)
-                } else {
-                    (r1 - s) / (r1 - r0)
-                };
-                d_aux - off * (1.0 - t.clamp(0.0, 1.0))
-            };
+            let (r0, r1, centre) = ramp_road(a, approach, d_aux, off);
             self.line(
                 &Curve::new(r0, r1, sp, move |s| centre(s) + w / 2.0),
                 RoadLineType::SolidSingleWhite,
@@ -433,19 +447,7 @@ impl<'a> Builder<'a> {
         let mut sorted = aux.clone();
         sorted.sort_by(|a, b| a.start.total_cmp(&b.start));
         for a in &sorted {
-            let (r0, r1) = if a.on_ramp {
-                (a.start - approach, a.start)
-            } else {
-                (a.end, a.end + approach)
-            };
-            let centre = move |s: f64| {
-                let t = if a.on_ramp {
-                    (s - r0) / (r1 - r0)
-                } else {
-                    (r1 - s) / (r1 - r0)
-                };
-                d_aux - off * (1.0 - t.clamp(0.0, 1.0))
-            };
+            let (r0, r1, centre) = ramp_road(a, approach, d_aux, off);
             let start = a.start.max(s_cursor);
             let main = Curve::new(s_cursor, start.max(s_cursor + 1e-3), sp, |_| d_right);
             let current = match right_edge.take() {
@@ -565,19 +567,7 @@ impl<'a> Builder<'a> {
                 neighbor_end_index: Some(main_idx(a.end.clamp(0.0, len))),
                 boundaries: vec![],
             });
-            let (r0, r1) = if a.on_ramp {
-                (a.start - approach, a.start)
-            } else {
-                (a.end, a.end + approach)
-            };
-            let centre = move |s: f64| {
-                let t = if a.on_ramp {
-                    (s - r0) / (r1 - r0)
-                } else {
-                    (r1 - s) / (r1 - r0)
-                };
-                d_aux - off * (1.0 - t.clamp(0.0, 1.0))
-            };
+            let (r0, r1, centre) = ramp_road(a, approach, d_aux, off);
             let mut ramp = self.lane(&Curve::new(r0, r1, sp, centre));
             if a.on_ramp {
                 ramp.exit_lanes.push(aux_id);
