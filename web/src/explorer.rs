@@ -423,7 +423,7 @@ impl Explorer {
             if let Some(i) = self.scenarios.iter().position(|s| s.id == r.scenario_id) {
                 use prost::Message;
                 // refused here, not when scored: nothing of a bad file is shown
-                crate::sim::check_rollouts(&self.scenarios[i], &r)
+                crate::page_rollouts::check_rollouts(&self.scenarios[i], &r)
                     .map_err(|e| JsError::new(&format!("{name}: {e}")))?;
                 matched.push(serde_json::json!({
                     "scenario_id": r.scenario_id,

@@ -2,18 +2,18 @@
 //! All computation happens in the page; JavaScript (`web/app.js`) only wires DOM events.
 //!
 //! [`explorer`] holds the page's state and [`canvas`] draws it; [`files`] decodes what the
-//! page is given and [`summary`] lists it; [`sim`] runs rollouts (in Web Workers through
-//! [`SimRun`]) and [`smart`] holds the bundled model; [`scene`] is what gets drawn.
+//! page is given and [`summary`] lists it; [`page_rollouts`] runs rollouts (in Web Workers
+//! through [`SimRun`]) and [`smart`] holds the bundled model; [`scene`] is what gets drawn.
 
 pub mod canvas;
 pub mod chart;
 pub mod explorer;
 pub mod files;
 pub mod lanes;
+pub mod page_rollouts;
 pub mod panic_hook;
 pub mod render;
 pub mod scene;
-pub mod sim;
 pub mod smart;
 pub mod summary;
 pub mod timespace;
@@ -35,16 +35,17 @@ pub fn summarize_scenarios(name: &str, bytes: &[u8]) -> Result<String, JsError> 
 
 /// One batch of in-page rollouts (run from a Web Worker; see `web/worker.js`).
 #[wasm_bindgen]
-pub struct SimRun(sim::RolloutJob);
+pub struct SimRun(page_rollouts::RolloutJob);
 
 #[wasm_bindgen]
 impl SimRun {
     /// `scenario` is one encoded Scenario (from `Explorer::scenario_bytes`); `method` a name
-    /// of [`sim::policy_registry`] (`log`, `cv`, `idm`, `smart`); `argument` its argument: IDM
-    /// parameters as JSON for `idm`, sampling settings `top_k=K,top_p=P,temperature=T` for
-    /// `smart` (empty: defaults; the page sends none otherwise); `brake_json` an
-    /// optional what-if `{"object_id":..,"from_step":..,"decel":..,"hold_steps":..}`;
-    /// `horizon_steps` the simulated future (0: the log's).
+    /// of [`page_rollouts::policy_registry`] (`log`, `cv`, `idm`, `smart`); `argument` its
+    /// argument: IDM parameters as JSON for `idm`, sampling settings
+    /// `top_k=K,top_p=P,temperature=T` for `smart` (empty: defaults; the page sends none
+    /// otherwise); `brake_json` an optional what-if
+    /// `{"object_id":..,"from_step":..,"decel":..,"hold_steps":..}`; `horizon_steps` the
+    /// simulated future (0: the log's).
     #[wasm_bindgen(constructor)]
     pub fn new(
         scenario: &[u8],
@@ -65,9 +66,10 @@ impl SimRun {
                     .map_err(|e| JsError::new(&format!("what-if: {e}")))?,
             )
         };
-        let policy = sim::make_policy(method, argument, brake).map_err(|e| JsError::new(&e))?;
+        let policy =
+            page_rollouts::make_policy(method, argument, brake).map_err(|e| JsError::new(&e))?;
         let horizon = (horizon_steps > 0).then_some(horizon_steps);
-        sim::RolloutJob::new(scenario, policy, rollouts, seed, horizon)
+        page_rollouts::RolloutJob::new(scenario, policy, rollouts, seed, horizon)
             .map(SimRun)
             .map_err(|e| JsError::new(&e))
     }
@@ -133,13 +135,13 @@ pub fn score_rollouts(scenario: &[u8], rollouts: &[u8], method: &str) -> Result<
             r.scenario_id, s.id
         )));
     }
-    sim::score_json(&s, &r, method).map_err(|e| JsError::new(&e))
+    page_rollouts::score_json(&s, &r, method).map_err(|e| JsError::new(&e))
 }
 
 /// The page's speed colour for `speed` m/s (`rgb(...)`), for the legend.
 #[wasm_bindgen(js_name = speedColor)]
-pub fn speed_color(speed: f64) -> String {
-    scene::speed_color(speed)
+pub fn page_speed_color(speed: f64) -> String {
+    scene::page_speed_color(speed)
 }
 
 /// Top of the speed colour scale, m/s.

@@ -2,7 +2,7 @@
 //! scales with zoom), lane centres faint, vehicles as true-scale boxes with a heading chevron,
 //! coloured by speed, with a 1 s trail; logged poses as ghost outlines; scale bar; overview.
 
-use crate::scene::{DrawnScene, LineStyle, speed_color};
+use crate::scene::{DrawnScene, LineStyle, page_speed_color};
 use crate::view::View;
 use glam::DVec2;
 use stopgo_core::geometry::Pose;
@@ -119,7 +119,7 @@ pub fn draw_scene(
         ctx.translate(c.x, c.y)?;
         ctx.rotate(-heading)?;
         let (l, w) = box_px(track.size, view.scale);
-        ctx.set_fill_style_str(&speed_color(speed));
+        ctx.set_fill_style_str(&page_speed_color(speed));
         ctx.fill_rect(-l / 2.0, -w / 2.0, l, w);
         if l >= 8.0 {
             // heading: a chevron at the front
@@ -194,7 +194,7 @@ pub fn draw_overview(
     for track in &scene.tracks {
         if let Some(Some(p)) = track.poses.get(t).copied() {
             let s = ov.to_screen(p.xy());
-            ctx.set_fill_style_str(&speed_color(track.speed(t, scene.dt).unwrap_or(0.0)));
+            ctx.set_fill_style_str(&page_speed_color(track.speed(t, scene.dt).unwrap_or(0.0)));
             ctx.fill_rect(s.x - 1.5, s.y - 1.5, 3.0, 3.0);
         }
     }

@@ -208,8 +208,9 @@ const STOPS: [(f64, [f64; 3]); 8] = [
     (SPEED_MAX, [80.0, 105.0, 240.0]),
 ];
 
-/// The colour of `speed` (m/s) on the page's one speed scale.
-pub fn speed_color(speed: f64) -> String {
+/// The colour of `speed` (m/s) on the page's one speed scale, fixed stops from 0 to
+/// [`SPEED_MAX`] (the trainer's PNG plots colour relative to a maximum instead).
+pub fn page_speed_color(speed: f64) -> String {
     let v = speed.clamp(0.0, SPEED_MAX);
     let i = STOPS
         .iter()
@@ -228,10 +229,10 @@ mod tests {
 
     #[test]
     fn speed_colours_run_red_to_green() {
-        assert_eq!(speed_color(0.0), "rgb(200,30,45)");
-        assert_eq!(speed_color(27.5), "rgb(45,175,148)");
-        assert_eq!(speed_color(99.0), "rgb(80,105,240)");
-        assert_eq!(speed_color(-1.0), speed_color(0.0));
+        assert_eq!(page_speed_color(0.0), "rgb(200,30,45)");
+        assert_eq!(page_speed_color(27.5), "rgb(45,175,148)");
+        assert_eq!(page_speed_color(99.0), "rgb(80,105,240)");
+        assert_eq!(page_speed_color(-1.0), page_speed_color(0.0));
     }
 
     #[test]

@@ -268,7 +268,7 @@ mod tests {
         let e = stored_sampling(&v.to_string()).unwrap_err();
         assert!(e.contains("assets/smart/config.json"), "{e}");
         // the registry: a bad setting is the entry's message, without a model loaded too
-        let e = crate::sim::make_policy("smart", "top_p=2", None)
+        let e = crate::page_rollouts::make_policy("smart", "top_p=2", None)
             .err()
             .unwrap();
         assert!(e.contains("top-p must be in (0, 1]"), "{e}");

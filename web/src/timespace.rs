@@ -3,7 +3,7 @@
 //! what-if brakes are read from.
 
 use crate::lanes::Assignment;
-use crate::scene::{DrawnScene, speed_color};
+use crate::scene::{DrawnScene, page_speed_color};
 use wasm_bindgen::JsValue;
 use web_sys::CanvasRenderingContext2d as Ctx;
 
@@ -134,7 +134,7 @@ pub fn draw(ctx: &Ctx, width: f64, height: f64, d: &Diagram) -> Result<(), JsVal
                 ctx.line_to(xb, yb);
                 ctx.stroke();
             }
-            ctx.set_stroke_style_str(&speed_color(v));
+            ctx.set_stroke_style_str(&page_speed_color(v));
             ctx.set_line_width(2.0);
             ctx.begin_path();
             ctx.move_to(xa, ya);

@@ -5,7 +5,7 @@
 
 use stopgo_core::policy::Policy;
 use stopgo_model::backend::Backend;
-use stopgo_web::sim::RolloutJob;
+use stopgo_web::page_rollouts::RolloutJob;
 use stopgo_web::smart::{self, LogitsFixture};
 use wasm_bindgen_test::*;
 

@@ -6,8 +6,8 @@
 //! 0. [`error`], [`fixture`] (the shared test-data locator), [`proto`] (Waymo wire types),
 //!    [`rng`] (seeded streams, samplers).
 //! 1. [`scenario`]: typed scenarios, long trajectory sets and the cut between them.
-//! 2. [`geometry`] (angles, boxes, travel axis) and [`submission`] (typed rollouts and the
-//!    submission rules).
+//! 2. [`geometry`] (angles, boxes, travel axis, point-to-segment projection) and
+//!    [`submission`] (typed rollouts and the submission rules).
 //! 3. [`io`] (TFRecord, gzip, checksums) and [`noise`] (the observation model ψ).
 //! 4. [`map`] (freeway maps, lane geometry, map crop, lane fitting) and [`metrics`] (WOSAC
 //!    features, estimators, scores).

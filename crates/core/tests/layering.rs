@@ -540,7 +540,8 @@ fn the_scanner_sees_the_paths_it_looks_for() {
 
 #[test]
 fn lib_rs_re_exports_are_traced_to_their_modules() {
-    let a = root_aliases("pub use error::{Error, Result};\npub use scenario::map::{Lane};\n");
+    let a =
+        root_aliases("pub use error::{Error, Result};\npub use scenario::map_features::{Lane};\n");
     assert_eq!(a.get("Error").map(String::as_str), Some("error"));
     assert_eq!(a.get("Lane").map(String::as_str), Some("scenario"));
 }

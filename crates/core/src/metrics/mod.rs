@@ -6,8 +6,8 @@
 //! * [`scene`] — [`scene::SceneTensors`], the float32 trajectory tensors of the log and of
 //!   each rollout.
 //! * [`features`] — `kinematic.rs` (speeds, accelerations), `interaction.rs` (distance to
-//!   nearest object, collision, time to collision), `map.rs` (distance to road edge, offroad),
-//!   `traffic_light.rs` (red-light violation).
+//!   nearest object, collision, time to collision), `road_edge.rs` (distance to road edge,
+//!   offroad), `traffic_light.rs` (red-light violation).
 //! * [`estimators`] — histogram / Bernoulli / KDE likelihoods.
 //! * [`ade`] — ADE and minADE.
 //! * [`bootstrap`] — percentile-bootstrap intervals of scenario means.

@@ -7,7 +7,7 @@
 //! `clean` preset is the identity.
 
 mod drift;
-mod map;
+mod map_misalignment;
 mod states;
 
 pub(crate) use states::smooth_error;
@@ -499,7 +499,7 @@ pub fn apply_to_set(set: &TrajectorySet, cfg: &NoiseConfig, seed: u64) -> Result
     tracks = tracks::fragment(tracks, cfg, seed);
     tracks::add_ghosts(&mut tracks, cfg, seed);
     let mut map_features = set.map_features.clone();
-    map::misalign(&mut map_features, cfg, seed);
+    map_misalignment::misalign(&mut map_features, cfg, seed);
     Ok(TrajectorySet {
         name: set.name.clone(),
         start_time: set.start_time,

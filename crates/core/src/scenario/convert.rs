@@ -1,6 +1,6 @@
 //! Lossless conversion between the prost `Scenario` and the typed [`Scenario`].
 
-use super::map::*;
+use super::map_features::*;
 use super::*;
 use crate::error::Error;
 use crate::proto as pb;

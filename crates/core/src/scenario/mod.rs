@@ -4,10 +4,10 @@
 //! and from the prost types in [`crate::proto`].
 
 mod convert;
-pub mod map;
+pub mod map_features;
 pub mod track_set;
 
-pub use map::{
+pub use map_features::{
     BoundarySegment, Lane, LaneNeighbor, LaneType, MapFeature, MapFeatureKind, RoadEdge,
     RoadEdgeType, RoadLine, RoadLineType, SignalState, StopSign, TrafficSignal,
 };

@@ -1,5 +1,5 @@
 //! Motion and map tokenization for SMART: the k-disks motion vocabulary ([`vocab`]), closed-loop
-//! ground-truth matching of agent tracks ([`agent`]), 5 m map segments ([`map`]) and the
+//! ground-truth matching of agent tracks ([`agent`]), 5 m map segments ([`map_tokens`]) and the
 //! tokenize → detokenize reconstruction error ([`report`]). Facts: docs/smart.md §1–§3.
 //!
 //! Frames: a [`PlanePose`] is in the scenario frame; a [`MotionToken`] stores poses in the frame
@@ -7,7 +7,7 @@
 //! with any start pose.
 
 pub mod agent;
-pub mod map;
+pub mod map_tokens;
 pub mod prepare;
 pub mod report;
 #[cfg(any(test, feature = "testing"))]
@@ -15,7 +15,7 @@ pub mod synthetic;
 pub mod vocab;
 
 pub use agent::{AgentTokens, detokenize, tokenize_agents, vehicle_agents};
-pub use map::{MapTokenConfig, MapTokenKind, MapTokens, tokenize_map};
+pub use map_tokens::{MapTokenConfig, MapTokenKind, MapTokens, tokenize_map};
 pub use prepare::TokenizeOptions;
 pub use report::{ReconstructionReport, reconstruction_error};
 pub use vocab::{MotionToken, MotionVocab, VocabConfig};

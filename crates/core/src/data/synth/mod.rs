@@ -7,7 +7,7 @@
 pub mod dataset;
 pub mod demand;
 pub mod driver;
-pub mod sim;
+pub mod microsim;
 
 use super::waves::SpeedField;
 use crate::error::{Error, Result};
@@ -17,8 +17,8 @@ use crate::scenario::{RawTrack, TrajectorySet};
 use demand::Demand;
 use driver::DriverMix;
 use glam::{DVec2, DVec3, Vec2, Vec3};
+use microsim::{Layout, TrackRecord, TrafficSimulation};
 use serde::{Deserialize, Serialize};
-use sim::{Layout, TrackRecord, TrafficSimulation};
 
 /// Everything that defines a synthetic run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -143,7 +143,7 @@ impl SynthConfig {
             lanes: r.lanes.max(1),
             lane_width: r.lane_width,
             length: r.length,
-            ramp: r.on_ramp.map(|m| sim::Ramp {
+            ramp: r.on_ramp.map(|m| microsim::Ramp {
                 entry: m.position - r.ramp_approach,
                 gore: m.position,
                 end: m.position + m.length + 0.5 * m.taper,
@@ -288,7 +288,7 @@ pub fn run(
     cfg.validate()?;
     let freeway = Freeway::build(cfg.road.clone());
     let mut sim = TrafficSimulation::new(cfg);
-    let dt = sim::DT;
+    let dt = microsim::DT;
     let warm = (cfg.warmup_s / dt).round() as u64;
     let total = warm + (cfg.duration_s / dt).round() as u64;
     let chunk = ((cfg.chunk_s / dt).round() as u64).max(1);
@@ -455,7 +455,7 @@ mod tests {
     /// Runs `sim` to the end of `cfg` and returns the smallest bumper-to-bumper gap in a lane.
     fn run_min_gap(sim: &mut TrafficSimulation, cfg: &SynthConfig) -> f64 {
         let mut min_gap = f64::INFINITY;
-        for _ in 0..((cfg.total_s() / sim::DT) as usize) {
+        for _ in 0..((cfg.total_s() / microsim::DT) as usize) {
             sim.advance();
             let mut by_lane: Vec<Vec<(f64, f64)>> = vec![Vec::new(); cfg.road.lanes + 1];
             sim.for_each_vehicle(|s, len, lane, _| by_lane[lane].push((s, len)));

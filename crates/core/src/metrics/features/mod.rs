@@ -1,16 +1,16 @@
 //! Per-step metric features of one scene, one file per family:
 //! [`kinematic`] (speeds, accelerations), [`interaction`] (distance to nearest object,
-//! collision, time to collision), [`map`] (distance to road edge, offroad) and
+//! collision, time to collision), [`road_edge`] (distance to road edge, offroad) and
 //! [`traffic_light`] (red-light violation). [`grid`] is the spatial index behind the map searches.
 
 pub mod grid;
 pub mod interaction;
 pub mod kinematic;
-pub mod map;
+pub mod road_edge;
 pub mod traffic_light;
 
 use super::scene::SceneTensors;
-use map::RoadEdges;
+use road_edge::RoadEdges;
 use traffic_light::TrafficLights;
 
 /// Scenario data the features need besides the trajectories, built once per scenario.
@@ -67,7 +67,7 @@ impl SceneFeatures {
             angular_acceleration,
         ] = k;
         let distance_to_nearest_object = interaction::distance_to_nearest_object(s);
-        let distance_to_road_edge = map::distance_to_road_edge(s, &map.road_edges);
+        let distance_to_road_edge = road_edge::distance_to_road_edge(s, &map.road_edges);
         SceneFeatures {
             linear_speed,
             linear_acceleration,
@@ -76,7 +76,7 @@ impl SceneFeatures {
             collision_per_step: interaction::collision_per_step(&distance_to_nearest_object),
             distance_to_nearest_object,
             time_to_collision: interaction::time_to_collision(s),
-            offroad_per_step: map::offroad_per_step(&distance_to_road_edge),
+            offroad_per_step: road_edge::offroad_per_step(&distance_to_road_edge),
             distance_to_road_edge,
             traffic_light_violation_per_step: map.traffic_lights.violations(s),
         }
