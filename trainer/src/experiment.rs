@@ -37,19 +37,20 @@ impl Experiment {
     }
 }
 
-/// A `--losses` word as a [`Loss`] (clap value parser).
+/// A `--loss`/`--losses` word as a [`Loss`] (clap value parser).
 pub(crate) fn parse_loss(name: &str) -> Result<Loss, String> {
-    Loss::parse(name).ok_or_else(|| format!("unknown loss {name:?} (ce, ls, focal, sce)"))
+    Loss::parse(name).ok_or_else(|| format!("unknown loss {name:?} ({})", Loss::names(", ")))
+}
+
+/// Every loss name, comma separated: the default of `--losses`.
+pub(crate) fn all_losses() -> &'static str {
+    static ALL: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| Loss::names(","));
+    ALL.as_str()
 }
 
 /// Table label of a SMART model trained with `loss`.
 pub(crate) fn smart_label(loss: Loss) -> String {
-    match loss {
-        Loss::Ce => "SMART (CE)".into(),
-        Loss::LabelSmoothing { .. } => "SMART (CE + label smoothing)".into(),
-        Loss::Focal { .. } => "SMART (focal)".into(),
-        Loss::Symmetric { .. } => "SMART (SCE)".into(),
-    }
+    format!("SMART ({})", loss.label())
 }
 
 /// Whether `dir` holds a finished model of this loss, config and step budget.
@@ -126,11 +127,13 @@ mod tests {
 
     #[test]
     fn losses_parse_to_their_labels() {
-        let labels: Vec<String> = ["ce", "ls", "focal", "sce"]
-            .iter()
+        let labels: Vec<String> = all_losses()
+            .split(',')
             .map(|n| smart_label(parse_loss(n).unwrap()))
             .collect();
         assert_eq!(labels[1], "SMART (CE + label smoothing)");
-        assert!(parse_loss("mse").is_err());
+        assert_eq!(labels.len(), 4);
+        let e = parse_loss("mse").unwrap_err();
+        assert!(e.contains("ce, ls, focal, sce"), "{e}");
     }
 }

@@ -5,7 +5,7 @@
 //! `sweep.png` (realism against noise level, one line per loss).
 
 use crate::demo::{self, MethodScores};
-use crate::experiment::{Experiment, Plan, parse_loss, smart_label, trained_already};
+use crate::experiment::{Experiment, Plan, all_losses, parse_loss, smart_label, trained_already};
 use crate::plots;
 use anyhow::{Context, Result};
 use serde::Serialize;
@@ -20,7 +20,7 @@ pub struct Args {
     /// Noise presets, in increasing intensity.
     #[arg(long, default_value = "clean,i24-like,heavy", value_delimiter = ',')]
     pub noise: Vec<String>,
-    #[arg(long, default_value = "ce,ls,focal,sce", value_delimiter = ',', value_parser = parse_loss)]
+    #[arg(long, default_value = all_losses(), value_delimiter = ',', value_parser = parse_loss)]
     pub losses: Vec<Loss>,
     /// Same meaning as for `stopgo demo`.
     #[arg(long, default_value_t = 1.0)]

@@ -31,8 +31,8 @@ pub struct Args {
     pub data: Option<PathBuf>,
     /// Loss: ce, ls (label smoothing 0.1, the default; ce with --closed-loop), focal (γ 2) or
     /// sce (symmetric CE). A resumed run keeps its loss.
-    #[arg(long, value_parser = ["ce", "ls", "focal", "sce"])]
-    pub loss: Option<String>,
+    #[arg(long, value_parser = crate::experiment::parse_loss)]
+    pub loss: Option<Loss>,
     /// Model size: paper (≈ 8 M parameters), tiny (the default), nano (≈ 1 M) or freeway
     /// (nano with 16 Fourier bands and 8 map tokens per agent: cheaper per scene). A resumed
     /// run keeps its model.
@@ -256,8 +256,10 @@ impl Args {
         let data = self.data.clone().context("--data is required")?;
         // CAT-K fine-tunes with plain cross-entropy
         let default_loss = if self.closed_loop { "ce" } else { DEFAULT_LOSS };
-        let loss =
-            Loss::parse(self.loss.as_deref().unwrap_or(default_loss)).context("unknown loss")?;
+        let loss = match self.loss {
+            Some(l) => l,
+            None => crate::experiment::parse_loss(default_loss).map_err(anyhow::Error::msg)?,
+        };
         let config = self.config.as_deref().unwrap_or(DEFAULT_CONFIG);
         let mut job = TrainJob::new(data, self.out.clone(), loss, config);
         let t = &mut job.train;
@@ -424,11 +426,11 @@ fn kept(flag: &str, given: &str, what: &str, saved: &str, ckpt: &Path) -> anyhow
 /// are not saved and simply apply; the training set is checked after loading it.
 fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
     if let Some(l) = &args.loss
-        && l != t.cfg.loss.name()
+        && l.name() != t.cfg.loss.name()
     {
         return Err(kept(
             "--loss",
-            &format!(" {l}"),
+            &format!(" {}", l.name()),
             "loss",
             t.cfg.loss.name(),
             ckpt,

@@ -20,30 +20,78 @@ pub enum Loss {
     Symmetric { alpha: f32, beta: f32, eta: f32 },
 }
 
+/// What the command line, the tables and the defaults know of one loss. Adding a loss is a
+/// [`Loss`] variant, its row in [`LOSSES`] and its arm in [`Loss::per_entry`], all in this file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LossInfo {
+    /// Command-line name (`--loss`, `--losses`, model folders, `config.json`).
+    pub name: &'static str,
+    /// Table label, as in "SMART (label)".
+    pub label: &'static str,
+    /// The loss with the project's default parameters.
+    pub default: Loss,
+}
+
+/// Every loss, in the order tables and default lists show them.
+pub const LOSSES: [LossInfo; 4] = [
+    LossInfo {
+        name: "ce",
+        label: "CE",
+        default: Loss::Ce,
+    },
+    LossInfo {
+        name: "ls",
+        label: "CE + label smoothing",
+        default: Loss::LabelSmoothing { epsilon: 0.1 },
+    },
+    LossInfo {
+        name: "focal",
+        label: "focal",
+        default: Loss::Focal { gamma: 2.0 },
+    },
+    LossInfo {
+        name: "sce",
+        label: "SCE",
+        default: Loss::Symmetric {
+            alpha: 1.0,
+            beta: 0.13,
+            eta: 0.0004,
+        },
+    },
+];
+
 impl Loss {
-    /// A loss by its command-line name, with the project's defaults: `ce`, `ls` (ε 0.1), `focal`
-    /// (γ 2), `sce` (α 1, β 0.13, η 0.0004).
+    /// A loss by its command-line name, with the project's defaults ([`LOSSES`]).
     pub fn parse(name: &str) -> Option<Self> {
-        match name {
-            "ce" => Some(Loss::Ce),
-            "ls" => Some(Loss::LabelSmoothing { epsilon: 0.1 }),
-            "focal" => Some(Loss::Focal { gamma: 2.0 }),
-            "sce" => Some(Loss::Symmetric {
-                alpha: 1.0,
-                beta: 0.13,
-                eta: 0.0004,
-            }),
-            _ => None,
-        }
+        LOSSES.iter().find(|e| e.name == name).map(|e| e.default)
+    }
+
+    /// The row of this loss's kind in [`LOSSES`].
+    pub fn info(&self) -> &'static LossInfo {
+        let kind = std::mem::discriminant(self);
+        LOSSES
+            .iter()
+            .find(|e| std::mem::discriminant(&e.default) == kind)
+            .expect("every loss has a row in LOSSES")
     }
 
     pub fn name(&self) -> &'static str {
-        match self {
-            Loss::Ce => "ce",
-            Loss::LabelSmoothing { .. } => "ls",
-            Loss::Focal { .. } => "focal",
-            Loss::Symmetric { .. } => "sce",
-        }
+        self.info().name
+    }
+
+    /// Table label ("CE + label smoothing").
+    pub fn label(&self) -> &'static str {
+        self.info().label
+    }
+
+    /// Every loss with its default parameters.
+    pub fn all() -> Vec<Loss> {
+        LOSSES.iter().map(|e| e.default).collect()
+    }
+
+    /// The command-line names joined by `sep` ("ce,ls,focal,sce").
+    pub fn names(sep: &str) -> String {
+        LOSSES.iter().map(|e| e.name).collect::<Vec<_>>().join(sep)
     }
 
     /// Per-entry loss `[N]` of `logits` `[N, V]` against `targets` `[N]`.
@@ -128,6 +176,30 @@ mod tests {
     fn value(l: Loss) -> f64 {
         let (x, t, m) = inputs();
         l.masked_mean(x, t, m).into_scalar_f64()
+    }
+
+    #[test]
+    fn every_loss_has_one_row_and_round_trips_its_name() {
+        for e in LOSSES {
+            let l = Loss::parse(e.name).expect("parses");
+            assert_eq!(l, e.default);
+            assert_eq!((l.name(), l.label()), (e.name, e.label));
+        }
+        // a loss with other parameters is still its kind's row
+        assert_eq!(Loss::Focal { gamma: 1.0 }.name(), "focal");
+        assert_eq!(Loss::names(","), "ce,ls,focal,sce");
+        assert_eq!(Loss::all().len(), LOSSES.len());
+        assert_eq!(Loss::parse("mse"), None);
+        // one row per kind
+        for (i, a) in LOSSES.iter().enumerate() {
+            for b in &LOSSES[i + 1..] {
+                assert_ne!(
+                    std::mem::discriminant(&a.default),
+                    std::mem::discriminant(&b.default)
+                );
+                assert_ne!(a.name, b.name);
+            }
+        }
     }
 
     #[test]

@@ -22,7 +22,7 @@ pub(crate) use evaluate::*;
 pub(crate) use report::*;
 pub(crate) use web_assets::*;
 
-use crate::experiment::{Experiment, Plan, parse_loss, smart_label, trained_already};
+use crate::experiment::{Experiment, Plan, all_losses, parse_loss, smart_label, trained_already};
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -51,7 +51,7 @@ pub struct Args {
     #[arg(long)]
     pub full: bool,
     /// Losses to train, comma separated.
-    #[arg(long, default_value = "ce,ls,focal,sce", value_delimiter = ',', value_parser = parse_loss)]
+    #[arg(long, default_value = all_losses(), value_delimiter = ',', value_parser = parse_loss)]
     pub losses: Vec<Loss>,
     /// SMART size for the table (default: nano, or paper with --full).
     #[arg(long)]
