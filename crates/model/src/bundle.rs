@@ -505,7 +505,11 @@ mod tests {
     fn load_reports_missing_files_and_vocab_mismatch() {
         let device = default_device().expect("backend");
         let dir = std::env::temp_dir().join(format!("stopgo-bad-bundle-{}", std::process::id()));
+        // a mistyped folder is named as missing; an empty one names the file it lacks
         let err = Bundle::load(&dir, &device).expect_err("missing");
+        assert!(err.to_string().contains("no such folder"), "{err}");
+        std::fs::create_dir_all(&dir).expect("mkdir");
+        let err = Bundle::load(&dir, &device).expect_err("empty");
         assert!(err.to_string().contains(CONFIG_FILE), "{err}");
         let (mut b, _) = fixture();
         b.meta.model.vocab_size += 1;
