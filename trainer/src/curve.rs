@@ -2,8 +2,8 @@
 //! realism against training scenes seen, with the token trigram, constant speed and IDM
 //! drawn as the lines to cross.
 
-use crate::demo::{MethodScores, sample_scenarios, score_policy, slug};
 use crate::plots::{Labels, line_chart};
+use crate::scoring::{MethodScores, sample_scenarios, score_policy, slug};
 use crate::train::{SNAPSHOTS_DIR, WarmStart, warm_start_of};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};

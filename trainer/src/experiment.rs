@@ -1,6 +1,13 @@
 //! One experiment run, shared by `stopgo demo` and `stopgo sweep`: where it writes, which data
 //! and noise, the seed, and the sizes derived from the budget ([`Plan`]). Losses travel as the
-//! model crate's typed [`Loss`].
+//! model crate's typed [`Loss`]. Its data folder (prepared, with the record of how) and the
+//! training of its models live in the submodules.
+
+mod data;
+mod training;
+
+pub(crate) use data::{data_is_current, prepare_data, record_data_key, split_files};
+pub(crate) use training::{train, train_in_processes};
 
 use crate::train::DEFAULT_BATCH_SIZE;
 use anyhow::{Result, bail};

@@ -16,6 +16,7 @@ mod output_lock;
 mod plots;
 mod progress;
 mod rollout;
+mod scoring;
 mod sweep;
 mod timespace;
 mod train;

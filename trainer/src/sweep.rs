@@ -4,9 +4,11 @@
 //! and every model is scored on the clean test split. Writes `sweep.json`, `sweep.md` and
 //! `sweep.png` (realism against noise level, one line per loss).
 
-use crate::demo::{self, MethodScores};
-use crate::experiment::{Experiment, Plan, all_losses, parse_loss, smart_label, trained_already};
+use crate::experiment::{
+    self, Experiment, Plan, all_losses, parse_loss, smart_label, trained_already,
+};
 use crate::plots;
+use crate::scoring::{self, MethodScores};
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -63,16 +65,16 @@ pub fn run(a: Args) -> Result<()> {
         let data = exp.data_dir();
         // a folder made by `stopgo demo` (or an earlier sweep) with the same settings keeps
         // its data and its finished models
-        let same_data = demo::data_is_current(&exp);
+        let same_data = experiment::data_is_current(&exp);
         if same_data {
             eprintln!("== noise {noise}: reusing the data in {}", data.display());
         } else {
             eprintln!("== noise {noise}: data");
-            demo::prepare_data(&exp, &data)?;
-            demo::record_data_key(&exp)?;
+            experiment::prepare_data(&exp, &data)?;
+            experiment::record_data_key(&exp)?;
         }
-        let splits = demo::split_files(&data)?;
-        let test = demo::sample_scenarios(&splits.test, exp.plan.eval_scenarios, a.seed)?;
+        let splits = experiment::split_files(&data)?;
+        let test = scoring::sample_scenarios(&splits.test, exp.plan.eval_scenarios, a.seed)?;
         let config = exp.plan.config.clone();
         let mut to_train = Vec::new();
         for &loss in &a.losses {
@@ -93,9 +95,9 @@ pub fn run(a: Args) -> Result<()> {
             if let [(loss, dir)] = group
                 && a.train_jobs == 1
             {
-                demo::train(&exp, *loss, &config, dir)?;
+                experiment::train(&exp, *loss, &config, dir)?;
             } else {
-                demo::train_in_processes(&exp, &config, group)?;
+                experiment::train_in_processes(&exp, &config, group)?;
             }
         }
         for &loss in &a.losses {
@@ -103,7 +105,7 @@ pub fn run(a: Args) -> Result<()> {
             let spec = format!("smart:{}", dir.join("model").display());
             let subs = exp.out.join("submissions");
             std::fs::create_dir_all(&subs)?;
-            let scores = demo::evaluate(&exp, &smart_label(loss), &spec, &test, &subs)
+            let scores = scoring::evaluate(&exp, &smart_label(loss), &spec, &test, &subs)
                 .with_context(|| format!("scoring {} trained on {noise}", loss.name()))?;
             cells.push(Cell {
                 noise: noise.clone(),

@@ -1,6 +1,6 @@
 //! `stopgo tune`: choose SMART's sampling (top-k, top-p, temperature) on the validation split.
 
-use crate::demo::{sample_scenarios, score_policy};
+use crate::scoring::{sample_scenarios, score_policy};
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use std::fmt::Write as _;

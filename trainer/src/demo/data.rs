@@ -1,15 +1,13 @@
-//! The demo's data: the built-in or user data prepared into split shards, the test sample,
-//! the observed and real test targets, the run's vocabulary.
+//! The demo's data beyond the experiment's shards: the observed and real test targets, the
+//! run's vocabulary.
 
 use super::*;
 use crate::data::{Import, import_i24};
-use crate::data_synth::{Synth, synthesize};
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use stopgo_core::Scenario;
 use stopgo_core::data::SplitFiles;
 use stopgo_core::io;
-use stopgo_core::rollout::{self};
 use stopgo_core::tokenizer::{MotionVocab, VocabConfig};
 
 /// `DATA/observed/test*`: the noisy observation of the test split, when the data has one.
@@ -102,140 +100,4 @@ pub(crate) fn count_scenarios(files: &[PathBuf]) -> Result<usize> {
         }
     }
     Ok(n)
-}
-
-/// A seeded uniform sample of `limit` scenarios over all of `files` (reservoir sampling, so
-/// only the sample is held), in file order; every scenario when `limit` is `None`.
-pub(crate) fn sample_scenarios(
-    files: &[PathBuf],
-    limit: Option<usize>,
-    seed: u64,
-) -> Result<Vec<Scenario>> {
-    let Some(n) = limit else {
-        return read_limited(files, None);
-    };
-    let mut kept: Vec<(usize, Scenario)> = Vec::with_capacity(n);
-    let mut i = 0usize;
-    for f in files {
-        for s in io::open_scenarios(f)?.0 {
-            let s = s.with_context(|| format!("reading {}", f.display()))?;
-            if kept.len() < n {
-                kept.push((i, s));
-            } else {
-                let j = (rollout::rollout_seed(seed, i) % (i as u64 + 1)) as usize;
-                if j < n {
-                    kept[j] = (i, s);
-                }
-            }
-            i += 1;
-        }
-    }
-    kept.sort_by_key(|(k, _)| *k);
-    Ok(kept.into_iter().map(|(_, s)| s).collect())
-}
-
-/// The shards of `dir` by split ([`SplitFiles`]); the demo needs training and test shards.
-pub fn split_files(dir: &Path) -> Result<SplitFiles> {
-    let s = SplitFiles::in_dir(dir)?;
-    if s.training().is_empty() || s.test.is_empty() {
-        bail!(
-            "{} needs train* and test* shards (found {} train, {} val, {} test)",
-            dir.display(),
-            s.training().len(),
-            s.val.len(),
-            s.test.len()
-        );
-    }
-    Ok(s)
-}
-
-pub(crate) fn read_limited(files: &[PathBuf], limit: Option<usize>) -> Result<Vec<Scenario>> {
-    let mut out = Vec::new();
-    for f in files {
-        for s in io::open_scenarios(f)?.0 {
-            if limit.is_some_and(|l| out.len() >= l) {
-                return Ok(out);
-            }
-            out.push(s?);
-        }
-    }
-    Ok(out)
-}
-
-/// The experiment's data as split shards in `dir`: the built-in set generated, or the user's
-/// data imported and split.
-pub(crate) fn prepare_data(exp: &Experiment, dir: &Path) -> Result<()> {
-    // the folder is being remade: it is no longer the data its old key names, even if this fails
-    super::forget_data_key(exp)?;
-    let plan = &exp.plan;
-    if exp.data.is_empty() {
-        let noise = stopgo_core::noise::NoiseConfig::preset(&exp.noise)?;
-        let mut synth = Synth::new(dir.to_path_buf(), plan.synth_hours, exp.seed, noise);
-        synth.quiet = true;
-        return synthesize(&synth);
-    }
-    let mut json = Vec::new();
-    let mut tfrecords = Vec::new();
-    for p in &exp.data {
-        let entries: Vec<PathBuf> = if p.is_dir() {
-            let mut v: Vec<PathBuf> = std::fs::read_dir(p)
-                .with_context(|| format!("reading {}", p.display()))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .collect();
-            v.sort();
-            v
-        } else {
-            vec![p.clone()]
-        };
-        for e in entries {
-            let name = e
-                .file_name()
-                .and_then(|n| n.to_str())
-                .unwrap_or("")
-                .to_string();
-            if name.ends_with(".json") || name.ends_with(".json.gz") {
-                json.push(e);
-            } else if name.contains(".tfrecord") {
-                tfrecords.push(e);
-            }
-        }
-    }
-    if !json.is_empty() {
-        // I-24 MOTION JSON: import into scenario shards next to `dir`, then split those like
-        // user TFRecords (one recording gives one shard, so 80/10/10 in time order).
-        let staging = dir.with_extension("imported");
-        let mut import = Import::new(json, staging.clone());
-        import.overwrite = true;
-        import_i24(&import)?;
-        tfrecords.extend(io::scenario_files(std::slice::from_ref(&staging))?);
-    }
-    if tfrecords.is_empty() {
-        bail!("--data names no I-24 JSON or scenario TFRecord files");
-    }
-    std::fs::create_dir_all(dir)?;
-    let named = SplitFiles::group(tfrecords.iter().cloned());
-    if !named.train.is_empty() && !named.test.is_empty() {
-        for f in &tfrecords {
-            let target = dir.join(f.file_name().context("file name")?);
-            std::fs::copy(f, &target).with_context(|| format!("copying {}", f.display()))?;
-        }
-        return Ok(());
-    }
-    // No split names: 80 / 10 / 10 in file order.
-    let mut all = Vec::new();
-    for f in &tfrecords {
-        all.extend(io::read_scenarios(f)?);
-    }
-    if all.len() < 3 {
-        bail!(
-            "--data holds {} scenarios; at least 3 are needed for train/val/test",
-            all.len()
-        );
-    }
-    let n = all.len();
-    let (a_end, b_end) = ((n * 8 / 10).max(1), (n * 9 / 10).max(2));
-    io::write_scenarios(&dir.join("train.tfrecord"), &all[..a_end])?;
-    io::write_scenarios(&dir.join("val.tfrecord"), &all[a_end..b_end])?;
-    io::write_scenarios(&dir.join("test.tfrecord"), &all[b_end..])?;
-    Ok(())
 }

@@ -12,21 +12,24 @@
 
 mod braking;
 mod data;
-mod evaluate;
 mod report;
 mod web_assets;
 
 pub(crate) use braking::*;
 pub(crate) use data::*;
-pub(crate) use evaluate::*;
 pub(crate) use report::*;
 pub(crate) use web_assets::*;
 
-use crate::experiment::{Experiment, Plan, all_losses, parse_loss, smart_label, trained_already};
+use crate::experiment::{
+    Experiment, Plan, all_losses, data_is_current, parse_loss, prepare_data, record_data_key,
+    smart_label, split_files, train, train_in_processes, trained_already,
+};
+use crate::scoring::{MethodScores, evaluate, read_limited, sample_scenarios, slug};
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use stopgo_core::Scenario;
 use stopgo_model::loss::Loss;
 
 /// Run the whole experiment into one output folder and print how to open the explorer.
@@ -134,42 +137,6 @@ impl Stages {
         self.0.push((name.to_string(), s));
         Ok(r)
     }
-}
-
-/// What the data of `exp` is made from: source, hours, seed and noise.
-fn data_key(exp: &Experiment) -> serde_json::Value {
-    serde_json::json!({
-        "data": exp.data, "hours": exp.plan.synth_hours, "seed": exp.seed, "noise": exp.noise,
-    })
-}
-
-const DATA_KEY_FILE: &str = "demo_data.json";
-
-/// Whether `exp`'s data folder holds data made the way `exp` makes it (recorded by
-/// [`record_data_key`] after it was made).
-pub(crate) fn data_is_current(exp: &Experiment) -> bool {
-    std::fs::read_to_string(exp.data_dir().join(DATA_KEY_FILE))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .is_some_and(|k| k == data_key(exp))
-}
-
-/// Drops the record of how `exp`'s data folder was made (before it is remade).
-pub(crate) fn forget_data_key(exp: &Experiment) -> Result<()> {
-    let path = exp.data_dir().join(DATA_KEY_FILE);
-    match std::fs::remove_file(&path) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-            Err(e).with_context(|| format!("removing {}", path.display()))
-        }
-        _ => Ok(()),
-    }
-}
-
-/// Records how `exp`'s data folder was made, once it is complete.
-pub(crate) fn record_data_key(exp: &Experiment) -> Result<()> {
-    let path = exp.data_dir().join(DATA_KEY_FILE);
-    std::fs::write(&path, data_key(exp).to_string())
-        .with_context(|| format!("writing {}", path.display()))
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -524,6 +491,14 @@ pub(crate) fn pretrained_models(dir: &Path, losses: &[Loss]) -> Result<Vec<(Loss
 }
 
 /// Labels of the reference rows.
+/// Scenarios every method is scored on, with where they come from.
+pub(crate) struct Target {
+    /// JSON key and submission folder: `clean`, `observed`, `real_i24`.
+    pub key: &'static str,
+    pub title: String,
+    pub scenarios: Vec<Scenario>,
+}
+
 pub(crate) const LOG_REPLAY: &str = "log replay";
 pub(crate) const LOG_VIA_VOCAB: &str = "log via vocabulary";
 pub(crate) const TRIGRAM: &str = "token trigram";

@@ -2,57 +2,6 @@ use super::*;
 use stopgo_core::{Scenario, io};
 
 #[test]
-fn slugs_are_file_names() {
-    assert_eq!(
-        slug("SMART (CE + label smoothing)"),
-        "smart-ce-label-smoothing"
-    );
-    assert_eq!(slug("constant speed"), "constant-speed");
-}
-
-#[test]
-fn test_scenarios_are_a_seeded_sample_over_every_file() {
-    let dir = std::env::temp_dir().join(format!("stopgo-sample-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let mut files = Vec::new();
-    for f in 0..2 {
-        let scenarios: Vec<Scenario> = (0..10)
-            .map(|i| {
-                let mut s = stopgo_core::tokenizer::synthetic::freeway_scenario(i, 2, (20.0, 25.0));
-                s.id = format!("{f}-{i:02}");
-                s
-            })
-            .collect();
-        let p = dir.join(format!("test.tfrecord-0000{f}-of-00002"));
-        io::write_scenarios(&p, &scenarios).unwrap();
-        files.push(p);
-    }
-    let ids = |seed: u64| -> Vec<String> {
-        sample_scenarios(&files, Some(5), seed)
-            .unwrap()
-            .into_iter()
-            .map(|s| s.id)
-            .collect()
-    };
-    let a = ids(7);
-    assert_eq!(a.len(), 5);
-    assert_eq!(a, ids(7));
-    assert_ne!(a, ids(8));
-    let mut sorted = a.clone();
-    sorted.sort();
-    assert_eq!(a, sorted, "kept in file order");
-    assert_ne!(
-        a,
-        ["0-00", "0-01", "0-02", "0-03", "0-04"],
-        "not the first five"
-    );
-    assert!(a.iter().any(|id| id.starts_with("1-")), "both files: {a:?}");
-    assert_eq!(sample_scenarios(&files, None, 7).unwrap().len(), 20);
-    assert_eq!(sample_scenarios(&files, Some(50), 7).unwrap().len(), 20);
-    std::fs::remove_dir_all(&dir).ok();
-}
-
-#[test]
 fn unobserved_evaluated_objects_are_left_out() {
     use stopgo_core::scenario::{Difficulty, RequiredPrediction};
     let mut s = stopgo_core::tokenizer::synthetic::freeway_scenario(1, 3, (20.0, 25.0));
@@ -128,29 +77,6 @@ fn pretrained_models_are_found_per_loss() {
     let err = pretrained_models(&dir, &all).unwrap_err().to_string();
     assert!(err.contains("\"sce\", not ce"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// The data key says a folder is current only between a completed make and the next remake.
-#[test]
-fn the_data_key_is_dropped_when_the_folder_is_remade() {
-    let out = std::env::temp_dir().join(format!("stopgo-data-key-{}", std::process::id()));
-    let exp = Experiment {
-        out: out.clone(),
-        data: vec![out.join("missing.tfrecord")],
-        noise: "i24-like".into(),
-        seed: 7,
-        rollouts: 2,
-        quiet: true,
-        plan: Plan::new(0.02, false, None).unwrap(),
-    };
-    std::fs::create_dir_all(exp.data_dir()).unwrap();
-    assert!(!data_is_current(&exp));
-    record_data_key(&exp).unwrap();
-    assert!(data_is_current(&exp));
-    // a remake that fails (here: the user file does not exist) leaves the folder not current
-    assert!(prepare_data(&exp, &exp.data_dir()).is_err());
-    assert!(!data_is_current(&exp));
-    std::fs::remove_dir_all(&out).ok();
 }
 
 /// The what-if stage runs `stopgo whatif`'s defaults (with the demo's seed) unless

@@ -1,12 +1,14 @@
-//! Methods on a test target: SMART training runs, rollouts and WOSAC scores of one method.
+//! Scoring methods on test scenarios, shared by `demo`, `sweep`, `curve` and `tune`: the seeded
+//! test sample, a policy's rollouts with WOSAC scores and bootstrap intervals, and file names
+//! made from method labels.
 
-use super::*;
+use crate::experiment::Experiment;
 use crate::progress;
-use crate::train::TrainJob;
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use stopgo_core::Scenario;
+use stopgo_core::io;
 use stopgo_core::metrics::bootstrap::{self, BucketIntervals};
 use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics};
 use stopgo_core::policy::Policy;
@@ -25,90 +27,47 @@ pub struct MethodScores {
     pub freeway_intervals: BucketIntervals,
 }
 
-/// Scenarios every method is scored on, with where they come from.
-pub(crate) struct Target {
-    /// JSON key and submission folder: `clean`, `observed`, `real_i24`.
-    pub key: &'static str,
-    pub title: String,
-    pub scenarios: Vec<Scenario>,
+/// A seeded uniform sample of `limit` scenarios over all of `files` (reservoir sampling, so
+/// only the sample is held), in file order; every scenario when `limit` is `None`.
+pub(crate) fn sample_scenarios(
+    files: &[PathBuf],
+    limit: Option<usize>,
+    seed: u64,
+) -> Result<Vec<Scenario>> {
+    let Some(n) = limit else {
+        return read_limited(files, None);
+    };
+    let mut kept: Vec<(usize, Scenario)> = Vec::with_capacity(n);
+    let mut i = 0usize;
+    for f in files {
+        for s in io::open_scenarios(f)?.0 {
+            let s = s.with_context(|| format!("reading {}", f.display()))?;
+            if kept.len() < n {
+                kept.push((i, s));
+            } else {
+                let j = (rollout::rollout_seed(seed, i) % (i as u64 + 1)) as usize;
+                if j < n {
+                    kept[j] = (i, s);
+                }
+            }
+            i += 1;
+        }
+    }
+    kept.sort_by_key(|(k, _)| *k);
+    Ok(kept.into_iter().map(|(_, s)| s).collect())
 }
 
-/// Trains SMART with `loss` at size `config` on the experiment's data into `out`.
-pub(crate) fn train(exp: &Experiment, loss: Loss, config: &str, out: &Path) -> Result<()> {
-    let plan = &exp.plan;
-    let mut job = TrainJob::new(exp.data_dir(), out.to_path_buf(), loss, config);
-    job.train.epochs = plan.epochs;
-    job.train.seed = exp.seed;
-    job.train.max_steps = plan.train_steps;
-    job.max_scenarios = plan.train_scenarios;
-    // retrained only when the folder's model is stale
-    job.overwrite = true;
-    job.quiet = exp.quiet;
-    crate::train::train(&job, None)
-}
-
-/// Trains every `(loss, dir)` of `group` at once, each in a child `stopgo train` process with
-/// the settings of [`train`] (the child's output goes to `dir/train.log`). Waits for all; an
-/// error names every loss whose process failed, with its log.
-pub(crate) fn train_in_processes(
-    exp: &Experiment,
-    config: &str,
-    group: &[(Loss, PathBuf)],
-) -> Result<()> {
-    let exe = std::env::current_exe().context("locating the stopgo binary")?;
-    let plan = &exp.plan;
-    let mut children = Vec::new();
-    for (loss, dir) in group {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let log_path = dir.join("train.log");
-        let log = std::fs::File::create(&log_path)
-            .with_context(|| format!("creating {}", log_path.display()))?;
-        let mut cmd = std::process::Command::new(&exe);
-        cmd.arg("train")
-            .arg("--data")
-            .arg(exp.data_dir())
-            .arg("--out")
-            .arg(dir)
-            .args(["--loss", loss.name(), "--config", config])
-            .args(["--epochs", &plan.epochs.to_string()])
-            .args(["--seed", &exp.seed.to_string()])
-            .args(["--overwrite", "--quiet"]);
-        if let Some(steps) = plan.train_steps {
-            cmd.args(["--max-steps", &steps.to_string()]);
-        }
-        if let Some(n) = plan.train_scenarios {
-            cmd.args(["--max-scenarios", &n.to_string()]);
-        }
-        let child = cmd
-            .stdout(log.try_clone()?)
-            .stderr(log)
-            .spawn()
-            .with_context(|| format!("starting `{} train`", exe.display()))?;
-        if !exp.quiet {
-            eprintln!(
-                "   {}: process {}, log {}",
-                loss.name(),
-                child.id(),
-                log_path.display()
-            );
-        }
-        children.push((loss, log_path, child));
-    }
-    let mut failed = Vec::new();
-    for (loss, log_path, mut child) in children {
-        let status = child.wait().context("waiting for a training process")?;
-        if !status.success() {
-            failed.push(format!(
-                "{} ({status}, see {})",
-                loss.name(),
-                log_path.display()
-            ));
+pub(crate) fn read_limited(files: &[PathBuf], limit: Option<usize>) -> Result<Vec<Scenario>> {
+    let mut out = Vec::new();
+    for f in files {
+        for s in io::open_scenarios(f)?.0 {
+            if limit.is_some_and(|l| out.len() >= l) {
+                return Ok(out);
+            }
+            out.push(s?);
         }
     }
-    if !failed.is_empty() {
-        anyhow::bail!("training failed for {}", failed.join("; "));
-    }
-    Ok(())
+    Ok(out)
 }
 
 /// Rollouts of the method `spec` on `test` into `sub_dir/{slug}.binproto`, and its scores.
@@ -194,4 +153,61 @@ pub(crate) fn slug(label: &str) -> String {
         .filter(|p| !p.is_empty())
         .collect::<Vec<_>>()
         .join("-")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slugs_are_file_names() {
+        assert_eq!(
+            slug("SMART (CE + label smoothing)"),
+            "smart-ce-label-smoothing"
+        );
+        assert_eq!(slug("constant speed"), "constant-speed");
+    }
+
+    #[test]
+    fn test_scenarios_are_a_seeded_sample_over_every_file() {
+        let dir = std::env::temp_dir().join(format!("stopgo-sample-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut files = Vec::new();
+        for f in 0..2 {
+            let scenarios: Vec<Scenario> = (0..10)
+                .map(|i| {
+                    let mut s =
+                        stopgo_core::tokenizer::synthetic::freeway_scenario(i, 2, (20.0, 25.0));
+                    s.id = format!("{f}-{i:02}");
+                    s
+                })
+                .collect();
+            let p = dir.join(format!("test.tfrecord-0000{f}-of-00002"));
+            io::write_scenarios(&p, &scenarios).unwrap();
+            files.push(p);
+        }
+        let ids = |seed: u64| -> Vec<String> {
+            sample_scenarios(&files, Some(5), seed)
+                .unwrap()
+                .into_iter()
+                .map(|s| s.id)
+                .collect()
+        };
+        let a = ids(7);
+        assert_eq!(a.len(), 5);
+        assert_eq!(a, ids(7));
+        assert_ne!(a, ids(8));
+        let mut sorted = a.clone();
+        sorted.sort();
+        assert_eq!(a, sorted, "kept in file order");
+        assert_ne!(
+            a,
+            ["0-00", "0-01", "0-02", "0-03", "0-04"],
+            "not the first five"
+        );
+        assert!(a.iter().any(|id| id.starts_with("1-")), "both files: {a:?}");
+        assert_eq!(sample_scenarios(&files, None, 7).unwrap().len(), 20);
+        assert_eq!(sample_scenarios(&files, Some(50), 7).unwrap().len(), 20);
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
