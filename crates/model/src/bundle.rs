@@ -2,7 +2,7 @@
 //! motion vocabulary it predicts) and `model.bpk` (burnpack parameters in f32, or our f16 pack).
 
 use crate::config::SmartConfig;
-use crate::policy::Sampling;
+use crate::sampling::Sampling;
 use crate::smart::Smart;
 use burn::module::Module;
 use burn::store::ModuleRecord;
