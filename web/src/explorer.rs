@@ -1,11 +1,15 @@
 //! The explorer's state (loaded scenarios, the selected one, camera, playback, what-if and
-//! lanes) and its wasm-bindgen methods; drawing and pointer hits are in [`crate::canvas`].
+//! lanes), its wasm-bindgen methods and what lies under a pointer; [`crate::canvas`] draws what
+//! these methods hand it.
 
+use crate::canvas;
 use crate::files::decode_file;
 use crate::lanes::{self, Assignment, Lanes};
 use crate::panic_hook;
+use crate::render::OVERVIEW_PX;
 use crate::scene::DrawnScene;
 use crate::summary::ScenarioSummary;
+use crate::timespace;
 use crate::view::View;
 use glam::DVec2;
 use stopgo_core::Scenario;
@@ -214,9 +218,7 @@ impl Explorer {
     pub fn fit_vehicles(&mut self) {
         self.follow = None;
         if let (Some(scene), Some(v)) = (self.shown(), self.view) {
-            self.view = Some(crate::canvas::vehicles_view(
-                scene, self.step, v.width, v.height,
-            ));
+            self.view = Some(canvas::vehicles_view(scene, self.step, v.width, v.height));
         }
     }
 
@@ -465,5 +467,233 @@ impl Explorer {
             .get(self.selected)
             .map(|s| s.id.clone())
             .unwrap_or_default()
+    }
+}
+
+#[wasm_bindgen]
+impl Explorer {
+    /// Canvas CSS position `[x, y]` of object `id` in the first pane (empty if not shown).
+    pub fn screen_of(&self, id: i32) -> Vec<f64> {
+        let Some(view) = self.view else { return vec![] };
+        let t = self.step.floor() as usize;
+        let Some((scene, pane, _)) = self.panes(&view).into_iter().next() else {
+            return vec![];
+        };
+        scene
+            .tracks
+            .iter()
+            .find(|tr| tr.id == id)
+            .and_then(|tr| tr.poses.get(t).copied().flatten())
+            .map(|p| {
+                let s = pane.to_screen(p.xy());
+                vec![s.x, s.y]
+            })
+            .unwrap_or_default()
+    }
+
+    /// Draws the current frame.
+    pub fn draw(&mut self) -> Result<(), JsValue> {
+        let (ctx, w, h) = canvas::context(&self.canvas, self.dpr)?;
+        let Some(scene) = self.shown() else {
+            ctx.clear_rect(0.0, 0.0, w, h);
+            return Ok(());
+        };
+        let hm = (h - OVERVIEW_PX).max(40.0);
+        let mut view = match self.view {
+            Some(v) => v.resized(w, hm),
+            None => canvas::vehicles_view(scene, self.step, w, hm),
+        };
+        let t = self.step.floor() as usize;
+        if let Some(Some(p)) = self.follow.and_then(|id| {
+            scene
+                .tracks
+                .iter()
+                .find(|tr| tr.id == id)
+                .and_then(|tr| tr.poses.get(t).copied())
+        }) {
+            view.center = p.xy();
+        }
+        let highlight = self.follow.or(self.vehicle);
+        let ghosts = (self.mode == Mode::Ghosts && self.simulated.is_some())
+            .then_some(self.log.as_ref())
+            .flatten();
+        canvas::draw_panes(&ctx, &self.panes(&view), self.step, highlight, ghosts)?;
+        canvas::draw_overview(&ctx, w, hm, scene, self.step, &view)?;
+        self.view = Some(view);
+        Ok(())
+    }
+
+    /// JSON `{id, type, length, speed, acceleration, gap, lane}` of the object under CSS pixel
+    /// `(sx, sy)`, or an empty string.
+    pub fn hover(&self, sx: f64, sy: f64) -> String {
+        let Some((scene, i)) = self.hit(sx, sy) else {
+            return String::new();
+        };
+        let tr = &scene.tracks[i];
+        let t = self.step.floor() as usize;
+        let lane = self.lane_at(scene, i, t);
+        serde_json::json!({
+            "id": tr.id,
+            "type": tr.object_type.name(),
+            "length": tr.size[0],
+            "speed": tr.speed(t, scene.dt),
+            "acceleration": tr.acceleration(t, scene.dt),
+            "gap": scene.gap_to_leader(tr.id, t),
+            "lane": lane,
+        })
+        .to_string()
+    }
+
+    /// A click on the main canvas: on the overview strip it moves the camera there (returns
+    /// -2), on a vehicle it follows and selects it (returns its id), elsewhere -1.
+    pub fn click(&mut self, sx: f64, sy: f64) -> i32 {
+        let Some(view) = self.view else { return -1 };
+        if sy > view.height {
+            if let Some(scene) = self.shown() {
+                let (lo, hi) = scene.bounds().unwrap_or((DVec2::ZERO, DVec2::ONE));
+                let ov = View::fit(lo, hi, view.width, OVERVIEW_PX);
+                let p = ov.to_world(DVec2::new(sx, sy - view.height));
+                self.follow = None;
+                self.view = Some(View { center: p, ..view });
+            }
+            return -2;
+        }
+        match self.hit(sx, sy).map(|(scene, i)| scene.tracks[i].id) {
+            Some(id) => {
+                self.follow(id);
+                id
+            }
+            None => -1,
+        }
+    }
+
+    /// Draws the time-space diagrams of the chosen lane for the log and (if any) the
+    /// simulation side by side into the canvases `log_id` and `sim_id`.
+    pub fn draw_timespace(&self, log_id: &str, sim_id: &str) -> Result<(), JsValue> {
+        let (Some(log), Some(lanes)) = (&self.log, &self.lanes) else {
+            return Ok(());
+        };
+        let chain = self.ts_lane.min(lanes.chains.len().saturating_sub(1));
+        let label = lanes
+            .chains
+            .get(chain)
+            .map_or("no lanes", |c| c.label.as_str());
+        let assigns: Vec<&Assignment> = std::iter::once(&self.log_assign)
+            .chain(self.simulated.as_ref().map(|_| &self.sim_assign))
+            .collect();
+        let s_range = timespace::s_range(&assigns, chain);
+        let t_max = (self.num_steps().max(2) - 1) as f64 * log.dt;
+        let highlight: Vec<i32> = self.brake.into_iter().chain(self.vehicle).collect();
+        let now = self.step * log.dt;
+        let title = format!("logged · {label}");
+        canvas::draw_timespace(
+            log_id,
+            self.dpr,
+            &timespace::Diagram {
+                scene: log,
+                assign: &self.log_assign,
+                chain,
+                s_range,
+                t_max,
+                title: &title,
+                now,
+                highlight: &highlight,
+            },
+        )?;
+        match &self.simulated {
+            Some(sim) => {
+                let title = format!("simulated · {label}");
+                canvas::draw_timespace(
+                    sim_id,
+                    self.dpr,
+                    &timespace::Diagram {
+                        scene: sim,
+                        assign: &self.sim_assign,
+                        chain,
+                        s_range,
+                        t_max,
+                        title: &title,
+                        now,
+                        highlight: &highlight,
+                    },
+                )
+            }
+            None => canvas::draw_no_simulation(sim_id, self.dpr),
+        }
+    }
+
+    /// Speed and acceleration of the selected vehicle over time, logged vs simulated, into
+    /// the canvas `canvas_id`.
+    pub fn draw_vehicle_chart(&self, canvas_id: &str) -> Result<(), JsValue> {
+        let chart = match (&self.log, self.vehicle) {
+            (Some(log), Some(id)) => Some(canvas::VehicleChart {
+                log,
+                simulated: self.simulated.as_ref(),
+                id,
+                t_max: (self.num_steps().max(2) - 1) as f64 * log.dt,
+                now: self.step * log.dt,
+            }),
+            _ => None,
+        };
+        canvas::draw_vehicle_chart(canvas_id, self.dpr, chart.as_ref())
+    }
+}
+
+impl Explorer {
+    /// The scene being played: the simulation when one is shown, else the log.
+    pub(crate) fn shown(&self) -> Option<&DrawnScene> {
+        self.simulated.as_ref().or(self.log.as_ref())
+    }
+
+    /// Main-view panes: (scene, view, y offset) for each pane at the current mode.
+    pub(crate) fn panes(&self, view: &View) -> Vec<(&DrawnScene, View, f64)> {
+        match (&self.log, &self.simulated, self.mode) {
+            (Some(log), Some(sim), Mode::Split) => {
+                let h = view.height / 2.0;
+                let v = View { height: h, ..*view };
+                vec![(log, v, 0.0), (sim, v, h)]
+            }
+            _ => self
+                .shown()
+                .map(|s| vec![(s, *view, 0.0)])
+                .unwrap_or_default(),
+        }
+    }
+
+    /// The object under CSS pixel `(sx, sy)` of the main canvas: (scene, track index).
+    pub(crate) fn hit(&self, sx: f64, sy: f64) -> Option<(&DrawnScene, usize)> {
+        let view = self.view?;
+        let t = self.step.floor() as usize;
+        self.panes(&view).into_iter().find_map(|(scene, v, y)| {
+            if sy < y || sy > y + v.height {
+                return None;
+            }
+            let p = v.to_world(DVec2::new(sx, sy - y));
+            // at least 4 px of slack around small boxes
+            let slack = (4.0 / v.scale).max(0.5);
+            scene
+                .tracks
+                .iter()
+                .position(|tr| {
+                    tr.poses.get(t).copied().flatten().is_some_and(|q| {
+                        let (d, h) = (p - q.xy(), q.heading);
+                        let along = d.dot(DVec2::from_angle(h));
+                        let across = d.perp_dot(DVec2::from_angle(h));
+                        along.abs() <= tr.size[0] / 2.0 + slack
+                            && across.abs() <= tr.size[1] / 2.0 + slack
+                    })
+                })
+                .map(|i| (scene, i))
+        })
+    }
+
+    pub(crate) fn lane_at(&self, scene: &DrawnScene, i: usize, t: usize) -> Option<String> {
+        let assign = if std::ptr::eq(scene, self.log.as_ref()?) {
+            &self.log_assign
+        } else {
+            &self.sim_assign
+        };
+        let (c, _) = assign.get(i)?.get(t).copied().flatten()?;
+        Some(self.lanes.as_ref()?.chains[c].label.clone())
     }
 }
