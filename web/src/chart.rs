@@ -1,6 +1,6 @@
 //! A small line chart (one quantity over time, logged vs simulated) for the selected vehicle.
 
-use crate::timespace::tick_step;
+use crate::axes::{tick_step, ticks, value_grid};
 use wasm_bindgen::JsValue;
 use web_sys::CanvasRenderingContext2d as Ctx;
 
@@ -9,6 +9,8 @@ pub type Series = Vec<(f64, f64)>;
 
 pub const LOGGED: &str = "#c8c8c8";
 pub const SIMULATED: &str = "#4fc3f7";
+/// Tick labels.
+const LABEL: &str = "#b0b0b0";
 
 #[allow(clippy::too_many_arguments)]
 /// Draws `logged` and `simulated` `(t, value)` series into the band `(top, width, height)`;
@@ -35,31 +37,14 @@ pub fn draw(
     let x_of = |t: f64| left + t / t_max * pw;
     let y_of = |v: f64| top + pad_top + (1.0 - (v - lo) / span) * ph;
     ctx.set_font("11px sans-serif");
-    let step = tick_step(span, 3.0);
-    let mut v = (lo / step).ceil() * step;
-    while v <= hi + 1e-9 {
-        let y = y_of(v);
-        ctx.set_stroke_style_str("rgba(255,255,255,0.08)");
-        ctx.begin_path();
-        ctx.move_to(left, y);
-        ctx.line_to(left + pw, y);
-        ctx.stroke();
-        ctx.set_fill_style_str("#b0b0b0");
-        ctx.set_text_align("right");
-        ctx.fill_text(&format!("{v:.0}"), left - 4.0, y + 4.0)?;
-        ctx.set_text_align("left");
-        v += step;
-    }
-    let ts = tick_step(t_max, 8.0);
-    let mut t = 0.0;
-    while t <= t_max + 1e-9 {
-        ctx.set_fill_style_str("#b0b0b0");
+    value_grid(ctx, (left, pw), (lo, hi), tick_step(span, 3.0), y_of, LABEL)?;
+    for t in ticks(0.0, t_max, tick_step(t_max, 8.0)) {
+        ctx.set_fill_style_str(LABEL);
         ctx.fill_text(
             &format!("{t:.0} s"),
             x_of(t) - 6.0,
             top + pad_top + ph + 13.0,
         )?;
-        t += ts;
     }
     for (series, color) in [(logged, LOGGED), (simulated, SIMULATED)] {
         let Some(pts) = series else { continue };

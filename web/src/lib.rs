@@ -5,6 +5,7 @@
 //! page is given and [`summary`] lists it; [`page_rollouts`] runs rollouts (in Web Workers
 //! through [`SimRun`]) and [`smart`] holds the bundled model; [`scene`] is what gets drawn.
 
+pub mod axes;
 pub mod canvas;
 pub mod chart;
 pub mod explorer;

@@ -2,6 +2,7 @@
 //! (horizontal), each vehicle a line coloured by speed — the picture stop-and-go waves and
 //! what-if brakes are read from.
 
+use crate::axes::{GRID_LINE, tick_step, ticks, value_grid};
 use crate::lanes::Assignment;
 use crate::scene::{DrawnScene, page_speed_color};
 use wasm_bindgen::JsValue;
@@ -21,17 +22,6 @@ pub struct Diagram<'a> {
     pub now: f64,
     /// Objects drawn with a white outline (braking / selected vehicle).
     pub highlight: &'a [i32],
-}
-
-/// A round tick step giving about `n` ticks over `span`.
-pub fn tick_step(span: f64, n: f64) -> f64 {
-    let raw = (span / n).max(1e-9);
-    let mag = 10f64.powf(raw.log10().floor());
-    [1.0, 2.0, 5.0, 10.0]
-        .into_iter()
-        .map(|m| m * mag)
-        .find(|&s| s >= raw)
-        .unwrap_or(10.0 * mag)
 }
 
 /// Range of positions (m) in `chain` over several scenes.
@@ -54,6 +44,8 @@ const LEFT: f64 = 54.0;
 const TOP: f64 = 22.0;
 const BOTTOM: f64 = 34.0;
 const RIGHT: f64 = 10.0;
+/// Tick labels.
+const LABEL: &str = "#b8b8b8";
 
 /// Draws `d` into a `width × height` (CSS px) canvas.
 pub fn draw(ctx: &Ctx, width: f64, height: f64, d: &Diagram) -> Result<(), JsValue> {
@@ -71,34 +63,17 @@ pub fn draw(ctx: &Ctx, width: f64, height: f64, d: &Diagram) -> Result<(), JsVal
     // grid and ticks
     ctx.set_font("11px sans-serif");
     ctx.set_line_width(1.0);
-    let ts = tick_step(t_max, 8.0);
-    let mut t = 0.0;
-    while t <= t_max + 1e-9 {
+    for t in ticks(0.0, t_max, tick_step(t_max, 8.0)) {
         let x = x_of(t);
-        ctx.set_stroke_style_str("rgba(255,255,255,0.08)");
+        ctx.set_stroke_style_str(GRID_LINE);
         ctx.begin_path();
         ctx.move_to(x, TOP);
         ctx.line_to(x, TOP + ph);
         ctx.stroke();
-        ctx.set_fill_style_str("#b8b8b8");
+        ctx.set_fill_style_str(LABEL);
         ctx.fill_text(&format!("{t:.0}"), x - 4.0, TOP + ph + 13.0)?;
-        t += ts;
     }
-    let ss = tick_step(span, 5.0);
-    let mut s = (s0 / ss).ceil() * ss;
-    while s <= s1 + 1e-9 {
-        let y = y_of(s);
-        ctx.set_stroke_style_str("rgba(255,255,255,0.08)");
-        ctx.begin_path();
-        ctx.move_to(LEFT, y);
-        ctx.line_to(LEFT + pw, y);
-        ctx.stroke();
-        ctx.set_fill_style_str("#b8b8b8");
-        ctx.set_text_align("right");
-        ctx.fill_text(&format!("{s:.0}"), LEFT - 4.0, y + 4.0)?;
-        ctx.set_text_align("left");
-        s += ss;
-    }
+    value_grid(ctx, (LEFT, pw), (s0, s1), tick_step(span, 5.0), y_of, LABEL)?;
     // trajectories, highlighted ones last
     let order = d
         .scene
@@ -177,17 +152,4 @@ fn dashed_vertical(ctx: &Ctx, x: f64, y0: f64, y1: f64) -> Result<(), JsValue> {
     ctx.line_to(x, y1);
     ctx.stroke();
     ctx.set_line_dash(&js_sys::Array::new())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn ticks_are_round() {
-        assert_eq!(tick_step(9.0, 8.0), 2.0);
-        assert_eq!(tick_step(30.0, 8.0), 5.0);
-        assert_eq!(tick_step(800.0, 5.0), 200.0);
-        assert_eq!(tick_step(0.5, 5.0), 0.1);
-    }
 }
