@@ -38,8 +38,9 @@ fn err(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow!("plotting failed: {e}")
 }
 
-/// Traffic speed colours: red (stopped) → yellow → green (at `vmax` and above).
-pub fn speed_color(v: f64, vmax: f64) -> RGBColor {
+/// Traffic speed colours relative to `vmax`: red (stopped) → yellow → green (at `vmax` and
+/// above).
+pub fn relative_speed_color(v: f64, vmax: f64) -> RGBColor {
     let t = (v / vmax.max(1e-9)).clamp(0.0, 1.0);
     let stops = [
         (0.0, (165.0, 0.0, 38.0)),
@@ -202,11 +203,9 @@ pub fn speed_scatter(
     let (y0, y1) = y_range.unwrap_or_else(|| extent(|p| p.1));
     let mut chart = cartesian(&plot, text, labels, x0..x1, y0..y1)?;
     chart
-        .draw_series(
-            points
-                .iter()
-                .map(|&(x, y, v)| Circle::new((x, y), point_size, speed_color(v, vmax).filled())),
-        )
+        .draw_series(points.iter().map(|&(x, y, v)| {
+            Circle::new((x, y), point_size, relative_speed_color(v, vmax).filled())
+        }))
         .map_err(err)?;
     color_bar(&bar, vmax, text)?;
     root.present().map_err(err)?;
@@ -226,7 +225,7 @@ where
         let y1 = top + (bottom - top) * (i + 1) / steps;
         area.draw(&Rectangle::new(
             [(10, y0), (30, y1 + 1)],
-            speed_color(v, vmax).filled(),
+            relative_speed_color(v, vmax).filled(),
         ))
         .map_err(err)?;
     }
@@ -322,10 +321,10 @@ mod tests {
 
     #[test]
     fn speed_colours_run_red_to_green() {
-        assert_eq!(speed_color(0.0, 30.0), RGBColor(165, 0, 38));
-        assert_eq!(speed_color(30.0, 30.0), RGBColor(0, 104, 55));
-        assert_eq!(speed_color(99.0, 30.0), RGBColor(0, 104, 55));
-        let mid = speed_color(15.0, 30.0);
+        assert_eq!(relative_speed_color(0.0, 30.0), RGBColor(165, 0, 38));
+        assert_eq!(relative_speed_color(30.0, 30.0), RGBColor(0, 104, 55));
+        assert_eq!(relative_speed_color(99.0, 30.0), RGBColor(0, 104, 55));
+        let mid = relative_speed_color(15.0, 30.0);
         assert_eq!(mid, RGBColor(254, 224, 139));
     }
 

@@ -1,6 +1,6 @@
 //! Time-space diagram: mean speed over (time, position along the road), as PNG.
 
-use crate::plots::{speed_color, text_available};
+use crate::plots::{relative_speed_color, text_available};
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 use std::path::Path;
@@ -69,7 +69,7 @@ pub fn write_png(
             let t1 = (jb + bt) as f64 * field.dt / 60.0;
             let y0 = (field.s0 + ib as f64 * field.ds) / 1000.0;
             let y1 = (field.s0 + (ib + bs) as f64 * field.ds) / 1000.0;
-            let c = speed_color(sum / n as f64, VMAX);
+            let c = relative_speed_color(sum / n as f64, VMAX);
             rects.push(Rectangle::new([(t0, y0), (t1, y1)], c.filled()));
         }
     }
@@ -102,7 +102,7 @@ pub fn write_png(
         legend
             .draw(&Rectangle::new(
                 [(20, y), (40, y + cell)],
-                speed_color(v, VMAX).filled(),
+                relative_speed_color(v, VMAX).filled(),
             ))
             .map_err(|e| err(&e))?;
     }
