@@ -484,18 +484,12 @@ mod tests {
         SmartPolicy::new(bundle, Sampling::default(), device)
     }
 
+    /// One rollout of `p` from `seed` to the scenario's end: `[agent][future step]` poses (the
+    /// engine checks one finite pose per agent each step).
     fn rollout(p: &SmartPolicy, sc: &Scenario, seed: u64) -> Vec<Vec<Pose>> {
         let agents = sc.sim_agent_indices();
-        let mut trace = SimTrace::from_history(sc, &agents);
-        let mut ctl = p.begin(sc, &agents, seed).expect("begin");
-        let mut out = Vec::new();
-        for _ in sc.current_index + 1..sc.num_steps() {
-            let next = ctl.step(&trace);
-            assert_eq!(next.len(), agents.len());
-            trace.push(&next);
-            out.push(next);
-        }
-        out
+        let steps = sc.num_steps() - sc.current_index - 1;
+        stopgo_core::rollout::rollout_once(p, sc, &agents, seed, steps).expect("rollout")
     }
 
     #[test]
@@ -505,21 +499,22 @@ mod tests {
         let a = rollout(&p, &sc, 7);
         let b = rollout(&p, &sc, 7);
         let c = rollout(&p, &sc, 8);
-        assert_eq!(a.len(), 80);
+        let agents = sc.sim_agent_indices();
+        assert_eq!(a.len(), agents.len());
+        assert!(a.iter().all(|poses| poses.len() == 80));
         assert_eq!(a, b, "same seed, same rollout");
         assert_ne!(a, c, "different seed, different rollout");
         let max_step = p.bundle.vocab.max_speed() as f64 * 0.1 * 1.5 + 0.5;
-        let agents = sc.sim_agent_indices();
-        for (i, &ag) in agents.iter().enumerate() {
+        for (poses, &ag) in a.iter().zip(&agents) {
             let mut prev = sc.tracks[ag].states[sc.current_index].center;
-            for step in &a {
-                let d = (step[i].position - prev).truncate().length();
+            for pose in poses {
+                let d = (pose.position - prev).truncate().length();
                 assert!(
                     d.is_finite() && d <= max_step,
                     "jump {d} m in 0.1 s (max {max_step})"
                 );
-                assert_eq!(step[i].position.z, sc.tracks[ag].states[10].center.z);
-                prev = step[i].position;
+                assert_eq!(pose.position.z, sc.tracks[ag].states[10].center.z);
+                prev = pose.position;
             }
         }
     }
@@ -648,12 +643,15 @@ mod tests {
         let p = untrained_policy(std::slice::from_ref(&sc));
         let agents = sc.sim_agent_indices();
         let out = rollout(&p, &sc, 1);
-        assert_eq!(out.len(), sc.num_steps() - sc.current_index - 1);
+        assert_eq!(out.len(), agents.len());
+        assert!(
+            out.iter()
+                .all(|poses| poses.len() == sc.num_steps() - sc.current_index - 1)
+        );
         assert!(
             out.iter()
                 .flatten()
                 .all(|q| q.position.is_finite() && q.heading.is_finite())
         );
-        assert_eq!(out[0].len(), agents.len());
     }
 }

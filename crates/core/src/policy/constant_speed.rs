@@ -119,17 +119,13 @@ pub(crate) mod tests {
     fn keeps_last_velocity_from_log_or_differences() {
         let sc = straight_scenario(&[(10.0, true), (5.0, false)]);
         let agents = sc.sim_agent_indices();
-        let mut trace = SimTrace::from_history(&sc, &agents);
-        let mut c = ConstantSpeed.begin(&sc, &agents, 0).unwrap();
-        for _ in 0..80 {
-            let next = c.step(&trace);
-            trace.push(&next);
-        }
-        let end0 = trace.poses[0][90].position;
-        let end1 = trace.poses[1][90].position;
+        // future steps 0..80 are scenario steps 11..=90
+        let future = crate::rollout::rollout_once(&ConstantSpeed, &sc, &agents, 0, 80).unwrap();
+        let end0 = future[0][79].position;
+        let end1 = future[1][79].position;
         assert!((end0.x - 90.0).abs() < 1e-9, "{end0}");
         assert!((end1.x - 45.0).abs() < 1e-9, "{end1}");
         assert_eq!(end1.y, 4.0);
-        assert_eq!(trace.poses[0][57].heading, 0.0);
+        assert_eq!(future[0][46].heading, 0.0);
     }
 }

@@ -342,15 +342,20 @@ mod tests {
         sc
     }
 
-    fn run(sc: &Scenario, policy: &IdmPolicy) -> SimTrace {
+    /// Each agent's poses over the whole scenario (`[agent][step]`): its history, then 80
+    /// simulated steps of `policy` (seed 7).
+    fn run(sc: &Scenario, policy: &dyn Policy) -> Vec<Vec<Pose>> {
         let agents = sc.sim_agent_indices();
-        let mut trace = SimTrace::from_history(sc, &agents);
-        let mut c = policy.begin(sc, &agents, 7).unwrap();
-        for _ in 0..80 {
-            let next = c.step(&trace);
-            trace.push(&next);
-        }
-        trace
+        let future = crate::rollout::rollout_once(policy, sc, &agents, 7, 80).unwrap();
+        let history = SimTrace::from_history(sc, &agents).poses;
+        history
+            .into_iter()
+            .zip(future)
+            .map(|(mut poses, simulated)| {
+                poses.extend(simulated);
+                poses
+            })
+            .collect()
     }
 
     #[test]
@@ -363,11 +368,11 @@ mod tests {
         let p = IdmParams::default();
         let trace = run(&sc, &IdmPolicy::new(p).unwrap());
         let (mut x, mut v) = (sc.tracks[0].states[10].center.x, 10.0);
-        for t in 11..=90 {
+        assert_eq!(trace[0].len(), 91);
+        for (t, got) in trace[0].iter().enumerate().skip(11) {
             let v1 = p.next_speed(v, 30.0, None, 0.1);
             x += p.advance(v, v1, 0.1);
             v = v1;
-            let got = trace.poses[0][t];
             assert!(
                 (got.position.x - x).abs() < 1e-9,
                 "step {t}: {} vs {x}",
@@ -397,12 +402,12 @@ mod tests {
             s.center.y = 4.0;
         }
         let trace = run(&sc, &IdmPolicy::new(IdmParams::default()).unwrap());
-        let speed = |a: usize, t: usize| {
-            (trace.poses[a][t].position.x - trace.poses[a][t - 1].position.x) / 0.1
-        };
+        let speed =
+            |a: usize, t: usize| (trace[a][t].position.x - trace[a][t - 1].position.x) / 0.1;
         let mut min_follower = f64::MAX;
-        for t in 11..=90 {
-            let gap = trace.poses[0][t].position.x - trace.poses[1][t].position.x - 4.5;
+        assert_eq!(trace[0].len(), 91);
+        for (t, (leader, follower)) in trace[0].iter().zip(&trace[1]).enumerate().skip(11) {
+            let gap = leader.position.x - follower.position.x - 4.5;
             assert!(gap > 1.0, "step {t}: gap {gap}");
             min_follower = min_follower.min(speed(1, t));
         }
@@ -412,7 +417,7 @@ mod tests {
     }
 
     /// 8 s of IDM with the what-if brake of object 100 (6 m/s² from step 20).
-    fn run_with_leader_braking(sc: &Scenario) -> SimTrace {
+    fn run_with_leader_braking(sc: &Scenario) -> Vec<Vec<Pose>> {
         use crate::policy::whatif::{Braking, HardBrake};
         let brake = HardBrake {
             object_id: 100,
@@ -424,14 +429,7 @@ mod tests {
             inner: IdmPolicy::new(IdmParams::default()).unwrap(),
             brake,
         };
-        let agents = sc.sim_agent_indices();
-        let mut trace = SimTrace::from_history(sc, &agents);
-        let mut c = policy.begin(sc, &agents, 7).unwrap();
-        for _ in 0..80 {
-            let next = c.step(&trace);
-            trace.push(&next);
-        }
-        trace
+        run(sc, &policy)
     }
 
     #[test]
@@ -445,7 +443,7 @@ mod tests {
             s.center.y = 0.0;
         }
         let trace = run_with_leader_braking(&sc);
-        let x = |a: usize, t: usize| trace.poses[a][t].position.x;
+        let x = |a: usize, t: usize| trace[a][t].position.x;
         assert!((x(0, 90) - x(0, 89)).abs() < 1e-9, "the leader stopped");
         assert!(x(0, 90) - x(1, 90) > 4.5, "no collision");
         let v = |t: usize| (x(1, t) - x(1, t - 1)) / 0.1;
@@ -469,9 +467,7 @@ mod tests {
             }
         }
         let trace = run_with_leader_braking(&sc);
-        let v = |a: usize, t: usize| {
-            (trace.poses[a][t].position.x - trace.poses[a][t - 1].position.x) / 0.1
-        };
+        let v = |a: usize, t: usize| (trace[a][t].position.x - trace[a][t - 1].position.x) / 0.1;
         // first step each vehicle is below 15 m/s (the lane starts at x = -50 m)
         let slowed: Vec<usize> = (0..5)
             .map(|a| (11..=90).find(|&t| v(a, t) < 15.0).unwrap_or(usize::MAX))
@@ -485,7 +481,7 @@ mod tests {
             "each follower slows after the one ahead: {slowed:?}"
         );
         for a in 1..5 {
-            let gap = trace.poses[a - 1][90].position.x - trace.poses[a][90].position.x;
+            let gap = trace[a - 1][90].position.x - trace[a][90].position.x;
             assert!(gap > 4.5, "follower {a} collided: gap {gap}");
         }
     }
@@ -497,7 +493,7 @@ mod tests {
             s.center.y = -10.0;
         }
         let trace = run(&sc, &IdmPolicy::new(IdmParams::default()).unwrap());
-        let p = trace.poses[0][90].position;
+        let p = trace[0][90].position;
         assert!((p.x - 27.0).abs() < 1e-9 && p.y == -10.0);
     }
 }
