@@ -12,7 +12,7 @@ use stopgo_core::data::SplitFiles;
 use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
 use stopgo_model::SmartConfig;
 use stopgo_model::backend::{Backend, device, devices};
-use stopgo_model::batch::{SceneSample, keyframe_share, repeat_braking_scenes};
+use stopgo_model::batch::{SceneSample, braking_epoch, keyframe_share};
 use stopgo_model::closed_loop::ClosedLoop;
 use stopgo_model::loss::Loss;
 use stopgo_model::train::{BrakingScenes, Keyframes, StepStats, TrainConfig, Trainer};
@@ -1081,28 +1081,30 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
         devs.len()
     );
     let map_cfg = trainer.map_tokens.clone();
-    let mut train = tokenize_all(&train_sc, &trainer.vocab, &map_cfg, "tokenize", job.quiet);
+    let train = tokenize_all(&train_sc, &trainer.vocab, &map_cfg, "tokenize", job.quiet);
     let val = tokenize_all(&val_sc, &trainer.vocab, &map_cfg, "tokenize val", job.quiet);
     if let Some(b) = trainer.cfg.braking_scenes {
-        let calm = train.len();
-        let braking = repeat_braking_scenes(&mut train, b.repeat, b.min_decel);
+        let (order, braking) = braking_epoch(&train, b.repeat, b.min_decel);
+        trainer.set_epoch_scenes(order);
         eprintln!(
-            "braking scenes: {braking} of {calm} training scenes brake at ≥ {} m/s², each \
+            "braking scenes: {braking} of {} training scenes brake at ≥ {} m/s², each \
              seen {}× per epoch ({} scenes)",
+            train.len(),
             b.min_decel,
             b.repeat,
-            train.len()
+            trainer.epoch_len(&train)
         );
     }
+    let epoch_len = trainer.epoch_len(&train);
     drop(train_sc);
     drop(val_sc);
     if resumed_with.is_some() {
-        check_resumed_data(job, &trainer, train.len(), &ckpt)?;
+        check_resumed_data(job, &trainer, epoch_len, &ckpt)?;
     }
     if trainer.state.steps_per_epoch == 0 {
-        trainer.state.steps_per_epoch = trainer.steps_for(train.len());
+        trainer.state.steps_per_epoch = trainer.steps_for(epoch_len);
     }
-    trainer.state.train_scenes.get_or_insert(train.len());
+    trainer.state.train_scenes.get_or_insert(epoch_len);
     if let Some(k) = trainer.cfg.keyframes {
         eprintln!(
             "keyframes: {:.1} % of the training targets change speed by ≥ {} m/s and weigh {}×",

@@ -144,26 +144,22 @@ pub fn is_braking_scene(scene: &SceneSample, min_decel: f32) -> bool {
     scene.agents.iter().any(|a| a.peak_decel() >= min_decel)
 }
 
-/// `scenes` with every braking scene ([`is_braking_scene`]) appearing `repeat` times in all,
-/// in place after its first appearance; returns how many scenes brake.
-pub fn repeat_braking_scenes(
-    scenes: &mut Vec<SceneSample>,
-    repeat: usize,
-    min_decel: f32,
-) -> usize {
-    let mut out = Vec::with_capacity(scenes.len());
+/// The scene indices of one training epoch: every braking scene ([`is_braking_scene`]) of
+/// `scenes` `repeat` times in a row, every other scene once; and how many scenes brake.
+/// Repeating by index keeps one copy of each scene in memory.
+pub fn braking_epoch(scenes: &[SceneSample], repeat: usize, min_decel: f32) -> (Vec<usize>, usize) {
+    let mut order = Vec::with_capacity(scenes.len());
     let mut braking = 0;
-    for s in scenes.drain(..) {
-        if is_braking_scene(&s, min_decel) {
+    for (i, s) in scenes.iter().enumerate() {
+        let n = if is_braking_scene(s, min_decel) {
             braking += 1;
-            for _ in 1..repeat.max(1) {
-                out.push(s.clone());
-            }
-        }
-        out.push(s);
+            repeat.max(1)
+        } else {
+            1
+        };
+        order.extend(std::iter::repeat_n(i, n));
     }
-    *scenes = out;
-    braking
+    (order, braking)
 }
 
 /// Share of the trained logged targets of `scenes` whose speed change reaches `min_change`
@@ -793,12 +789,9 @@ mod tests {
         let mut calm = sample.clone();
         calm.agents.remove(0);
         assert!(!is_braking_scene(&calm, 1.0));
-        let mut scenes = vec![calm.clone(), sample.clone(), calm.clone()];
-        assert_eq!(repeat_braking_scenes(&mut scenes, 3, 6.0), 1);
-        assert_eq!(scenes.len(), 5);
-        assert_eq!(scenes[1], sample);
-        assert_eq!(scenes[3], sample);
-        assert_eq!(scenes[4], calm);
+        let scenes = vec![calm.clone(), sample.clone(), calm.clone()];
+        assert_eq!(braking_epoch(&scenes, 3, 6.0), (vec![0, 1, 1, 1, 2], 1));
+        assert_eq!(braking_epoch(&scenes, 1, 6.0), (vec![0, 1, 2], 1));
     }
 
     /// Boundary poses of the valid nodes (what build_batch prunes for).

@@ -236,6 +236,9 @@ pub struct Trainer {
     /// per device, every shard runs forward and backward on its device with a forked copy of
     /// the model, and the gradients are summed on `device` before clipping and AdamW.
     pub shard_devices: Vec<Device>,
+    /// Scene indices of one epoch when scenes repeat ([`Trainer::set_epoch_scenes`]); `None`:
+    /// every training scene once.
+    epoch_scenes: Option<Vec<usize>>,
     token_feats: Tensor<2>,
 }
 
@@ -385,6 +388,7 @@ impl Trainer {
             map_tokens,
             device,
             shard_devices: Vec::new(),
+            epoch_scenes: None,
             token_feats,
         }
     }
@@ -441,14 +445,29 @@ impl Trainer {
         n_train.div_ceil(self.cfg.batch_size.max(1)) as u64
     }
 
+    /// An epoch that visits the training scenes in `order` (indices, repeats allowed, e.g.
+    /// [`crate::batch::braking_epoch`]) instead of each once; shuffled per epoch as usual.
+    pub fn set_epoch_scenes(&mut self, order: Vec<usize>) {
+        self.epoch_scenes = Some(order);
+    }
+
+    /// Scenes per epoch of `train`.
+    pub fn epoch_len(&self, train: &[SceneSample]) -> usize {
+        self.epoch_scenes.as_ref().map_or(train.len(), Vec::len)
+    }
+
     /// One optimizer step on the scenes chosen for the current step.
     pub fn train_step(&mut self, train: &[SceneSample]) -> StepStats {
+        let n = self.epoch_len(train);
         if self.state.steps_per_epoch == 0 {
-            self.state.steps_per_epoch = self.steps_for(train.len());
-            self.state.train_scenes = Some(train.len());
+            self.state.steps_per_epoch = self.steps_for(n);
+            self.state.train_scenes = Some(n);
         }
         let step = self.state.step;
-        let idx = self.batch_indices(step, train.len());
+        let mut idx = self.batch_indices(step, n);
+        if let Some(order) = &self.epoch_scenes {
+            idx.iter_mut().for_each(|i| *i = order[*i]);
+        }
         let (rolled, drift) = self.closed_loop_samples(&idx, train);
         let scenes: Vec<&SceneSample> = match &rolled {
             Some(r) => r.iter().collect(),
@@ -1028,6 +1047,41 @@ mod tests {
         assert!(eval.counted > 700.0);
         assert!(eval.accuracy() > 0.9, "accuracy {}", eval.accuracy());
         assert!(last.loss < first.loss * 0.2);
+    }
+
+    #[test]
+    fn an_epoch_of_repeated_indices_trains_as_the_repeated_copies_would() {
+        let (vocab, scenes) = data(3, 48);
+        let mut cfg = SmartConfig::nano();
+        cfg.vocab_size = vocab.len();
+        let tc = TrainConfig {
+            batch_size: 2,
+            ..TrainConfig::default()
+        };
+        let device = default_device().expect("backend");
+        let new = || {
+            Trainer::new(
+                cfg.clone(),
+                tc.clone(),
+                vocab.clone(),
+                MapTokenConfig::default(),
+                &device,
+            )
+        };
+        let order = vec![0, 1, 1, 1, 2];
+        let copies: Vec<SceneSample> = order.iter().map(|&i| scenes[i].clone()).collect();
+        let mut a = new();
+        let la: Vec<f64> = (0..4).map(|_| a.train_step(&copies).loss).collect();
+        let mut b = new();
+        b.set_epoch_scenes(order);
+        assert_eq!(b.epoch_len(&scenes), 5);
+        let lb: Vec<f64> = (0..4).map(|_| b.train_step(&scenes).loss).collect();
+        assert_eq!(la, lb);
+        assert_eq!(a.state, b.state);
+        assert!(
+            a.parameter_bytes() == b.parameter_bytes(),
+            "parameters differ"
+        );
     }
 
     #[test]
