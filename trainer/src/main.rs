@@ -12,6 +12,7 @@ mod eval;
 mod experiment;
 mod export;
 mod inspect;
+mod op_profile;
 mod output_lock;
 mod plots;
 mod progress;

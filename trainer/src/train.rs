@@ -679,14 +679,35 @@ fn profile(args: &Args, mut cfg: SmartConfig, data: &Path) -> Result<()> {
     let samples = tokenize_all(&sc, &vocab, &map_cfg, "tokenize", args.quiet);
     let backend = Backend::parse(&args.backend).context("unknown backend")?;
     let dev = device(backend).context("backend not compiled in")?;
-    let p = stopgo_model::bench::profile_training(
+    let batch_size = args.batch_size.unwrap_or(DEFAULT_BATCH_SIZE);
+    // the one-thread figures run on a one-thread pool (the backend's own loops included); the
+    // GEMM they are held against uses every core, as PyTorch's reference did
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .context("building a one-thread pool")?;
+    let p = one_thread.install(|| {
+        stopgo_model::bench::profile_training(
+            &cfg,
+            &vocab,
+            &samples,
+            &dev,
+            batch_size,
+            args.bench_steps,
+        )
+    });
+    let gemm_all = (0..3)
+        .map(|_| stopgo_model::bench::gemm_gflops(&dev, 1024, 1024, 1024, 3))
+        .fold(0.0f64, f64::max);
+    let (scenes, steps) = stopgo_model::bench::train_steps(
         &cfg,
         &vocab,
         &samples,
         &dev,
-        args.batch_size.unwrap_or(DEFAULT_BATCH_SIZE),
+        batch_size,
         args.bench_steps,
     );
+    let (_, ops) = one_thread.install(|| crate::op_profile::profile(steps))?;
     println!(
         "profile: {} on {}, {} scenes in batches of {} from {}",
         cfg.name,
@@ -715,12 +736,19 @@ fn profile(args: &Args, mut cfg: SmartConfig, data: &Path) -> Result<()> {
         p.batch_ms, p.grad_ms_full, p.grad_ms, p.step_ms
     );
     println!(
-        "  achieved {:.2} GFLOP/s (whole map {:.2}); GEMM on the same backend: {:.1} GFLOP/s [4096×64·64×256], {:.1} GFLOP/s [1024³]",
+        "  achieved {:.2} GFLOP/s (whole map {:.2}); one-thread GEMM on the same backend: {:.1} GFLOP/s [4096×64·64×256], {:.1} GFLOP/s [1024³]",
         p.gflop / (p.grad_ms * 1e-3),
         p.gflop_full / (p.grad_ms_full * 1e-3),
         p.gemm_small_gflops,
         p.gemm_large_gflops
     );
+    let achieved = p.gflop / (p.grad_ms * 1e-3);
+    println!(
+        "  bar: one-thread forward+backward {achieved:.2} GFLOP/s against the {gemm_all:.1} GFLOP/s of a 1024³ GEMM on {} threads (best of 3) = {:.3} (goal ≥ 0.16; PyTorch eager 0.157)",
+        rayon::current_num_threads(),
+        achieved / gemm_all.max(1e-9)
+    );
+    print!("{}", ops.table(scenes, "scene"));
     println!(
         "  whole steps: one thread {:.1} ms per scene ({:.2} cores busy), {} threads {:.1} ms per scene ({:.2} cores busy): {:.2}×",
         p.step_ms,

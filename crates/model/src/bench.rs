@@ -207,6 +207,31 @@ fn train_bench(
     (None, None)
 }
 
+/// `steps` optimizer steps of `batch_size` scenes each, on a fresh trainer after one warm-up
+/// step (what `stopgo train --bench --data` samples for its op profile). Returns the scenes
+/// trained in the counted steps.
+#[cfg(feature = "train")]
+pub fn train_steps(
+    cfg: &SmartConfig,
+    vocab: &MotionVocab,
+    samples: &[SceneSample],
+    device: &Device,
+    batch_size: usize,
+    steps: usize,
+) -> (usize, impl FnOnce() -> usize) {
+    let batch_size = batch_size.clamp(1, samples.len().max(1));
+    let mut t = bench_trainer(cfg, vocab, batch_size, device);
+    let train = samples.to_vec();
+    t.train_step(&train);
+    let run = move || {
+        for _ in 0..steps {
+            t.train_step(&train);
+        }
+        batch_size * steps
+    };
+    (batch_size * steps, run)
+}
+
 /// Where a training step's time goes on real scenes (`stopgo train --bench --data`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrainProfile {
