@@ -289,8 +289,25 @@ impl SmartController<'_> {
         }
     }
 
-    /// History nodes 0 and 1 (tokens 0→1 and 1→2); the current node is forced valid.
+    /// History nodes 0 and 1 (tokens 0→1 and 1→2); the current node is forced valid. The
+    /// history is the log in every rollout, so it runs once, as one rollout, and its states,
+    /// cached keys/values and logits are then copied to all of them.
     fn start(&mut self) -> Vec<f32> {
+        let rollouts = self.rollouts;
+        let a = self.agents_per_rollout();
+        self.agents.truncate(a);
+        self.rollouts = 1;
+        let logits = self.run_history();
+        self.agents = (0..rollouts)
+            .flat_map(|_| self.agents.iter().cloned())
+            .collect();
+        self.rollouts = rollouts;
+        self.cache.repeat_rows(rollouts);
+        logits.repeat(rollouts)
+    }
+
+    /// The history nodes of one rollout: its logits `[A·V]` after the last of them.
+    fn run_history(&mut self) -> Vec<f32> {
         let cur = crate::batch::FIRST_TARGET;
         let agents = self.sample.agents.clone();
         let vocab = &self.policy.bundle.vocab;
@@ -322,8 +339,7 @@ impl SmartController<'_> {
                 poses.push(end);
                 valid.push(ok);
             }
-            let r = self.rollouts;
-            logits = self.run_node(&tokens.repeat(r), &poses.repeat(r), &valid.repeat(r));
+            logits = self.run_node(&tokens, &poses, &valid);
         }
         logits
     }

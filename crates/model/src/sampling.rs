@@ -146,8 +146,14 @@ impl Sampling {
 pub fn sample_top_k<R: Rng>(logits: &[f32], s: Sampling, rng: &mut R) -> usize {
     let k = s.top_k.clamp(1, logits.len().max(1));
     let mut idx: Vec<usize> = (0..logits.len()).collect();
-    idx.sort_by(|&a, &b| logits[b].total_cmp(&logits[a]).then(a.cmp(&b)));
-    idx.truncate(k);
+    // the k largest (ties to the lower index), in that order: a partial selection, then a
+    // sort of those k alone (the order is total, so this is the full sort's prefix)
+    let order = |&a: &usize, &b: &usize| logits[b].total_cmp(&logits[a]).then(a.cmp(&b));
+    if k < idx.len() {
+        idx.select_nth_unstable_by(k - 1, order);
+        idx.truncate(k);
+    }
+    idx.sort_by(order);
     let t = s.temperature.max(1e-6);
     let top = logits[idx[0]];
     let mut w: Vec<f64> = idx
@@ -184,6 +190,52 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
+
+    /// The partial selection draws what the full sort drew: the same tokens from the same
+    /// stream, ties (here many) included, for every k up to the vocabulary.
+    #[test]
+    fn the_partial_top_k_draws_what_a_full_sort_draws() {
+        fn by_full_sort(logits: &[f32], s: Sampling, rng: &mut ChaCha8Rng) -> usize {
+            let mut idx: Vec<usize> = (0..logits.len()).collect();
+            idx.sort_by(|&a, &b| logits[b].total_cmp(&logits[a]).then(a.cmp(&b)));
+            idx.truncate(s.top_k.clamp(1, logits.len()));
+            let w: Vec<f64> = idx
+                .iter()
+                .map(|&i| f64::from((logits[i] - logits[idx[0]]) / s.temperature).exp())
+                .collect();
+            let mut u = rng.random::<f64>() * w.iter().sum::<f64>();
+            for (j, wj) in w.iter().enumerate() {
+                if u < *wj {
+                    return idx[j];
+                }
+                u -= wj;
+            }
+            idx[idx.len() - 1]
+        }
+        let mut draw = ChaCha8Rng::seed_from_u64(3);
+        for case in 0..200 {
+            // coarse values: many exact ties
+            let logits: Vec<f32> = (0..64)
+                .map(|_| (draw.random::<f32>() * 8.0).round())
+                .collect();
+            let s = Sampling {
+                top_k: 1 + case % 70,
+                temperature: 0.7,
+                top_p: 1.0,
+            };
+            let (mut a, mut b) = (
+                ChaCha8Rng::seed_from_u64(case as u64),
+                ChaCha8Rng::seed_from_u64(case as u64),
+            );
+            for _ in 0..5 {
+                assert_eq!(
+                    sample_top_k(&logits, s, &mut a),
+                    by_full_sort(&logits, s, &mut b),
+                    "case {case}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn top_k_sampling_stays_in_top_k_and_follows_temperature() {

@@ -110,6 +110,21 @@ pub struct StepCache {
 }
 
 impl StepCache {
+    /// Repeats every cached temporal row `times` times, block after block: the cache of `A`
+    /// nodes becomes that of `times · A` nodes, node `r·A + a` a copy of node `a` (identical
+    /// rollouts of one scene, stepped on from here).
+    pub fn repeat_rows(&mut self, times: usize) {
+        if times <= 1 {
+            return;
+        }
+        for kv in self.temporal.iter_mut().flatten() {
+            kv.k = kv.k.clone().repeat_dim(0, times);
+            kv.v = kv.v.clone().repeat_dim(0, times);
+        }
+    }
+}
+
+impl StepCache {
     /// Token steps already run.
     pub fn steps(&self) -> usize {
         self.temporal.first().map_or(0, Vec::len)
