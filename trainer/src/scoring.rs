@@ -9,7 +9,7 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use stopgo_core::Scenario;
 use stopgo_core::io;
-use stopgo_core::metrics::bootstrap::{self, BucketIntervals};
+use stopgo_core::metrics::bootstrap::{self, BucketIntervals, Interval};
 use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics};
 use stopgo_core::policy::Policy;
 use stopgo_core::rollout::{self, RolloutConfig, SubmissionWriter};
@@ -25,6 +25,10 @@ pub struct MethodScores {
     /// 95 % bootstrap intervals over scenarios (2025 config, then the freeway variant).
     pub intervals: BucketIntervals,
     pub freeway_intervals: BucketIntervals,
+    /// Each scenario's 2025 realism, in the order scored (for paired differences; not in the
+    /// tables).
+    #[serde(skip)]
+    pub per_scenario: Vec<f64>,
 }
 
 /// A seeded uniform sample of `limit` scenarios over all of `files` (reservoir sampling, so
@@ -127,15 +131,26 @@ pub(crate) fn score_policy(
     }
     bar.finish_and_clear();
     let resamples = bootstrap::DEFAULT_RESAMPLES;
-    let per_scenario = standard.iter().map(|m| f64::from(m.metametric)).collect();
+    let per_scenario: Vec<f64> = standard.iter().map(|m| f64::from(m.metametric)).collect();
     let scores = MethodScores {
         method: label.to_string(),
         challenge_2025: metrics::aggregate(&standard, &std_cfg),
         freeway: metrics::aggregate(&freeway, &fw_cfg),
         intervals: bootstrap::bucket_intervals(&standard, &std_cfg, resamples, seed),
         freeway_intervals: bootstrap::bucket_intervals(&freeway, &fw_cfg, resamples, seed),
+        per_scenario: per_scenario.clone(),
     };
     Ok((scores, per_scenario))
+}
+
+/// Bootstrap interval (95 %) of the mean of `a[i] − b[i]`: a paired difference over the same
+/// scenarios. `None` when the lengths differ or there is nothing to resample.
+pub fn paired(a: &[f64], b: &[f64], seed: u64) -> Option<Interval> {
+    if a.len() != b.len() {
+        return None;
+    }
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+    bootstrap::bootstrap_mean(&d, bootstrap::DEFAULT_RESAMPLES, 0.95, seed)
 }
 
 pub(crate) fn slug(label: &str) -> String {

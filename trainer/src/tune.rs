@@ -1,12 +1,12 @@
 //! `stopgo tune`: choose SMART's sampling (top-k, top-p, temperature) on the validation split.
 
-use crate::scoring::{sample_scenarios, score_policy};
+use crate::scoring::{paired, sample_scenarios, score_policy};
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use stopgo_core::data::SplitFiles;
-use stopgo_core::metrics::bootstrap::{self, Interval};
+use stopgo_core::metrics::bootstrap::Interval;
 
 /// Roll out a SMART model with every combination of the given sampling settings on a seeded
 /// sample of the **validation** split (the test split is never read), and rank them by WOSAC
@@ -68,15 +68,6 @@ pub fn grid(top_k: &[usize], top_p: &[f64], temperature: &[f64]) -> Vec<String> 
         }
     }
     out
-}
-
-/// Bootstrap interval of the mean of `a[i] − b[i]`.
-pub fn paired(a: &[f64], b: &[f64], seed: u64) -> Option<Interval> {
-    if a.len() != b.len() {
-        return None;
-    }
-    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
-    bootstrap::bootstrap_mean(&d, bootstrap::DEFAULT_RESAMPLES, 0.95, seed)
 }
 
 pub fn run(a: Args) -> Result<()> {

@@ -432,7 +432,15 @@ pub fn run(a: Args) -> Result<()> {
         a.out.join("stages.json"),
         serde_json::to_string_pretty(&serde_json::json!({ "plan": plan, "stages": stages }))?,
     )?;
+    let keyed: Vec<(&str, &[MethodScores])> = all_targets
+        .iter()
+        .zip(&scores)
+        .map(|(t, s)| (t.key, s.as_slice()))
+        .collect();
+    let verdict = headline(&keyed, whatif.as_ref(), a.seed);
+    std::fs::write(a.out.join("headline.md"), &verdict)?;
     print_summary(&a, &scores[0], whatif.as_ref(), &stages);
+    println!("\n{verdict}");
     Ok(())
 }
 
@@ -533,7 +541,7 @@ pub(crate) fn print_summary(
         println!("  {name:<40} {s:>8.1} s");
     }
     println!(
-        "\nartefacts in {}: table2.md/json/png, {}report.md, submissions/, models/, data/",
+        "\nartefacts in {}: table2.md/json/png, {}report.md, headline.md, submissions/, models/, data/",
         a.out.display(),
         if whatif.is_some() {
             "whatif.md/json/png, "

@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::plots;
+use crate::scoring::paired;
 use anyhow::{Context, Result};
 use glam::DVec2;
 use serde::Serialize;
@@ -510,6 +511,80 @@ pub(crate) fn ordering_verdict(scores: &[MethodScores]) -> String {
                     if v >= ce { "at or above" } else { "below" }
                 ));
             }
+        }
+    }
+    out
+}
+
+/// Where a target's scenarios come from, in words for the headline.
+fn target_words(key: &str) -> &'static str {
+    match key {
+        "clean" => "clean test",
+        "observed" => "observed test",
+        "real_i24" => "real I-24",
+        _ => "test",
+    }
+}
+
+/// The run's short verdict: each SMART's WOSAC 2025 realism on every target, with its paired
+/// difference (95 % bootstrap over the same scenarios) from IDM and from constant speed, then
+/// the what-if braking rates of every method.
+pub(crate) fn headline(
+    targets: &[(&str, &[MethodScores])],
+    whatif: Option<&stopgo_core::whatif::WhatifReport>,
+    seed: u64,
+) -> String {
+    let mut out = String::from(
+        "Headline (WOSAC 2025 realism; SMART − baseline paired over the same scenarios, 95 % bootstrap):\n",
+    );
+    let realism = |m: &MethodScores| m.challenge_2025.bucketed_metrics.realism_meta_metric;
+    let smart_labels: Vec<&str> = targets
+        .first()
+        .map(|(_, rows)| {
+            rows.iter()
+                .filter(|m| m.method.starts_with("SMART"))
+                .map(|m| m.method.as_str())
+                .collect()
+        })
+        .unwrap_or_default();
+    if smart_labels.is_empty() {
+        out.push_str("  no SMART model in this run: only the baselines were scored\n");
+    }
+    for label in &smart_labels {
+        out.push_str(&format!("  {label}\n"));
+        for (key, rows) in targets {
+            let find = |name: &str| rows.iter().find(|m| m.method == name);
+            let Some(m) = find(label) else { continue };
+            let mut line = format!(
+                "    {:<14} {:.4} ({} scenarios)",
+                format!("{}:", target_words(key)),
+                realism(m),
+                m.per_scenario.len()
+            );
+            for base in ["IDM", "constant speed"] {
+                let Some(b) = find(base) else { continue };
+                let d = realism(m) - realism(b);
+                match paired(&m.per_scenario, &b.per_scenario, seed) {
+                    Some(iv) => line.push_str(&format!(
+                        " | − {base} {d:+.4} [{:+.4}, {:+.4}]",
+                        iv.lo, iv.hi
+                    )),
+                    None => line.push_str(&format!(" | − {base} {d:+.4}")),
+                }
+            }
+            out.push_str(&line);
+            out.push('\n');
+        }
+    }
+    if let Some(w) = whatif {
+        out.push_str(&format!(
+            "What-if braking ({}; {} scenarios × {} rollouts):\n",
+            leader_words(w),
+            w.scenes.len(),
+            w.config.rollouts
+        ));
+        for m in &w.methods {
+            out.push_str(&format!("  {}\n", first_follower_line(m)));
         }
     }
     out

@@ -164,3 +164,80 @@ fn the_whatif_stage_writes_the_table_and_plot_with_table2_labels() {
     assert!(section.contains(&md), "{section}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The headline holds each SMART row's realism on every target and its paired difference
+/// from IDM and constant speed, with an interval, as the scores give them.
+#[test]
+fn the_headline_gives_paired_differences_from_both_baselines_per_target() {
+    use crate::scoring::{paired, read_limited, score_policy};
+    let Some(json) = stopgo_tests::fixture("i24/REC_i_RT_LINEAR_ST30.json") else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("stopgo-headline-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let json = json.display().to_string();
+    let crate::Command::Demo(a) = crate::parse_words(&["demo", "--real-test", &json]) else {
+        panic!("not demo");
+    };
+    let files = prepare_real_test(&a, &dir).unwrap();
+    let scenes = read_limited(&files, Some(6)).unwrap();
+    assert!(scenes.len() >= 3, "{} real scenarios", scenes.len());
+    let n = scenes.len();
+    // log replay stands in for a SMART model: the realism ceiling, so its gap is positive
+    let rows: Vec<MethodScores> = [
+        ("SMART (stand-in)", "log"),
+        ("IDM", "idm"),
+        ("constant speed", "cv"),
+    ]
+    .iter()
+    .map(|(label, spec)| {
+        let p = crate::rollout::policy_from_spec(spec).unwrap();
+        score_policy(p.as_ref(), label, &scenes, (2, 3), true, |_| Ok(()))
+            .unwrap()
+            .0
+    })
+    .collect();
+    assert_eq!(rows[0].per_scenario.len(), n);
+    let text = headline(&[("clean", &rows), ("real_i24", &rows[..2])], None, 3);
+    let realism = |m: &MethodScores| m.challenge_2025.bucketed_metrics.realism_meta_metric;
+    let d_idm = realism(&rows[0]) - realism(&rows[1]);
+    let d_cv = realism(&rows[0]) - realism(&rows[2]);
+    assert!(
+        d_idm > 0.0 && d_cv > 0.0,
+        "log replay above both: {d_idm} {d_cv}"
+    );
+    let iv = paired(&rows[0].per_scenario, &rows[1].per_scenario, 3).unwrap();
+    assert!(text.contains("  SMART (stand-in)\n"), "{text}");
+    let clean = text
+        .lines()
+        .find(|l| l.contains("clean test:"))
+        .expect(&text);
+    assert!(
+        clean.contains(&format!("{:.4} (6 scenarios)", realism(&rows[0]))),
+        "{clean}"
+    );
+    assert!(
+        clean.contains(&format!("− IDM {d_idm:+.4} [{:+.4}, {:+.4}]", iv.lo, iv.hi)),
+        "{clean}"
+    );
+    assert!(
+        clean.contains(&format!("− constant speed {d_cv:+.4} [")),
+        "{clean}"
+    );
+    // a target without a constant-speed row shows the IDM difference alone
+    let real = text
+        .lines()
+        .find(|l| l.contains("real I-24:"))
+        .expect(&text);
+    assert!(
+        real.contains("− IDM") && !real.contains("constant speed"),
+        "{real}"
+    );
+    assert!(
+        !text.contains("What-if"),
+        "no what-if run, no what-if lines"
+    );
+    let none = headline(&[("clean", &rows[1..])], None, 3);
+    assert!(none.contains("no SMART model in this run"), "{none}");
+    std::fs::remove_dir_all(&dir).ok();
+}
