@@ -6,7 +6,7 @@ use serde::Serialize;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use stopgo_core::metrics::bootstrap::{self, BucketIntervals};
-use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics};
+use stopgo_core::metrics::{self, DatasetMetrics, Evaluation, MetricsConfig, ScenarioMetrics};
 use stopgo_core::submission::{CHALLENGE_ROLLOUTS, ValidationMode, validate_rollouts_with};
 use stopgo_core::{ScenarioRollouts, io};
 
@@ -124,7 +124,11 @@ pub fn run(args: Args) -> Result<()> {
     } else {
         ValidationMode::Lenient
     };
-    let (mut scores, mut scores_fw, mut failed) = (vec![], vec![], vec![]);
+    let configs: Vec<MetricsConfig> = std::iter::once(config.clone())
+        .chain(freeway.clone())
+        .collect();
+    let mut eval = Evaluation::new(configs)?;
+    let mut failed = vec![];
     let mut unmatched_ids: Vec<String> = vec![];
     let mut odd_counts = 0;
     for file in &files {
@@ -140,14 +144,9 @@ pub fn run(args: Args) -> Result<()> {
             }
             let result = validate_rollouts_with(&scenario, &r, mode)
                 .map_err(stopgo_core::Error::from)
-                .and_then(|()| metrics::scenario_features(&scenario, &r, true));
+                .and_then(|()| eval.push(&scenario, &r));
             match result {
-                Ok(f) => {
-                    scores.push(metrics::score_features(&scenario.id, &f, &config));
-                    if let Some(fw) = &freeway {
-                        scores_fw.push(metrics::score_features(&scenario.id, &f, fw));
-                    }
-                }
+                Ok(_) => {}
                 Err(e) => failed.push(Failure {
                     scenario_id: scenario.id.clone(),
                     error: e.to_string(),
@@ -166,17 +165,26 @@ pub fn run(args: Args) -> Result<()> {
             "note: {odd_counts} scenario(s) have a rollout count other than 32; the numbers are not comparable with the challenge's (use --strict to refuse them)"
         );
     }
-    let intervals = |s: &[ScenarioMetrics], c: &MetricsConfig| {
-        (args.bootstrap > 0)
-            .then(|| bootstrap::bucket_intervals(s, c, args.bootstrap, args.bootstrap_seed))
+    let intervals = |i: usize| {
+        (args.bootstrap > 0).then(|| eval.intervals(i, args.bootstrap, args.bootstrap_seed))
     };
+    let has_freeway = freeway.is_some();
+    let (main, main_intervals) = (eval.aggregate(0), intervals(0));
+    let (fw, fw_intervals) = if has_freeway {
+        (Some(eval.aggregate(1)), intervals(1))
+    } else {
+        (None, None)
+    };
+    let mut per = eval.into_per_scenario().into_iter();
+    let (scores, scores_fw) = (
+        per.next().unwrap_or_default(),
+        per.next().unwrap_or_default(),
+    );
     let report = Report {
-        main: metrics::aggregate(&scores, &config),
-        freeway: freeway
-            .as_ref()
-            .map(|fw| metrics::aggregate(&scores_fw, fw)),
-        intervals: intervals(&scores, &config),
-        freeway_intervals: freeway.as_ref().and_then(|fw| intervals(&scores_fw, fw)),
+        main,
+        freeway: fw,
+        intervals: main_intervals,
+        freeway_intervals: fw_intervals,
         unmatched_scenarios,
         unmatched_rollouts,
         failed,

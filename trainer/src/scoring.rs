@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use stopgo_core::Scenario;
 use stopgo_core::io;
 use stopgo_core::metrics::bootstrap::{self, BucketIntervals, Interval};
-use stopgo_core::metrics::{self, DatasetMetrics, MetricsConfig, ScenarioMetrics};
+use stopgo_core::metrics::{DatasetMetrics, Evaluation};
 use stopgo_core::policy::Policy;
 use stopgo_core::rollout::{self, RolloutConfig, SubmissionWriter};
 use stopgo_core::submission::{ScenarioRollouts, SubmissionMeta};
@@ -118,26 +118,26 @@ pub(crate) fn score_policy(
     if quiet {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
-    let (std_cfg, fw_cfg) = (MetricsConfig::challenge_2025(), MetricsConfig::freeway());
-    let mut standard: Vec<ScenarioMetrics> = Vec::new();
-    let mut freeway: Vec<ScenarioMetrics> = Vec::new();
+    let mut eval = Evaluation::challenge_and_freeway();
     for s in test {
         let r = rollout::run(policy, s, &cfg)?.to_scenario_rollouts();
         keep(&r)?;
-        let features = metrics::scenario_features(s, &r, true)?;
-        standard.push(metrics::score_features(&s.id, &features, &std_cfg));
-        freeway.push(metrics::score_features(&s.id, &features, &fw_cfg));
+        eval.push(s, &r)?;
         bar.inc(1);
     }
     bar.finish_and_clear();
     let resamples = bootstrap::DEFAULT_RESAMPLES;
-    let per_scenario: Vec<f64> = standard.iter().map(|m| f64::from(m.metametric)).collect();
+    let per_scenario: Vec<f64> = eval
+        .per_scenario(0)
+        .iter()
+        .map(|m| f64::from(m.metametric))
+        .collect();
     let scores = MethodScores {
         method: label.to_string(),
-        challenge_2025: metrics::aggregate(&standard, &std_cfg),
-        freeway: metrics::aggregate(&freeway, &fw_cfg),
-        intervals: bootstrap::bucket_intervals(&standard, &std_cfg, resamples, seed),
-        freeway_intervals: bootstrap::bucket_intervals(&freeway, &fw_cfg, resamples, seed),
+        challenge_2025: eval.aggregate(0),
+        freeway: eval.aggregate(1),
+        intervals: eval.intervals(0, resamples, seed),
+        freeway_intervals: eval.intervals(1, resamples, seed),
         per_scenario: per_scenario.clone(),
     };
     Ok((scores, per_scenario))

@@ -1,7 +1,7 @@
 //! In-page simulation: one rollout at a time (so a pool of Web Workers can share them out and
 //! stream results), then WOSAC scores of the finished rollouts.
 
-use stopgo_core::metrics::{self, MetricsConfig};
+use stopgo_core::metrics::Evaluation;
 use stopgo_core::policy::whatif::{Braking, HardBrake};
 use stopgo_core::policy::{Policy, PolicyRegistry, Pose};
 use stopgo_core::rollout::{Rollouts, rollout_batch, rollout_once, rollout_seed};
@@ -94,20 +94,15 @@ pub fn score_json(
     method: &str,
 ) -> Result<String, String> {
     let r = scored_part(scenario, r)?;
-    let score = |c: &MetricsConfig| {
-        metrics::score_scenario_single_threaded(scenario, &r, c).map_err(|e| e.to_string())
-    };
-    let standard = score(&MetricsConfig::challenge_2025())?;
-    let freeway = score(&MetricsConfig::freeway())?;
-    let bucket = |m: &metrics::ScenarioMetrics, c: &MetricsConfig| {
-        metrics::aggregate(std::slice::from_ref(m), c).bucketed_metrics
-    };
+    // one feature pass for both configs, on this worker's thread
+    let mut eval = Evaluation::challenge_and_freeway().single_threaded();
+    let scored = eval.push(scenario, &r).map_err(|e| e.to_string())?;
     serde_json::to_string(&serde_json::json!({
         "method": method,
         "rollouts": r.joint_scenes.len(),
-        "challenge_2025": standard,
-        "buckets": bucket(&standard, &MetricsConfig::challenge_2025()),
-        "freeway": freeway,
+        "challenge_2025": scored[0],
+        "buckets": eval.aggregate(0).bucketed_metrics,
+        "freeway": scored[1],
     }))
     .map_err(|e| e.to_string())
 }

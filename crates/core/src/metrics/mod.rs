@@ -11,6 +11,8 @@
 //! * [`estimators`] — histogram / Bernoulli / KDE likelihoods.
 //! * [`ade`] — ADE and minADE.
 //! * [`bootstrap`] — percentile-bootstrap intervals of scenario means.
+//! * [`evaluation`] — [`Evaluation`], the one scoring path: features once per scenario, every
+//!   config, aggregates and intervals.
 //! * [`fixture`] — a small hand-built scenario with rollouts and its recorded scores
 //!   ([`DEMO_EXPECTED`]), for tests in Rust and in wasm.
 //! * submission rules are in [`crate::submission::validate`], angle wrapping in
@@ -21,12 +23,14 @@ pub mod ade;
 pub mod bootstrap;
 pub mod config;
 pub mod estimators;
+pub mod evaluation;
 pub mod features;
 #[cfg(any(test, feature = "testing"))]
 pub mod fixture;
 pub mod scene;
 
 pub use config::{Bucket, Estimator, Feature, FeatureConfig, MetricsConfig};
+pub use evaluation::Evaluation;
 
 use crate::error::Result;
 use crate::proto as pb;
