@@ -299,9 +299,8 @@ pub fn evaluate_policy(
 }
 
 /// [`evaluate_policy`], calling `done` after each scene (from any thread). Scenes run in
-/// parallel (rayon) when the policy steps rollouts one at a time
-/// (`preferred_batch() == 1`); a batching policy (SMART) runs scene after scene, each scene's
-/// rollouts in batches of its preferred size.
+/// parallel (rayon, with the `parallel` feature), each scene's rollouts in batches of the
+/// policy's preferred size; every scene's result depends on its own seeds only.
 pub fn evaluate_policy_with_progress(
     policy: &dyn Policy,
     scenes: &[WhatifScene],
@@ -320,19 +319,13 @@ pub fn evaluate_policy_with_progress(
         done();
         r
     };
-    let outcomes: Vec<SceneRun> = if policy.preferred_batch() <= 1 {
-        #[cfg(feature = "parallel")]
-        {
-            use rayon::prelude::*;
-            scenes.par_iter().map(one).collect::<Result<_, _>>()?
-        }
-        #[cfg(not(feature = "parallel"))]
-        {
-            scenes.iter().map(one).collect::<Result<_, _>>()?
-        }
-    } else {
-        scenes.iter().map(one).collect::<Result<_, _>>()?
+    #[cfg(feature = "parallel")]
+    let outcomes: Vec<SceneRun> = {
+        use rayon::prelude::*;
+        scenes.par_iter().map(one).collect::<Result<_, _>>()?
     };
+    #[cfg(not(feature = "parallel"))]
+    let outcomes: Vec<SceneRun> = scenes.iter().map(one).collect::<Result<_, _>>()?;
     Ok(report::method_report(policy.name(), cfg, &outcomes))
 }
 
