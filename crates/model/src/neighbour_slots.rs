@@ -83,15 +83,30 @@ impl SlotBuilder {
         candidates: impl Iterator<Item = (usize, PlanePose)>,
         radius: f32,
     ) {
-        let mut near: Vec<(f32, usize, [f32; 4])> = candidates
+        // distances first (as `relative` computes them), the k nearest by (distance, source)
+        // picked without sorting the rest, and the bearings only for those kept
+        let mut near: Vec<(f32, usize, PlanePose)> = candidates
             .filter_map(|(s, p)| {
-                let r = relative(dst, p);
-                (r[0] < radius).then_some((r[0], s, [r[0], r[1], r[2], 0.0]))
+                let (dx, dy) = (p.x - dst.x, p.y - dst.y);
+                let dist = (dx * dx + dy * dy).sqrt();
+                (dist < radius).then_some((dist, s, p))
             })
             .collect();
-        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let order = |a: &(f32, usize, PlanePose), b: &(f32, usize, PlanePose)| {
+            a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
+        };
+        if self.k > 0 && near.len() > self.k {
+            near.select_nth_unstable_by(self.k - 1, order);
+        }
         near.truncate(self.k);
-        let e: Vec<(usize, [f32; 4])> = near.into_iter().map(|(_, s, f)| (s, f)).collect();
+        near.sort_by(order);
+        let e: Vec<(usize, [f32; 4])> = near
+            .into_iter()
+            .map(|(_, s, p)| {
+                let r = relative(dst, p);
+                (s, [r[0], r[1], r[2], 0.0])
+            })
+            .collect();
         self.push_row(&e);
     }
 
@@ -217,6 +232,55 @@ mod tests {
         assert!((r[0] - 5.0).abs() < 1e-6);
         assert!((r[1] - (-4.0f32).atan2(3.0)).abs() < 1e-6);
         assert!((r[2] + std::f32::consts::FRAC_PI_2).abs() < 1e-6);
+    }
+
+    /// The partial selection keeps the rows the full scan and sort kept: same sources, order
+    /// and features, equal distances (ties) included.
+    #[test]
+    fn the_nearest_k_are_those_a_full_sort_keeps() {
+        let mut z = 5u64;
+        let mut next = || {
+            z = z
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (z >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for case in 0..50 {
+            let k = 1 + case % 9;
+            let d = PlanePose {
+                x: next() * 10.0,
+                y: next() * 10.0,
+                heading: next() * 6.0 - 3.0,
+            };
+            // a lattice: many candidates at exactly equal distances
+            let cands: Vec<(usize, PlanePose)> = (0..40)
+                .map(|i| {
+                    let p = PlanePose {
+                        x: d.x + ((i % 7) as f32 - 3.0) * 2.0,
+                        y: d.y + ((i / 7) as f32 - 3.0) * 2.0,
+                        heading: next(),
+                    };
+                    (i, p)
+                })
+                .collect();
+            let mut got = SlotBuilder::new(k, 3);
+            got.push_nearest(d, cands.iter().copied(), 7.0);
+            let mut near: Vec<(f32, usize, [f32; 4])> = cands
+                .iter()
+                .filter_map(|&(s, p)| {
+                    let r = relative(d, p);
+                    (r[0] < 7.0).then_some((r[0], s, [r[0], r[1], r[2], 0.0]))
+                })
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            near.truncate(k);
+            let mut want = SlotBuilder::new(k, 3);
+            let rows: Vec<(usize, [f32; 4])> = near.into_iter().map(|(_, s, f)| (s, f)).collect();
+            want.push_row(&rows);
+            assert_eq!(got.idx, want.idx, "case {case}");
+            assert_eq!(got.mask, want.mask, "case {case}");
+            assert_eq!(got.rel, want.rel, "case {case}");
+        }
     }
 
     #[test]
