@@ -61,32 +61,16 @@ impl Evaluation {
         scenario: &Scenario,
         rollouts: &ScenarioRollouts,
     ) -> Result<Vec<ScenarioMetrics>> {
-        let scored = self.score(scenario, rollouts)?;
-        self.record(scored.clone());
-        Ok(scored)
-    }
-
-    /// [`Self::push`] without recording: one scenario's scores under every config, for
-    /// scoring several scenarios at once and recording them in order.
-    pub fn score(
-        &self,
-        scenario: &Scenario,
-        rollouts: &ScenarioRollouts,
-    ) -> Result<Vec<ScenarioMetrics>> {
         let f = scenario_features(scenario, rollouts, self.parallel)?;
-        Ok(self
+        let scored: Vec<ScenarioMetrics> = self
             .configs
             .iter()
             .map(|c| score_features(&scenario.id, &f, c))
-            .collect())
-    }
-
-    /// Records one scenario's scores from [`Self::score`] (one per config, in config order).
-    pub fn record(&mut self, scored: Vec<ScenarioMetrics>) {
-        debug_assert_eq!(scored.len(), self.configs.len());
-        for (all, s) in self.scores.iter_mut().zip(scored) {
-            all.push(s);
+            .collect();
+        for (all, s) in self.scores.iter_mut().zip(&scored) {
+            all.push(s.clone());
         }
+        Ok(scored)
     }
 
     /// Scenarios scored so far.
