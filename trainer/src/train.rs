@@ -15,7 +15,10 @@ use stopgo_model::backend::{Backend, device, devices};
 use stopgo_model::batch::{SceneSample, braking_epoch, keyframe_share};
 use stopgo_model::closed_loop::ClosedLoop;
 use stopgo_model::loss::Loss;
-use stopgo_model::train::{BrakingScenes, Keyframes, StepStats, TrainConfig, Trainer};
+use stopgo_model::safety::{Safety, shortfalls};
+use stopgo_model::train::{
+    BrakingScenes, Keyframes, ModelChanges, StepStats, TrainConfig, Trainer,
+};
 
 /// Train the SMART next-token model (AdamW, cosine schedule, gradient clipping 0.5).
 ///
@@ -103,6 +106,12 @@ pub struct Args {
     /// leader past the vehicles beside it.
     #[arg(long, requires = "fine_tune")]
     pub a2a_neighbours: Option<usize>,
+    /// Give every agent↔agent edge the neighbour's velocity relative to the agent (closing
+    /// speed), besides SMART's relative pose: a new run's model, or with --fine-tune added to
+    /// the source model, starting silent (its predictions are the source's until training
+    /// moves them). A resumed run keeps its model.
+    #[arg(long)]
+    pub a2a_velocity: bool,
     /// Candidate tokens per closed-loop step (CAT-K: 32).
     #[arg(long, default_value_t = 32, requires = "closed_loop")]
     pub closed_loop_top_k: usize,
@@ -137,6 +146,23 @@ pub struct Args {
         requires = "braking_scenes"
     )]
     pub braking_decel: f32,
+    /// Safety term (teacher-forced runs): the loss also pays W per metre of expected
+    /// shortfall of the one-step safe gap to the leader under the predicted distribution (a
+    /// token falls short when, after it, follower and leader braking at --safety-decel could
+    /// not both stop --safety-gap apart). It teaches the consequence of the tokens a logged
+    /// follower did not take. A resumed run keeps its setting.
+    #[arg(long, value_name = "W", conflicts_with = "closed_loop")]
+    pub safety_weight: Option<f32>,
+    /// Deceleration the safety term assumes both vehicles can stop with, m/s².
+    #[arg(long, value_name = "M_PER_S2", default_value_t = Safety::DEFAULT_DECEL, requires = "safety_weight")]
+    pub safety_decel: f32,
+    /// Gap the safety term keeps at a stop, m.
+    #[arg(long, value_name = "M", default_value_t = Safety::DEFAULT_STANDSTILL_M, requires = "safety_weight")]
+    pub safety_gap: f32,
+    /// Reaction time the safety term allows at the token's end speed before braking, s (one
+    /// token: the model sees its leader's last token and commits to its own for 0.5 s).
+    #[arg(long, value_name = "S", default_value_t = Safety::DEFAULT_REACTION_S, requires = "safety_weight")]
+    pub safety_reaction: f32,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -216,6 +242,9 @@ pub struct TrainJob {
     pub fine_tune: Option<PathBuf>,
     /// Agent↔agent slots of the fine-tuned model (the source's when `None`).
     pub a2a_neighbours: Option<usize>,
+    /// Agent↔agent velocity features (`SmartConfig::a2a_velocity`) in the new or fine-tuned
+    /// model.
+    pub a2a_velocity: bool,
 }
 
 impl TrainJob {
@@ -245,6 +274,7 @@ impl TrainJob {
             quiet: false,
             fine_tune: None,
             a2a_neighbours: None,
+            a2a_velocity: false,
         }
     }
 }
@@ -283,6 +313,7 @@ impl Args {
         job.quiet = self.quiet;
         job.fine_tune = self.fine_tune.clone();
         job.a2a_neighbours = self.a2a_neighbours;
+        job.a2a_velocity = self.a2a_velocity;
         let t = &mut job.train;
         if self.fine_tune.is_some() && self.epochs.is_none() {
             t.epochs = 1;
@@ -305,9 +336,18 @@ impl Args {
                 repeat,
                 min_decel: self.braking_decel,
             });
+        t.safety = self.safety_weight.map(|weight| Safety {
+            weight,
+            decel: self.safety_decel,
+            standstill_m: self.safety_gap,
+            reaction_s: self.safety_reaction,
+        });
         Ok(job)
     }
 }
+
+/// Training scenes the safety term's start-up line is measured on.
+const SAFETY_SHARE_SCENES: usize = 300;
 
 /// Files and folders of a run in OUT (what `--overwrite` deletes).
 const RUN_FILES: [&str; 13] = [
@@ -396,6 +436,16 @@ fn check_args(args: &Args) -> Result<()> {
             "--keyframe-change must be a positive number of m/s, got {}",
             args.keyframe_change
         );
+    }
+    if let Some(weight) = args.safety_weight {
+        let s = Safety {
+            weight,
+            decel: args.safety_decel,
+            standstill_m: args.safety_gap,
+            reaction_s: args.safety_reaction,
+        };
+        s.validate()
+            .map_err(|e| anyhow::anyhow!("--safety-weight: {e}"))?;
     }
     if args.braking_scenes == Some(0) {
         bail!("--braking-scenes must be at least 1 (1 repeats nothing)");
@@ -488,6 +538,10 @@ fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
         let saved = "a model without per-token rows";
         return Err(kept("--token-ids", "", "model", saved, ckpt));
     }
+    if args.a2a_velocity && !t.model_cfg.a2a_velocity {
+        let saved = "a model without agent↔agent velocity features";
+        return Err(kept("--a2a-velocity", "", "model", saved, ckpt));
+    }
     if let Some(w) = args.keyframe_weight
         && t.cfg.keyframes.map_or(1.0, |k| k.weight) != w
     {
@@ -499,6 +553,20 @@ fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
             });
         return Err(kept(
             "--keyframe-weight",
+            &format!(" {w}"),
+            "loss",
+            &saved,
+            ckpt,
+        ));
+    }
+    if let Some(w) = args.safety_weight
+        && t.cfg.safety.map(|s| s.weight) != Some(w)
+    {
+        let saved = t.cfg.safety.map_or("no safety term".to_string(), |s| {
+            format!("safety weight {}", s.weight)
+        });
+        return Err(kept(
+            "--safety-weight",
             &format!(" {w}"),
             "loss",
             &saved,
@@ -1052,7 +1120,11 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
         apply_resume_flags(args, &mut t, &ckpt)?;
         t
     } else if let Some(from) = &job.fine_tune {
-        let t = Trainer::fine_tune(from, job.train.clone(), job.a2a_neighbours, &dev)
+        let changes = ModelChanges {
+            a2a_neighbours: job.a2a_neighbours,
+            a2a_velocity: job.a2a_velocity,
+        };
+        let t = Trainer::fine_tune(from, job.train.clone(), changes, &dev)
             .with_context(|| format!("--fine-tune: loading {}", from.display()))?;
         let record = FineTune {
             from: from.clone(),
@@ -1090,6 +1162,7 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
             model_cfg.hist_drop_prob = 0.0;
         }
         model_cfg.token_ids = job.token_ids;
+        model_cfg.a2a_velocity = job.a2a_velocity;
         Trainer::new(
             model_cfg,
             job.train.clone(),
@@ -1139,6 +1212,25 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
             100.0 * keyframe_share(&train, k.min_change),
             k.min_change,
             k.weight
+        );
+    }
+    if let Some(safety) = trainer.cfg.safety {
+        let sample: Vec<&SceneSample> = train.iter().take(SAFETY_SHARE_SCENES).collect();
+        let s = shortfalls(&sample, &trainer.vocab, &safety);
+        let pct = |n: usize| 100.0 * n as f64 / s.with_leader.max(1) as f64;
+        eprintln!(
+            "safety term (weight {}, {} m/s², {} s reaction, {} m at a stop): in {} training \
+             scenes, {} \
+             targets have a leader; some token falls short for {:.1} % of them, the logged \
+             one for {:.2} %",
+            safety.weight,
+            safety.decel,
+            safety.reaction_s,
+            safety.standstill_m,
+            sample.len(),
+            s.with_leader,
+            pct(s.constrained),
+            pct(s.logged_unsafe)
         );
     }
     let total = trainer.total_steps();

@@ -3,7 +3,7 @@
 //! several into one teacher-forced forward with targets and loss mask.
 
 use crate::config::{AGENT_TYPES, MAP_SHAPE_POINTS, SmartConfig};
-use crate::neighbour_slots::{PoseGrid, SlotBuilder, relative};
+use crate::neighbour_slots::{EdgeFeatures, PoseGrid, SlotBuilder, relative};
 use crate::smart::{AgentInput, MapInput, TOKEN_FEATURES};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::Rng;
@@ -351,6 +351,26 @@ pub fn motion_feature(from: PlanePose, to: PlanePose) -> [f32; 2] {
     }
 }
 
+/// Velocity (m/s) over a node's last token step, in the world frame, from its motion feature
+/// (|Δp| over the step and its bearing from the node's heading).
+pub fn node_velocity(nd: &NodeCpu) -> [f32; 2] {
+    let speed = nd.motion[0] / TOKEN_SECONDS;
+    let dir = nd.pose.heading + nd.motion[1];
+    [speed * dir.cos(), speed * dir.sin()]
+}
+
+/// Velocity of source `s` relative to destination `d`, in `d`'s frame (x along `d`'s
+/// heading): a leader that brakes in front of `d` gives a negative x.
+pub fn relative_velocity(d: &NodeCpu, s: &NodeCpu) -> [f32; 2] {
+    let (vd, vs) = (node_velocity(d), node_velocity(s));
+    let (dx, dy) = (vs[0] - vd[0], vs[1] - vd[1]);
+    let (c, si) = (d.pose.heading.cos(), d.pose.heading.sin());
+    [c * dx + si * dy, c * dy - si * dx]
+}
+
+/// Seconds per motion token.
+const TOKEN_SECONDS: f32 = (STEPS_PER_TOKEN as f64 * stopgo_core::scenario::STEP_SECONDS) as f32;
+
 /// Map tokens of several scenes on the device, with their scene ranges.
 pub struct MapCpu<'a> {
     pub scenes: Vec<&'a MapSample>,
@@ -446,12 +466,19 @@ pub fn agent_input(
             if !nodes[i].valid {
                 continue;
             }
-            let mut near: Vec<(f32, usize, [f32; 4])> = g
+            let mut near: Vec<(f32, usize, EdgeFeatures)> = g
                 .iter()
                 .filter(|&&j| j != i && nodes[j].valid)
                 .filter_map(|&j| {
                     let r = relative(nodes[i].pose, nodes[j].pose);
-                    (r[0] < cfg.a2a_radius).then_some((r[0], j, [r[0], r[1], r[2], 0.0]))
+                    (r[0] < cfg.a2a_radius).then(|| {
+                        let v = if cfg.a2a_velocity {
+                            relative_velocity(&nodes[i], &nodes[j])
+                        } else {
+                            [0.0, 0.0]
+                        };
+                        (r[0], j, [r[0], r[1], r[2], v[0], v[1]])
+                    })
                 })
                 .collect();
             near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
@@ -459,7 +486,7 @@ pub fn agent_input(
             a2a_rows[i] = Some(near.into_iter().map(|(_, j, f)| (j, f)).collect());
         }
     }
-    let mut a2a = SlotBuilder::new(cfg.a2a_neighbours, 3);
+    let mut a2a = SlotBuilder::new(cfg.a2a_neighbours, cfg.a2a_channels());
     for r in &a2a_rows {
         a2a.push_row(r.as_deref().unwrap_or(&[]));
     }
@@ -508,6 +535,9 @@ pub struct Batch {
     /// token step, where both are logged motions (0 elsewhere, and for closed-loop targets).
     /// Large values are the targets that repeating the last motion gets wrong.
     pub speed_change: Vec<f32>,
+    /// `[N, V]` shortfall of the one-step safe gap of every token ([`crate::safety`]), when
+    /// the run trains with the safety term.
+    pub shortfall: Option<Tensor<2>>,
 }
 
 impl Batch {
@@ -613,7 +643,7 @@ pub fn build_batch_with<R: Rng>(
                         let j = i - o;
                         if nodes[j].valid && !dropped[j] {
                             let r = relative(nodes[i].pose, nodes[j].pose);
-                            row.push((o - 1, j, [r[0], r[1], r[2], -(o as f32)]));
+                            row.push((o - 1, j, [r[0], r[1], r[2], -(o as f32), 0.0]));
                         }
                     }
                 }
@@ -652,10 +682,11 @@ pub fn build_batch_with<R: Rng>(
         targets_counted: counted,
         scenes: scenes.len(),
         speed_change,
+        shortfall: None,
     }
 }
 /// Neighbour edges of one node: (source node, relative features).
-type EdgeRow = Vec<(usize, [f32; 4])>;
+type EdgeRow = Vec<(usize, EdgeFeatures)>;
 
 #[cfg(test)]
 mod tests {
@@ -678,6 +709,83 @@ mod tests {
         let vocab = MotionVocab::build(std::slice::from_ref(&sc), &cfg).expect("vocab");
         let sample = SceneSample::from_scenario(&sc, &vocab, &MapTokenConfig::default());
         (vocab, sample)
+    }
+
+    /// The agent↔agent velocity channels are the closing speed in the destination's frame: a
+    /// leader 20 m ahead doing 15 m/s, seen from a follower doing 25 m/s on a road heading
+    /// north-east, is −10 m/s along the follower's heading and 0 across it; a vehicle beside
+    /// it drifting left at 1 m/s is +1 across.
+    #[test]
+    fn agent_edges_carry_the_relative_velocity_in_the_destination_frame() {
+        let h = 0.7f32;
+        let node = |along: f32, across: f32, v_along: f32, v_across: f32| {
+            let (c, s) = (h.cos(), h.sin());
+            let d = [v_along * TOKEN_SECONDS, v_across * TOKEN_SECONDS];
+            let pose = PlanePose {
+                x: c * along - s * across,
+                y: s * along + c * across,
+                heading: h,
+            };
+            let from = PlanePose {
+                x: pose.x - (c * d[0] - s * d[1]),
+                y: pose.y - (s * d[0] + c * d[1]),
+                heading: h,
+            };
+            NodeCpu {
+                scene: 0,
+                pose,
+                valid: true,
+                token_row: 0,
+                type_row: 0,
+                size: [4.5, 1.8, 1.5],
+                motion: motion_feature(from, pose),
+            }
+        };
+        let follower = node(0.0, 0.0, 25.0, 0.0);
+        let leader = node(20.0, 0.0, 15.0, 0.0);
+        let beside = node(2.0, 3.6, 25.0, 1.0);
+        let close =
+            |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).abs() < 1e-3 && (a[1] - b[1]).abs() < 1e-3;
+        let v = relative_velocity(&follower, &leader);
+        assert!(close(v, [-10.0, 0.0]), "{v:?}");
+        let v = relative_velocity(&follower, &beside);
+        assert!(close(v, [0.0, 1.0]), "{v:?}");
+        let v = relative_velocity(&leader, &follower);
+        assert!(close(v, [10.0, 0.0]), "{v:?}");
+
+        let device = default_device().expect("backend");
+        let nodes = [follower, leader, beside];
+        let groups = vec![vec![0, 1, 2]];
+        let map_sample = MapSample::default();
+        let map = MapCpu::new(vec![&map_sample]);
+        let mut temporal = SlotBuilder::new(1, 4);
+        for _ in &nodes {
+            temporal.push_row(&[]);
+        }
+        let mut cfg = SmartConfig::nano();
+        cfg.a2a_velocity = true;
+        let input = agent_input(&nodes, &temporal, &groups, &map, &cfg, &device);
+        let dims = input.agent.rel.dims();
+        let rel: Vec<f32> = input
+            .agent
+            .rel
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .unwrap();
+        // the follower's first slot is the nearer vehicle beside it, the second its leader
+        let k = cfg.a2a_neighbours;
+        let slot = |j: usize| &rel[j * 5..j * 5 + 5];
+        assert!(
+            (slot(1)[0] - 20.0).abs() < 1e-3 && (slot(1)[3] + 10.0).abs() < 1e-3,
+            "{:?}",
+            slot(1)
+        );
+        assert!((slot(0)[4] - 1.0).abs() < 1e-3, "{:?}", slot(0));
+        assert_eq!(dims, [3, k, 5]);
+        cfg.a2a_velocity = false;
+        let plain = agent_input(&nodes, &temporal, &groups, &map, &cfg, &device);
+        assert_eq!(plain.agent.rel.dims(), [3, k, 3]);
     }
 
     #[test]

@@ -127,7 +127,7 @@ pub fn closed_loop_sample(
                     let j = t - o;
                     if a.token_valid[j] && a.pose_valid[j + 1] {
                         let r = relative(pose, a.poses[j + 1]);
-                        row.push((o - 1, 0, [r[0], r[1], r[2], -(o as f32)]));
+                        row.push((o - 1, 0, [r[0], r[1], r[2], -(o as f32), 0.0]));
                     }
                 }
             }

@@ -47,6 +47,11 @@ pub struct SmartConfig {
     /// Absent in older config files, which read as `false`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub token_ids: bool,
+    /// Give every agent↔agent edge the source's velocity relative to the destination, in the
+    /// destination's frame (closing speed, what car following reacts to), besides SMART's
+    /// relative pose. Absent in older config files, which read as `false`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub a2a_velocity: bool,
 }
 
 impl SmartConfig {
@@ -75,6 +80,7 @@ impl SmartConfig {
             time_span: 6,
             hist_drop_prob: 0.1,
             token_ids: false,
+            a2a_velocity: false,
         }
     }
 
@@ -227,6 +233,11 @@ impl SmartConfig {
             }
         }
         Ok(())
+    }
+
+    /// Feature channels of an agent↔agent edge: relative pose, plus relative velocity.
+    pub fn a2a_channels(&self) -> usize {
+        if self.a2a_velocity { 5 } else { 3 }
     }
 
     /// Width of the attention projections (heads × head_dim).

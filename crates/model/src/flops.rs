@@ -64,7 +64,7 @@ pub fn forward_flops(c: &SmartConfig, s: ForwardShape) -> f64 {
     f += mlp_embedding(c, n, 2 * d);
     f += fourier(c, n * c.time_span, 4);
     f += fourier(c, n * c.pl2a_neighbours, 3);
-    f += fourier(c, n * c.a2a_neighbours, 3);
+    f += fourier(c, n * c.a2a_neighbours, c.a2a_channels());
     f += c.agent_layers as f64
         * (attention(c, n, c.time_span, n)
             + attention(c, n, c.pl2a_neighbours, s.map_sources)

@@ -21,6 +21,7 @@ pub mod closed_loop;
 pub mod f16_file;
 pub mod flops;
 pub mod policy;
+pub mod safety;
 pub mod sampling;
 #[cfg(any(test, feature = "testing"))]
 pub mod testdata;

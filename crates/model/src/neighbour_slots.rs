@@ -6,6 +6,12 @@ use crate::smart::Slots;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use stopgo_core::geometry::{PlanePose, wrap_angle};
 
+/// Feature channels of one edge, the most any slot kind uses (agent↔agent with velocity);
+/// a [`SlotBuilder`] keeps its first `channels`.
+pub const EDGE_CHANNELS: usize = 5;
+/// Features of one edge, zero-padded to [`EDGE_CHANNELS`].
+pub type EdgeFeatures = [f32; EDGE_CHANNELS];
+
 /// SMART's relative feature of source `s` seen from destination `d`.
 pub fn relative(d: PlanePose, s: PlanePose) -> [f32; 3] {
     let (dx, dy) = (s.x - d.x, s.y - d.y);
@@ -42,7 +48,7 @@ impl SlotBuilder {
     }
 
     /// Appends one destination row from `(source index, features)` (at most `k`, rest padded).
-    pub fn push_row(&mut self, entries: &[(usize, [f32; 4])]) {
+    pub fn push_row(&mut self, entries: &[(usize, EdgeFeatures)]) {
         for j in 0..self.k {
             match entries.get(j) {
                 Some((s, f)) => {
@@ -61,7 +67,7 @@ impl SlotBuilder {
 
     /// Appends one destination row with entries at fixed slot positions `(slot, source,
     /// features)`; other slots are masked.
-    pub fn push_slots(&mut self, entries: &[(usize, usize, [f32; 4])]) {
+    pub fn push_slots(&mut self, entries: &[(usize, usize, EdgeFeatures)]) {
         let start = self.idx.len();
         self.push_row(&[]);
         for (slot, s, f) in entries {
@@ -100,11 +106,11 @@ impl SlotBuilder {
         }
         near.truncate(self.k);
         near.sort_by(order);
-        let e: Vec<(usize, [f32; 4])> = near
+        let e: Vec<(usize, EdgeFeatures)> = near
             .into_iter()
             .map(|(_, s, p)| {
                 let r = relative(dst, p);
-                (s, [r[0], r[1], r[2], 0.0])
+                (s, [r[0], r[1], r[2], 0.0, 0.0])
             })
             .collect();
         self.push_row(&e);
@@ -265,17 +271,18 @@ mod tests {
                 .collect();
             let mut got = SlotBuilder::new(k, 3);
             got.push_nearest(d, cands.iter().copied(), 7.0);
-            let mut near: Vec<(f32, usize, [f32; 4])> = cands
+            let mut near: Vec<(f32, usize, EdgeFeatures)> = cands
                 .iter()
                 .filter_map(|&(s, p)| {
                     let r = relative(d, p);
-                    (r[0] < 7.0).then_some((r[0], s, [r[0], r[1], r[2], 0.0]))
+                    (r[0] < 7.0).then_some((r[0], s, [r[0], r[1], r[2], 0.0, 0.0]))
                 })
                 .collect();
             near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             near.truncate(k);
             let mut want = SlotBuilder::new(k, 3);
-            let rows: Vec<(usize, [f32; 4])> = near.into_iter().map(|(_, s, f)| (s, f)).collect();
+            let rows: Vec<(usize, EdgeFeatures)> =
+                near.into_iter().map(|(_, s, f)| (s, f)).collect();
             want.push_row(&rows);
             assert_eq!(got.idx, want.idx, "case {case}");
             assert_eq!(got.mask, want.mask, "case {case}");

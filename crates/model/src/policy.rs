@@ -222,7 +222,7 @@ impl SmartController<'_> {
                 for o in 1..=cfg.time_span {
                     if let Some(Some(p)) = st.history.len().checked_sub(o).map(|j| st.history[j]) {
                         let r = relative(poses[i], p);
-                        row.push((o - 1, 0, [r[0], r[1], r[2], -(o as f32)]));
+                        row.push((o - 1, 0, [r[0], r[1], r[2], -(o as f32), 0.0]));
                     }
                 }
             }

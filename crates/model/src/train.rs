@@ -12,6 +12,7 @@ use crate::bundle::{Bundle, BundleError, BundleMeta, load_model, write_atomic};
 use crate::closed_loop::{ClosedLoop, DriftStats, closed_loop_sample};
 use crate::config::SmartConfig;
 use crate::loss::{Loss, ScalarExt, token_accuracy};
+use crate::safety::{Safety, shortfalls};
 use crate::smart::Smart;
 use crate::smart::layers::with_dropout_seed;
 use burn::module::{Module, ModuleVisitor, Param};
@@ -56,6 +57,19 @@ pub struct TrainConfig {
     /// Training scenes where some agent brakes hard, repeated ([`BrakingScenes`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub braking_scenes: Option<BrakingScenes>,
+    /// The one-step safe-gap term ([`crate::safety`]), teacher-forced runs only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub safety: Option<Safety>,
+}
+
+/// What a fine-tuning run changes in the source model's architecture.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ModelChanges {
+    /// Agent↔agent slots per node (the weights do not depend on it).
+    pub a2a_neighbours: Option<usize>,
+    /// Add the agent↔agent velocity features ([`crate::Smart::with_a2a_velocity`]: they
+    /// start silent, so the run starts from the source's predictions).
+    pub a2a_velocity: bool,
 }
 
 /// Oversampling of the rare scenes where a vehicle brakes hard: each training scene in which
@@ -128,6 +142,7 @@ impl Default for TrainConfig {
             closed_loop: None,
             keyframes: None,
             braking_scenes: None,
+            safety: None,
         }
     }
 }
@@ -176,6 +191,16 @@ impl TrainConfig {
         }
         if let Some(b) = &self.braking_scenes {
             b.validate()?;
+        }
+        if let Some(s) = &self.safety {
+            s.validate()?;
+            if self.closed_loop.is_some() {
+                return Err(
+                    "the safety term trains on logged futures: it cannot be combined with \
+                     closed-loop training"
+                        .into(),
+                );
+            }
         }
         Ok(())
     }
@@ -342,22 +367,25 @@ impl Trainer {
     /// A new run (step 0, fresh optimizer, `cfg`'s schedule) that starts from the parameters,
     /// model settings, vocabulary and map tokens of the bundle in `dir` (an exported model or
     /// a checkpoint): fine-tuning.
-    /// `a2a_neighbours` replaces the model's agent↔agent slot count (the weights do not depend
-    /// on it).
     pub fn fine_tune(
         dir: &Path,
         cfg: TrainConfig,
-        a2a_neighbours: Option<usize>,
+        changes: ModelChanges,
         device: &Device,
     ) -> Result<Self, BundleError> {
         let device = device.clone().autodiff();
         let b = Bundle::load(dir, &device)?;
         let mut model_cfg = b.meta.model;
-        if let Some(k) = a2a_neighbours {
+        let mut model = b.model;
+        if let Some(k) = changes.a2a_neighbours {
             model_cfg.a2a_neighbours = k;
         }
+        if changes.a2a_velocity && !model_cfg.a2a_velocity {
+            model_cfg.a2a_velocity = true;
+            model = model.with_a2a_velocity(&device, cfg.seed);
+        }
         Ok(Self::with_model(
-            b.model.train(),
+            model.train(),
             model_cfg,
             cfg,
             b.vocab,
@@ -482,21 +510,34 @@ impl Trainer {
                 .iter()
                 .zip(&self.shard_devices)
                 .filter(|(s, _)| !s.is_empty())
-                .map(|(s, d)| build_batch(s, &self.model_cfg, Some(&mut rng), d))
+                .map(|(s, d)| {
+                    let b = build_batch(s, &self.model_cfg, Some(&mut rng), d);
+                    self.with_shortfalls(b, s)
+                })
                 .collect()
         } else {
-            vec![build_batch(
-                &scenes,
-                &self.model_cfg,
-                Some(&mut rng),
-                &self.device,
-            )]
+            let b = build_batch(&scenes, &self.model_cfg, Some(&mut rng), &self.device);
+            vec![self.with_shortfalls(b, &scenes)]
         };
         let lr = self.lr_at(step, self.total_steps());
         let mut stats = self.step_on_shards(&batches, lr);
         stats.drift_m = drift.mean_m();
         self.state.step += 1;
         stats
+    }
+
+    /// `batch` of `scenes` with the safety term's shortfalls when the run has one.
+    fn with_shortfalls(&self, mut batch: Batch, scenes: &[&SceneSample]) -> Batch {
+        if let Some(safety) = &self.cfg.safety {
+            let s = shortfalls(scenes, &self.vocab, safety);
+            let n = s.metres.len() / self.vocab.len().max(1);
+            let device = batch.mask.device();
+            batch.shortfall = Some(Tensor::from_data(
+                burn::tensor::TensorData::new(s.metres, [n, self.vocab.len()]),
+                &device,
+            ));
+        }
+        batch
     }
 
     /// With closed-loop training on, the scenes `idx` of `train` rolled out by the current
@@ -629,7 +670,14 @@ impl Trainer {
             Some(k) => b.keyframe_mask(k.weight, k.min_change),
             None => b.mask.clone(),
         };
+        let safety_logits = b.shortfall.as_ref().map(|_| logits.clone());
         let mut loss = self.cfg.loss.masked_mean(logits, b.targets.clone(), mask);
+        if let (Some(safety), Some(short), Some(l)) = (self.cfg.safety, &b.shortfall, safety_logits)
+        {
+            let expected = (burn::tensor::activation::softmax(l, 1) * short.clone()).sum();
+            let per_target = f64::from(safety.weight) / b.targets_counted.max(1) as f64;
+            loss = loss + expected * per_target;
+        }
         if weighted {
             loss = loss * share;
         }
@@ -1002,6 +1050,207 @@ mod tests {
             "{moved} of {}, {kept}",
             trained.len()
         );
+    }
+
+    /// Logits of every node of `scenes` under `model` (with `cfg`'s edge features), and the
+    /// same with the agent↔agent velocity channels zeroed (when there are any).
+    fn logits_with_and_without_velocity(
+        model: &Smart,
+        cfg: &SmartConfig,
+        vocab: &MotionVocab,
+        scenes: &[SceneSample],
+        device: &Device,
+    ) -> (Vec<f32>, Vec<f32>) {
+        let table = model.token_table(token_features(vocab, device));
+        let refs: Vec<&SceneSample> = scenes.iter().collect();
+        let b = crate::batch::build_batch::<rand_chacha::ChaCha8Rng>(&refs, cfg, None, device);
+        let map = model.encode_map(&b.map);
+        let run = |a: &crate::smart::AgentInput| {
+            model
+                .forward(map.clone(), &table, a)
+                .into_data()
+                .convert::<f32>()
+                .try_to_vec::<f32>()
+                .unwrap()
+        };
+        let with = run(&b.agents);
+        let mut zeroed = b.agents.clone();
+        let c = cfg.a2a_channels();
+        let keep: Vec<f32> = (0..c).map(|i| if i < 3 { 1.0 } else { 0.0 }).collect();
+        zeroed.agent.rel = zeroed.agent.rel.clone()
+            * Tensor::<3>::from_data(burn::tensor::TensorData::new(keep, [1, 1, c]), device);
+        (with, run(&zeroed))
+    }
+
+    fn max_gap(a: &[f32], b: &[f32]) -> f32 {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max)
+    }
+
+    /// `--fine-tune --a2a-velocity`: the fine-tuned model starts from the source's logits
+    /// exactly (the new inputs are silent), training makes the logits depend on the closing
+    /// speed, and the grown model saves and loads as it is.
+    #[test]
+    fn velocity_features_start_silent_in_a_fine_tune_and_then_reach_the_logits() {
+        let (vocab, scenes) = data(2, 48);
+        let cfg = small_nano(vocab.len());
+        let device = default_device().expect("backend");
+        let tc = TrainConfig {
+            loss: Loss::Ce,
+            lr: 3e-3,
+            warmup_steps: 0,
+            min_lr_ratio: 1.0,
+            batch_size: 2,
+            epochs: 100,
+            ..TrainConfig::default()
+        };
+        let mut src = Trainer::new(
+            cfg.clone(),
+            tc.clone(),
+            vocab.clone(),
+            MapTokenConfig::default(),
+            &device,
+        );
+        src.train_step(&scenes);
+        let dir = std::env::temp_dir().join(format!("stopgo-a2a-vel-{}", std::process::id()));
+        let (from, grown) = (dir.join("from"), dir.join("grown"));
+        src.save_checkpoint(&from).expect("save");
+        let (before, _) =
+            logits_with_and_without_velocity(&src.model, &cfg, &vocab, &scenes, &device);
+
+        let changes = ModelChanges {
+            a2a_velocity: true,
+            ..ModelChanges::default()
+        };
+        let mut t = Trainer::fine_tune(&from, tc, changes, &device).expect("fine-tune");
+        assert!(t.model_cfg.a2a_velocity && t.model_cfg.a2a_channels() == 5);
+        let (start, start_zeroed) =
+            logits_with_and_without_velocity(&t.model, &t.model_cfg, &vocab, &scenes, &device);
+        assert!(
+            max_gap(&before, &start) < 1e-5,
+            "{}",
+            max_gap(&before, &start)
+        );
+        assert_eq!(max_gap(&start, &start_zeroed), 0.0, "silent at the start");
+
+        for _ in 0..6 {
+            t.train_step(&scenes);
+        }
+        let (after, after_zeroed) =
+            logits_with_and_without_velocity(&t.model, &t.model_cfg, &vocab, &scenes, &device);
+        let uses = max_gap(&after, &after_zeroed);
+        println!("velocity channels move the logits by up to {uses:.4}");
+        assert!(uses > 1e-3, "{uses}");
+
+        t.save_checkpoint(&grown).expect("save the grown model");
+        let back = Trainer::load_checkpoint(&grown, &device).expect("load the grown model");
+        assert!(back.model_cfg.a2a_velocity);
+        let (loaded, _) = logits_with_and_without_velocity(
+            &back.model,
+            &back.model_cfg,
+            &vocab,
+            &scenes,
+            &device,
+        );
+        assert!(
+            max_gap(&after, &loaded) < 1e-6,
+            "{}",
+            max_gap(&after, &loaded)
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Expected shortfall (m per node with a leader) of the one-step safe gap under `t`'s
+    /// current predictions on `scenes`.
+    fn expected_shortfall(t: &Trainer, scenes: &[SceneSample], safety: &Safety) -> f64 {
+        let refs: Vec<&SceneSample> = scenes.iter().collect();
+        let s = shortfalls(&refs, &t.vocab, safety);
+        let model = t.model.valid();
+        let device = t.device.clone().without_autodiff();
+        let table = model.token_table(token_features(&t.vocab, &device));
+        let b = build_batch::<ChaCha8Rng>(&refs, &t.model_cfg, None, &device);
+        let p = burn::tensor::activation::softmax(
+            model.forward(model.encode_map(&b.map), &table, &b.agents),
+            1,
+        )
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec::<f32>()
+        .unwrap();
+        assert_eq!(p.len(), s.metres.len());
+        let sum: f64 = p.iter().zip(&s.metres).map(|(a, b)| f64::from(a * b)).sum();
+        sum / s.with_leader.max(1) as f64
+    }
+
+    /// The safety term moves probability off the tokens that would leave no room to stop:
+    /// after the same steps on the same scenes, the run with it expects a smaller shortfall
+    /// than the run without. (What it costs in realism is measured on validation, not here:
+    /// from an untrained model the term competes with the first steps of imitation.)
+    #[test]
+    fn the_safety_term_moves_probability_off_tokens_that_cannot_stop_in_time() {
+        let (vocab, scenes) = data(2, 48);
+        let cfg = small_nano(vocab.len());
+        let device = default_device().expect("backend");
+        let safety = Safety {
+            weight: 1.0,
+            decel: 6.0,
+            standstill_m: 1.0,
+            reaction_s: 0.5,
+        };
+        let run = |with: bool| {
+            let tc = TrainConfig {
+                loss: Loss::Ce,
+                lr: 2e-3,
+                warmup_steps: 0,
+                min_lr_ratio: 1.0,
+                batch_size: 2,
+                epochs: 100,
+                safety: with.then_some(safety),
+                ..TrainConfig::default()
+            };
+            let mut t = Trainer::new(
+                cfg.clone(),
+                tc,
+                vocab.clone(),
+                MapTokenConfig::default(),
+                &device,
+            );
+            for _ in 0..12 {
+                t.train_step(&scenes);
+            }
+            let ce = t.evaluate(&scenes).ce;
+            (expected_shortfall(&t, &scenes, &safety), ce)
+        };
+        let (plain, plain_ce) = run(false);
+        let (safe, safe_ce) = run(true);
+        println!("expected shortfall {plain:.3} m → {safe:.3} m; CE {plain_ce:.3} → {safe_ce:.3}");
+        assert!(
+            plain > 0.05,
+            "the scenes give the term something to act on: {plain}"
+        );
+        assert!(safe < 0.7 * plain, "{plain} → {safe}");
+    }
+
+    #[test]
+    fn safety_cannot_be_combined_with_closed_loop_training() {
+        let tc = TrainConfig {
+            safety: Some(Safety {
+                weight: 1.0,
+                decel: 6.0,
+                standstill_m: 1.0,
+                reaction_s: 0.5,
+            }),
+            closed_loop: Some(ClosedLoop {
+                top_k: 8,
+                all_params: false,
+            }),
+            ..TrainConfig::default()
+        };
+        let e = tc.validate().unwrap_err();
+        assert!(e.contains("closed-loop"), "{e}");
     }
 
     #[test]

@@ -99,6 +99,18 @@ impl MlpLayer {
         }
     }
 
+    /// An MLP whose output layer starts at zero: added to a sum, it changes nothing until
+    /// training moves it.
+    pub fn silent(d_in: usize, d_hidden: usize, d_out: usize, device: &Device) -> Self {
+        MlpLayer {
+            l1: linear(d_in, d_hidden, true, device),
+            ln: layer_norm(d_hidden, device),
+            l2: LinearConfig::new(d_hidden, d_out)
+                .with_initializer(Initializer::Zeros)
+                .init(device),
+        }
+    }
+
     pub fn forward<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
         self.l2.forward(relu(self.ln.forward(self.l1.forward(x))))
     }
@@ -155,6 +167,37 @@ impl FourierEmbedding {
                 .collect(),
             out_ln: layer_norm(d, device),
             out: linear(d, d, true, device),
+        }
+    }
+
+    /// Continuous inputs embedded.
+    pub fn inputs(&self) -> usize {
+        self.mlps.len()
+    }
+
+    /// This embedding with `extra` more inputs whose MLPs start silent ([`MlpLayer::silent`]):
+    /// on inputs whose extra columns are anything, it gives what it gave before, so a trained
+    /// model can learn to use new features from where it stands.
+    pub fn with_silent_inputs(self, extra: usize, device: &Device) -> Self {
+        if extra == 0 {
+            return self;
+        }
+        let bands = self.freqs.dims()[1];
+        let d = self.out_ln.gamma.dims()[0];
+        let new_freqs: Tensor<2> = Initializer::Normal {
+            mean: 0.0,
+            std: 0.02,
+        }
+        .init([extra, bands], device)
+        .val();
+        let freqs = Tensor::cat(vec![self.freqs.val(), new_freqs], 0).detach();
+        let mut mlps = self.mlps;
+        mlps.extend((0..extra).map(|_| MlpLayer::silent(2 * bands + 1, d, d, device)));
+        FourierEmbedding {
+            freqs: Param::from_tensor(freqs),
+            mlps,
+            out_ln: self.out_ln,
+            out: self.out,
         }
     }
 

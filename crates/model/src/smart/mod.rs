@@ -195,7 +195,8 @@ impl Smart {
     }
 
     /// Parameters that closed-loop fine-tuning trains (CAT-K): the temporal, map→agent and
-    /// agent↔agent attention of every agent block, and the head.
+    /// agent↔agent attention of every agent block, and the head; with agent↔agent velocity
+    /// features also their edge embedding (new inputs would otherwise stay silent).
     pub fn closed_loop_params(&self) -> Vec<burn::module::ParamId> {
         struct Ids(Vec<burn::module::ParamId>);
         impl burn::module::ModuleVisitor for Ids {
@@ -206,7 +207,24 @@ impl Smart {
         let mut ids = Ids(Vec::new());
         self.blocks.visit(&mut ids);
         self.head.visit(&mut ids);
+        if self.a2a_rel.inputs() > 3 {
+            self.a2a_rel.visit(&mut ids);
+        }
         ids.0
+    }
+
+    /// This model given the agent↔agent velocity features (`SmartConfig::a2a_velocity`),
+    /// with the new inputs' embedding silent: its logits are unchanged until training moves
+    /// it. A model that has them already is returned as it is.
+    pub fn with_a2a_velocity(mut self, device: &Device, seed: u64) -> Self {
+        let extra = crate::neighbour_slots::EDGE_CHANNELS.saturating_sub(self.a2a_rel.inputs());
+        if extra == 0 {
+            return self;
+        }
+        let _rng = crate::backend::backend_rng_lock();
+        device.seed(seed);
+        self.a2a_rel = self.a2a_rel.with_silent_inputs(extra, device);
+        self.materialized()
     }
 
     fn materialized(self) -> Self {
@@ -237,7 +255,7 @@ impl Smart {
             fusion: MlpEmbedding::new(2 * d, d, device),
             temporal_rel: FourierEmbedding::new(4, d, f, device),
             pl2a_rel: FourierEmbedding::new(3, d, f, device),
-            a2a_rel: FourierEmbedding::new(3, d, f, device),
+            a2a_rel: FourierEmbedding::new(cfg.a2a_channels(), d, f, device),
             blocks: (0..cfg.agent_layers)
                 .map(|_| AgentBlock {
                     temporal: att(false),

@@ -1,0 +1,350 @@
+//! A safety term for teacher-forced training (`stopgo train --safety-weight`): the loss also
+//! pays, for every trained node that has a leader, the expected shortfall of the one-step safe
+//! gap under the predicted token distribution.
+//!
+//! For node t of an agent (pose at boundary t+1, predicting token t+1) the leader is the
+//! nearest vehicle ahead in its lane at boundary t+1. Its logged pose at boundary t+2 and the
+//! end speed of its logged token t+1 are what the follower must stay safe from. Each vocabulary
+//! token v, started from the follower's pose, ends at a gap `g_v` (bumper to bumper, along the
+//! follower's heading) and speed `u_v`. The token is safe when, after a reaction time `ρ` at
+//! `u_v` (the model commits to a token for 0.5 s and sees its leader's last token), both could
+//! still stop with the same deceleration `b` and keep `s0` between them:
+//!
+//! ```text
+//! margin_v = g_v − u_v ρ + (u_leader² − u_v²) / (2 b) − s0,   shortfall_v = clamp(−margin_v, 0, 10 m)
+//! ```
+//!
+//! Without the reaction time the rule lets a follower keep its speed until the last moment
+//! and then brake at exactly `b`; a model that brakes softer than that collides.
+//!
+//! The term is `weight · Σ_v p_v · shortfall_v` per trained target, so its gradient moves
+//! probability from the tokens that would leave no room to stop to those that would. A logged
+//! follower that stopped in time is safe by this rule, so the term rarely argues with the
+//! data; what it adds is the consequence the log cannot show: the tokens the follower did
+//! *not* take.
+
+use crate::batch::{FIRST_TARGET, SceneSample};
+use serde::{Deserialize, Serialize};
+use stopgo_core::geometry::{PlanePose, wrap_angle};
+use stopgo_core::tokenizer::{MotionVocab, STEPS_PER_TOKEN};
+
+/// Settings of the safety term.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Safety {
+    /// Loss per metre of expected shortfall per trained target.
+    pub weight: f32,
+    /// Deceleration both vehicles are assumed able to stop with, m/s².
+    pub decel: f32,
+    /// Gap to keep at a stop, m.
+    pub standstill_m: f32,
+    /// Reaction time at the token's end speed before braking, s.
+    #[serde(default)]
+    pub reaction_s: f32,
+}
+
+impl Safety {
+    pub const DEFAULT_DECEL: f32 = 6.0;
+    pub const DEFAULT_STANDSTILL_M: f32 = 1.0;
+    pub const DEFAULT_REACTION_S: f32 = 0.5;
+
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.weight.is_finite() && self.weight > 0.0) {
+            return Err(format!(
+                "safety weight must be a positive number, got {}",
+                self.weight
+            ));
+        }
+        if !(self.decel.is_finite() && self.decel > 0.0) {
+            return Err(format!(
+                "safety deceleration must be a positive number of m/s², got {}",
+                self.decel
+            ));
+        }
+        if !(self.reaction_s.is_finite() && (0.0..=5.0).contains(&self.reaction_s)) {
+            return Err(format!(
+                "safety reaction time must be in 0..=5 s, got {}",
+                self.reaction_s
+            ));
+        }
+        if !(self.standstill_m.is_finite() && self.standstill_m >= 0.0) {
+            return Err(format!(
+                "safety standstill gap must be a number of metres ≥ 0, got {}",
+                self.standstill_m
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Largest shortfall counted per token (m): a leader lost to an ID switch or a mislabelled
+/// lane should not outweigh everything else.
+pub const MAX_SHORTFALL_M: f32 = 10.0;
+/// Lateral offset (m) within which a vehicle ahead counts as in the follower's lane.
+pub const LANE_HALF_WIDTH_M: f32 = 1.8;
+/// Farthest leader considered (m, centre to centre).
+pub const LEADER_RANGE_M: f32 = 60.0;
+/// Largest heading difference (rad) between a follower and its leader.
+const MAX_HEADING_GAP: f32 = 0.5;
+
+/// The shortfalls of a batch: `[nodes × V]` in [`crate::batch::build_batch`]'s node order
+/// (zero rows for nodes without a leader or without a trained target), and counts.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Shortfalls {
+    pub metres: Vec<f32>,
+    /// Trained nodes that have a leader.
+    pub with_leader: usize,
+    /// Of those, nodes whose logged target token itself falls short.
+    pub logged_unsafe: usize,
+    /// Of those, nodes where some token falls short (where the term acts).
+    pub constrained: usize,
+}
+
+/// Per-token end pose (start frame) and end speed, m/s.
+fn token_ends(vocab: &MotionVocab) -> Vec<(PlanePose, f32)> {
+    let dt = (stopgo_core::scenario::STEP_SECONDS) as f32;
+    vocab
+        .tokens
+        .iter()
+        .map(|t| {
+            let (a, b) = (t.poses[STEPS_PER_TOKEN - 2], t.poses[STEPS_PER_TOKEN - 1]);
+            (b, (b.x - a.x).hypot(b.y - a.y) / dt)
+        })
+        .collect()
+}
+
+/// The nearest agent ahead of `me` in its lane at boundary `k` of `scene` (valid there and at
+/// k+1, with a valid token k), by distance along `me`'s heading.
+pub fn leader_at(scene: &SceneSample, me: usize, k: usize) -> Option<usize> {
+    let a = &scene.agents[me];
+    let p = *a.poses.get(k)?;
+    let (c, s) = (p.heading.cos(), p.heading.sin());
+    let mut best: Option<(f32, usize)> = None;
+    for (j, b) in scene.agents.iter().enumerate() {
+        let usable = j != me
+            && b.pose_valid.get(k).copied().unwrap_or(false)
+            && b.pose_valid.get(k + 1).copied().unwrap_or(false)
+            && b.token_valid.get(k).copied().unwrap_or(false);
+        if !usable {
+            continue;
+        }
+        let q = b.poses[k];
+        let (dx, dy) = (q.x - p.x, q.y - p.y);
+        let along = c * dx + s * dy;
+        let across = c * dy - s * dx;
+        let ahead = along > 0.0
+            && along < LEADER_RANGE_M
+            && across.abs() < LANE_HALF_WIDTH_M
+            && wrap_angle(q.heading - p.heading).abs() < MAX_HEADING_GAP;
+        if ahead && best.is_none_or(|(d, _)| along < d) {
+            best = Some((along, j));
+        }
+    }
+    best.map(|(_, j)| j)
+}
+
+/// The shortfall of every vocabulary token for every node of `scenes`, in batch order.
+pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety) -> Shortfalls {
+    let v = vocab.len();
+    let ends = token_ends(vocab);
+    let mut out = Shortfalls::default();
+    let two_b = 2.0 * safety.decel;
+    for s in scenes {
+        let steps = s.num_tokens().saturating_sub(1);
+        for (ai, a) in s.agents.iter().enumerate() {
+            for t in 0..steps {
+                let start = out.metres.len();
+                out.metres.resize(start + v, 0.0);
+                let valid = a.token_valid[t] && a.pose_valid[t + 1];
+                let target = match &a.targets {
+                    Some(tg) => tg[t + 1],
+                    None => a.token_valid[t + 1].then_some(a.tokens[t + 1]),
+                };
+                let Some(target) = target.filter(|_| valid && t + 1 >= FIRST_TARGET) else {
+                    continue;
+                };
+                let Some(l) = leader_at(s, ai, t + 1) else {
+                    continue;
+                };
+                let lead = &s.agents[l];
+                let Some((_, lead_speed)) = ends.get(lead.tokens[t + 1] as usize).copied() else {
+                    continue;
+                };
+                let lead_pose = lead.poses[t + 2];
+                let me = a.poses[t + 1];
+                let (c, si) = (me.heading.cos(), me.heading.sin());
+                let lengths = 0.5 * (a.size[0] + lead.size[0]);
+                let row = &mut out.metres[start..start + v];
+                let mut any = false;
+                for (tok, (end, speed)) in ends.iter().enumerate() {
+                    let p = me.compose(*end);
+                    let gap = c * (lead_pose.x - p.x) + si * (lead_pose.y - p.y) - lengths;
+                    let margin = gap - speed * safety.reaction_s
+                        + (lead_speed * lead_speed - speed * speed) / two_b
+                        - safety.standstill_m;
+                    let short = (-margin).clamp(0.0, MAX_SHORTFALL_M);
+                    row[tok] = short;
+                    any |= short > 0.0;
+                }
+                out.with_leader += 1;
+                out.constrained += usize::from(any);
+                out.logged_unsafe +=
+                    usize::from(row.get(target as usize).is_some_and(|&m| m > 0.0));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::batch::AgentSample;
+    use stopgo_core::tokenizer::{MotionToken, VocabConfig};
+
+    /// Straight tokens from 0 to 38 m/s in 2 m/s steps, each at constant speed.
+    fn straight_vocab() -> MotionVocab {
+        let tokens = (0..20)
+            .map(|i| {
+                let u = 2.0 * i as f32;
+                let mut t = MotionToken::stationary();
+                for (k, p) in t.poses.iter_mut().enumerate() {
+                    p.x = u * 0.1 * (k + 1) as f32;
+                }
+                t
+            })
+            .collect();
+        MotionVocab::from_tokens(tokens, VocabConfig::default()).expect("vocab")
+    }
+
+    /// An agent on the x axis: `xs` are its boundary poses' x, `tokens` its token ids.
+    fn agent(xs: &[f32], tokens: &[u32]) -> AgentSample {
+        AgentSample {
+            type_row: 0,
+            size: [4.0, 1.8, 1.5],
+            tokens: tokens.to_vec(),
+            token_valid: vec![true; tokens.len()],
+            poses: xs
+                .iter()
+                .map(|&x| PlanePose {
+                    x,
+                    y: 0.0,
+                    heading: 0.0,
+                })
+                .collect(),
+            pose_valid: vec![true; xs.len()],
+            targets: None,
+            target_speed_delta: Vec::new(),
+        }
+    }
+
+    /// A follower at 20 m/s (token 10) 20 m behind a leader that has stopped: at boundary 3
+    /// the leader stands 20 m ahead (token 0), so only tokens that let the follower still stop
+    /// at 6 m/s² in the remaining gap are safe. With a leader still doing 20 m/s every token
+    /// up to 20 m/s is safe.
+    #[test]
+    fn a_stopped_leader_makes_the_fast_tokens_fall_short_and_the_slow_ones_safe() {
+        let vocab = straight_vocab();
+        let safety = Safety {
+            weight: 1.0,
+            decel: 6.0,
+            standstill_m: 1.0,
+            reaction_s: 0.0,
+        };
+        let follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
+        let stopped = agent(&[50.0, 50.0, 50.0, 50.0, 50.0], &[0, 0, 0, 0]);
+        let scene = SceneSample {
+            origin: [0.0, 0.0],
+            map: Default::default(),
+            agents: vec![follower.clone(), stopped],
+        };
+        assert_eq!(leader_at(&scene, 0, 2), Some(1));
+        assert_eq!(
+            leader_at(&scene, 1, 2),
+            None,
+            "the follower is behind, not ahead"
+        );
+        let out = shortfalls(&[&scene], &vocab, &safety);
+        let steps = scene.num_tokens() - 1;
+        assert_eq!(out.metres.len(), 2 * steps * vocab.len());
+        // node t = 1 (boundary 2, x = 20, leader at 50): gap after token u is 26 − 0.5 u
+        // minus nothing for the stopped leader; margin = 26 − u/2 − u²/12 − 1
+        let row = &out.metres[vocab.len()..2 * vocab.len()];
+        let want = |u: f32| (-(26.0 - 0.5 * u - u * u / 12.0 - 1.0)).clamp(0.0, MAX_SHORTFALL_M);
+        for (tok, &m) in row.iter().enumerate() {
+            let u = 2.0 * tok as f32;
+            assert!(
+                (m - want(u)).abs() < 1e-3,
+                "token {tok} ({u} m/s): {m} vs {}",
+                want(u)
+            );
+        }
+        assert_eq!(row[0], 0.0, "stopping is safe");
+        assert!(row[10] > 0.0, "keeping 20 m/s falls short by {}", row[10]);
+        assert!(out.logged_unsafe >= 1 && out.constrained >= out.logged_unsafe);
+        // half a second of reaction at the token's speed: u/2 metres less room
+        let reacting = Safety {
+            reaction_s: 0.5,
+            ..safety
+        };
+        let slow = shortfalls(&[&scene], &vocab, &reacting);
+        let row = &slow.metres[vocab.len()..2 * vocab.len()];
+        for (tok, &m) in row.iter().enumerate() {
+            let u = 2.0 * tok as f32;
+            let want = (-(26.0 - u - u * u / 12.0 - 1.0)).clamp(0.0, MAX_SHORTFALL_M);
+            assert!(
+                (m - want).abs() < 1e-3,
+                "token {tok} ({u} m/s): {m} vs {want}"
+            );
+        }
+        assert!(
+            row[7] > 0.0 && out.metres[vocab.len() + 7] == 0.0,
+            "14 m/s: safe only without reaction"
+        );
+
+        let cruising = agent(&[50.0, 60.0, 70.0, 80.0, 90.0], &[10, 10, 10, 10]);
+        let scene = SceneSample {
+            origin: [0.0, 0.0],
+            map: Default::default(),
+            agents: vec![follower, cruising],
+        };
+        let out = shortfalls(&[&scene], &vocab, &safety);
+        let row = &out.metres[vocab.len()..2 * vocab.len()];
+        assert!(row[..=10].iter().all(|&m| m == 0.0), "{row:?}");
+        assert!(row[19] > 0.0, "38 m/s into a 20 m/s leader 30 m ahead");
+        assert_eq!(out.logged_unsafe, 0);
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        let ok = Safety {
+            weight: 0.5,
+            decel: 6.0,
+            standstill_m: 1.0,
+            reaction_s: 0.0,
+        };
+        assert!(ok.validate().is_ok());
+        let e = Safety { weight: 0.0, ..ok }.validate().unwrap_err();
+        assert!(e.contains("weight"), "{e}");
+        let e = Safety {
+            decel: f32::NAN,
+            ..ok
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("deceleration"), "{e}");
+        let e = Safety {
+            standstill_m: -1.0,
+            ..ok
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("standstill"), "{e}");
+        let e = Safety {
+            reaction_s: -0.1,
+            ..ok
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("reaction"), "{e}");
+    }
+}
