@@ -146,12 +146,12 @@ pub struct Args {
         requires = "braking_scenes"
     )]
     pub braking_decel: f32,
-    /// Safety term (teacher-forced runs): the loss also pays W per metre of expected
-    /// shortfall of the one-step safe gap to the leader under the predicted distribution (a
-    /// token falls short when, after it, follower and leader braking at --safety-decel could
-    /// not both stop --safety-gap apart). It teaches the consequence of the tokens a logged
-    /// follower did not take. A resumed run keeps its setting.
-    #[arg(long, value_name = "W", conflicts_with = "closed_loop")]
+    /// Safety term: the loss also pays W per metre of expected shortfall of the one-step safe
+    /// gap to the leader under the predicted distribution (a token falls short when, after it,
+    /// follower and leader braking at --safety-decel could not both stop --safety-gap apart).
+    /// It teaches the consequence of the tokens a logged follower did not take. With
+    /// --closed-loop it judges the rollout's own gaps. A resumed run keeps its setting.
+    #[arg(long, value_name = "W")]
     pub safety_weight: Option<f32>,
     /// Deceleration the safety term assumes both vehicles can stop with, m/s².
     #[arg(long, value_name = "M_PER_S2", default_value_t = Safety::DEFAULT_DECEL, requires = "safety_weight")]

@@ -1,4 +1,4 @@
-//! A safety term for teacher-forced training (`stopgo train --safety-weight`): the loss also
+//! A safety term for training (`stopgo train --safety-weight`): the loss also
 //! pays, for every trained node that has a leader, the expected shortfall of the one-step safe
 //! gap under the predicted token distribution.
 //!
@@ -22,6 +22,10 @@
 //! follower that stopped in time is safe by this rule, so the term rarely argues with the
 //! data; what it adds is the consequence the log cannot show: the tokens the follower did
 //! *not* take.
+//!
+//! With closed-loop training ([`crate::closed_loop`]) the same rule runs on the rolled-out
+//! scene: the follower's rollout pose against its rolled leader's next pose and token, so the
+//! term also acts in the states a late-braking model drives itself into.
 
 use crate::batch::{FIRST_TARGET, SceneSample};
 use serde::{Deserialize, Serialize};

@@ -194,13 +194,6 @@ impl TrainConfig {
         }
         if let Some(s) = &self.safety {
             s.validate()?;
-            if self.closed_loop.is_some() {
-                return Err(
-                    "the safety term trains on logged futures: it cannot be combined with \
-                     closed-loop training"
-                        .into(),
-                );
-            }
         }
         Ok(())
     }
@@ -1234,23 +1227,71 @@ mod tests {
         assert!(safe < 0.7 * plain, "{plain} → {safe}");
     }
 
+    /// In closed loop the term judges the rollout's own gaps: the follower's rolled pose against
+    /// its rolled leader, the states a late-braking model reaches. Those differ from the log's,
+    /// and training on them lowers the expected shortfall of the model's own rollouts.
     #[test]
-    fn safety_cannot_be_combined_with_closed_loop_training() {
-        let tc = TrainConfig {
-            safety: Some(Safety {
-                weight: 1.0,
-                decel: 6.0,
-                standstill_m: 1.0,
-                reaction_s: 0.5,
-            }),
-            closed_loop: Some(ClosedLoop {
-                top_k: 8,
-                all_params: false,
-            }),
-            ..TrainConfig::default()
+    fn in_closed_loop_the_safety_term_acts_on_the_rollouts_own_gaps() {
+        let (vocab, scenes) = data(2, 48);
+        let cfg = small_nano(vocab.len());
+        let device = default_device().expect("backend");
+        let safety = Safety {
+            weight: 1.0,
+            decel: 6.0,
+            standstill_m: 1.0,
+            reaction_s: 0.5,
         };
-        let e = tc.validate().unwrap_err();
-        assert!(e.contains("closed-loop"), "{e}");
+        let run = |with: bool| {
+            let tc = TrainConfig {
+                loss: Loss::Ce,
+                lr: 2e-3,
+                warmup_steps: 0,
+                min_lr_ratio: 1.0,
+                batch_size: 2,
+                epochs: 100,
+                safety: with.then_some(safety),
+                closed_loop: Some(ClosedLoop {
+                    top_k: 4,
+                    all_params: true,
+                }),
+                ..TrainConfig::default()
+            };
+            assert!(tc.validate().is_ok());
+            Trainer::new(
+                cfg.clone(),
+                tc,
+                vocab.clone(),
+                MapTokenConfig::default(),
+                &device,
+            )
+        };
+        let rolled = |t: &Trainer| t.closed_loop_samples(&[0, 1], &scenes).0.expect("rolled");
+        // before training: the rollout's shortfalls are not the log's
+        let fresh = run(true);
+        let logged: Vec<&SceneSample> = scenes.iter().collect();
+        let start = rolled(&fresh);
+        let on_rollout = shortfalls(&start.iter().collect::<Vec<_>>(), &fresh.vocab, &safety);
+        let on_log = shortfalls(&logged, &fresh.vocab, &safety);
+        assert_eq!(on_rollout.metres.len(), on_log.metres.len());
+        let differ = on_rollout
+            .metres
+            .iter()
+            .zip(&on_log.metres)
+            .filter(|(a, b)| (*a - *b).abs() > 0.1)
+            .count();
+        assert!(differ > 50, "{differ} token shortfalls differ");
+        let trained = |with: bool| {
+            let mut t = run(with);
+            for _ in 0..12 {
+                t.train_step(&scenes);
+            }
+            let r = rolled(&t);
+            expected_shortfall(&t, &r, &safety)
+        };
+        let (plain, safe) = (trained(false), trained(true));
+        println!("closed loop: expected shortfall {plain:.3} m → {safe:.3} m");
+        assert!(plain > 0.05, "something to act on: {plain}");
+        assert!(safe < 0.7 * plain, "{plain} → {safe}");
     }
 
     #[test]
