@@ -34,6 +34,44 @@ impl Interval {
 /// (seeded), the `(1 − level) / 2` and `(1 + level) / 2` quantiles of their means. `None` for
 /// no values, no resamples, a level outside (0, 1) or a non-finite value.
 pub fn bootstrap_mean(values: &[f64], resamples: usize, level: f64, seed: u64) -> Option<Interval> {
+    let n = values.len() as f64;
+    bootstrap(values, resamples, level, seed, |v| {
+        v.iter().sum::<f64>() / n
+    })
+}
+
+/// Percentile bootstrap of the median of `values`, for measures with heavy tails (the
+/// interval's `mean` field holds the median). `None` as for [`bootstrap_mean`].
+pub fn bootstrap_median(
+    values: &[f64],
+    resamples: usize,
+    level: f64,
+    seed: u64,
+) -> Option<Interval> {
+    bootstrap(values, resamples, level, seed, |v| {
+        median(v).unwrap_or(f64::NAN)
+    })
+}
+
+/// The median of `values` (the mean of the middle two for an even count); `None` when empty.
+pub fn median(values: &[f64]) -> Option<f64> {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(v[n / 2]),
+        _ => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
+    }
+}
+
+fn bootstrap(
+    values: &[f64],
+    resamples: usize,
+    level: f64,
+    seed: u64,
+    stat: impl Fn(&[f64]) -> f64,
+) -> Option<Interval> {
     let n = values.len();
     if n == 0 || resamples == 0 || !(level > 0.0 && level < 1.0) {
         return None;
@@ -41,10 +79,15 @@ pub fn bootstrap_mean(values: &[f64], resamples: usize, level: f64, seed: u64) -
     if values.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    let mean = values.iter().sum::<f64>() / n as f64;
+    let mean = stat(values);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut draw = vec![0.0; n];
     let mut means: Vec<f64> = (0..resamples)
-        .map(|_| (0..n).map(|_| values[rng.random_range(0..n)]).sum::<f64>() / n as f64)
+        .map(|_| {
+            draw.iter_mut()
+                .for_each(|d| *d = values[rng.random_range(0..n)]);
+            stat(&draw)
+        })
         .collect();
     means.sort_by(f64::total_cmp);
     let at = |q: f64| {
@@ -109,6 +152,22 @@ mod tests {
         let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
         let u2: f64 = rng.random();
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    #[test]
+    fn the_median_interval_ignores_a_few_wild_values_the_mean_does_not() {
+        // 20 values near −18 and 3 near-simultaneous fits at ±180: the mean is dragged far
+        // off, the median and its interval stay with the bulk
+        let mut v: Vec<f64> = (0..20).map(|i| -20.0 + 0.2 * i as f64).collect();
+        v.extend([181.0, -175.0, 170.0]);
+        let mean = bootstrap_mean(&v, 2000, 0.95, 3).unwrap();
+        let med = bootstrap_median(&v, 2000, 0.95, 3).unwrap();
+        assert!(mean.mean > -10.0 && mean.width() > 40.0, "{mean:?}");
+        assert!((med.mean - (-18.0)).abs() < 1e-9, "{med:?}");
+        assert!(-20.0 <= med.lo && med.hi <= -15.0, "{med:?}");
+        assert_eq!(median(&[3.0, 1.0, 2.0, 10.0]), Some(2.5));
+        assert_eq!(median(&[]), None);
+        assert!(bootstrap_median(&[1.0, f64::NAN], 10, 0.95, 1).is_none());
     }
 
     #[test]

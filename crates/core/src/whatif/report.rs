@@ -2,13 +2,15 @@
 
 use super::measure::DT;
 use super::{LeaderMode, Platoon, SceneRun, Selection, WhatifConfig};
-use crate::metrics::bootstrap::{Interval, bootstrap_mean};
+use crate::metrics::bootstrap::{Interval, bootstrap_mean, bootstrap_median, median};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 /// Interval level of every column.
 const LEVEL: f64 = 0.95;
+/// Seed offset of the wave-median interval's resamples (after the mean columns' 1, 2, …).
+const WAVE_MEDIAN_STREAM: u64 = 1 << 20;
 
 /// Which rollouts a speed curve averages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -55,6 +57,9 @@ pub struct ScenarioSummary {
     pub speed_drop_no_brake: Vec<f64>,
     pub logged_speed_drop: Vec<Option<f64>>,
     pub wave_speed_kmh: Option<f64>,
+    /// Median of the rollouts' wave speeds: near-simultaneous entries fit to wild speeds.
+    #[serde(default)]
+    pub wave_speed_median_kmh: Option<f64>,
     pub wave_rollouts: usize,
     pub realism_non_platoon: Option<f64>,
     pub realism_non_platoon_no_brake: Option<f64>,
@@ -103,6 +108,12 @@ pub struct MethodReport {
     /// (speeds below 30 % of the speed before the event), over the rollouts in which ≥ 2
     /// followers entered it.
     pub wave_speed_kmh: Option<Interval>,
+    /// The median over scenes of each scene's median wave speed, with its bootstrap interval
+    /// (`mean` holds the median). The robust reading: when followers enter the slow region
+    /// almost at once, a rollout's fitted speed runs to hundreds of km/h either way and
+    /// swings the mean.
+    #[serde(default)]
+    pub wave_speed_median_kmh: Option<Interval>,
     pub wave_rollouts: usize,
     /// WOSAC 2025 realism meta-metric of the agents outside the platoon.
     pub realism_non_platoon: Option<Interval>,
@@ -167,6 +178,7 @@ fn summary(run: &SceneRun) -> ScenarioSummary {
         speed_drop_no_brake: drops(&run.without),
         logged_speed_drop: run.logged_drops.clone(),
         wave_speed_kmh: mean(waves.iter().copied()),
+        wave_speed_median_kmh: median(&waves),
         wave_rollouts: waves.len(),
         realism_non_platoon: run.realism,
         realism_non_platoon_no_brake: run.realism_no_brake,
@@ -277,6 +289,12 @@ pub(crate) fn method_report(method: String, cfg: &WhatifConfig, runs: &[SceneRun
         Vec::new()
     };
     let wave = iv(some(&|s| s.wave_speed_kmh));
+    let wave_median = bootstrap_median(
+        &some(&|s| s.wave_speed_median_kmh),
+        cfg.resamples,
+        LEVEL,
+        cfg.seed.wrapping_add(WAVE_MEDIAN_STREAM),
+    );
     let realism = iv(some(&|s| s.realism_non_platoon));
     let realism_nb = iv(some(&|s| s.realism_non_platoon_no_brake));
     let responses: usize = per.iter().map(|s| s.responses).sum();
@@ -306,6 +324,7 @@ pub(crate) fn method_report(method: String, cfg: &WhatifConfig, runs: &[SceneRun
         speed_drop_no_brake: speed_drop_nb,
         logged_speed_drop: logged,
         wave_speed_kmh: wave,
+        wave_speed_median_kmh: wave_median,
         wave_rollouts: per.iter().map(|s| s.wave_rollouts).sum(),
         realism_non_platoon: realism,
         realism_non_platoon_no_brake: realism_nb,
@@ -415,8 +434,10 @@ impl WhatifReport {
                 rule.push_str("---|");
             }
         }
-        head.push_str(" wave km/h (rollouts) | realism non-platoon | realism (no brake) |");
-        rule.push_str("---|---|---|");
+        head.push_str(
+            " wave km/h, median (rollouts) | wave km/h, mean | realism non-platoon | realism (no brake) |",
+        );
+        rule.push_str("---|---|---|---|");
         let _ = writeln!(s, "{head}\n{rule}");
         for m in &self.methods {
             let mut row = format!("| {} |", m.method);
@@ -437,9 +458,10 @@ impl WhatifReport {
             }
             let _ = write!(
                 row,
-                " {} ({}) | {} | {} |",
-                interval_cell(m.wave_speed_kmh, 1),
+                " {} ({}) | {} | {} | {} |",
+                interval_cell(m.wave_speed_median_kmh, 1),
                 m.wave_rollouts,
+                interval_cell(m.wave_speed_kmh, 1),
                 interval_cell(m.realism_non_platoon, 3),
                 interval_cell(m.realism_non_platoon_no_brake, 3)
             );

@@ -260,6 +260,12 @@ fn idm_stops_the_first_follower_and_constant_speed_runs_into_the_leader() {
     assert!((-40.0..=-5.0).contains(&wave), "IDM wave {wave} km/h");
     assert_eq!(idm.wave_rollouts, 2);
     assert!(cv.wave_speed_kmh.is_none());
+    let median = val(idm.wave_speed_median_kmh);
+    assert!(
+        (-40.0..=-5.0).contains(&median),
+        "IDM wave median {median} km/h"
+    );
+    assert!(cv.wave_speed_median_kmh.is_none());
     // realism of the one agent outside the platoon (object 200), braked or not
     for m in [&idm, &cv] {
         for r in [m.realism_non_platoon, m.realism_non_platoon_no_brake] {
