@@ -17,6 +17,7 @@ mod output_lock;
 mod plots;
 mod progress;
 mod rollout;
+mod run_log;
 mod scoring;
 mod sweep;
 mod timespace;

@@ -1,8 +1,8 @@
 //! `stopgo train`: teacher-forced training of SMART on a directory of scenario shards.
 
 use crate::progress;
+use crate::run_log::RunLog;
 use anyhow::{Context, Result, bail};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -16,9 +16,8 @@ use stopgo_model::batch::{SceneSample, braking_epoch, keyframe_share};
 use stopgo_model::closed_loop::ClosedLoop;
 use stopgo_model::loss::Loss;
 use stopgo_model::safety::{Safety, shortfalls};
-use stopgo_model::train::{
-    BrakingScenes, Keyframes, ModelChanges, StepStats, TrainConfig, Trainer,
-};
+use stopgo_model::train::run::{RunEnd, RunError, RunSettings};
+use stopgo_model::train::{BrakingScenes, Keyframes, ModelChanges, TrainConfig, Trainer};
 
 /// Train the SMART next-token model (AdamW, cosine schedule, gradient clipping 0.5).
 ///
@@ -1233,291 +1232,63 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
             pct(s.logged_unsafe)
         );
     }
-    let total = trainer.total_steps();
-
     let interrupted = interrupt_flag()?;
     interrupted.store(false, Ordering::SeqCst);
-    let metrics_path = job.out.join("metrics.csv");
-    let val_path = job.out.join("val.csv");
-    let mut metrics = csv_appender(
-        &metrics_path,
-        "step,epoch,loss,accuracy,lr,samples_per_s",
-        trainer.state.step,
-    )?;
-    let mut val_csv = csv_appender(
-        &val_path,
-        "epoch,step,val_loss,val_accuracy,train_loss,train_accuracy,val_ce",
-        trainer.state.step,
-    )?;
-
-    let pb = progress::items(total, "train");
-    if job.quiet {
-        pb.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
-    pb.set_position(trainer.state.step);
-    let mut epoch_stats = StepStats::default();
-    let mut epoch_loss_sum = 0.0;
-    let mut curve: Vec<(f64, f64)> = read_curve(&metrics_path);
-    let mut val_curve: Vec<(f64, f64)> = read_val_curve(&val_path);
-    let spe = trainer.state.steps_per_epoch;
-    while trainer.state.step < total {
-        let lr = trainer.lr_at(trainer.state.step, total);
-        let t0 = Instant::now();
-        let s = trainer.train_step(&train);
-        let dt = t0.elapsed().as_secs_f64();
-        let step = trainer.state.step;
-        let epoch = (step - 1) / spe;
-        let sps = s.scenes as f64 / dt.max(1e-9);
-        writeln!(
-            metrics,
-            "{step},{epoch},{:.6},{:.6},{lr:.3e},{sps:.2}",
-            s.loss,
-            s.accuracy()
-        )?;
-        curve.push((step as f64, s.loss));
-        epoch_loss_sum += s.loss * s.counted;
-        epoch_stats.correct += s.correct;
-        epoch_stats.counted += s.counted;
-        pb.set_position(step);
-        let drift = if trainer.cfg.closed_loop.is_some() {
-            format!(" drift {:.2} m", s.drift_m)
-        } else {
-            String::new()
-        };
-        pb.set_message(format!(
-            "loss {:.3} acc {:.1}%{drift} {sps:.1} scenes/s",
-            s.loss,
-            100.0 * s.accuracy()
-        ));
-        if !s.loss.is_finite() {
-            // the parameters are already damaged: keep the last good checkpoint as it is
-            metrics.flush()?;
-            bail!(
-                "loss became {} at step {step}: training diverged and stopped without saving; \
-                 the last good checkpoint in {} is untouched (resume with a lower --lr)",
-                s.loss,
-                ckpt.display()
-            );
-        }
-        // validate after each epoch, and after the last step of a run capped mid-epoch
-        let epoch_done = step % spe == 0 || step == total;
-        if epoch_done {
-            let v = if val.is_empty() {
-                StepStats::default()
-            } else {
-                trainer.evaluate(&val)
-            };
-            let tl = epoch_loss_sum / epoch_stats.counted.max(1.0);
-            writeln!(
-                val_csv,
-                "{},{step},{:.6},{:.6},{tl:.6},{:.6},{:.6}",
-                epoch + 1,
-                v.loss,
-                v.accuracy(),
-                epoch_stats.accuracy(),
-                v.ce
-            )?;
-            val_csv.flush()?;
-            if !val.is_empty() {
-                val_curve.push((step as f64, v.loss));
-                pb.println(format!(
-                    "epoch {}: train loss {tl:.4} acc {:.1}% | val loss {:.4} (CE {:.4}) acc {:.1}%",
-                    epoch + 1,
-                    100.0 * epoch_stats.accuracy(),
-                    v.loss,
-                    v.ce,
-                    100.0 * v.accuracy()
-                ));
-            }
-            epoch_stats = StepStats::default();
-            epoch_loss_sum = 0.0;
-            metrics.flush()?;
-            plot_curve(&job.out.join("loss.png"), &curve, &val_curve)?;
-        }
-        if epoch_done || (job.snapshot_every > 0 && step % job.snapshot_every == 0) {
-            save_snapshot(&trainer, &job.out, step)?;
-        }
-        if step % job.checkpoint_every == 0 {
-            metrics.flush()?;
-            trainer.save_checkpoint(&ckpt)?;
-        }
-        if interrupted.load(Ordering::SeqCst) {
-            metrics.flush()?;
-            trainer.save_checkpoint(&ckpt)?;
-            pb.abandon();
+    let mut log = RunLog::open(&job.out, &trainer, job.quiet)?;
+    let settings = RunSettings {
+        checkpoint: ckpt.clone(),
+        checkpoint_every: job.checkpoint_every,
+        snapshots: job.out.join(SNAPSHOTS_DIR),
+        snapshot_every: job.snapshot_every,
+    };
+    let end = stopgo_model::train::run::run(
+        &mut trainer,
+        &train,
+        &val,
+        &settings,
+        &mut log,
+        &interrupted,
+    );
+    match end {
+        Err(RunError::Diverged { step, loss }) => bail!(
+            "loss became {loss} at step {step}: training diverged and stopped without saving; \
+             the last good checkpoint in {} is untouched (resume with a lower --lr)",
+            ckpt.display()
+        ),
+        Err(e) => Err(e).with_context(|| format!("training {}", job.out.display())),
+        Ok(RunEnd::Interrupted { step }) => {
+            log.abandon();
             eprintln!(
                 "interrupted at step {step}: checkpoint saved to {} (continue with --resume)",
                 ckpt.display()
             );
-            return Ok(());
+            Ok(())
+        }
+        Ok(RunEnd::Finished { step }) => {
+            log.finish()?;
+            let model_dir = job.out.join("model");
+            trainer.bundle().save_dir(&model_dir, false)?;
+            eprintln!(
+                "done: {step} steps; model in {}, metrics in {}",
+                model_dir.display(),
+                log.metrics_path().display()
+            );
+            Ok(())
         }
     }
-    pb.finish();
-    metrics.flush()?;
-    trainer.save_checkpoint(&ckpt)?;
-    plot_curve(&job.out.join("loss.png"), &curve, &val_curve)?;
-    let model_dir = job.out.join("model");
-    trainer.bundle().save_dir(&model_dir, false)?;
-    eprintln!(
-        "done: {} steps; model in {}, metrics in {}",
-        trainer.state.step,
-        model_dir.display(),
-        metrics_path.display()
-    );
-    Ok(())
 }
 
 /// Folder of a run's model snapshots (`step-NNNNNN`, f16 bundles).
 pub const SNAPSHOTS_DIR: &str = "snapshots";
-
-/// The snapshot folder of `step` in run `out`.
-pub fn snapshot_dir(out: &Path, step: u64) -> PathBuf {
-    out.join(SNAPSHOTS_DIR).join(format!("step-{step:06}"))
-}
-
-/// Keeps the model at `step` as an f16 bundle in OUT/snapshots (replaced atomically).
-fn save_snapshot(t: &Trainer, out: &Path, step: u64) -> Result<()> {
-    let dir = snapshot_dir(out, step);
-    std::fs::create_dir_all(out.join(SNAPSHOTS_DIR))
-        .with_context(|| format!("creating {}", out.join(SNAPSHOTS_DIR).display()))?;
-    t.bundle()
-        .save_dir(&dir, true)
-        .with_context(|| format!("writing the snapshot {}", dir.display()))
-}
 
 fn burn_params(t: &Trainer) -> usize {
     use stopgo_model::burn::module::Module;
     t.model.num_params()
 }
 
-/// Opens a CSV for appending, keeping only rows of steps before `from_step` (so a resumed run
-/// does not duplicate rows written after its checkpoint).
-fn csv_appender(
-    path: &Path,
-    header: &str,
-    from_step: u64,
-) -> Result<std::io::BufWriter<std::fs::File>> {
-    let step_col = header.split(',').position(|c| c == "step").unwrap_or(0);
-    let mut kept = vec![header.to_string()];
-    if from_step > 0
-        && let Ok(text) = std::fs::read_to_string(path)
-    {
-        for line in text.lines().skip(1) {
-            let step: u64 = line
-                .split(',')
-                .nth(step_col)
-                .and_then(|s| s.parse().ok())
-                .unwrap_or(u64::MAX);
-            if step <= from_step {
-                // rows written before a column was added get an empty value for it
-                let missing = header
-                    .split(',')
-                    .count()
-                    .saturating_sub(line.split(',').count());
-                kept.push(format!("{line}{}", ",".repeat(missing)));
-            }
-        }
-    }
-    // the kept rows reach the disk before training goes on (a temporary file renamed over the
-    // old one), so a run killed before its next flush loses no row it had
-    let text: String = kept.iter().map(|l| format!("{l}\n")).collect();
-    stopgo_core::io::write_atomic(path, text.as_bytes())?;
-    let f = std::fs::OpenOptions::new()
-        .append(true)
-        .open(path)
-        .with_context(|| format!("opening {}", path.display()))?;
-    Ok(std::io::BufWriter::new(f))
-}
-
-fn read_curve(path: &Path) -> Vec<(f64, f64)> {
-    read_cols(path, 0, 2)
-}
-
-fn read_val_curve(path: &Path) -> Vec<(f64, f64)> {
-    read_cols(path, 1, 2)
-}
-
-fn read_cols(path: &Path, x: usize, y: usize) -> Vec<(f64, f64)> {
-    std::fs::read_to_string(path)
-        .map(|t| {
-            t.lines()
-                .skip(1)
-                .filter_map(|l| {
-                    let c: Vec<&str> = l.split(',').collect();
-                    Some((c.get(x)?.parse().ok()?, c.get(y)?.parse().ok()?))
-                })
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
-/// Loss curve as a PNG (training loss per step in blue, validation loss per epoch in red);
-/// drawn without text so no font is needed.
-pub fn plot_curve(path: &Path, train: &[(f64, f64)], val: &[(f64, f64)]) -> Result<()> {
-    use plotters::prelude::*;
-    if train.is_empty() {
-        return Ok(());
-    }
-    let pts = train.iter().chain(val).filter(|p| p.1.is_finite());
-    let (mut x1, mut y0, mut y1) = (1.0f64, f64::INFINITY, f64::NEG_INFINITY);
-    for &(x, y) in pts {
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    }
-    if !y0.is_finite() {
-        return Ok(());
-    }
-    if y1 - y0 < 1e-9 {
-        y1 = y0 + 1.0;
-    }
-    // BitMapBackend picks the format from the extension: draw to `NAME.tmp.png`, then rename.
-    let tmp = path.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&tmp, (800, 500)).into_drawing_area();
-        root.fill(&WHITE)
-            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-        let mut chart = ChartBuilder::on(&root)
-            .margin(20)
-            .build_cartesian_2d(0.0..x1, y0..y1)
-            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-        chart
-            .draw_series(LineSeries::new(train.iter().copied(), &BLUE))
-            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-        chart
-            .draw_series(val.iter().map(|&p| Circle::new(p, 4, RED.filled())))
-            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-        root.draw(&Rectangle::new([(0, 0), (799, 499)], BLACK.stroke_width(1)))
-            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-        root.present().map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-    }
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A resumed run keeps the rows up to its checkpoint's step, on disk before anything is
-    /// appended (a run killed before its next flush loses none), padded when a column was
-    /// added since.
-    #[test]
-    fn resumed_csv_keeps_its_rows_on_disk_at_once() {
-        let dir = std::env::temp_dir().join(format!("stopgo-csv-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("val.csv");
-        std::fs::write(&path, "epoch,step,loss\n1,10,3.5\n2,20,3.2\n3,30,3.1\n").unwrap();
-        let mut w = csv_appender(&path, "epoch,step,loss,ce", 20).unwrap();
-        let on_disk = std::fs::read_to_string(&path).unwrap();
-        assert_eq!(on_disk, "epoch,step,loss,ce\n1,10,3.5,\n2,20,3.2,\n");
-        writeln!(w, "3,30,3.0,2.9").unwrap();
-        drop(w);
-        let after = std::fs::read_to_string(&path).unwrap();
-        assert!(after.ends_with("2,20,3.2,\n3,30,3.0,2.9\n"), "{after}");
-        assert!(!path.with_extension("csv.tmp").exists());
-        let _ = std::fs::remove_dir_all(&dir);
-    }
 
     #[test]
     fn the_typed_defaults_are_the_command_lines() {

@@ -890,13 +890,13 @@ impl Trainer {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::backend::default_device;
     use crate::testdata::freeway;
     use stopgo_core::tokenizer::VocabConfig;
 
-    fn data(n: usize, vocab: usize) -> (MotionVocab, Vec<SceneSample>) {
+    pub(crate) fn data(n: usize, vocab: usize) -> (MotionVocab, Vec<SceneSample>) {
         let sc: Vec<_> = (0..n as u64).map(|s| freeway(s, 2, 3)).collect();
         let vocab = MotionVocab::build(
             &sc,
@@ -965,7 +965,7 @@ mod tests {
     /// map→agent: the 600 m synthetic roads make map edges most of the cost), so it passes
     /// 93 % in ≈ 130 steps, about a minute on 2 cores in the dev profile.
     /// nano with fewer layers and bands and no dropout: quick to train in a test.
-    fn small_nano(vocab_size: usize) -> SmartConfig {
+    pub(crate) fn small_nano(vocab_size: usize) -> SmartConfig {
         SmartConfig {
             vocab_size,
             dropout: 0.0,
