@@ -162,6 +162,24 @@ pub struct Args {
     /// token: the model sees its leader's last token and commits to its own for 0.5 s).
     #[arg(long, value_name = "S", default_value_t = Safety::DEFAULT_REACTION_S, requires = "safety_weight")]
     pub safety_reaction: f32,
+    /// Reaction time while the leader brakes (its last token sheds speed at ≥
+    /// --safety-braking-decel), s; 0 (default): --safety-reaction always. A longer one asks
+    /// for the answer to a braking leader without asking for longer gaps in steady following.
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 0.0,
+        requires = "safety_weight"
+    )]
+    pub safety_braking_reaction: f32,
+    /// Leader deceleration (m/s²) from which --safety-braking-reaction applies.
+    #[arg(
+        long,
+        value_name = "M_PER_S2",
+        default_value_t = 2.0,
+        requires = "safety_weight"
+    )]
+    pub safety_braking_decel: f32,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -340,6 +358,8 @@ impl Args {
             decel: self.safety_decel,
             standstill_m: self.safety_gap,
             reaction_s: self.safety_reaction,
+            braking_reaction_s: self.safety_braking_reaction,
+            braking_decel: self.safety_braking_decel,
         });
         Ok(job)
     }
@@ -442,6 +462,8 @@ fn check_args(args: &Args) -> Result<()> {
             decel: args.safety_decel,
             standstill_m: args.safety_gap,
             reaction_s: args.safety_reaction,
+            braking_reaction_s: args.safety_braking_reaction,
+            braking_decel: args.safety_braking_decel,
         };
         s.validate()
             .map_err(|e| anyhow::anyhow!("--safety-weight: {e}"))?;
@@ -1218,13 +1240,21 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
         let s = shortfalls(&sample, &trainer.vocab, &safety);
         let pct = |n: usize| 100.0 * n as f64 / s.with_leader.max(1) as f64;
         eprintln!(
-            "safety term (weight {}, {} m/s², {} s reaction, {} m at a stop): in {} training \
+            "safety term (weight {}, {} m/s², {} s reaction{}, {} m at a stop): in {} training \
              scenes, {} \
              targets have a leader; some token falls short for {:.1} % of them, the logged \
              one for {:.2} %",
             safety.weight,
             safety.decel,
             safety.reaction_s,
+            if safety.braking_reaction_s > 0.0 {
+                format!(
+                    " ({} s behind a leader braking at ≥ {} m/s²)",
+                    safety.braking_reaction_s, safety.braking_decel
+                )
+            } else {
+                String::new()
+            },
             safety.standstill_m,
             sample.len(),
             s.with_leader,

@@ -44,6 +44,15 @@ pub struct Safety {
     /// Reaction time at the token's end speed before braking, s.
     #[serde(default)]
     pub reaction_s: f32,
+    /// Reaction time while the leader brakes (its token sheds speed at ≥ `braking_decel`),
+    /// s; 0: `reaction_s` always. A longer one here asks for the answer to a braking leader
+    /// without asking for longer gaps in steady following, where the log's followers keep
+    /// about a second.
+    #[serde(default)]
+    pub braking_reaction_s: f32,
+    /// Leader deceleration over its token (m/s²) from which `braking_reaction_s` applies.
+    #[serde(default)]
+    pub braking_decel: f32,
 }
 
 impl Safety {
@@ -68,6 +77,22 @@ impl Safety {
             return Err(format!(
                 "safety reaction time must be in 0..=5 s, got {}",
                 self.reaction_s
+            ));
+        }
+        if !(self.braking_reaction_s.is_finite() && (0.0..=5.0).contains(&self.braking_reaction_s))
+        {
+            return Err(format!(
+                "safety reaction time behind a braking leader must be in 0..=5 s, got {}",
+                self.braking_reaction_s
+            ));
+        }
+        if self.braking_reaction_s > 0.0
+            && !(self.braking_decel.is_finite() && self.braking_decel > 0.0)
+        {
+            return Err(format!(
+                "the leader deceleration from which the braking reaction time applies must be a \
+                 positive number of m/s², got {}",
+                self.braking_decel
             ));
         }
         if !(self.standstill_m.is_finite() && self.standstill_m >= 0.0) {
@@ -102,6 +127,9 @@ pub struct Shortfalls {
     /// Of those, nodes where some token falls short (where the term acts).
     pub constrained: usize,
 }
+
+/// Seconds per motion token.
+const TOKEN_S: f32 = STEPS_PER_TOKEN as f32 * stopgo_core::scenario::STEP_SECONDS as f32;
 
 /// Per-token end pose (start frame) and end speed, m/s.
 fn token_ends(vocab: &MotionVocab) -> Vec<(PlanePose, f32)> {
@@ -174,6 +202,19 @@ pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety)
                     continue;
                 };
                 let lead_pose = lead.poses[t + 2];
+                // the leader's deceleration over its token, from the end speed of the one before
+                let lead_braking = safety.braking_reaction_s > 0.0
+                    && lead.token_valid[t]
+                    && ends
+                        .get(lead.tokens[t] as usize)
+                        .is_some_and(|&(_, before)| {
+                            (before - lead_speed) / TOKEN_S >= safety.braking_decel
+                        });
+                let reaction = if lead_braking {
+                    safety.braking_reaction_s
+                } else {
+                    safety.reaction_s
+                };
                 let me = a.poses[t + 1];
                 let (c, si) = (me.heading.cos(), me.heading.sin());
                 let lengths = 0.5 * (a.size[0] + lead.size[0]);
@@ -182,7 +223,7 @@ pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety)
                 for (tok, (end, speed)) in ends.iter().enumerate() {
                     let p = me.compose(*end);
                     let gap = c * (lead_pose.x - p.x) + si * (lead_pose.y - p.y) - lengths;
-                    let margin = gap - speed * safety.reaction_s
+                    let margin = gap - speed * reaction
                         + (lead_speed * lead_speed - speed * speed) / two_b
                         - safety.standstill_m;
                     let short = (-margin).clamp(0.0, MAX_SHORTFALL_M);
@@ -253,6 +294,8 @@ mod tests {
             decel: 6.0,
             standstill_m: 1.0,
             reaction_s: 0.0,
+            braking_reaction_s: 0.0,
+            braking_decel: 0.0,
         };
         let follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
         let stopped = agent(&[50.0, 50.0, 50.0, 50.0, 50.0], &[0, 0, 0, 0]);
@@ -318,6 +361,67 @@ mod tests {
         assert_eq!(out.logged_unsafe, 0);
     }
 
+    /// Behind a leader that sheds 4 m/s over its token (8 m/s²) the braking reaction time
+    /// applies; behind one that cruises, the ordinary one.
+    #[test]
+    fn a_braking_leader_asks_for_the_longer_reaction_time() {
+        let vocab = straight_vocab();
+        let base = Safety {
+            weight: 1.0,
+            decel: 6.0,
+            standstill_m: 1.0,
+            reaction_s: 0.5,
+            braking_reaction_s: 0.0,
+            braking_decel: 0.0,
+        };
+        let braking = Safety {
+            braking_reaction_s: 1.5,
+            braking_decel: 2.0,
+            ..base
+        };
+        let follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
+        // tokens at 20, 16, 12, 8 m/s
+        let leader = agent(&[60.0, 70.0, 78.0, 84.0, 88.0], &[10, 8, 6, 4]);
+        let scene = SceneSample {
+            origin: [0.0, 0.0],
+            map: Default::default(),
+            agents: vec![follower.clone(), leader],
+        };
+        // node t = 1: follower at 20, leader at 84 after its 12 m/s token; 4 m of lengths
+        let margin = |u: f32, rho: f32| 60.0 - 0.5 * u - u * rho + (144.0 - u * u) / 12.0 - 1.0;
+        let v = vocab.len();
+        for (safety, rho) in [(base, 0.5), (braking, 1.5)] {
+            let out = shortfalls(&[&scene], &vocab, &safety);
+            for (tok, &m) in out.metres[v..2 * v].iter().enumerate() {
+                let u = 2.0 * tok as f32;
+                let want = (-margin(u, rho)).clamp(0.0, MAX_SHORTFALL_M);
+                assert!((m - want).abs() < 1e-3, "ρ {rho}, {u} m/s: {m} vs {want}");
+            }
+        }
+        let short = |s: &Safety| shortfalls(&[&scene], &vocab, s).metres[v + 10];
+        assert!(
+            short(&base) == 0.0 && short(&braking) > 0.0,
+            "keeping 20 m/s: safe only with the short reaction"
+        );
+        // a cruising leader: the braking reaction time changes nothing
+        let cruising = agent(&[50.0, 60.0, 70.0, 80.0, 90.0], &[10, 10, 10, 10]);
+        let scene = SceneSample {
+            agents: vec![follower, cruising],
+            ..scene
+        };
+        assert_eq!(
+            shortfalls(&[&scene], &vocab, &base).metres,
+            shortfalls(&[&scene], &vocab, &braking).metres
+        );
+        let e = Safety {
+            braking_decel: 0.0,
+            ..braking
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("braking reaction"), "{e}");
+    }
+
     #[test]
     fn bad_settings_are_named() {
         let ok = Safety {
@@ -325,6 +429,8 @@ mod tests {
             decel: 6.0,
             standstill_m: 1.0,
             reaction_s: 0.0,
+            braking_reaction_s: 0.0,
+            braking_decel: 0.0,
         };
         assert!(ok.validate().is_ok());
         let e = Safety { weight: 0.0, ..ok }.validate().unwrap_err();

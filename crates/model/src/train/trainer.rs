@@ -1192,6 +1192,8 @@ pub(crate) mod tests {
             decel: 6.0,
             standstill_m: 1.0,
             reaction_s: 0.5,
+            braking_reaction_s: 0.0,
+            braking_decel: 0.0,
         };
         let run = |with: bool| {
             let tc = TrainConfig {
@@ -1240,6 +1242,8 @@ pub(crate) mod tests {
             decel: 6.0,
             standstill_m: 1.0,
             reaction_s: 0.5,
+            braking_reaction_s: 0.0,
+            braking_decel: 0.0,
         };
         let run = |with: bool| {
             let tc = TrainConfig {
