@@ -55,6 +55,9 @@ pub struct Tried {
     pub min_ade: f64,
     /// Paired difference to the model's own setting: mean and 95 % interval.
     pub vs_default: Option<Interval>,
+    /// Realism of every scenario, in the sample's order (the same for every model tuned with
+    /// the same data, `--scenarios` and `--seed`): for paired differences between models.
+    pub per_scenario: Vec<f64>,
 }
 
 /// The settings of the grid as `@` suffixes (`top_k=5,top_p=1,temperature=0.85`).
@@ -125,6 +128,7 @@ pub fn run(a: Args) -> Result<()> {
         interval: i0,
         min_ade: ade0,
         vs_default: None,
+        per_scenario: base.clone(),
     }];
     for s in &settings {
         let (r, i, ade, per) = score(s, &format!("smart:{model}@{s}"))?;
@@ -137,6 +141,7 @@ pub fn run(a: Args) -> Result<()> {
             interval: i,
             min_ade: ade,
             vs_default: paired(&per, &base, a.seed),
+            per_scenario: per,
         });
     }
     tried.sort_by(|x, y| y.realism.total_cmp(&x.realism));
