@@ -53,6 +53,14 @@ pub struct Safety {
     /// Leader deceleration over its token (m/s²) from which `braking_reaction_s` applies.
     #[serde(default)]
     pub braking_decel: f32,
+    /// The hardest brake a car makes (m/s², from the end speed of the agent's last token to
+    /// the candidate's); 0: no limit. A token that sheds more is judged by what the car can
+    /// reach instead: this brake's end speed, half the missing speed × the token further on.
+    /// It falls short by that outcome's shortfall plus twice the distance it pretends to
+    /// save, so it is never safer than the hardest brake a car makes, and the harder, the
+    /// worse.
+    #[serde(default)]
+    pub max_decel: f32,
 }
 
 impl Safety {
@@ -93,6 +101,13 @@ impl Safety {
                 "the leader deceleration from which the braking reaction time applies must be a \
                  positive number of m/s², got {}",
                 self.braking_decel
+            ));
+        }
+        if !(self.max_decel.is_finite() && self.max_decel >= 0.0) {
+            return Err(format!(
+                "the safety term's largest deceleration must be a number of m/s² ≥ 0 (0: no \
+                 limit), got {}",
+                self.max_decel
             ));
         }
         if !(self.standstill_m.is_finite() && self.standstill_m >= 0.0) {
@@ -218,15 +233,29 @@ pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety)
                 let me = a.poses[t + 1];
                 let (c, si) = (me.heading.cos(), me.heading.sin());
                 let lengths = 0.5 * (a.size[0] + lead.size[0]);
+                // the least end speed a car reaches from its last token's in one token
+                let floor = (safety.max_decel > 0.0 && a.token_valid[t])
+                    .then(|| ends.get(a.tokens[t] as usize))
+                    .flatten()
+                    .map(|&(_, now)| (now - safety.max_decel * TOKEN_S).max(0.0));
                 let row = &mut out.metres[start..start + v];
                 let mut any = false;
-                for (tok, (end, speed)) in ends.iter().enumerate() {
-                    let p = me.compose(*end);
-                    let gap = c * (lead_pose.x - p.x) + si * (lead_pose.y - p.y) - lengths;
+                for (tok, &(end, token_speed)) in ends.iter().enumerate() {
+                    let p = me.compose(end);
+                    let mut gap = c * (lead_pose.x - p.x) + si * (lead_pose.y - p.y) - lengths;
+                    let mut speed = token_speed;
+                    // a brake harder than the limit: the speed difference builds up over the
+                    // token, so the car really ends about half of it times the token further on
+                    let mut pretended = 0.0;
+                    if let Some(f) = floor.filter(|&f| token_speed < f) {
+                        pretended = 0.5 * (f - token_speed) * TOKEN_S;
+                        gap -= pretended;
+                        speed = f;
+                    }
                     let margin = gap - speed * reaction
                         + (lead_speed * lead_speed - speed * speed) / two_b
                         - safety.standstill_m;
-                    let short = (-margin).clamp(0.0, MAX_SHORTFALL_M);
+                    let short = ((-margin).max(0.0) + 2.0 * pretended).min(MAX_SHORTFALL_M);
                     row[tok] = short;
                     any |= short > 0.0;
                 }
@@ -296,6 +325,7 @@ mod tests {
             reaction_s: 0.0,
             braking_reaction_s: 0.0,
             braking_decel: 0.0,
+            max_decel: 0.0,
         };
         let follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
         let stopped = agent(&[50.0, 50.0, 50.0, 50.0, 50.0], &[0, 0, 0, 0]);
@@ -373,6 +403,7 @@ mod tests {
             reaction_s: 0.5,
             braking_reaction_s: 0.0,
             braking_decel: 0.0,
+            max_decel: 0.0,
         };
         let braking = Safety {
             braking_reaction_s: 1.5,
@@ -422,6 +453,60 @@ mod tests {
         assert!(e.contains("braking reaction"), "{e}");
     }
 
+    /// With a 8 m/s² limit a follower at 20 m/s can reach 16 m/s in one token: behind a
+    /// stopped leader every slower token falls short by more than the 16 m/s one, the more
+    /// the slower; tokens at 16 m/s and above keep their shortfalls.
+    #[test]
+    fn brakes_harder_than_a_car_makes_are_never_safer() {
+        let vocab = straight_vocab();
+        let free = Safety {
+            weight: 1.0,
+            decel: 6.0,
+            standstill_m: 1.0,
+            reaction_s: 0.0,
+            braking_reaction_s: 0.0,
+            braking_decel: 0.0,
+            max_decel: 0.0,
+        };
+        let limited = Safety {
+            max_decel: 8.0,
+            ..free
+        };
+        let follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
+        let stopped = agent(&[50.0, 50.0, 50.0, 50.0, 50.0], &[0, 0, 0, 0]);
+        let scene = SceneSample {
+            origin: [0.0, 0.0],
+            map: Default::default(),
+            agents: vec![follower, stopped],
+        };
+        let v = vocab.len();
+        let row = |s: &Safety| shortfalls(&[&scene], &vocab, s).metres[v..2 * v].to_vec();
+        let (a, b) = (row(&free), row(&limited));
+        assert_eq!(a[0], 0.0, "without a limit stopping at once is safe");
+        assert_eq!(a[9..], b[9..], "faster than 16 m/s: as before");
+        assert!(
+            (a[8] - b[8]).abs() < 1e-3,
+            "16 m/s itself: {} vs {}",
+            a[8],
+            b[8]
+        );
+        // 16 m/s: gap 26 − 8, margin 18 − 256/12 − 1 = −4.33
+        assert!((b[8] - 4.333).abs() < 1e-2, "{}", b[8]);
+        for u in 0..8 {
+            // pretended distance 0.5 (16 − u) 0.5; the outcome ties with 16 m/s, plus it once more
+            let want = b[8] + 0.25 * (16.0 - 2.0 * u as f32);
+            assert!((b[u] - want).abs() < 1e-2, "token {u}: {} vs {want}", b[u]);
+            assert!(b[u] > b[u + 1], "token {u} is worse than token {}", u + 1);
+        }
+        let e = Safety {
+            max_decel: -1.0,
+            ..free
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("largest deceleration"), "{e}");
+    }
+
     #[test]
     fn bad_settings_are_named() {
         let ok = Safety {
@@ -431,6 +516,7 @@ mod tests {
             reaction_s: 0.0,
             braking_reaction_s: 0.0,
             braking_decel: 0.0,
+            max_decel: 0.0,
         };
         assert!(ok.validate().is_ok());
         let e = Safety { weight: 0.0, ..ok }.validate().unwrap_err();

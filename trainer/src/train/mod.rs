@@ -190,6 +190,16 @@ pub struct Args {
         requires = "safety_weight"
     )]
     pub safety_braking_decel: f32,
+    /// The hardest brake the safety term believes (m/s², token to token); 0 (default): no
+    /// limit. A token that sheds more speed counts as one that sheds just this much and
+    /// falls short by the distance it pretends to save.
+    #[arg(
+        long,
+        value_name = "M_PER_S2",
+        default_value_t = 0.0,
+        requires = "safety_weight"
+    )]
+    pub safety_max_decel: f32,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -370,6 +380,7 @@ impl Args {
             reaction_s: self.safety_reaction,
             braking_reaction_s: self.safety_braking_reaction,
             braking_decel: self.safety_braking_decel,
+            max_decel: self.safety_max_decel,
         });
         Ok(job)
     }
@@ -424,6 +435,7 @@ fn check_args(args: &Args) -> Result<()> {
             reaction_s: args.safety_reaction,
             braking_reaction_s: args.safety_braking_reaction,
             braking_decel: args.safety_braking_decel,
+            max_decel: args.safety_max_decel,
         };
         s.validate()
             .map_err(|e| anyhow::anyhow!("--safety-weight: {e}"))?;

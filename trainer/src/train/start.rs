@@ -246,7 +246,7 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
         let s = shortfalls(&sample, &trainer.vocab, &safety);
         let pct = |n: usize| 100.0 * n as f64 / s.with_leader.max(1) as f64;
         eprintln!(
-            "safety term (weight {}, {} m/s², {} s reaction{}, {} m at a stop): in {} training \
+            "safety term (weight {}, {} m/s², {} s reaction{}, {} m at a stop{}): in {} training \
              scenes, {} \
              targets have a leader; some token falls short for {:.1} % of them, the logged \
              one for {:.2} %",
@@ -262,6 +262,11 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
                 String::new()
             },
             safety.standstill_m,
+            if safety.max_decel > 0.0 {
+                format!(", brakes beyond {} m/s² not believed", safety.max_decel)
+            } else {
+                String::new()
+            },
             sample.len(),
             s.with_leader,
             pct(s.constrained),

@@ -1194,6 +1194,7 @@ pub(crate) mod tests {
             reaction_s: 0.5,
             braking_reaction_s: 0.0,
             braking_decel: 0.0,
+            max_decel: 0.0,
         };
         let run = |with: bool| {
             let tc = TrainConfig {
@@ -1244,6 +1245,7 @@ pub(crate) mod tests {
             reaction_s: 0.5,
             braking_reaction_s: 0.0,
             braking_decel: 0.0,
+            max_decel: 0.0,
         };
         let run = |with: bool| {
             let tc = TrainConfig {
