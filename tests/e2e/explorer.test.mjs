@@ -1,6 +1,6 @@
 // End-to-end: the built page (web/dist) on localhost, driven in Debian's Chromium.
 // Viewing (default zoom, buttons, pan, fit road, follow by click, hover, lanes, resize, DPR),
-// the worker pool (IDM and 32 SMART rollouts, timed), a what-if wave over a 20 s horizon, the
+// the worker pool (IDM and 32 SMART rollouts, timed), a what-if wave over a 20 s horizon (IDM and SMART), the
 // score table, SMART's sampling inputs, a WOSAC submission scored on its scenario, a large
 // scenario list, bad input, and a Rust panic in the page and in a worker (message shown, the
 // scene stays usable).
@@ -298,9 +298,12 @@ try {
   timing.smart_first_rollout_ms = Math.round(smart.first);
   timing.workers = smart.workers;
   timing.vehicles = counts[busiest];
+  // the same checks as IDM's: the bundled SMART is fine-tuned to answer a braking leader
   const sw = await whatIf("smart");
-  const sf = sw.wave?.[0];
-  console.log(`info SMART what-if (not asserted): ${sw.err || sw.text.slice(0, 240)}`);
+  const [sf, ...srest] = sw.wave ?? [];
+  const slater = srest.find((r) => r.t_drop !== null && sf?.t_drop !== null && r.t_drop > sf.t_drop);
+  check("SMART what-if: the first follower slows by at least half its speed", sw.err === "" && sf && sf.vmin <= 0.5 * sf.v0 && sf.t_drop > 3, `(${sw.err || JSON.stringify(sf)})`);
+  check("SMART what-if: the slowdown reaches a vehicle further upstream later", !!slater, `(${sw.err || sw.text.slice(0, 240)})`);
   timing.smart_whatif_first_follower_drop = sf ? Number((sf.v0 - sf.vmin).toFixed(2)) : null;
 
   // --- score table: best per column marked, components on request

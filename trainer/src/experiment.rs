@@ -13,7 +13,7 @@ use crate::train::DEFAULT_BATCH_SIZE;
 use anyhow::{Result, bail};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use stopgo_model::loss::Loss;
+use stopgo_model::loss::{LOSSES, Loss};
 
 /// The settings of one run into one output folder.
 #[derive(Debug, Clone)]
@@ -44,7 +44,41 @@ impl Experiment {
     }
 }
 
-/// A `--loss`/`--losses` word as a [`Loss`] (clap value parser).
+/// The clap value parser of `--loss`/`--losses`: the names of [`LOSSES`], each explained in
+/// `--help`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LossParser;
+
+impl clap::builder::TypedValueParser for LossParser {
+    type Value = Loss;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> Result<Loss, clap::Error> {
+        let name = value.to_string_lossy();
+        parse_loss(&name).map_err(|e| {
+            let arg = arg.map_or_else(|| "--loss".to_string(), |a| a.to_string());
+            clap::Error::raw(
+                clap::error::ErrorKind::InvalidValue,
+                format!("invalid value '{name}' for '{arg}': {e}\n"),
+            )
+            .with_cmd(cmd)
+        })
+    }
+
+    fn possible_values(
+        &self,
+    ) -> Option<Box<dyn Iterator<Item = clap::builder::PossibleValue> + '_>> {
+        Some(Box::new(LOSSES.iter().map(|e| {
+            clap::builder::PossibleValue::new(e.name).help(e.about)
+        })))
+    }
+}
+
+/// A `--loss`/`--losses` word as a [`Loss`].
 pub(crate) fn parse_loss(name: &str) -> Result<Loss, String> {
     Loss::parse(name).ok_or_else(|| format!("unknown loss {name:?} ({})", Loss::names(", ")))
 }
@@ -142,5 +176,31 @@ mod tests {
         assert_eq!(labels.len(), 4);
         let e = parse_loss("mse").unwrap_err();
         assert!(e.contains("ce, ls, focal, sce"), "{e}");
+        // --loss and --losses take the table's names, and --help explains each
+        let crate::Command::Train(a) =
+            crate::parse_words(&["train", "--data", "d", "--out", "o", "--loss", "focal"])
+        else {
+            unreachable!()
+        };
+        assert_eq!(a.loss, Loss::parse("focal"));
+        let Err(e) =
+            crate::try_parse_words(&["train", "--data", "d", "--out", "o", "--loss", "mse"])
+        else {
+            panic!("--loss mse parsed")
+        };
+        let e = e.to_string();
+        assert!(
+            e.contains("'mse'") && e.contains("ce, ls, focal, sce"),
+            "{e}"
+        );
+        // (the help is wrapped to the terminal: compare word by word)
+        let words = |t: &str| t.split_whitespace().collect::<Vec<_>>().join(" ");
+        let help = words(&crate::help_of(&["train"]));
+        for l in LOSSES {
+            assert!(
+                help.contains(&format!("- {}: {}", l.name, words(l.about))),
+                "{help}"
+            );
+        }
     }
 }

@@ -146,8 +146,25 @@ fn error_line(e: &anyhow::Error) -> String {
 /// The subcommand of command-line words (without the program name).
 #[cfg(test)]
 fn parse_words(words: &[&str]) -> Command {
+    try_parse_words(words).expect("valid words")
+}
+
+/// The subcommand of command-line words, or clap's error.
+#[cfg(test)]
+fn try_parse_words(words: &[&str]) -> Result<Command, clap::Error> {
     let argv = std::iter::once("stopgo").chain(words.iter().copied());
-    Cli::try_parse_from(argv).expect("valid words").command
+    Cli::try_parse_from(argv).map(|c| c.command)
+}
+
+/// The long `--help` of a subcommand.
+#[cfg(test)]
+fn help_of(path: &[&str]) -> String {
+    use clap::CommandFactory;
+    let mut cmd = Cli::command();
+    for p in path {
+        cmd = cmd.find_subcommand(p).expect("subcommand").clone();
+    }
+    cmd.render_long_help().to_string()
 }
 
 #[cfg(test)]

@@ -4,9 +4,7 @@
 //! and every model is scored on the clean test split. Writes `sweep.json`, `sweep.md` and
 //! `sweep.png` (realism against noise level, one line per loss).
 
-use crate::experiment::{
-    self, Experiment, Plan, all_losses, parse_loss, smart_label, trained_already,
-};
+use crate::experiment::{self, Experiment, Plan, all_losses, smart_label, trained_already};
 use crate::plots;
 use crate::scoring::{self, MethodScores};
 use anyhow::{Context, Result};
@@ -22,7 +20,7 @@ pub struct Args {
     /// Noise presets, in increasing intensity.
     #[arg(long, default_value = "clean,i24-like,heavy", value_delimiter = ',')]
     pub noise: Vec<String>,
-    #[arg(long, default_value = all_losses(), value_delimiter = ',', value_parser = parse_loss)]
+    #[arg(long, default_value = all_losses(), value_delimiter = ',', value_parser = crate::experiment::LossParser)]
     pub losses: Vec<Loss>,
     /// Same meaning as for `stopgo demo`.
     #[arg(long, default_value_t = 1.0)]

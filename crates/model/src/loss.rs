@@ -28,6 +28,10 @@ pub struct LossInfo {
     pub name: &'static str,
     /// Table label, as in "SMART (label)".
     pub label: &'static str,
+    /// Label where space is short (plot ticks).
+    pub short: &'static str,
+    /// What it is, for `--help`.
+    pub about: &'static str,
     /// The loss with the project's default parameters.
     pub default: Loss,
 }
@@ -37,21 +41,29 @@ pub const LOSSES: [LossInfo; 4] = [
     LossInfo {
         name: "ce",
         label: "CE",
+        short: "CE",
+        about: "plain cross-entropy",
         default: Loss::Ce,
     },
     LossInfo {
         name: "ls",
         label: "CE + label smoothing",
+        short: "LS",
+        about: "cross-entropy with label smoothing ε 0.1",
         default: Loss::LabelSmoothing { epsilon: 0.1 },
     },
     LossInfo {
         name: "focal",
         label: "focal",
+        short: "focal",
+        about: "focal loss, γ 2",
         default: Loss::Focal { gamma: 2.0 },
     },
     LossInfo {
         name: "sce",
         label: "SCE",
+        short: "SCE",
+        about: "symmetric cross-entropy (α 1, β 0.13, η 0.0004)",
         default: Loss::Symmetric {
             alpha: 1.0,
             beta: 0.13,
@@ -59,6 +71,16 @@ pub const LOSSES: [LossInfo; 4] = [
         },
     },
 ];
+
+/// The loss a run trains with unless told otherwise.
+pub const DEFAULT_LOSS: &str = "ls";
+
+impl Default for Loss {
+    /// [`DEFAULT_LOSS`] with its parameters.
+    fn default() -> Self {
+        Loss::parse(DEFAULT_LOSS).expect("the default loss has a row in LOSSES")
+    }
+}
 
 impl Loss {
     /// A loss by its command-line name, with the project's defaults ([`LOSSES`]).
@@ -82,6 +104,11 @@ impl Loss {
     /// Table label ("CE + label smoothing").
     pub fn label(&self) -> &'static str {
         self.info().label
+    }
+
+    /// Short label ("LS").
+    pub fn short_label(&self) -> &'static str {
+        self.info().short
     }
 
     /// Every loss with its default parameters.
@@ -184,7 +211,10 @@ mod tests {
             let l = Loss::parse(e.name).expect("parses");
             assert_eq!(l, e.default);
             assert_eq!((l.name(), l.label()), (e.name, e.label));
+            assert_eq!(l.short_label(), e.short);
+            assert!(!e.about.is_empty() && !e.short.is_empty());
         }
+        assert_eq!(Loss::default(), Loss::LabelSmoothing { epsilon: 0.1 });
         // a loss with other parameters is still its kind's row
         assert_eq!(Loss::Focal { gamma: 1.0 }.name(), "focal");
         assert_eq!(Loss::names(","), "ce,ls,focal,sce");

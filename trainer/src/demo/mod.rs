@@ -21,8 +21,8 @@ pub(crate) use report::*;
 pub(crate) use web_assets::*;
 
 use crate::experiment::{
-    Experiment, Plan, all_losses, data_is_current, parse_loss, prepare_data, record_data_key,
-    smart_label, split_files, train, train_in_processes, trained_already,
+    Experiment, Plan, all_losses, data_is_current, prepare_data, record_data_key, smart_label,
+    split_files, train, train_in_processes, trained_already,
 };
 use crate::scoring::{MethodScores, evaluate, read_limited, sample_scenarios, slug};
 use anyhow::{Context, Result, bail};
@@ -54,7 +54,7 @@ pub struct Args {
     #[arg(long)]
     pub full: bool,
     /// Losses to train, comma separated.
-    #[arg(long, default_value = all_losses(), value_delimiter = ',', value_parser = parse_loss)]
+    #[arg(long, default_value = all_losses(), value_delimiter = ',', value_parser = crate::experiment::LossParser)]
     pub losses: Vec<Loss>,
     /// SMART size for the table (default: nano, or paper with --full).
     #[arg(long)]

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use stopgo_core::Scenario;
 use stopgo_core::metrics::bootstrap::{self};
 use stopgo_core::rollout::{self};
+use stopgo_model::loss::LOSSES;
 
 /// `0.1234 [0.1100, 0.1300]`: a mean with its 95 % interval.
 pub(crate) fn with_interval(mean: f32, iv: Option<bootstrap::Interval>) -> String {
@@ -143,10 +144,10 @@ pub(crate) fn table_chart(path: &Path, title: &str, scores: &[MethodScores]) -> 
     }
     if text {
         for (i, s) in scores.iter().enumerate() {
-            let short = s
-                .method
-                .replace("SMART ", "")
-                .replace("CE + label smoothing", "LS");
+            let mut short = s.method.replace("SMART ", "");
+            for e in &LOSSES {
+                short = short.replace(&format!("({})", e.label), &format!("({})", e.short));
+            }
             chart
                 .draw_series(std::iter::once(Text::new(
                     short,

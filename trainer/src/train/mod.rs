@@ -41,9 +41,8 @@ pub struct Args {
     /// Directory of scenario TFRecord shards (train*, val*).
     #[arg(long, required_unless_present = "bench")]
     pub data: Option<PathBuf>,
-    /// Loss: ce, ls (label smoothing 0.1, the default; ce with --closed-loop), focal (γ 2) or
-    /// sce (symmetric CE). A resumed run keeps its loss.
-    #[arg(long, value_parser = crate::experiment::parse_loss)]
+    /// Loss (default: ls; ce with --closed-loop). A resumed run keeps its loss.
+    #[arg(long, value_parser = crate::experiment::LossParser)]
     pub loss: Option<Loss>,
     /// Model size: paper (≈ 8 M parameters), tiny (the default), nano (≈ 1 M) or freeway
     /// (nano with 16 Fourier bands and 8 map tokens per agent: cheaper per scene). A resumed
@@ -242,7 +241,6 @@ pub struct Args {
     pub bench_steps: usize,
 }
 
-const DEFAULT_LOSS: &str = "ls";
 const DEFAULT_CONFIG: &str = "tiny";
 pub(crate) const DEFAULT_BATCH_SIZE: usize = 2;
 const DEFAULT_VOCAB_SIZE: usize = 512;
@@ -322,7 +320,11 @@ impl Args {
     fn job(&self) -> Result<TrainJob> {
         let data = self.data.clone().context("--data is required")?;
         // CAT-K fine-tunes with plain cross-entropy
-        let default_loss = if self.closed_loop { "ce" } else { DEFAULT_LOSS };
+        let default_loss = if self.closed_loop {
+            "ce"
+        } else {
+            stopgo_model::loss::DEFAULT_LOSS
+        };
         let loss = match self.loss {
             Some(l) => l,
             None => crate::experiment::parse_loss(default_loss).map_err(anyhow::Error::msg)?,

@@ -129,7 +129,7 @@ impl Keyframes {
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
-            loss: Loss::LabelSmoothing { epsilon: 0.1 },
+            loss: Loss::default(),
             lr: 1e-3,
             min_lr_ratio: 0.01,
             warmup_steps: 100,
