@@ -142,7 +142,7 @@ pub fn run(
                 loss: stats.loss,
             });
         }
-        let epoch_done = step % spe == 0 || step == total;
+        let epoch_done = step.is_multiple_of(spe) || step == total;
         if epoch_done {
             let v = (!val.is_empty()).then(|| trainer.evaluate(val));
             observer.epoch(&EpochRecord {
@@ -155,7 +155,7 @@ pub fn run(
             epoch_stats = StepStats::default();
             epoch_loss_sum = 0.0;
         }
-        if epoch_done || (settings.snapshot_every > 0 && step % settings.snapshot_every == 0) {
+        if epoch_done || (settings.snapshot_every > 0 && step.is_multiple_of(settings.snapshot_every)) {
             std::fs::create_dir_all(&settings.snapshots).map_err(|e| BundleError::Io {
                 path: settings.snapshots.display().to_string(),
                 source: e,
@@ -164,7 +164,7 @@ pub fn run(
                 .bundle()
                 .save_dir(&snapshot_dir(&settings.snapshots, step), true)?;
         }
-        if step % every == 0 {
+        if step.is_multiple_of(every) {
             checkpoint(trainer, settings, observer)?;
         }
         if interrupted.load(Ordering::SeqCst) {
