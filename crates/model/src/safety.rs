@@ -68,6 +68,20 @@ impl Safety {
     pub const DEFAULT_STANDSTILL_M: f32 = 1.0;
     pub const DEFAULT_REACTION_S: f32 = 0.5;
 
+    /// The term at `weight` with the default rule: 6 m/s², 1 m at a stop, 0.5 s reaction, no
+    /// braking reaction time, no brake limit.
+    pub fn with_weight(weight: f32) -> Self {
+        Safety {
+            weight,
+            decel: Self::DEFAULT_DECEL,
+            standstill_m: Self::DEFAULT_STANDSTILL_M,
+            reaction_s: Self::DEFAULT_REACTION_S,
+            braking_reaction_s: 0.0,
+            braking_decel: 0.0,
+            max_decel: 0.0,
+        }
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         if !(self.weight.is_finite() && self.weight > 0.0) {
             return Err(format!(
@@ -319,13 +333,8 @@ mod tests {
     fn a_stopped_leader_makes_the_fast_tokens_fall_short_and_the_slow_ones_safe() {
         let vocab = straight_vocab();
         let safety = Safety {
-            weight: 1.0,
-            decel: 6.0,
-            standstill_m: 1.0,
             reaction_s: 0.0,
-            braking_reaction_s: 0.0,
-            braking_decel: 0.0,
-            max_decel: 0.0,
+            ..Safety::with_weight(1.0)
         };
         let follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
         let stopped = agent(&[50.0, 50.0, 50.0, 50.0, 50.0], &[0, 0, 0, 0]);
@@ -396,15 +405,7 @@ mod tests {
     #[test]
     fn a_braking_leader_asks_for_the_longer_reaction_time() {
         let vocab = straight_vocab();
-        let base = Safety {
-            weight: 1.0,
-            decel: 6.0,
-            standstill_m: 1.0,
-            reaction_s: 0.5,
-            braking_reaction_s: 0.0,
-            braking_decel: 0.0,
-            max_decel: 0.0,
-        };
+        let base = Safety::with_weight(1.0);
         let braking = Safety {
             braking_reaction_s: 1.5,
             braking_decel: 2.0,
@@ -460,13 +461,8 @@ mod tests {
     fn brakes_harder_than_a_car_makes_are_never_safer() {
         let vocab = straight_vocab();
         let free = Safety {
-            weight: 1.0,
-            decel: 6.0,
-            standstill_m: 1.0,
             reaction_s: 0.0,
-            braking_reaction_s: 0.0,
-            braking_decel: 0.0,
-            max_decel: 0.0,
+            ..Safety::with_weight(1.0)
         };
         let limited = Safety {
             max_decel: 8.0,
@@ -510,13 +506,8 @@ mod tests {
     #[test]
     fn bad_settings_are_named() {
         let ok = Safety {
-            weight: 0.5,
-            decel: 6.0,
-            standstill_m: 1.0,
             reaction_s: 0.0,
-            braking_reaction_s: 0.0,
-            braking_decel: 0.0,
-            max_decel: 0.0,
+            ..Safety::with_weight(0.5)
         };
         assert!(ok.validate().is_ok());
         let e = Safety { weight: 0.0, ..ok }.validate().unwrap_err();

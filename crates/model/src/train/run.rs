@@ -155,7 +155,9 @@ pub fn run(
             epoch_stats = StepStats::default();
             epoch_loss_sum = 0.0;
         }
-        if epoch_done || (settings.snapshot_every > 0 && step.is_multiple_of(settings.snapshot_every)) {
+        if epoch_done
+            || (settings.snapshot_every > 0 && step.is_multiple_of(settings.snapshot_every))
+        {
             std::fs::create_dir_all(&settings.snapshots).map_err(|e| BundleError::Io {
                 path: settings.snapshots.display().to_string(),
                 source: e,

@@ -1178,6 +1178,36 @@ pub(crate) mod tests {
         sum / s.with_leader.max(1) as f64
     }
 
+    /// A trainer for the safety tests: plain CE at a high constant rate, batches of 2, the
+    /// safety term and closed loop as given.
+    fn safety_trainer(
+        cfg: &SmartConfig,
+        vocab: &MotionVocab,
+        safety: Option<Safety>,
+        closed_loop: Option<ClosedLoop>,
+    ) -> Trainer {
+        let tc = TrainConfig {
+            loss: Loss::Ce,
+            lr: 2e-3,
+            warmup_steps: 0,
+            min_lr_ratio: 1.0,
+            batch_size: 2,
+            epochs: 100,
+            safety,
+            closed_loop,
+            ..TrainConfig::default()
+        };
+        assert!(tc.validate().is_ok());
+        let device = default_device().expect("backend");
+        Trainer::new(
+            cfg.clone(),
+            tc,
+            vocab.clone(),
+            MapTokenConfig::default(),
+            &device,
+        )
+    }
+
     /// The safety term moves probability off the tokens that would leave no room to stop:
     /// after the same steps on the same scenes, the run with it expects a smaller shortfall
     /// than the run without. (What it costs in realism is measured on validation, not here:
@@ -1186,34 +1216,9 @@ pub(crate) mod tests {
     fn the_safety_term_moves_probability_off_tokens_that_cannot_stop_in_time() {
         let (vocab, scenes) = data(2, 48);
         let cfg = small_nano(vocab.len());
-        let device = default_device().expect("backend");
-        let safety = Safety {
-            weight: 1.0,
-            decel: 6.0,
-            standstill_m: 1.0,
-            reaction_s: 0.5,
-            braking_reaction_s: 0.0,
-            braking_decel: 0.0,
-            max_decel: 0.0,
-        };
+        let safety = Safety::with_weight(1.0);
         let run = |with: bool| {
-            let tc = TrainConfig {
-                loss: Loss::Ce,
-                lr: 2e-3,
-                warmup_steps: 0,
-                min_lr_ratio: 1.0,
-                batch_size: 2,
-                epochs: 100,
-                safety: with.then_some(safety),
-                ..TrainConfig::default()
-            };
-            let mut t = Trainer::new(
-                cfg.clone(),
-                tc,
-                vocab.clone(),
-                MapTokenConfig::default(),
-                &device,
-            );
+            let mut t = safety_trainer(&cfg, &vocab, with.then_some(safety), None);
             for _ in 0..12 {
                 t.train_step(&scenes);
             }
@@ -1237,40 +1242,12 @@ pub(crate) mod tests {
     fn in_closed_loop_the_safety_term_acts_on_the_rollouts_own_gaps() {
         let (vocab, scenes) = data(2, 48);
         let cfg = small_nano(vocab.len());
-        let device = default_device().expect("backend");
-        let safety = Safety {
-            weight: 1.0,
-            decel: 6.0,
-            standstill_m: 1.0,
-            reaction_s: 0.5,
-            braking_reaction_s: 0.0,
-            braking_decel: 0.0,
-            max_decel: 0.0,
-        };
-        let run = |with: bool| {
-            let tc = TrainConfig {
-                loss: Loss::Ce,
-                lr: 2e-3,
-                warmup_steps: 0,
-                min_lr_ratio: 1.0,
-                batch_size: 2,
-                epochs: 100,
-                safety: with.then_some(safety),
-                closed_loop: Some(ClosedLoop {
-                    top_k: 4,
-                    all_params: true,
-                }),
-                ..TrainConfig::default()
-            };
-            assert!(tc.validate().is_ok());
-            Trainer::new(
-                cfg.clone(),
-                tc,
-                vocab.clone(),
-                MapTokenConfig::default(),
-                &device,
-            )
-        };
+        let safety = Safety::with_weight(1.0);
+        let closed = Some(ClosedLoop {
+            top_k: 4,
+            all_params: true,
+        });
+        let run = |with: bool| safety_trainer(&cfg, &vocab, with.then_some(safety), closed);
         let rolled = |t: &Trainer| t.closed_loop_samples(&[0, 1], &scenes).0.expect("rolled");
         // before training: the rollout's shortfalls are not the log's
         let fresh = run(true);
