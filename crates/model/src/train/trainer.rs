@@ -1393,30 +1393,15 @@ pub(crate) mod tests {
             a.parameter_bytes() == c.parameter_bytes(),
             "parameters differ"
         );
-        let other = Trainer::new(
-            c.model_cfg.clone(),
-            TrainConfig {
-                seed: c.cfg.seed + 1,
+        let init = |seed: u64| {
+            let tc = TrainConfig {
+                seed,
                 ..c.cfg.clone()
-            },
-            c.vocab.clone(),
-            MapTokenConfig::default(),
-            &device,
-        );
-        let fresh = Trainer::new(
-            c.model_cfg.clone(),
-            c.cfg.clone(),
-            c.vocab.clone(),
-            MapTokenConfig::default(),
-            &device,
-        );
-        let again = Trainer::new(
-            c.model_cfg.clone(),
-            c.cfg.clone(),
-            c.vocab.clone(),
-            MapTokenConfig::default(),
-            &device,
-        );
+            };
+            let (cfg, vocab) = (c.model_cfg.clone(), c.vocab.clone());
+            Trainer::new(cfg, tc, vocab, MapTokenConfig::default(), &device)
+        };
+        let (fresh, again, other) = (init(c.cfg.seed), init(c.cfg.seed), init(c.cfg.seed + 1));
         assert_eq!(
             fresh.parameter_bytes(),
             again.parameter_bytes(),
