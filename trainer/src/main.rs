@@ -1,6 +1,7 @@
 //! `stopgo`: generative microscopic traffic simulation on noisy infrastructure-camera data.
 //! One file per subcommand; each parses its arguments and calls into the libraries.
 
+mod allocator;
 mod calibrate;
 mod compare;
 mod curve;
@@ -76,6 +77,7 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    allocator::keep_freed_memory();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("STOPGO_LOG")
