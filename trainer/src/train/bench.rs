@@ -65,6 +65,14 @@ pub(super) fn profile(args: &Args, mut cfg: SmartConfig, data: &Path) -> Result<
         .num_threads(1)
         .build()
         .context("building a one-thread pool")?;
+    // the GEMM is timed before and after the steps, its best taken: on a shared host one
+    // reading can catch a busy moment, and a low denominator would flatter the bar
+    let gemm_best = || {
+        (0..3)
+            .map(|_| stopgo_model::bench::gemm_gflops(&dev, 1024, 1024, 1024, 3))
+            .fold(0.0f64, f64::max)
+    };
+    let gemm_before = gemm_best();
     let p = one_thread.install(|| {
         stopgo_model::bench::profile_training(
             &cfg,
@@ -75,9 +83,8 @@ pub(super) fn profile(args: &Args, mut cfg: SmartConfig, data: &Path) -> Result<
             args.bench_steps,
         )
     });
-    let gemm_all = (0..3)
-        .map(|_| stopgo_model::bench::gemm_gflops(&dev, 1024, 1024, 1024, 3))
-        .fold(0.0f64, f64::max);
+    let gemm_after = gemm_best();
+    let gemm_all = gemm_before.max(gemm_after);
     let (scenes, steps) = stopgo_model::bench::train_steps(
         &cfg,
         &vocab,
@@ -123,7 +130,7 @@ pub(super) fn profile(args: &Args, mut cfg: SmartConfig, data: &Path) -> Result<
     );
     let achieved = p.gflop / (p.grad_ms * 1e-3);
     println!(
-        "  bar: one-thread forward+backward {achieved:.2} GFLOP/s against the {gemm_all:.1} GFLOP/s of a 1024³ GEMM on {} threads (best of 3) = {:.3} (goal ≥ 0.16; PyTorch eager 0.157)",
+        "  bar: one-thread forward+backward {achieved:.2} GFLOP/s against the {gemm_all:.1} GFLOP/s of a 1024³ GEMM on {} threads (best of 3 before the steps, {gemm_before:.1}, and 3 after, {gemm_after:.1}) = {:.3} (goal ≥ 0.16; PyTorch eager 0.157)",
         rayon::current_num_threads(),
         achieved / gemm_all.max(1e-9)
     );

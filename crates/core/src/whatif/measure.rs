@@ -218,7 +218,18 @@ impl SceneFrame {
                 Some((kin[m].s[k], (k - kb) as f64 * DT))
             })
             .collect();
+        // spacing inside the jam at the horizon: each follower that ended it slow, behind a
+        // member that did too (an overlap is a collision, not a spacing)
+        let slow_at_end =
+            |m: usize| v0[m] > TIME_GAP_MIN_SPEED && kin[m].v[end] < STOP_FRACTION * v0[m];
+        let jam_gaps: Vec<f64> = (1..kin.len())
+            .filter(|&m| slow_at_end(m) && slow_at_end(m - 1))
+            .map(|m| self.gap(&kin[m - 1], &kin[m], end, m - 1, m))
+            .filter(|g| *g >= 0.0)
+            .collect();
         RolloutMeasure {
+            jam_gap: (!jam_gaps.is_empty())
+                .then(|| jam_gaps.iter().sum::<f64>() / jam_gaps.len() as f64),
             collision,
             stopped,
             response_delay,
@@ -281,6 +292,10 @@ pub struct RolloutMeasure {
     pub wave_kmh: Option<f64>,
     /// How many followers entered that wave.
     pub wave_followers: usize,
+    /// Mean bumper gap at the horizon between each follower and the member ahead, over the
+    /// pairs that both ended it below 30 % of their speed before the event (overlaps left
+    /// out), m: the spacing in the jam, which sets how fast its front runs upstream.
+    pub jam_gap: Option<f64>,
     /// Per member (leader first): the speed at steps `0..=H`, m/s.
     pub speeds: Vec<Vec<f64>>,
 }

@@ -63,6 +63,9 @@ pub struct ScenarioSummary {
     pub wave_rollouts: usize,
     pub realism_non_platoon: Option<f64>,
     pub realism_non_platoon_no_brake: Option<f64>,
+    /// Mean over the rollouts of their jam gap ([`super::RolloutMeasure::jam_gap`]), m.
+    #[serde(default)]
+    pub jam_gap_m: Option<f64>,
 }
 
 /// One method's row: means with 95 % bootstrap intervals over scenarios.
@@ -118,6 +121,12 @@ pub struct MethodReport {
     /// WOSAC 2025 realism meta-metric of the agents outside the platoon.
     pub realism_non_platoon: Option<Interval>,
     pub realism_non_platoon_no_brake: Option<Interval>,
+    /// Bumper gap in the jam at the horizon ([`super::RolloutMeasure::jam_gap`]), m, over the
+    /// scenes where one formed. With upstream spacing L and speed v the jam's front runs at
+    /// −v·g/(L − g) for a jam spacing g (gap + car length): a jam that stops too loosely sends
+    /// its wave upstream too fast.
+    #[serde(default)]
+    pub jam_gap_m: Option<Interval>,
     /// Scenes WOSAC could not score, and the first one's reason.
     pub realism_unscored: usize,
     pub realism_note: Option<String>,
@@ -182,6 +191,7 @@ fn summary(run: &SceneRun) -> ScenarioSummary {
         wave_rollouts: waves.len(),
         realism_non_platoon: run.realism,
         realism_non_platoon_no_brake: run.realism_no_brake,
+        jam_gap_m: mean(run.with.iter().filter_map(|m| m.jam_gap)),
     }
 }
 
@@ -297,6 +307,7 @@ pub(crate) fn method_report(method: String, cfg: &WhatifConfig, runs: &[SceneRun
     );
     let realism = iv(some(&|s| s.realism_non_platoon));
     let realism_nb = iv(some(&|s| s.realism_non_platoon_no_brake));
+    let jam_gap = iv(some(&|s| s.jam_gap_m));
     let responses: usize = per.iter().map(|s| s.responses).sum();
     let total = runs.len() * cfg.rollouts;
     let plain = |i: &Option<Interval>| i.map_or(0.0, |i| i.mean);
@@ -328,6 +339,7 @@ pub(crate) fn method_report(method: String, cfg: &WhatifConfig, runs: &[SceneRun
         wave_rollouts: per.iter().map(|s| s.wave_rollouts).sum(),
         realism_non_platoon: realism,
         realism_non_platoon_no_brake: realism_nb,
+        jam_gap_m: jam_gap,
         realism_unscored: runs.iter().filter(|r| r.realism_error.is_some()).count(),
         realism_note: runs.iter().find_map(|r| {
             r.realism_error
@@ -435,9 +447,9 @@ impl WhatifReport {
             }
         }
         head.push_str(
-            " wave km/h, median (rollouts) | wave km/h, mean | realism non-platoon | realism (no brake) |",
+            " wave km/h, median (rollouts) | wave km/h, mean | jam gap m | realism non-platoon | realism (no brake) |",
         );
-        rule.push_str("---|---|---|---|");
+        rule.push_str("---|---|---|---|---|");
         let _ = writeln!(s, "{head}\n{rule}");
         for m in &self.methods {
             let mut row = format!("| {} |", m.method);
@@ -458,10 +470,11 @@ impl WhatifReport {
             }
             let _ = write!(
                 row,
-                " {} ({}) | {} | {} | {} |",
+                " {} ({}) | {} | {} | {} | {} |",
                 interval_cell(m.wave_speed_median_kmh, 1),
                 m.wave_rollouts,
                 interval_cell(m.wave_speed_kmh, 1),
+                interval_cell(m.jam_gap_m, 1),
                 interval_cell(m.realism_non_platoon, 3),
                 interval_cell(m.realism_non_platoon_no_brake, 3)
             );

@@ -266,6 +266,11 @@ fn idm_stops_the_first_follower_and_constant_speed_runs_into_the_leader() {
         "IDM wave median {median} km/h"
     );
     assert!(cv.wave_speed_median_kmh.is_none());
+    // IDM closes up to about its standstill gap s0 = 2.5 m behind the stopped car ahead;
+    // at constant speed no follower slows, so no jam forms
+    let jam = val(idm.jam_gap_m);
+    assert!((2.0..=6.0).contains(&jam), "IDM jam gap {jam} m");
+    assert!(cv.jam_gap_m.is_none());
     // realism of the one agent outside the platoon (object 200), braked or not
     for m in [&idm, &cv] {
         for r in [m.realism_non_platoon, m.realism_non_platoon_no_brake] {
