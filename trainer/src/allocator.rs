@@ -48,17 +48,24 @@ mod tests {
         faults() - before
     }
 
-    /// With glibc's defaults the freed buffers are trimmed off the heap and every round faults
-    /// its 8,192 pages in afresh; once freed memory is kept, later rounds cost next to none.
+    /// With glibc's starting thresholds (128 KiB; pinned here, since glibc raises them as it
+    /// sees large blocks freed, which other tests in this process do) every freed buffer goes
+    /// back to the kernel and every round faults its 8,192 pages in afresh; once freed memory
+    /// is kept, later rounds cost next to none.
     #[test]
     fn freed_buffers_are_reused_without_page_faults() {
         let pages_per_round = 8 * (4 << 20) / 4096;
+        // SAFETY: as in `keep_freed_memory`.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, 128 << 10);
+            libc::mallopt(libc::M_TRIM_THRESHOLD, 128 << 10);
+        }
         let default = faults_of_refilled_buffers(4);
         keep_freed_memory();
         let kept = faults_of_refilled_buffers(4);
         assert!(
             default >= 4 * pages_per_round * 9 / 10,
-            "glibc's default faulted {default} pages in 4 rounds of {pages_per_round}"
+            "glibc's starting thresholds faulted {default} pages in 4 rounds of {pages_per_round}"
         );
         assert!(
             kept < pages_per_round / 10,
