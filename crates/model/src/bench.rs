@@ -16,7 +16,6 @@ use burn::tensor::Device;
 #[cfg(feature = "train")]
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
-use stopgo_core::policy::{Policy, SimTrace};
 use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
 
 /// Results of one backend.
@@ -93,14 +92,8 @@ pub fn run(
     let future = sc.num_steps() - sc.current_index - 1;
     let t0 = Instant::now();
     for r in 0..rollouts {
-        let mut trace = SimTrace::from_history(sc, &agents);
-        let mut ctl = policy
-            .begin(sc, &agents, r as u64)
-            .expect("synthetic scene is valid");
-        for _ in 0..future {
-            let next = ctl.step(&trace);
-            trace.push(&next);
-        }
+        stopgo_core::rollout::rollout_once(&policy, sc, &agents, r as u64, future)
+            .expect("synthetic scene rolls out");
     }
     let rollouts_s = t0.elapsed().as_secs_f64();
     // the same rollouts through the rollout engine: batches of the policy's preferred size

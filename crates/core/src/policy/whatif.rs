@@ -343,13 +343,9 @@ mod tests {
                 hold_steps: 0,
             },
         };
-        let mut trace = SimTrace::from_history(&s, &[0, 1]);
-        let mut c = p.begin(&s, &[0, 1], 0).unwrap();
-        for _ in 11..=90 {
-            let next = c.step(&trace);
-            trace.push(&next);
-        }
-        let x = |a: usize, t: usize| trace.poses[a][t].position.x;
+        // the 80 future steps 11..=90 after the current step 10
+        let future = crate::rollout::rollout_once(&p, &s, &[0, 1], 0, 80).unwrap();
+        let x = |a: usize, t: usize| future[a][t - 11].position.x;
         // before the manoeuvre it cruises at 20 m/s
         assert!((x(1, 19) - (50.0 + 38.0)).abs() < 1e-9);
         // 20 m/s at 8 m/s² stops within 2.5 s = 25 steps, then stands still
