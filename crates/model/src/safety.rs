@@ -61,7 +61,20 @@ pub struct Safety {
     /// worse.
     #[serde(default)]
     pub max_decel: f32,
+    /// Room (m) a slow follower may leave behind a stopped leader; 0: no limit. Behind a
+    /// leader whose token ends below [`STOPPED_SPEED`], a follower whose last token ended below
+    /// [`CLOSE_UP_SPEED`] pays for every token that leaves more room than this (it could still
+    /// drive that much further and stop with the standstill gap) as for a shortfall: the term
+    /// then pays for stopping short as well as for stopping late, which otherwise leaves loose
+    /// jams (the what-if's jam gap) that send their wave upstream too fast.
+    #[serde(default)]
+    pub close_up_m: f32,
 }
+
+/// A leader whose token ends slower than this (m/s) counts as stopped for `close_up_m`.
+pub const STOPPED_SPEED: f32 = 0.5;
+/// A follower whose last token ended slower than this (m/s) closes up behind a stopped leader.
+pub const CLOSE_UP_SPEED: f32 = 5.0;
 
 impl Safety {
     pub const DEFAULT_DECEL: f32 = 6.0;
@@ -79,6 +92,7 @@ impl Safety {
             braking_reaction_s: 0.0,
             braking_decel: 0.0,
             max_decel: 0.0,
+            close_up_m: 0.0,
         }
     }
 
@@ -122,6 +136,13 @@ impl Safety {
                 "the safety term's largest deceleration must be a number of m/s² ≥ 0 (0: no \
                  limit), got {}",
                 self.max_decel
+            ));
+        }
+        if !(self.close_up_m.is_finite() && self.close_up_m >= 0.0) {
+            return Err(format!(
+                "the room a follower may leave behind a stopped leader must be a number of \
+                 metres ≥ 0 (0: no limit), got {}",
+                self.close_up_m
             ));
         }
         if !(self.standstill_m.is_finite() && self.standstill_m >= 0.0) {
@@ -252,6 +273,13 @@ pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety)
                     .then(|| ends.get(a.tokens[t] as usize))
                     .flatten()
                     .map(|&(_, now)| (now - safety.max_decel * TOKEN_S).max(0.0));
+                // a slow follower behind a stopped leader: stopping short costs too
+                let closing = safety.close_up_m > 0.0
+                    && lead_speed < STOPPED_SPEED
+                    && a.token_valid[t]
+                    && ends
+                        .get(a.tokens[t] as usize)
+                        .is_some_and(|&(_, now)| now < CLOSE_UP_SPEED);
                 let row = &mut out.metres[start..start + v];
                 let mut any = false;
                 for (tok, &(end, token_speed)) in ends.iter().enumerate() {
@@ -269,7 +297,13 @@ pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety)
                     let margin = gap - speed * reaction
                         + (lead_speed * lead_speed - speed * speed) / two_b
                         - safety.standstill_m;
-                    let short = ((-margin).max(0.0) + 2.0 * pretended).min(MAX_SHORTFALL_M);
+                    let surplus = if closing {
+                        (margin - safety.close_up_m).max(0.0)
+                    } else {
+                        0.0
+                    };
+                    let short =
+                        ((-margin).max(0.0) + 2.0 * pretended + surplus).min(MAX_SHORTFALL_M);
                     row[tok] = short;
                     any |= short > 0.0;
                 }
@@ -398,6 +432,71 @@ mod tests {
         assert!(row[..=10].iter().all(|&m| m == 0.0), "{row:?}");
         assert!(row[19] > 0.0, "38 m/s into a 20 m/s leader 30 m ahead");
         assert_eq!(out.logged_unsafe, 0);
+    }
+
+    /// A follower creeping at 4 m/s (token 2) 20 m behind a stopped leader: with a 3 m limit
+    /// on the room it may leave, standing still (19 m of room) costs the 10 m cap, the tokens
+    /// that leave at most 3 m cost nothing, and the ones that fall short cost as before. Behind a moving leader, for a fast follower, or
+    /// with no limit, stopping short costs nothing.
+    #[test]
+    fn stopping_short_of_a_stopped_leader_costs_when_closing_up_is_asked() {
+        let vocab = straight_vocab();
+        let base = Safety {
+            reaction_s: 0.0,
+            ..Safety::with_weight(1.0)
+        };
+        let closing = Safety {
+            close_up_m: 3.0,
+            ..base
+        };
+        // boundary 2 at x = 20; the leader's centre at 44: a bumper gap of 20 m
+        let follower = agent(&[12.0, 16.0, 20.0, 22.0, 24.0], &[2, 2, 2, 2]);
+        let stopped = agent(&[44.0, 44.0, 44.0, 44.0, 44.0], &[0, 0, 0, 0]);
+        let scene = |f: &AgentSample, l: &AgentSample| SceneSample {
+            origin: [0.0, 0.0],
+            map: Default::default(),
+            agents: vec![f.clone(), l.clone()],
+        };
+        let v = vocab.len();
+        let row_of =
+            |sc: &SceneSample, s: &Safety| shortfalls(&[sc], &vocab, s).metres[v..2 * v].to_vec();
+        let margin = |u: f32| 20.0 - 0.5 * u - u * u / 12.0 - 1.0;
+        let row = row_of(&scene(&follower, &stopped), &closing);
+        for (tok, &m) in row.iter().enumerate() {
+            let u = 2.0 * tok as f32;
+            let want = ((-margin(u)).max(0.0) + (margin(u) - 3.0).max(0.0)).min(MAX_SHORTFALL_M);
+            assert!(
+                (m - want).abs() < 1e-3,
+                "token {tok} ({u} m/s): {m} vs {want}"
+            );
+        }
+        assert!(
+            row[0] >= MAX_SHORTFALL_M - 1e-3,
+            "standing 15 m short: {}",
+            row[0]
+        );
+        // 10 m/s leaves 5.7 m of room (2.7 too much), 12 m/s 1 m (fine), 14 m/s falls short
+        assert!((row[5] - 8.0 / 3.0).abs() < 1e-3, "{row:?}");
+        assert_eq!(row[6], 0.0, "{row:?}");
+        assert!(row[7] > 0.0, "{row:?}");
+        // no limit: stopping short is free, as before
+        let plain = row_of(&scene(&follower, &stopped), &base);
+        assert_eq!(plain[0], 0.0);
+        assert_eq!(plain[5], 0.0);
+        // a leader still moving at 4 m/s: no closing up asked
+        let moving = agent(&[38.0, 40.0, 42.0, 44.0, 46.0], &[2, 2, 2, 2]);
+        assert_eq!(row_of(&scene(&follower, &moving), &closing)[0], 0.0);
+        // a follower still at 20 m/s is braking, not closing up
+        let fast = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
+        let fast_row = row_of(&scene(&fast, &stopped), &closing);
+        assert_eq!(fast_row, row_of(&scene(&fast, &stopped), &base));
+        let e = Safety {
+            close_up_m: -1.0,
+            ..closing
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("room"), "{e}");
     }
 
     /// Behind a leader that sheds 4 m/s over its token (8 m/s²) the braking reaction time

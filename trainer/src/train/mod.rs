@@ -199,6 +199,17 @@ pub struct Args {
         requires = "safety_weight"
     )]
     pub safety_max_decel: f32,
+    /// Room (m) a slow follower (below 5 m/s) may leave behind a stopped leader; 0 (default):
+    /// no limit. Tokens that would stop further back pay the excess as a shortfall, so the
+    /// term asks for closing up as well as for stopping in time (loose jams send their wave
+    /// upstream too fast: `stopgo whatif`'s jam gap).
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 0.0,
+        requires = "safety_weight"
+    )]
+    pub safety_close_up: f32,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -383,6 +394,7 @@ impl Args {
             braking_reaction_s: self.safety_braking_reaction,
             braking_decel: self.safety_braking_decel,
             max_decel: self.safety_max_decel,
+            close_up_m: self.safety_close_up,
         });
         Ok(job)
     }
@@ -438,6 +450,7 @@ fn check_args(args: &Args) -> Result<()> {
             braking_reaction_s: args.safety_braking_reaction,
             braking_decel: args.safety_braking_decel,
             max_decel: args.safety_max_decel,
+            close_up_m: args.safety_close_up,
         };
         s.validate()
             .map_err(|e| anyhow::anyhow!("--safety-weight: {e}"))?;

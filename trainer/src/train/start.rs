@@ -266,6 +266,13 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
                 format!(", brakes beyond {} m/s² not believed", safety.max_decel)
             } else {
                 String::new()
+            } + &if safety.close_up_m > 0.0 {
+                format!(
+                    ", at most {} m of room left behind a stopped leader",
+                    safety.close_up_m
+                )
+            } else {
+                String::new()
             },
             sample.len(),
             s.with_leader,
