@@ -23,6 +23,9 @@
 //! data; what it adds is the consequence the log cannot show: the tokens the follower did
 //! *not* take.
 //!
+//! With [`Safety::close_up_m`] a slow follower behind a stopped leader also pays for the room
+//! a token leaves beyond that limit (`margin_v − close_up`), so stopping short costs as well.
+//!
 //! With closed-loop training ([`crate::closed_loop`]) the same rule runs on the rolled-out
 //! scene: the follower's rollout pose against its rolled leader's next pose and token, so the
 //! term also acts in the states a late-braking model drives itself into.
@@ -172,7 +175,8 @@ pub struct Shortfalls {
     pub metres: Vec<f32>,
     /// Trained nodes that have a leader.
     pub with_leader: usize,
-    /// Of those, nodes whose logged target token itself falls short.
+    /// Of those, nodes whose logged target token itself falls short (or, with
+    /// [`Safety::close_up_m`], stops short).
     pub logged_unsafe: usize,
     /// Of those, nodes where some token falls short (where the term acts).
     pub constrained: usize,
@@ -436,8 +440,9 @@ mod tests {
 
     /// A follower creeping at 4 m/s (token 2) 20 m behind a stopped leader: with a 3 m limit
     /// on the room it may leave, standing still (19 m of room) costs the 10 m cap, the tokens
-    /// that leave at most 3 m cost nothing, and the ones that fall short cost as before. Behind a moving leader, for a fast follower, or
-    /// with no limit, stopping short costs nothing.
+    /// that leave at most 3 m cost nothing, and the ones that fall short cost as before.
+    /// Behind a moving leader, for a fast follower, or with no limit, stopping short costs
+    /// nothing.
     #[test]
     fn stopping_short_of_a_stopped_leader_costs_when_closing_up_is_asked() {
         let vocab = straight_vocab();
