@@ -60,136 +60,137 @@ pub(super) fn kept(flag: &str, given: &str, what: &str, saved: &str, ckpt: &Path
     )
 }
 
-/// Applies the flags given with `--resume` to the loaded run: those that would change what
-/// has been trained (loss, model, batch size, seed, vocabulary, dropout) are refused unless they
-/// equal the saved values; --lr, --epochs and --max-steps take effect with a line saying so and
-/// how the learning-rate schedule moves. --checkpoint-every, --backend, --devices and --quiet
-/// are not saved and simply apply; the training set is checked after loading it.
-pub(super) fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
-    if let Some(l) = &args.loss
-        && l.name() != t.cfg.loss.name()
-    {
-        return Err(kept(
+/// ` v` when `given` is set and differs from `saved`: the text a refused flag's value gets.
+fn differs<T: PartialEq + std::fmt::Display>(given: Option<T>, saved: T) -> Option<String> {
+    given.filter(|g| *g != saved).map(|g| format!(" {g}"))
+}
+
+/// The first flag given with `--resume` that would change what has been trained (loss, model,
+/// batch size, seed, vocabulary, dropout, loss terms, training set, closed loop), as
+/// `(flag, given value, what, saved value)`.
+fn changed_kept_flag(
+    args: &Args,
+    t: &Trainer,
+) -> Option<(&'static str, String, &'static str, String)> {
+    let switch = |on: bool| on.then(String::new);
+    let (cfg, model) = (&t.cfg, &t.model_cfg);
+    let kept_flags = [
+        (
             "--loss",
-            &format!(" {}", l.name()),
+            differs(args.loss.as_ref().map(|l| l.name()), cfg.loss.name()),
             "loss",
-            t.cfg.loss.name(),
-            ckpt,
-        ));
-    }
-    if let Some(c) = &args.config
-        && *c != t.model_cfg.name
-    {
-        return Err(kept(
+            cfg.loss.name().to_string(),
+        ),
+        (
             "--config",
-            &format!(" {c}"),
+            differs(args.config.as_deref(), model.name.as_str()),
             "model",
-            &t.model_cfg.name,
-            ckpt,
-        ));
-    }
-    if let Some(b) = args.batch_size
-        && b != t.cfg.batch_size
-    {
-        let saved = t.cfg.batch_size.to_string();
-        return Err(kept(
+            model.name.clone(),
+        ),
+        (
             "--batch-size",
-            &format!(" {b}"),
+            differs(args.batch_size, cfg.batch_size),
             "batch size",
-            &saved,
-            ckpt,
-        ));
-    }
-    if let Some(seed) = args.seed
-        && seed != t.cfg.seed
-    {
-        let saved = t.cfg.seed.to_string();
-        return Err(kept("--seed", &format!(" {seed}"), "seed", &saved, ckpt));
-    }
-    if let Some(v) = args.vocab_size
-        && v != t.vocab.config.size
-    {
-        let saved = format!("{}, {} tokens built", t.vocab.config.size, t.vocab.len());
-        return Err(kept(
+            cfg.batch_size.to_string(),
+        ),
+        (
+            "--seed",
+            differs(args.seed, cfg.seed),
+            "seed",
+            cfg.seed.to_string(),
+        ),
+        (
             "--vocab-size",
-            &format!(" {v}"),
+            differs(args.vocab_size, t.vocab.config.size),
             "vocabulary size",
-            &saved,
-            ckpt,
-        ));
-    }
-    if args.no_dropout && (t.model_cfg.dropout != 0.0 || t.model_cfg.hist_drop_prob != 0.0) {
-        let saved = format!(
-            "dropout {}, history dropout {}",
-            t.model_cfg.dropout, t.model_cfg.hist_drop_prob
-        );
-        return Err(kept("--no-dropout", "", "dropout", &saved, ckpt));
-    }
-    if args.token_ids && !t.model_cfg.token_ids {
-        let saved = "a model without per-token rows";
-        return Err(kept("--token-ids", "", "model", saved, ckpt));
-    }
-    if args.a2a_velocity && !t.model_cfg.a2a_velocity {
-        let saved = "a model without agent↔agent velocity features";
-        return Err(kept("--a2a-velocity", "", "model", saved, ckpt));
-    }
-    if let Some(w) = args.keyframe_weight
-        && t.cfg.keyframes.map_or(1.0, |k| k.weight) != w
-    {
-        let saved = t
-            .cfg
-            .keyframes
-            .map_or("no keyframe weighting".to_string(), |k| {
-                format!("keyframe weight {}", k.weight)
-            });
-        return Err(kept(
+            format!("{}, {} tokens built", t.vocab.config.size, t.vocab.len()),
+        ),
+        (
+            "--no-dropout",
+            switch(args.no_dropout && (model.dropout != 0.0 || model.hist_drop_prob != 0.0)),
+            "dropout",
+            format!(
+                "dropout {}, history dropout {}",
+                model.dropout, model.hist_drop_prob
+            ),
+        ),
+        (
+            "--token-ids",
+            switch(args.token_ids && !model.token_ids),
+            "model",
+            "a model without per-token rows".to_string(),
+        ),
+        (
+            "--a2a-velocity",
+            switch(args.a2a_velocity && !model.a2a_velocity),
+            "model",
+            "a model without agent↔agent velocity features".to_string(),
+        ),
+        (
             "--keyframe-weight",
-            &format!(" {w}"),
+            differs(
+                args.keyframe_weight,
+                cfg.keyframes.map_or(1.0, |k| k.weight),
+            ),
             "loss",
-            &saved,
-            ckpt,
-        ));
-    }
-    if let Some(w) = args.safety_weight
-        && t.cfg.safety.map(|s| s.weight) != Some(w)
-    {
-        let saved = t.cfg.safety.map_or("no safety term".to_string(), |s| {
-            format!("safety weight {}", s.weight)
-        });
-        return Err(kept(
+            cfg.keyframes
+                .map_or("no keyframe weighting".to_string(), |k| {
+                    format!("keyframe weight {}", k.weight)
+                }),
+        ),
+        (
             "--safety-weight",
-            &format!(" {w}"),
+            args.safety_weight
+                .filter(|&w| cfg.safety.map(|s| s.weight) != Some(w))
+                .map(|w| format!(" {w}")),
             "loss",
-            &saved,
-            ckpt,
-        ));
-    }
-    if let Some(n) = args.braking_scenes
-        && t.cfg.braking_scenes.map_or(1, |b| b.repeat) != n
-    {
-        let saved = t
-            .cfg
-            .braking_scenes
-            .map_or("no braking-scene repeats".to_string(), |b| {
-                format!("braking scenes ×{}", b.repeat)
-            });
-        return Err(kept(
+            cfg.safety.map_or("no safety term".to_string(), |s| {
+                format!("safety weight {}", s.weight)
+            }),
+        ),
+        (
             "--braking-scenes",
-            &format!(" {n}"),
+            differs(
+                args.braking_scenes,
+                cfg.braking_scenes.map_or(1, |b| b.repeat),
+            ),
             "training set",
-            &saved,
-            ckpt,
-        ));
-    }
-    if args.closed_loop && t.cfg.closed_loop.is_none() {
-        return Err(kept(
+            cfg.braking_scenes
+                .map_or("no braking-scene repeats".to_string(), |b| {
+                    format!("braking scenes ×{}", b.repeat)
+                }),
+        ),
+        (
             "--closed-loop",
-            "",
+            switch(args.closed_loop && cfg.closed_loop.is_none()),
             "training",
-            "teacher forcing",
-            ckpt,
-        ));
+            "teacher forcing".to_string(),
+        ),
+    ];
+    kept_flags
+        .into_iter()
+        .find_map(|(flag, given, what, saved)| given.map(|g| (flag, g, what, saved)))
+}
+
+/// Applies the flags given with `--resume` to the loaded run: those that would change what
+/// has been trained ([`changed_kept_flag`]) are refused unless they equal the saved values;
+/// --lr, --epochs and --max-steps take effect with a line saying so and how the learning-rate
+/// schedule moves ([`apply_schedule_flags`]). --checkpoint-every, --backend, --devices and
+/// --quiet are not saved and simply apply; the training set is checked after loading it.
+pub(super) fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<()> {
+    if let Some((flag, given, what, saved)) = changed_kept_flag(args, t) {
+        return Err(kept(flag, &given, what, &saved, ckpt));
     }
+    for n in apply_schedule_flags(args, t, ckpt)? {
+        eprintln!("note: {n}");
+    }
+    Ok(())
+}
+
+/// --lr, --epochs and --max-steps on a resumed run: applied, with the notes that say what
+/// changed and where the learning-rate schedule goes; an end before the checkpoint's step is
+/// refused.
+fn apply_schedule_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> Result<Vec<String>> {
     let step = t.state.step;
     let (old_total, old_lr) = (t.total_steps(), t.lr_at(step, t.total_steps()));
     let mut notes = Vec::new();
@@ -246,10 +247,7 @@ pub(super) fn apply_resume_flags(args: &Args, t: &mut Trainer, ckpt: &Path) -> R
             ));
         }
     }
-    for n in notes {
-        eprintln!("note: {n}");
-    }
-    Ok(())
+    Ok(notes)
 }
 
 /// A resumed run must see the training set it started with: another set (other --data or
@@ -419,4 +417,131 @@ pub(super) fn branch_from(job: &TrainJob, from: &Path, loss_given: bool) -> Resu
         record.from_loss
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fresh ls run (nano without per-token rows, batch 2, seed 817, safety weight 16,
+    /// teacher-forced) as a checkpoint would load it.
+    fn saved_run() -> Trainer {
+        let (vocab, _) = stopgo_model::testdata::tokenized(2, 32);
+        let model = SmartConfig {
+            vocab_size: vocab.len(),
+            token_ids: false,
+            ..SmartConfig::nano()
+        };
+        let cfg = TrainConfig {
+            loss: Loss::parse("ls").expect("ls"),
+            batch_size: 2,
+            seed: 817,
+            safety: Some(Safety::with_weight(16.0)),
+            ..TrainConfig::default()
+        };
+        let dev = device(Backend::Flex).expect("flex");
+        Trainer::new(model, cfg, vocab, MapTokenConfig::default(), &dev)
+    }
+
+    fn resume_args(words: &[&str]) -> Args {
+        let base = ["train", "--data", "d", "--out", "o", "--resume"];
+        match crate::parse_words(&[&base[..], words].concat()) {
+            crate::Command::Train(a) => a,
+            _ => unreachable!(),
+        }
+    }
+
+    /// Every flag a resumed run keeps is refused with the value given and the saved one,
+    /// first in the table's order; the saved values themselves pass.
+    #[test]
+    fn every_kept_flag_is_refused_with_its_saved_value_and_the_saved_values_pass() {
+        let t = saved_run();
+        let ckpt = Path::new("o/checkpoint");
+        let refusal = |words: &[&str]| {
+            changed_kept_flag(&resume_args(words), &t)
+                .map(|(flag, given, what, saved)| kept(flag, &given, what, &saved, ckpt))
+                .map(|e| e.to_string())
+        };
+        assert_eq!(
+            refusal(&["--loss", "ce"]).as_deref(),
+            Some(
+                "--loss ce differs from the loss of the run in o/checkpoint (ls): a resumed run \
+                 keeps its loss (drop --loss, or train into a new folder)"
+            )
+        );
+        let vocab = format!("(32, {} tokens built)", t.vocab.len());
+        let cases: [(&[&str], &str, &str); 11] = [
+            (
+                &["--config", "tiny"],
+                "--config tiny differs from the model",
+                "(nano)",
+            ),
+            (
+                &["--batch-size", "4"],
+                "--batch-size 4 differs from the batch size",
+                "(2)",
+            ),
+            (&["--seed", "1"], "--seed 1 differs from the seed", "(817)"),
+            (
+                &["--vocab-size", "64"],
+                "--vocab-size 64 differs from the vocabulary size",
+                &vocab,
+            ),
+            (
+                &["--no-dropout"],
+                "--no-dropout differs from the dropout",
+                "(dropout 0.1, history dropout",
+            ),
+            (
+                &["--token-ids"],
+                "--token-ids differs from the model",
+                "(a model without per-token rows)",
+            ),
+            (
+                &["--a2a-velocity"],
+                "--a2a-velocity differs from the model",
+                "velocity features)",
+            ),
+            (
+                &["--keyframe-weight", "10"],
+                "--keyframe-weight 10 differs from the loss",
+                "(no keyframe weighting)",
+            ),
+            (
+                &["--safety-weight", "4"],
+                "--safety-weight 4 differs from the loss",
+                "(safety weight 16)",
+            ),
+            (
+                &["--braking-scenes", "6"],
+                "--braking-scenes 6 differs from the training set",
+                "(no braking-scene repeats)",
+            ),
+            (
+                &["--closed-loop"],
+                "--closed-loop differs from the training",
+                "(teacher forcing)",
+            ),
+        ];
+        for (words, head, saved) in cases {
+            let e = refusal(words).unwrap_or_else(|| panic!("{words:?} accepted"));
+            assert!(e.starts_with(head) && e.contains(saved), "{words:?}: {e}");
+        }
+        // two at once: the first in the table is named
+        let e = refusal(&["--seed", "1", "--loss", "ce"]).expect("refused");
+        assert!(e.starts_with("--loss ce"), "{e}");
+        for words in [
+            &["--loss", "ls"][..],
+            &["--config", "nano"],
+            &["--batch-size", "2"],
+            &["--seed", "817"],
+            &["--vocab-size", "32"],
+            &["--keyframe-weight", "1"],
+            &["--safety-weight", "16"],
+            &["--braking-scenes", "1"],
+            &["--lr", "1e-4", "--max-steps", "9"],
+        ] {
+            assert_eq!(refusal(words), None, "{words:?}");
+        }
+    }
 }
