@@ -13,11 +13,13 @@
 mod braking;
 mod data;
 mod report;
+mod stages;
 mod web_assets;
 
 pub(crate) use braking::*;
 pub(crate) use data::*;
 pub(crate) use report::*;
+use stages::*;
 pub(crate) use web_assets::*;
 
 use crate::experiment::{
@@ -146,7 +148,8 @@ pub fn run(a: Args) -> Result<()> {
     let mut stages = Stages::default();
     let data_dir = exp.data_dir();
 
-    // 1. data (kept from an earlier run into the same folder when made the same way)
+    // 1. data (kept from an earlier run into the same folder when made the same way), the test
+    // sets and their driving statistics
     let same_data = data_is_current(&exp);
     if same_data {
         eprintln!(
@@ -158,92 +161,10 @@ pub fn run(a: Args) -> Result<()> {
         record_data_key(&exp)?;
     }
     let splits = split_files(&data_dir)?;
-    let test = sample_scenarios(&splits.test, plan.eval_scenarios, a.seed)?;
-    if test.is_empty() {
-        bail!("the test split of {} has no scenarios", data_dir.display());
-    }
-    let mut targets = vec![Target {
-        key: "clean",
-        title: format!(
-            "clean test split (truth): {} of {} scenarios",
-            test.len(),
-            count_scenarios(&splits.test)?
-        ),
-        scenarios: test.clone(),
-    }];
-    let observed_files = observed_test_files(&data_dir)?;
-    if !observed_files.is_empty() {
-        let sample = sample_scenarios(&observed_files, plan.eval_scenarios, a.seed)?;
-        let (observed, dropped) = evaluable_in_observation(sample);
-        if observed.is_empty() {
-            bail!("no observed test scenario has an evaluated object observed at its current step");
-        }
-        targets.push(Target {
-            key: "observed",
-            title: format!(
-                "observed test split (ψ {} applied to the test blocks; the paper's setting): {} of {} scenarios{}",
-                a.noise,
-                observed.len(),
-                count_scenarios(&observed_files)?,
-                if dropped > 0 {
-                    format!(
-                        "; {dropped} evaluated objects unobserved at the current step left out"
-                    )
-                } else {
-                    String::new()
-                }
-            ),
-            scenarios: observed,
-        });
-    }
-    let real = if a.real_test.is_empty() {
-        None
-    } else {
-        let files = stages.time("real test data", || prepare_real_test(&a, &a.out))?;
-        // Real data is scarce: every scenario is scored, whatever the budget.
-        let scenarios = read_limited(&files, None)?;
-        if scenarios.is_empty() {
-            bail!("--real-test holds no scenarios");
-        }
-        Some(Target {
-            key: "real_i24",
-            title: format!(
-                "real I-24 data (--real-test, imported): {} of {} scenarios",
-                scenarios.len(),
-                count_scenarios(&files)?
-            ),
-            scenarios,
-        })
-    };
-
-    // Driving and noise statistics: real data (if given) beside the truth and its observation.
+    let (targets, real) = test_targets(&a, &plan, &splits, &data_dir, &mut stages)?;
+    let test = &targets[0].scenarios;
     stages.time("driving statistics", || {
-        let lane = 3.66;
-        let mut cols = Vec::new();
-        if let Some(r) = &real {
-            cols.push(crate::data_compare::column("real I-24", &r.scenarios, lane));
-        }
-        let train = read_limited(splits.training(), Some(400))?;
-        cols.push(crate::data_compare::column(
-            "train (as trained on)",
-            &train,
-            lane,
-        ));
-        for t in &targets {
-            cols.push(crate::data_compare::column(
-                &format!("test, {}", t.key),
-                &t.scenarios,
-                lane,
-            ));
-        }
-        let dir = a.out.join("driving_stats");
-        std::fs::create_dir_all(&dir)?;
-        crate::data_compare::histograms(&cols, &dir)?;
-        std::fs::write(
-            a.out.join("driving_stats.md"),
-            crate::data_compare::markdown(&cols),
-        )?;
-        Ok(())
+        driving_statistics(&a, &splits, &targets, real.as_ref())
     })?;
 
     // 2. IDM calibration on the training split
@@ -256,60 +177,9 @@ pub fn run(a: Args) -> Result<()> {
         crate::calibrate::fit_idm(splits.training(), a.ngsim.as_deref(), &idm_params, &fit)
     })?;
 
-    // 3. SMART, one model per loss
-    let mut smart_methods: Vec<(String, String)> = vec![];
-    let mut run_vocab: Option<PathBuf> = None;
-    if let Some(shipped) = &a.pretrained {
-        if !a.data.is_empty() || a.seed != 7 || plan.synth_hours != 1.0 || a.noise != "i24-like" {
-            eprintln!(
-                "warning: the models in {} were trained on the built-in data of --budget 1 \
-                 --seed 7 --noise i24-like; this run's test split comes from other data",
-                shipped.display()
-            );
-        }
-        for (loss, dir) in pretrained_models(shipped, &a.losses)? {
-            smart_methods.push((smart_label(loss), format!("smart:{}", dir.display())));
-            run_vocab.get_or_insert(dir.join("vocab.json"));
-        }
-    } else if !a.baselines_only {
-        let mut to_train = Vec::new();
-        for &loss in &a.losses {
-            let dir = exp.model_dir(loss, &plan.config);
-            if same_data && trained_already(&dir, loss, &plan) {
-                eprintln!(
-                    "== train SMART ({}): reusing {}",
-                    loss.name(),
-                    dir.display()
-                );
-            } else {
-                to_train.push((loss, dir));
-            }
-        }
-        let jobs = a.train_jobs as usize;
-        if jobs == 1 {
-            for (loss, dir) in &to_train {
-                stages.time(&format!("train SMART ({})", loss.name()), || {
-                    train(&exp, *loss, &plan.config, dir)
-                })?;
-            }
-        } else {
-            for group in to_train.chunks(jobs) {
-                let names: Vec<&str> = group.iter().map(|(l, _)| l.name()).collect();
-                let name = format!("train SMART ({}), one process each", names.join(", "));
-                stages.time(&name, || train_in_processes(&exp, &plan.config, group))?;
-            }
-        }
-        for &loss in &a.losses {
-            let dir = exp.model_dir(loss, &plan.config);
-            smart_methods.push((
-                smart_label(loss),
-                format!("smart:{}", dir.join("model").display()),
-            ));
-            run_vocab.get_or_insert(dir.join("model").join("vocab.json"));
-        }
-    }
-
-    // 3b. the run's motion vocabulary (the models' own, else built like theirs) and the trigram
+    // 3. SMART, one model per loss; the run's motion vocabulary (the models' own, else built
+    // like theirs) and the trigram
+    let (smart_methods, run_vocab) = smart_models(&a, &exp, same_data, &mut stages)?;
     let vocab_file = match run_vocab {
         Some(v) => v,
         None => stages.time("motion vocabulary", || {
@@ -332,44 +202,11 @@ pub fn run(a: Args) -> Result<()> {
         a.out.join("ngram_summary.json"),
         serde_json::to_string_pretty(&ngram)?,
     )?;
-    let constant_speed: (String, String) = ("constant speed".into(), "cv".into());
-    let idm: (String, String) = ("IDM".into(), format!("idm:{}", idm_params.display()));
-    // the what-if braking benchmark's methods: IDM, constant speed and every SMART model
-    let whatif_methods: Vec<(String, String)> = [idm.clone(), constant_speed.clone()]
-        .into_iter()
-        .chain(smart_methods.iter().cloned())
-        .collect();
-    let mut methods: Vec<(String, String)> = vec![
-        (LOG_REPLAY.into(), "log".into()),
-        (
-            LOG_VIA_VOCAB.into(),
-            format!("log-via-vocab:{}", vocab_file.display()),
-        ),
-        constant_speed,
-        idm,
-        (TRIGRAM.into(), format!("ngram:{}", ngram_file.display())),
-    ];
-    methods.extend(smart_methods);
+    let rows = MethodRows::new(&idm_params, &vocab_file, &ngram_file, smart_methods);
 
     // 4. rollouts + 5. scores, on every target
-    let mut scores: Vec<Vec<MethodScores>> = Vec::new();
     let all_targets: Vec<&Target> = targets.iter().chain(real.as_ref()).collect();
-    for t in &all_targets {
-        let sub_dir = if t.key == "clean" {
-            a.out.join("submissions")
-        } else {
-            a.out.join("submissions").join(t.key)
-        };
-        std::fs::create_dir_all(&sub_dir)?;
-        let mut rows = Vec::new();
-        for (label, spec) in &methods {
-            let s = stages.time(&format!("rollouts + WOSAC ({label}, {})", t.key), || {
-                evaluate(&exp, label, spec, &t.scenarios, &sub_dir)
-            })?;
-            rows.push(s);
-        }
-        scores.push(rows);
-    }
+    let scores = score_targets(&exp, &rows.table, &all_targets, &a.out, &mut stages)?;
     let synthetic: Vec<(&Target, &[MethodScores])> = targets
         .iter()
         .zip(&scores)
@@ -386,7 +223,7 @@ pub fn run(a: Args) -> Result<()> {
     } else {
         let cfg = whatif_config(a.whatif_scenarios, a.seed);
         stages.time("what-if braking", || {
-            whatif_stage(&data_dir, &whatif_methods, &cfg, &a.out, a.quiet)
+            whatif_stage(&data_dir, &rows.whatif, &cfg, &a.out, a.quiet)
         })?
     };
 
@@ -399,8 +236,8 @@ pub fn run(a: Args) -> Result<()> {
     }
     let report = ReportInputs {
         data_dir: &data_dir,
-        test: &test,
-        methods: &methods,
+        test,
+        methods: &rows.table,
         synthetic: &synthetic,
         real: real_table,
         ngram: &ngram,
@@ -413,20 +250,7 @@ pub fn run(a: Args) -> Result<()> {
         .push(("table + report".into(), started.elapsed().as_secs_f64()));
 
     // 7. browser assets
-    if let Some(shipped) = &a.pretrained {
-        stages.time("web assets", || write_web_samples(&a, &test, &idm_params))?;
-        eprintln!(
-            "   the page keeps its model ({}); {} is not copied into it",
-            a.web_assets.join("smart").display(),
-            shipped.display()
-        );
-    } else if !a.baselines_only {
-        stages.time("export nano + web assets", || {
-            export_web(&a, &exp, &test, &idm_params)
-        })?;
-    } else {
-        stages.time("web assets", || write_web_samples(&a, &test, &idm_params))?;
-    }
+    web_assets_stage(&a, &exp, test, &idm_params, &mut stages)?;
 
     std::fs::write(
         a.out.join("stages.json"),
