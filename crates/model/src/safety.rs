@@ -66,18 +66,26 @@ pub struct Safety {
     pub max_decel: f32,
     /// Room (m) a slow follower may leave behind a stopped leader; 0: no limit. Behind a
     /// leader whose token ends below [`STOPPED_SPEED`], a follower whose last token ended below
-    /// [`CLOSE_UP_SPEED`] pays for every token that leaves more room than this (it could still
+    /// `close_up_speed` pays for every token that leaves more room than this (it could still
     /// drive that much further and stop with the standstill gap) as for a shortfall: the term
     /// then pays for stopping short as well as for stopping late, which otherwise leaves loose
     /// jams (the what-if's jam gap) that send their wave upstream too fast.
     #[serde(default)]
     pub close_up_m: f32,
+    /// Followers slower than this (m/s, end of their last token) close up behind a stopped
+    /// leader when `close_up_m` is set.
+    #[serde(default = "default_close_up_speed")]
+    pub close_up_speed: f32,
 }
 
 /// A leader whose token ends slower than this (m/s) counts as stopped for `close_up_m`.
 pub const STOPPED_SPEED: f32 = 0.5;
-/// A follower whose last token ended slower than this (m/s) closes up behind a stopped leader.
+/// The default `close_up_speed`, m/s.
 pub const CLOSE_UP_SPEED: f32 = 5.0;
+
+fn default_close_up_speed() -> f32 {
+    CLOSE_UP_SPEED
+}
 
 impl Safety {
     pub const DEFAULT_DECEL: f32 = 6.0;
@@ -96,6 +104,7 @@ impl Safety {
             braking_decel: 0.0,
             max_decel: 0.0,
             close_up_m: 0.0,
+            close_up_speed: CLOSE_UP_SPEED,
         }
     }
 
@@ -146,6 +155,13 @@ impl Safety {
                 "the room a follower may leave behind a stopped leader must be a number of \
                  metres ≥ 0 (0: no limit), got {}",
                 self.close_up_m
+            ));
+        }
+        if !(self.close_up_speed.is_finite() && self.close_up_speed > 0.0) {
+            return Err(format!(
+                "the speed below which a follower closes up behind a stopped leader must be a \
+                 positive number of m/s, got {}",
+                self.close_up_speed
             ));
         }
         if !(self.standstill_m.is_finite() && self.standstill_m >= 0.0) {
@@ -283,7 +299,7 @@ pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety)
                     && a.token_valid[t]
                     && ends
                         .get(a.tokens[t] as usize)
-                        .is_some_and(|&(_, now)| now < CLOSE_UP_SPEED);
+                        .is_some_and(|&(_, now)| now < safety.close_up_speed);
                 let row = &mut out.metres[start..start + v];
                 let mut any = false;
                 for (tok, &(end, token_speed)) in ends.iter().enumerate() {
@@ -441,8 +457,8 @@ mod tests {
     /// A follower creeping at 4 m/s (token 2) 20 m behind a stopped leader: with a 3 m limit
     /// on the room it may leave, standing still (19 m of room) costs the 10 m cap, the tokens
     /// that leave at most 3 m cost nothing, and the ones that fall short cost as before.
-    /// Behind a moving leader, for a fast follower, or with no limit, stopping short costs
-    /// nothing.
+    /// Behind a moving leader, for a follower faster than the closing-up speed, or with no
+    /// limit, stopping short costs nothing.
     #[test]
     fn stopping_short_of_a_stopped_leader_costs_when_closing_up_is_asked() {
         let vocab = straight_vocab();
@@ -495,6 +511,19 @@ mod tests {
         let fast = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
         let fast_row = row_of(&scene(&fast, &stopped), &closing);
         assert_eq!(fast_row, row_of(&scene(&fast, &stopped), &base));
+        // unless the closing-up speed is above its 20 m/s: then it pays as the creeping one
+        // (the straight tokens end where they end whatever the speed before)
+        let closing_fast = Safety {
+            close_up_speed: 25.0,
+            ..closing
+        };
+        assert_eq!(row_of(&scene(&fast, &stopped), &closing_fast), row);
+        // and a limit below the creeping follower's 4 m/s leaves it alone too
+        let closing_slow = Safety {
+            close_up_speed: 3.0,
+            ..closing
+        };
+        assert_eq!(row_of(&scene(&follower, &stopped), &closing_slow), plain);
         let e = Safety {
             close_up_m: -1.0,
             ..closing
@@ -502,6 +531,13 @@ mod tests {
         .validate()
         .unwrap_err();
         assert!(e.contains("room"), "{e}");
+        let e = Safety {
+            close_up_speed: 0.0,
+            ..closing
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("closes up"), "{e}");
     }
 
     /// Behind a leader that sheds 4 m/s over its token (8 m/s²) the braking reaction time

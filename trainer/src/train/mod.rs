@@ -199,10 +199,10 @@ pub struct Args {
         requires = "safety_weight"
     )]
     pub safety_max_decel: f32,
-    /// Room (m) a slow follower (below 5 m/s) may leave behind a stopped leader; 0 (default):
-    /// no limit. Tokens that would stop further back pay the excess as a shortfall, so the
-    /// term asks for closing up as well as for stopping in time (loose jams send their wave
-    /// upstream too fast: `stopgo whatif`'s jam gap).
+    /// Room (m) a slow follower (below --safety-close-up-speed) may leave behind a stopped
+    /// leader; 0 (default): no limit. Tokens that would stop further back pay the excess as a
+    /// shortfall, so the term asks for closing up as well as for stopping in time (loose jams
+    /// send their wave upstream too fast: `stopgo whatif`'s jam gap).
     #[arg(
         long,
         value_name = "M",
@@ -210,6 +210,16 @@ pub struct Args {
         requires = "safety_weight"
     )]
     pub safety_close_up: f32,
+    /// Followers slower than this (m/s) close up behind a stopped leader under
+    /// --safety-close-up. Above the default the term already asks a follower that is still
+    /// braking, when its leader stops, to stop no further back than the limit.
+    #[arg(
+        long,
+        value_name = "M_PER_S",
+        default_value_t = stopgo_model::safety::CLOSE_UP_SPEED,
+        requires = "safety_close_up"
+    )]
+    pub safety_close_up_speed: f32,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -395,6 +405,7 @@ impl Args {
             braking_decel: self.safety_braking_decel,
             max_decel: self.safety_max_decel,
             close_up_m: self.safety_close_up,
+            close_up_speed: self.safety_close_up_speed,
         });
         Ok(job)
     }
@@ -451,6 +462,7 @@ fn check_args(args: &Args) -> Result<()> {
             braking_decel: args.safety_braking_decel,
             max_decel: args.safety_max_decel,
             close_up_m: args.safety_close_up,
+            close_up_speed: args.safety_close_up_speed,
         };
         s.validate()
             .map_err(|e| anyhow::anyhow!("--safety-weight: {e}"))?;

@@ -268,8 +268,8 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
                 String::new()
             } + &if safety.close_up_m > 0.0 {
                 format!(
-                    ", at most {} m of room left behind a stopped leader",
-                    safety.close_up_m
+                    ", at most {} m of room left behind a stopped leader below {} m/s",
+                    safety.close_up_m, safety.close_up_speed
                 )
             } else {
                 String::new()
