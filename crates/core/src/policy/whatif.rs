@@ -79,35 +79,45 @@ fn begin_many<'a, S: Override + 'a>(
     }))
 }
 
-impl<P: Policy> Policy for Braking<P> {
-    fn name(&self) -> String {
-        format!("{}+brake#{}", self.inner.name(), self.brake.object_id)
-    }
+/// `Policy` for an override wrapper `$wrapper<P>` whose `state(scenario, agents)` checks the
+/// override and starts its per-rollout state; the name is the wrapped policy's, `+$tag#id`.
+macro_rules! override_policy {
+    ($wrapper:ident, $tag:literal, |$me:ident| $id:expr) => {
+        impl<P: Policy> Policy for $wrapper<P> {
+            fn name(&self) -> String {
+                let $me = self;
+                format!("{}+{}#{}", self.inner.name(), $tag, $id)
+            }
 
-    fn begin<'a>(
-        &'a self,
-        scenario: &'a Scenario,
-        agents: &[usize],
-        seed: u64,
-    ) -> Result<Box<dyn Controller + 'a>, Error> {
-        let state = self.state(scenario, agents)?;
-        begin_one(&self.inner, scenario, agents, seed, state)
-    }
+            fn begin<'a>(
+                &'a self,
+                scenario: &'a Scenario,
+                agents: &[usize],
+                seed: u64,
+            ) -> Result<Box<dyn Controller + 'a>, Error> {
+                let state = self.state(scenario, agents)?;
+                begin_one(&self.inner, scenario, agents, seed, state)
+            }
 
-    fn preferred_batch(&self) -> usize {
-        self.inner.preferred_batch()
-    }
+            fn preferred_batch(&self) -> usize {
+                self.inner.preferred_batch()
+            }
 
-    fn begin_batch<'a>(
-        &'a self,
-        scenario: &'a Scenario,
-        agents: &[usize],
-        seeds: &[u64],
-    ) -> Result<Box<dyn BatchController + 'a>, Error> {
-        let state = self.state(scenario, agents)?;
-        begin_many(&self.inner, scenario, agents, seeds, state)
-    }
+            fn begin_batch<'a>(
+                &'a self,
+                scenario: &'a Scenario,
+                agents: &[usize],
+                seeds: &[u64],
+            ) -> Result<Box<dyn BatchController + 'a>, Error> {
+                let state = self.state(scenario, agents)?;
+                begin_many(&self.inner, scenario, agents, seeds, state)
+            }
+        }
+    };
 }
+
+override_policy!(Braking, "brake", |b| b.brake.object_id);
+override_policy!(LogLeader, "log", |l| l.object_id);
 
 impl<P> Braking<P> {
     /// The override's state at the start of a rollout, after checking the brake.
@@ -128,36 +138,6 @@ impl<P> Braking<P> {
             speed: None,
             stopped_at: None,
         })
-    }
-}
-
-impl<P: Policy> Policy for LogLeader<P> {
-    fn name(&self) -> String {
-        format!("{}+log#{}", self.inner.name(), self.object_id)
-    }
-
-    fn begin<'a>(
-        &'a self,
-        scenario: &'a Scenario,
-        agents: &[usize],
-        seed: u64,
-    ) -> Result<Box<dyn Controller + 'a>, Error> {
-        let state = self.state(scenario, agents)?;
-        begin_one(&self.inner, scenario, agents, seed, state)
-    }
-
-    fn preferred_batch(&self) -> usize {
-        self.inner.preferred_batch()
-    }
-
-    fn begin_batch<'a>(
-        &'a self,
-        scenario: &'a Scenario,
-        agents: &[usize],
-        seeds: &[u64],
-    ) -> Result<Box<dyn BatchController + 'a>, Error> {
-        let state = self.state(scenario, agents)?;
-        begin_many(&self.inner, scenario, agents, seeds, state)
     }
 }
 
