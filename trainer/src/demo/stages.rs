@@ -4,6 +4,9 @@
 use super::*;
 use stopgo_core::data::SplitFiles;
 
+/// A method of the table: `(label, policy spec)`.
+pub(super) type Method = (String, String);
+
 /// The scored test sets: the clean test split's sample, its observation (when the data has
 /// one) and, separately, the real data of `--real-test`.
 pub(super) fn test_targets(
@@ -114,7 +117,7 @@ pub(super) fn smart_models(
     exp: &Experiment,
     same_data: bool,
     stages: &mut Stages,
-) -> Result<(Vec<(String, String)>, Option<PathBuf>)> {
+) -> Result<(Vec<Method>, Option<PathBuf>)> {
     let plan = &exp.plan;
     let mut methods = vec![];
     let mut vocab: Option<PathBuf> = None;
@@ -177,9 +180,9 @@ pub(super) fn smart_models(
 pub(super) struct MethodRows {
     /// Reference rows (log replay, log via vocabulary), constant speed, IDM, the trigram and
     /// every SMART model.
-    pub table: Vec<(String, String)>,
+    pub table: Vec<Method>,
     /// IDM, constant speed and every SMART model.
-    pub whatif: Vec<(String, String)>,
+    pub whatif: Vec<Method>,
 }
 
 impl MethodRows {
@@ -187,10 +190,10 @@ impl MethodRows {
         idm_params: &Path,
         vocab_file: &Path,
         ngram_file: &Path,
-        smart: Vec<(String, String)>,
+        smart: Vec<Method>,
     ) -> Self {
-        let constant_speed: (String, String) = ("constant speed".into(), "cv".into());
-        let idm: (String, String) = ("IDM".into(), format!("idm:{}", idm_params.display()));
+        let constant_speed: Method = ("constant speed".into(), "cv".into());
+        let idm: Method = ("IDM".into(), format!("idm:{}", idm_params.display()));
         let whatif = [idm.clone(), constant_speed.clone()]
             .into_iter()
             .chain(smart.iter().cloned())
@@ -214,7 +217,7 @@ impl MethodRows {
 /// `out/submissions[/<key>]`), one row list per target.
 pub(super) fn score_targets(
     exp: &Experiment,
-    methods: &[(String, String)],
+    methods: &[Method],
     targets: &[&Target],
     out: &Path,
     stages: &mut Stages,
