@@ -26,6 +26,10 @@
 //! With [`Safety::close_up_m`] a slow follower behind a stopped leader also pays for the room
 //! a token leaves beyond that limit (`margin_v − close_up`), so stopping short costs as well.
 //!
+//! With [`Safety::progressive_m`] a follower behind a braking leader also pays for braking
+//! harder than the leader while it has room, so it brakes progressively, as a car-following
+//! model does, rather than at once and then coasting.
+//!
 //! With closed-loop training ([`crate::closed_loop`]) the same rule runs on the rolled-out
 //! scene: the follower's rollout pose against its rolled leader's next pose and token, so the
 //! term also acts in the states a late-braking model drives itself into.
@@ -76,6 +80,14 @@ pub struct Safety {
     /// leader when `close_up_m` is set.
     #[serde(default = "default_close_up_speed")]
     pub close_up_speed: f32,
+    /// Room (m) beyond which a follower behind a braking leader (its token sheds speed at ≥
+    /// `braking_decel`) may not brake harder than the leader; 0: no limit. A token that sheds
+    /// more speed than the leader's while it still leaves more than this room pays the speed
+    /// it sheds in excess × one token (m), at most the room beyond the limit. It asks for the
+    /// progressive brake of a car-following model instead of an early hard brake and a long
+    /// coast that stops far back (a loose jam whose wave runs upstream too fast).
+    #[serde(default)]
+    pub progressive_m: f32,
 }
 
 /// A leader whose token ends slower than this (m/s) counts as stopped for `close_up_m`.
@@ -105,6 +117,7 @@ impl Safety {
             max_decel: 0.0,
             close_up_m: 0.0,
             close_up_speed: CLOSE_UP_SPEED,
+            progressive_m: 0.0,
         }
     }
 
@@ -162,6 +175,21 @@ impl Safety {
                 "the speed below which a follower closes up behind a stopped leader must be a \
                  positive number of m/s, got {}",
                 self.close_up_speed
+            ));
+        }
+        if !(self.progressive_m.is_finite() && self.progressive_m >= 0.0) {
+            return Err(format!(
+                "the room beyond which a follower may not brake harder than its braking leader \
+                 must be a number of metres ≥ 0 (0: no limit), got {}",
+                self.progressive_m
+            ));
+        }
+        if self.progressive_m > 0.0 && !(self.braking_decel.is_finite() && self.braking_decel > 0.0)
+        {
+            return Err(format!(
+                "the leader deceleration from which a follower may not brake harder than its \
+                 leader must be a positive number of m/s², got {}",
+                self.braking_decel
             ));
         }
         if !(self.standstill_m.is_finite() && self.standstill_m >= 0.0) {
@@ -272,14 +300,14 @@ pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety)
                     continue;
                 };
                 let lead_pose = lead.poses[t + 2];
-                // the leader's deceleration over its token, from the end speed of the one before
-                let lead_braking = safety.braking_reaction_s > 0.0
-                    && lead.token_valid[t]
-                    && ends
-                        .get(lead.tokens[t] as usize)
-                        .is_some_and(|&(_, before)| {
-                            (before - lead_speed) / TOKEN_S >= safety.braking_decel
-                        });
+                // the speed the leader sheds over its token, from the end speed of the one before
+                let lead_shed = lead.token_valid[t]
+                    .then(|| ends.get(lead.tokens[t] as usize))
+                    .flatten()
+                    .map(|&(_, before)| before - lead_speed);
+                let lead_braking_hard =
+                    lead_shed.is_some_and(|shed| shed / TOKEN_S >= safety.braking_decel);
+                let lead_braking = safety.braking_reaction_s > 0.0 && lead_braking_hard;
                 let reaction = if lead_braking {
                     safety.braking_reaction_s
                 } else {
@@ -300,6 +328,13 @@ pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety)
                     && ends
                         .get(a.tokens[t] as usize)
                         .is_some_and(|&(_, now)| now < safety.close_up_speed);
+                // behind a braking leader: the follower's end speed before, and the leader's shed
+                let progressive = (safety.progressive_m > 0.0 && lead_braking_hard)
+                    .then(|| a.token_valid[t].then(|| ends.get(a.tokens[t] as usize)))
+                    .flatten()
+                    .flatten()
+                    .zip(lead_shed)
+                    .map(|(&(_, now), shed)| (now, shed));
                 let row = &mut out.metres[start..start + v];
                 let mut any = false;
                 for (tok, &(end, token_speed)) in ends.iter().enumerate() {
@@ -317,11 +352,18 @@ pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety)
                     let margin = gap - speed * reaction
                         + (lead_speed * lead_speed - speed * speed) / two_b
                         - safety.standstill_m;
-                    let surplus = if closing {
+                    let mut surplus = if closing {
                         (margin - safety.close_up_m).max(0.0)
                     } else {
                         0.0
                     };
+                    if let Some((now, lead_shed)) = progressive {
+                        let excess = (now - speed) - lead_shed;
+                        let room = margin - safety.progressive_m;
+                        if excess > 0.0 && room > 0.0 {
+                            surplus = surplus.max(room.min(excess * TOKEN_S));
+                        }
+                    }
                     let short =
                         ((-margin).max(0.0) + 2.0 * pretended + surplus).min(MAX_SHORTFALL_M);
                     row[tok] = short;
@@ -592,6 +634,91 @@ mod tests {
         .validate()
         .unwrap_err();
         assert!(e.contains("braking reaction"), "{e}");
+    }
+
+    /// Behind a leader that sheds 4 m/s over its token (20 → 16 → 12 m/s, 8 m/s²), a 20 m/s
+    /// follower with room to spare pays half a metre per m/s it sheds beyond the leader's 4:
+    /// keeping 16 m/s or more is free, stopping at once pays 8 m. Where the room beyond the
+    /// limit is smaller, it pays that room; a cruising leader, or one braking softer than
+    /// `braking_decel`, asks nothing.
+    #[test]
+    fn braking_harder_than_a_braking_leader_costs_while_there_is_room() {
+        let vocab = straight_vocab();
+        let base = Safety {
+            braking_decel: 2.0,
+            ..Safety::with_weight(1.0)
+        };
+        let progressive = Safety {
+            progressive_m: 3.0,
+            ..base
+        };
+        let follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
+        let leader = agent(&[60.0, 70.0, 78.0, 84.0, 88.0], &[10, 8, 6, 4]);
+        let scene = SceneSample {
+            origin: [0.0, 0.0],
+            map: Default::default(),
+            agents: vec![follower.clone(), leader],
+        };
+        let v = vocab.len();
+        let row =
+            |sc: &SceneSample, s: &Safety| shortfalls(&[sc], &vocab, s).metres[v..2 * v].to_vec();
+        // node t = 1: follower at 20, leader at 84 after its 12 m/s token; 4 m of lengths
+        let margin = |u: f32| 60.0 - 0.5 * u - 0.5 * u + (144.0 - u * u) / 12.0 - 1.0;
+        let plain = row(&scene, &base);
+        let asked = row(&scene, &progressive);
+        for (tok, (&p, &m)) in plain.iter().zip(&asked).enumerate() {
+            let u = 2.0 * tok as f32;
+            let want = ((-margin(u)).max(0.0) + (0.5 * (16.0 - u)).max(0.0)).min(MAX_SHORTFALL_M);
+            assert!((m - want).abs() < 1e-3, "{u} m/s: {m} vs {want}");
+            let before = (-margin(u)).clamp(0.0, MAX_SHORTFALL_M);
+            assert!(
+                (p - before).abs() < 1e-3,
+                "{u} m/s without the rule: {p} vs {before}"
+            );
+        }
+        assert!(
+            (asked[0] - 8.0).abs() < 1e-3,
+            "stopping at once: {}",
+            asked[0]
+        );
+        assert_eq!(asked[8], 0.0, "shedding what the leader sheds is free");
+        // little room beyond the limit: 12 m/s leaves 47 m, 1 m beyond a 46 m limit
+        let tight = row(
+            &scene,
+            &Safety {
+                progressive_m: 46.0,
+                ..base
+            },
+        );
+        assert!((tight[6] - 1.0).abs() < 1e-3, "{}", tight[6]);
+        assert_eq!(tight[7], 0.0, "14 m/s leaves less than 46 m");
+        // the leader's 8 m/s² is below a 10 m/s² threshold: nothing asked
+        let soft = Safety {
+            braking_decel: 10.0,
+            ..progressive
+        };
+        assert_eq!(row(&scene, &soft), plain);
+        // a cruising leader: nothing asked either
+        let cruising = agent(&[50.0, 60.0, 70.0, 80.0, 90.0], &[10, 10, 10, 10]);
+        let scene = SceneSample {
+            agents: vec![follower, cruising],
+            ..scene
+        };
+        assert_eq!(row(&scene, &progressive), row(&scene, &base));
+        let e = Safety {
+            braking_decel: 0.0,
+            ..progressive
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("harder than its"), "{e}");
+        let e = Safety {
+            progressive_m: -1.0,
+            ..progressive
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("harder than its"), "{e}");
     }
 
     /// With a 8 m/s² limit a follower at 20 m/s can reach 16 m/s in one token: behind a

@@ -220,6 +220,18 @@ pub struct Args {
         requires = "safety_close_up"
     )]
     pub safety_close_up_speed: f32,
+    /// Room (m) beyond which a follower behind a braking leader (one shedding speed at ≥
+    /// --safety-braking-decel) may not brake harder than it; 0 (default): no limit. Tokens
+    /// that shed more speed than the leader's while they leave more room pay the excess speed
+    /// × 0.5 s, so the term asks for a progressive brake instead of an early hard one and a
+    /// long coast (a loose jam: `stopgo whatif`'s jam gap).
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 0.0,
+        requires = "safety_weight"
+    )]
+    pub safety_progressive: f32,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -406,6 +418,7 @@ impl Args {
             max_decel: self.safety_max_decel,
             close_up_m: self.safety_close_up,
             close_up_speed: self.safety_close_up_speed,
+            progressive_m: self.safety_progressive,
         });
         Ok(job)
     }
@@ -463,6 +476,7 @@ fn check_args(args: &Args) -> Result<()> {
             max_decel: args.safety_max_decel,
             close_up_m: args.safety_close_up,
             close_up_speed: args.safety_close_up_speed,
+            progressive_m: args.safety_progressive,
         };
         s.validate()
             .map_err(|e| anyhow::anyhow!("--safety-weight: {e}"))?;

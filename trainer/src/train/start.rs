@@ -273,6 +273,13 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
                 )
             } else {
                 String::new()
+            } + &if safety.progressive_m > 0.0 {
+                format!(
+                    ", no harder brake than a leader braking at ≥ {} m/s² beyond {} m of room",
+                    safety.braking_decel, safety.progressive_m
+                )
+            } else {
+                String::new()
             },
             sample.len(),
             s.with_leader,
