@@ -8,7 +8,7 @@ use crate::batch::{
 use crate::bundle::Bundle;
 use crate::neighbour_slots::{SlotBuilder, relative};
 use crate::sampling::sample_top_k;
-use crate::smart::StepCache;
+use crate::smart::{StepCache, StepTables};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 use glam::{DVec2, DVec3};
@@ -26,11 +26,15 @@ use stopgo_core::tokenizer::{STEPS_PER_TOKEN, tokenize_agents, tokenize_map};
 pub use crate::sampling::Sampling;
 
 /// A trained SMART model driving every agent.
+#[derive(Clone)]
 pub struct SmartPolicy {
     pub bundle: Bundle,
     pub sampling: Sampling,
     pub device: Device,
     token_table: Tensor<2>,
+    /// The step's edge and motion embeddings tabulated ([`crate::smart::Smart::step_tables`]);
+    /// `None`: computed for every edge ([`SmartPolicy::with_exact_embeddings`]).
+    tables: Option<StepTables>,
     name: String,
 }
 
@@ -39,14 +43,33 @@ impl SmartPolicy {
         let model = bundle.model.valid();
         let feats = token_features(&bundle.vocab, &device);
         let token_table = model.token_table(feats);
+        let tables = Some(model.step_tables(&bundle.meta.model));
         let name = format!("smart-{}", bundle.meta.loss);
         SmartPolicy {
             bundle: Bundle { model, ..bundle },
             sampling,
             device,
             token_table,
+            tables,
             name,
         }
+    }
+
+    /// The same model sampling with `sampling` (its token table and embedding tables shared,
+    /// not rebuilt).
+    pub fn with_sampling(&self, sampling: Sampling) -> Self {
+        SmartPolicy {
+            sampling,
+            ..self.clone()
+        }
+    }
+
+    /// This policy computing every edge's Fourier embedding in each step, as training does,
+    /// instead of reading it from the tables (slower; the reference the tables are checked
+    /// against).
+    pub fn with_exact_embeddings(mut self) -> Self {
+        self.tables = None;
+        self
     }
 }
 
@@ -167,7 +190,10 @@ impl SmartPolicy {
         let map_cpu = MapCpu::new(vec![&sample.map]);
         let map_in = map_cpu.tensors(cfg, &self.device);
         let map_feat = self.bundle.model.encode_map(&map_in);
-        let cache = self.bundle.model.begin_steps(map_feat, cfg.time_span);
+        let mut cache = self.bundle.model.begin_steps(map_feat, cfg.time_span);
+        if let Some(t) = &self.tables {
+            cache = cache.with_tables(t.clone());
+        }
         let one: Vec<AgentState> = agents
             .iter()
             .zip(&sample.agents)
@@ -506,6 +532,63 @@ mod tests {
         let agents = sc.sim_agent_indices();
         let steps = sc.num_steps() - sc.current_index - 1;
         stopgo_core::rollout::rollout_once(p, sc, &agents, seed, steps).expect("rollout")
+    }
+
+    /// The shipped `models/ls` on a synthetic three-lane freeway (18 vehicles, two rollouts):
+    /// the logits of the history nodes and of three more token steps (every node taking its
+    /// most likely token) with the tabulated embeddings are the ones computed edge by edge,
+    /// within the bound below, and the most likely token is the same for nearly every node.
+    #[test]
+    fn tabulated_embeddings_give_the_computed_logits() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/ls");
+        let device = default_device().expect("backend");
+        let sc = freeway(5, 3, 6);
+        let agents = sc.sim_agent_indices();
+        let tabulated = SmartPolicy::load(&dir, Sampling::default(), device.clone()).expect("ls");
+        let exact = SmartPolicy::load(&dir, Sampling::default(), device)
+            .expect("ls")
+            .with_exact_embeddings();
+        let mut a = tabulated
+            .controller(&sc, &agents, &[7, 8])
+            .expect("controller");
+        let mut b = exact.controller(&sc, &agents, &[7, 8]).expect("controller");
+        let (mut la, mut lb) = (a.start(), b.start());
+        let v = tabulated.bundle.meta.model.vocab_size;
+        let (mut worst, mut same, mut nodes) = (0.0f32, 0, 0);
+        for step in 0..4 {
+            assert_eq!(la.len(), lb.len());
+            for (x, y) in la.iter().zip(&lb) {
+                worst = worst.max((x - y).abs());
+            }
+            let best = |l: &[f32]| {
+                l.chunks(v)
+                    .map(|r| {
+                        (0..r.len())
+                            .max_by(|&i, &j| r[i].total_cmp(&r[j]))
+                            .unwrap_or(0) as u32
+                    })
+                    .collect::<Vec<u32>>()
+            };
+            let (ta, tb) = (best(&la), best(&lb));
+            same += ta.iter().zip(&tb).filter(|(x, y)| x == y).count();
+            nodes += ta.len();
+            if step == 3 {
+                break;
+            }
+            let vocab = &tabulated.bundle.vocab;
+            let poses: Vec<PlanePose> = ta
+                .iter()
+                .zip(&a.agents)
+                .map(|(&t, st)| vocab.end_pose(t as usize, st.pose))
+                .collect();
+            let valid = vec![true; ta.len()];
+            la = a.run_node(&ta, &poses, &valid);
+            lb = b.run_node(&ta, &poses, &valid);
+        }
+        println!("largest logit difference {worst:.2e}; same most likely token {same} of {nodes}");
+        // measured: 1.5e-4 (at a 0.01 rad phase step 2.1e-3, at 0.001 1.1e-4)
+        assert!(worst < 1e-3, "largest logit difference {worst}");
+        assert!(same * 100 >= nodes * 98, "{same} of {nodes}");
     }
 
     #[test]

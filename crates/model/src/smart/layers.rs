@@ -201,18 +201,21 @@ impl FourierEmbedding {
         }
     }
 
+    /// The embedding of input `i` alone, before the sum: `xi` `[N, 1]` → `[N, d]`.
+    fn input_embedding(&self, i: usize, xi: Tensor<2>) -> Tensor<2> {
+        let bands = self.freqs.dims()[1];
+        let f = self.freqs.val().slice([i..i + 1, 0..bands]);
+        let phase = xi.clone().matmul(f) * (2.0 * std::f64::consts::PI);
+        let feat = Tensor::cat(vec![phase.clone().cos(), phase.sin(), xi], 1);
+        self.mlps[i].forward(feat)
+    }
+
     /// `x`: `[N, n_in]`; `categorical`: optional `[N, d]` added before the output block.
     pub fn forward(&self, x: Tensor<2>, categorical: Option<Tensor<2>>) -> Tensor<2> {
         let [n, n_in] = x.dims();
-        let bands = self.freqs.dims()[1];
-        let freqs = self.freqs.val();
         let mut sum: Option<Tensor<2>> = categorical;
-        for (i, mlp) in self.mlps.iter().enumerate().take(n_in) {
-            let xi = x.clone().slice([0..n, i..i + 1]);
-            let f = freqs.clone().slice([i..i + 1, 0..bands]);
-            let phase = xi.clone().matmul(f) * (2.0 * std::f64::consts::PI);
-            let feat = Tensor::cat(vec![phase.clone().cos(), phase.sin(), xi], 1);
-            let e = mlp.forward(feat);
+        for i in 0..n_in.min(self.mlps.len()) {
+            let e = self.input_embedding(i, x.clone().slice([0..n, i..i + 1]));
             sum = Some(match sum {
                 Some(s) => s + e,
                 None => e,
@@ -223,6 +226,151 @@ impl FourierEmbedding {
     }
 
     /// `x`: `[N, K, n_in]` → `[N, K, d]`.
+    pub fn forward3(&self, x: Tensor<3>) -> Tensor<3> {
+        let [n, k, c] = x.dims();
+        let y = self.forward(x.reshape([n * k, c]), None);
+        let d = y.dims()[1];
+        y.reshape([n, k, d])
+    }
+
+    /// Per input, the fastest phase its Fourier features turn at: 2π · max |frequency|
+    /// (radians per unit of the input).
+    pub fn fastest_phase(&self) -> Vec<f32> {
+        let [n_in, bands] = self.freqs.dims();
+        let f: Vec<f32> = self
+            .freqs
+            .val()
+            .into_data()
+            .convert::<f32>()
+            .iter::<f32>()
+            .collect();
+        (0..n_in)
+            .map(|i| {
+                let m = f[i * bands..(i + 1) * bands]
+                    .iter()
+                    .fold(0.0f32, |m, x| m.max(x.abs()));
+                2.0 * std::f32::consts::PI * m
+            })
+            .collect()
+    }
+
+    /// This embedding for inference with every input's own part (Fourier features and its
+    /// MLP, a function of that one number) tabulated over its range `ranges[i]` and read back
+    /// by linear interpolation ([`FourierTable`]). Each input gets 2ᵏ + 1 evenly spaced points
+    /// ([`MIN_TABLE_POINTS`] to [`MAX_TABLE_POINTS`]), enough that its fastest feature turns
+    /// by at most `phase_step` radians from one to the next; a range of a power of two in
+    /// length then puts its binary fractions down to 2⁻ᵏ of it on points.
+    pub fn tabulate(&self, ranges: &[(f32, f32)], phase_step: f32) -> FourierTable {
+        let device = self.freqs.device();
+        let c = ranges.len().min(self.mlps.len());
+        let ranges = &ranges[..c];
+        let phase = self.fastest_phase();
+        let points: Vec<usize> = ranges
+            .iter()
+            .zip(&phase)
+            .map(|(&(lo, hi), &w)| {
+                let steps = ((hi - lo) * w / phase_step).ceil().max(1.0) as usize;
+                (steps.next_power_of_two() + 1).clamp(MIN_TABLE_POINTS, MAX_TABLE_POINTS)
+            })
+            .collect();
+        let rows: Vec<Tensor<2>> = ranges
+            .iter()
+            .zip(&points)
+            .enumerate()
+            .map(|(i, (&(lo, hi), &p))| {
+                let grid: Vec<f32> = (0..p)
+                    .map(|k| lo + (hi - lo) * (k as f32 / (p - 1) as f32))
+                    .collect();
+                let xi = Tensor::from_data(TensorData::new(grid, [p, 1]), &device);
+                self.input_embedding(i, xi)
+            })
+            .collect();
+        let cols = |v: Vec<f32>| Tensor::<2>::from_data(TensorData::new(v, [1, c]), &device);
+        let mut first = 0;
+        let offsets: Vec<f32> = points
+            .iter()
+            .map(|&p| {
+                first += p;
+                (first - p) as f32
+            })
+            .collect();
+        FourierTable {
+            table: Tensor::cat(rows, 0),
+            lo: cols(ranges.iter().map(|r| r.0).collect()),
+            inv_step: cols(
+                ranges
+                    .iter()
+                    .zip(&points)
+                    .map(|(&(lo, hi), &p)| (p - 1) as f32 / (hi - lo))
+                    .collect(),
+            ),
+            offset: cols(offsets),
+            last: cols(points.iter().map(|&p| (p - 1) as f32).collect()),
+            ranges: ranges.to_vec(),
+            points,
+            out_ln: self.out_ln.clone(),
+            out: self.out.clone(),
+        }
+    }
+}
+
+/// Fewest and most points per input of a [`FourierTable`].
+pub const MIN_TABLE_POINTS: usize = 1025;
+pub const MAX_TABLE_POINTS: usize = 65537;
+
+/// A [`FourierEmbedding`] for inference ([`FourierEmbedding::tabulate`]): each input's own
+/// embedding is read from a table by linear interpolation instead of being computed (the
+/// sin/cos of every band and a `2·bands+1 → d → d` MLP per input and edge). At the table's
+/// points it is the embedding itself; between them it differs by the interpolation error
+/// (the tests bound it on the logits); inputs beyond a range are clamped to it.
+#[derive(Debug, Clone)]
+pub struct FourierTable {
+    /// Input i's values at its points, one row each, input after input.
+    table: Tensor<2>,
+    /// `[1, inputs]` each range's start, points per unit, first row and last point.
+    lo: Tensor<2>,
+    inv_step: Tensor<2>,
+    offset: Tensor<2>,
+    last: Tensor<2>,
+    ranges: Vec<(f32, f32)>,
+    points: Vec<usize>,
+    out_ln: LayerNorm,
+    out: Linear,
+}
+
+impl FourierTable {
+    /// Inputs tabulated (the columns `forward` reads).
+    pub fn inputs(&self) -> usize {
+        self.ranges.len()
+    }
+
+    /// Points of each input's table.
+    pub fn points(&self) -> &[usize] {
+        &self.points
+    }
+
+    /// As [`FourierEmbedding::forward`]: `x` `[N, inputs]`, `categorical` `[N, d]`.
+    pub fn forward(&self, x: Tensor<2>, categorical: Option<Tensor<2>>) -> Tensor<2> {
+        let [n, c] = x.dims();
+        assert_eq!(c, self.inputs(), "a table of {} inputs", self.inputs());
+        let d = self.table.dims()[1];
+        let u = ((x - self.lo.clone()) * self.inv_step.clone())
+            .clamp_min(0.0)
+            .min_pair(self.last.clone());
+        let below = u.clone().floor().min_pair(self.last.clone() - 1.0);
+        let frac = (u - below.clone()).reshape([n * c, 1]);
+        let idx = (below + self.offset.clone()).int().reshape([n * c]);
+        let a = self.table.clone().select(0, idx.clone());
+        let b = self.table.clone().select(0, idx + 1);
+        let e = a.clone() + (b - a) * frac;
+        let mut s = e.reshape([n, c, d]).sum_dim(1).reshape([n, d]);
+        if let Some(cat) = categorical {
+            s = cat + s;
+        }
+        self.out.forward(relu(self.out_ln.forward(s)))
+    }
+
+    /// `x`: `[N, K, inputs]` → `[N, K, d]`.
     pub fn forward3(&self, x: Tensor<3>) -> Tensor<3> {
         let [n, k, c] = x.dims();
         let y = self.forward(x.reshape([n * k, c]), None);
@@ -368,6 +516,42 @@ impl AttentionLayer {
 mod tests {
     use super::*;
     use crate::backend::default_device;
+
+    /// A tabulated embedding (frequencies drawn 50× wider than the initial ones, as a trained
+    /// model's can be) gives the computed one at its points, stays within 1e-3 of it between
+    /// them, and reads inputs beyond a range as the range's end.
+    #[test]
+    fn a_tabulated_embedding_is_the_computed_one_at_its_points_and_close_between() {
+        let device = default_device().expect("backend");
+        let mut e = FourierEmbedding::new(2, 16, 8, &device);
+        e.freqs = Param::from_tensor(e.freqs.val() * 50.0);
+        let ranges = [(0.0, 64.0), (-4.0, 0.0)];
+        let t = e.tabulate(&ranges, 0.01);
+        let col = |v: Vec<f32>| {
+            Tensor::<2>::from_data(TensorData::new(v.clone(), [v.len() / 2, 2]), &device)
+        };
+        let diff = |x: Tensor<2>, y: Tensor<2>| -> f32 {
+            (t.forward(x, None) - e.forward(y, None))
+                .abs()
+                .max()
+                .into_scalar()
+        };
+        // on the points: 0.25 m and 1/64 s apart
+        let on: Vec<f32> = (0..20)
+            .flat_map(|k| [k as f32 * 0.25 * 3.0, -(k as f32) / 64.0])
+            .collect();
+        assert!(diff(col(on.clone()), col(on)) < 1e-5);
+        // between them
+        let between: Vec<f32> = (0..50)
+            .flat_map(|k| [0.1 + k as f32 * 1.27, -0.003 - k as f32 * 0.079])
+            .collect();
+        let d = diff(col(between.clone()), col(between));
+        assert!(d < 1e-3, "{d}");
+        assert!(d > 0.0, "interpolated, not computed");
+        // beyond the ranges: the ends
+        assert!(diff(col(vec![80.0, 1.0]), col(vec![64.0, 0.0])) < 1e-5);
+        assert!(diff(col(vec![-3.0, -9.0]), col(vec![0.0, -4.0])) < 1e-5);
+    }
 
     fn zero_share_and_kept_values(y: Tensor<2>) -> (f64, Vec<f32>) {
         let v: Vec<f32> = y.into_data().convert::<f32>().iter::<f32>().collect();

@@ -17,7 +17,9 @@ use crate::config::{AGENT_TYPES, MAP_SHAPE_POINTS, SmartConfig};
 use burn::module::Module;
 use burn::nn::Embedding;
 use burn::tensor::{Device, Int, Tensor};
-use layers::{AttentionLayer, FourierEmbedding, MlpEmbedding, MlpLayer, SourceKv, embedding};
+use layers::{
+    AttentionLayer, FourierEmbedding, FourierTable, MlpEmbedding, MlpLayer, SourceKv, embedding,
+};
 
 /// Inputs per token feature (last-frame box contour, 4 corners × 2).
 pub const TOKEN_FEATURES: usize = 8;
@@ -101,12 +103,29 @@ pub struct Smart {
 }
 
 /// Per-rollout state of [`Smart::step`]: map features, map keys/values per block and the
-/// temporal keys/values of the last `time_span` token steps per block.
+/// temporal keys/values of the last `time_span` token steps per block; with
+/// [`StepCache::with_tables`], the tabulated edge and motion embeddings it steps with.
 #[derive(Debug, Clone)]
 pub struct StepCache {
     map_kv: Vec<SourceKv>,
     temporal: Vec<Vec<SourceKv>>,
     span: usize,
+    tables: Option<StepTables>,
+}
+
+/// Largest phase step (radians) of a tabulated embedding's fastest Fourier feature from one
+/// table point to the next ([`Smart::step_tables`]).
+pub const TABLE_PHASE_STEP: f32 = 0.002;
+
+/// The Fourier embeddings a rollout step computes for every node and edge, tabulated for
+/// inference ([`FourierEmbedding::tabulate`]): relative poses of the temporal, map→agent and
+/// agent↔agent slots, and the motion feature.
+#[derive(Debug, Clone)]
+pub struct StepTables {
+    pub temporal: FourierTable,
+    pub pl2a: FourierTable,
+    pub a2a: FourierTable,
+    pub motion: FourierTable,
 }
 
 impl StepCache {
@@ -125,6 +144,13 @@ impl StepCache {
 }
 
 impl StepCache {
+    /// This cache stepping with tabulated embeddings ([`Smart::step_tables`], built once per
+    /// model): a rollout step then reads each edge's embedding instead of computing it.
+    pub fn with_tables(mut self, tables: StepTables) -> Self {
+        self.tables = Some(tables);
+        self
+    }
+
     /// Token steps already run.
     pub fn steps(&self) -> usize {
         self.temporal.first().map_or(0, Vec::len)
@@ -297,11 +323,19 @@ impl Smart {
         }
     }
 
-    fn embed_agents(&self, table: &Tensor<2>, a: &AgentInput) -> Tensor<2> {
+    fn embed_agents(
+        &self,
+        table: &Tensor<2>,
+        a: &AgentInput,
+        motion_table: Option<&FourierTable>,
+    ) -> Tensor<2> {
         let tok = table.clone().select(0, a.token.clone());
         let cat = embed_rows(&self.type_emb, a.agent_type.clone())
             + self.shape_emb.forward(a.size.clone());
-        let motion = self.motion_emb.forward(a.motion.clone(), Some(cat));
+        let motion = match motion_table {
+            Some(t) => t.forward(a.motion.clone(), Some(cat)),
+            None => self.motion_emb.forward(a.motion.clone(), Some(cat)),
+        };
         self.fusion.forward(Tensor::cat(vec![tok, motion], 1))
     }
 
@@ -312,7 +346,7 @@ impl Smart {
         token_table: &Tensor<2>,
         a: &AgentInput,
     ) -> Tensor<2> {
-        let mut x = self.embed_agents(token_table, a);
+        let mut x = self.embed_agents(token_table, a, None);
         let n = x.dims()[0];
         let (kt, km, ka) = (a.temporal.k(), a.map.k(), a.agent.k());
         let rt = self.temporal_rel.forward3(a.temporal.rel.clone());
@@ -347,6 +381,30 @@ impl Smart {
                 .collect(),
             temporal: vec![Vec::new(); self.blocks.len()],
             span,
+            tables: None,
+        }
+    }
+
+    /// The step's Fourier embeddings tabulated over the ranges their inputs take, each input
+    /// at points no further apart than [`TABLE_PHASE_STEP`] of its fastest feature. Distances run to the slot radii (the temporal one to 128 m:
+    /// four tokens at the vocabulary's 38 m/s are 76 m); angles over ±π; Δt over −2^⌈log₂
+    /// span⌉..0; the motion feature's step to 64 m; relative velocities over ±128 m/s.
+    /// Inputs beyond these are clamped. For inference only: the tables carry no gradient.
+    pub fn step_tables(&self, cfg: &SmartConfig) -> StepTables {
+        use std::f32::consts::PI;
+        let turn = (-PI, PI);
+        let dt = -(cfg.time_span.max(1).next_power_of_two() as f32);
+        let mut a2a = vec![(0.0, cfg.a2a_radius), turn, turn];
+        if cfg.a2a_channels() > 3 {
+            a2a.extend([(-128.0, 128.0), (-128.0, 128.0)]);
+        }
+        let tab =
+            |e: &FourierEmbedding, ranges: &[(f32, f32)]| e.tabulate(ranges, TABLE_PHASE_STEP);
+        StepTables {
+            temporal: tab(&self.temporal_rel, &[(0.0, 128.0), turn, turn, (dt, 0.0)]),
+            pl2a: tab(&self.pl2a_rel, &[(0.0, cfg.pl2a_radius), turn, turn]),
+            a2a: tab(&self.a2a_rel, &a2a),
+            motion: tab(&self.motion_emb, &[(0.0, 64.0), turn]),
         }
     }
 
@@ -358,13 +416,23 @@ impl Smart {
         token_table: &Tensor<2>,
         a: &AgentInput,
     ) -> Tensor<2> {
-        let mut x = self.embed_agents(token_table, a);
+        let tables = cache.tables.as_ref();
+        let mut x = self.embed_agents(token_table, a, tables.map(|t| &t.motion));
         let n = x.dims()[0];
         let (km, ka) = (a.map.k(), a.agent.k());
         let kt = a.temporal.k();
-        let rt = self.temporal_rel.forward3(a.temporal.rel.clone());
-        let rm = self.pl2a_rel.forward3(a.map.rel.clone());
-        let ra = self.a2a_rel.forward3(a.agent.rel.clone());
+        let (rt, rm, ra) = match tables {
+            Some(t) => (
+                t.temporal.forward3(a.temporal.rel.clone()),
+                t.pl2a.forward3(a.map.rel.clone()),
+                t.a2a.forward3(a.agent.rel.clone()),
+            ),
+            None => (
+                self.temporal_rel.forward3(a.temporal.rel.clone()),
+                self.pl2a_rel.forward3(a.map.rel.clone()),
+                self.a2a_rel.forward3(a.agent.rel.clone()),
+            ),
+        };
         let device = x.device();
         for (l, b) in self.blocks.iter().enumerate() {
             let kv_new = b.temporal.project_src(x.clone());
