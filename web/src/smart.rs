@@ -13,6 +13,8 @@ struct Loaded {
     bundle: Bundle,
     device: Device,
     backend: Backend,
+    /// The model as a policy, its token and embedding tables built once at load.
+    policy: SmartPolicy,
 }
 
 thread_local! {
@@ -82,10 +84,16 @@ pub fn load(
     })
     .to_string();
     MODEL.with(|m| {
+        let policy = SmartPolicy::new(
+            bundle.clone(),
+            bundle.meta.sampling.unwrap_or_default(),
+            device.clone(),
+        );
         *m.borrow_mut() = Some(Loaded {
             bundle,
             device,
             backend,
+            policy,
         })
     });
     Ok(info)
@@ -150,11 +158,7 @@ pub fn policy(sampling: Sampling) -> Result<Box<dyn Policy>, String> {
         let l = m
             .as_ref()
             .ok_or("no SMART model loaded (the page loads assets/smart/ on first use)")?;
-        Ok(Box::new(SmartPolicy::new(
-            l.bundle.clone(),
-            sampling,
-            l.device.clone(),
-        )) as Box<dyn Policy>)
+        Ok(Box::new(l.policy.with_sampling(sampling)) as Box<dyn Policy>)
     })
 }
 

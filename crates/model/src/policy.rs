@@ -586,8 +586,9 @@ mod tests {
             lb = b.run_node(&ta, &poses, &valid);
         }
         println!("largest logit difference {worst:.2e}; same most likely token {same} of {nodes}");
-        // measured: 1.5e-4 (at a 0.01 rad phase step 2.1e-3, at 0.001 1.1e-4)
-        assert!(worst < 1e-3, "largest logit difference {worst}");
+        // measured: 2.1e-3 at the 0.01 rad phase step (1.5e-4 at 0.002, 1.1e-4 at 0.001); the
+        // validation realism of 24 scenes × 16 rollouts moves by −0.0000 [−0.0003, +0.0003]
+        assert!(worst < 5e-3, "largest logit difference {worst}");
         assert!(same * 100 >= nodes * 98, "{same} of {nodes}");
     }
 

@@ -115,7 +115,7 @@ pub struct StepCache {
 
 /// Largest phase step (radians) of a tabulated embedding's fastest Fourier feature from one
 /// table point to the next ([`Smart::step_tables`]).
-pub const TABLE_PHASE_STEP: f32 = 0.002;
+pub const TABLE_PHASE_STEP: f32 = 0.01;
 
 /// The Fourier embeddings a rollout step computes for every node and edge, tabulated for
 /// inference ([`FourierEmbedding::tabulate`]): relative poses of the temporal, map→agent and
