@@ -219,8 +219,9 @@ pub struct Shortfalls {
     pub metres: Vec<f32>,
     /// Trained nodes that have a leader.
     pub with_leader: usize,
-    /// Of those, nodes whose logged target token itself falls short (or, with
-    /// [`Safety::close_up_m`], stops short).
+    /// Of those, nodes whose logged target token itself is charged: it falls short (or, with
+    /// [`Safety::close_up_m`], stops short; with [`Safety::progressive_m`], brakes harder than
+    /// its braking leader).
     pub logged_unsafe: usize,
     /// Of those, nodes where some token falls short (where the term acts).
     pub constrained: usize,
