@@ -401,6 +401,15 @@ mod tests {
         MotionVocab::from_tokens(tokens, VocabConfig::default()).expect("vocab")
     }
 
+    /// A scene of `agents` on no map.
+    fn scene_of(agents: Vec<AgentSample>) -> SceneSample {
+        SceneSample {
+            origin: [0.0, 0.0],
+            map: Default::default(),
+            agents,
+        }
+    }
+
     /// An agent on the x axis: `xs` are its boundary poses' x, `tokens` its token ids.
     fn agent(xs: &[f32], tokens: &[u32]) -> AgentSample {
         AgentSample {
@@ -435,11 +444,7 @@ mod tests {
         };
         let follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
         let stopped = agent(&[50.0, 50.0, 50.0, 50.0, 50.0], &[0, 0, 0, 0]);
-        let scene = SceneSample {
-            origin: [0.0, 0.0],
-            map: Default::default(),
-            agents: vec![follower.clone(), stopped],
-        };
+        let scene = scene_of(vec![follower.clone(), stopped]);
         assert_eq!(leader_at(&scene, 0, 2), Some(1));
         assert_eq!(
             leader_at(&scene, 1, 2),
@@ -485,11 +490,7 @@ mod tests {
         );
 
         let cruising = agent(&[50.0, 60.0, 70.0, 80.0, 90.0], &[10, 10, 10, 10]);
-        let scene = SceneSample {
-            origin: [0.0, 0.0],
-            map: Default::default(),
-            agents: vec![follower, cruising],
-        };
+        let scene = scene_of(vec![follower, cruising]);
         let out = shortfalls(&[&scene], &vocab, &safety);
         let row = &out.metres[vocab.len()..2 * vocab.len()];
         assert!(row[..=10].iter().all(|&m| m == 0.0), "{row:?}");
@@ -516,11 +517,7 @@ mod tests {
         // boundary 2 at x = 20; the leader's centre at 44: a bumper gap of 20 m
         let follower = agent(&[12.0, 16.0, 20.0, 22.0, 24.0], &[2, 2, 2, 2]);
         let stopped = agent(&[44.0, 44.0, 44.0, 44.0, 44.0], &[0, 0, 0, 0]);
-        let scene = |f: &AgentSample, l: &AgentSample| SceneSample {
-            origin: [0.0, 0.0],
-            map: Default::default(),
-            agents: vec![f.clone(), l.clone()],
-        };
+        let scene = |f: &AgentSample, l: &AgentSample| scene_of(vec![f.clone(), l.clone()]);
         let v = vocab.len();
         let row_of =
             |sc: &SceneSample, s: &Safety| shortfalls(&[sc], &vocab, s).metres[v..2 * v].to_vec();
@@ -597,11 +594,7 @@ mod tests {
         let follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
         // tokens at 20, 16, 12, 8 m/s
         let leader = agent(&[60.0, 70.0, 78.0, 84.0, 88.0], &[10, 8, 6, 4]);
-        let scene = SceneSample {
-            origin: [0.0, 0.0],
-            map: Default::default(),
-            agents: vec![follower.clone(), leader],
-        };
+        let scene = scene_of(vec![follower.clone(), leader]);
         // node t = 1: follower at 20, leader at 84 after its 12 m/s token; 4 m of lengths
         let margin = |u: f32, rho: f32| 60.0 - 0.5 * u - u * rho + (144.0 - u * u) / 12.0 - 1.0;
         let v = vocab.len();
@@ -655,11 +648,7 @@ mod tests {
         };
         let follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
         let leader = agent(&[60.0, 70.0, 78.0, 84.0, 88.0], &[10, 8, 6, 4]);
-        let scene = SceneSample {
-            origin: [0.0, 0.0],
-            map: Default::default(),
-            agents: vec![follower.clone(), leader],
-        };
+        let scene = scene_of(vec![follower.clone(), leader]);
         let v = vocab.len();
         let row =
             |sc: &SceneSample, s: &Safety| shortfalls(&[sc], &vocab, s).metres[v..2 * v].to_vec();
@@ -738,11 +727,7 @@ mod tests {
         };
         let follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
         let stopped = agent(&[50.0, 50.0, 50.0, 50.0, 50.0], &[0, 0, 0, 0]);
-        let scene = SceneSample {
-            origin: [0.0, 0.0],
-            map: Default::default(),
-            agents: vec![follower, stopped],
-        };
+        let scene = scene_of(vec![follower, stopped]);
         let v = vocab.len();
         let row = |s: &Safety| shortfalls(&[&scene], &vocab, s).metres[v..2 * v].to_vec();
         let (a, b) = (row(&free), row(&limited));

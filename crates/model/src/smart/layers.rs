@@ -227,10 +227,7 @@ impl FourierEmbedding {
 
     /// `x`: `[N, K, n_in]` → `[N, K, d]`.
     pub fn forward3(&self, x: Tensor<3>) -> Tensor<3> {
-        let [n, k, c] = x.dims();
-        let y = self.forward(x.reshape([n * k, c]), None);
-        let d = y.dims()[1];
-        y.reshape([n, k, d])
+        per_slot(x, |rows| self.forward(rows, None))
     }
 
     /// Per input, the fastest phase its Fourier features turn at: 2π · max |frequency|
@@ -372,11 +369,16 @@ impl FourierTable {
 
     /// `x`: `[N, K, inputs]` → `[N, K, d]`.
     pub fn forward3(&self, x: Tensor<3>) -> Tensor<3> {
-        let [n, k, c] = x.dims();
-        let y = self.forward(x.reshape([n * k, c]), None);
-        let d = y.dims()[1];
-        y.reshape([n, k, d])
+        per_slot(x, |rows| self.forward(rows, None))
     }
+}
+
+/// `embed` applied to every (node, slot) row of `x` `[N, K, c]`: `[N, K, d]`.
+fn per_slot(x: Tensor<3>, embed: impl FnOnce(Tensor<2>) -> Tensor<2>) -> Tensor<3> {
+    let [n, k, c] = x.dims();
+    let y = embed(x.reshape([n * k, c]));
+    let d = y.dims()[1];
+    y.reshape([n, k, d])
 }
 
 /// Keys and values projected from source nodes, before gathering: `[N_src, H·h]` each.
