@@ -50,7 +50,7 @@ pub struct Args {
 }
 
 /// `MIN,MAX` as two numbers.
-fn parse_range(text: &str) -> Result<(f64, f64), String> {
+pub(crate) fn parse_range(text: &str) -> Result<(f64, f64), String> {
     let bad = || format!("expected MIN,MAX in m/s² (e.g. 5,8), got {text:?}");
     let (a, b) = text.split_once(',').ok_or_else(bad)?;
     let a: f64 = a.trim().parse().map_err(|_| bad())?;

@@ -52,7 +52,7 @@ enum Command {
     /// Calibrate a baseline (IDM) to logged car following.
     Calibrate(calibrate::Args),
     /// Train SMART (next-token motion model) with a noise-aware loss on scenario shards.
-    Train(train::Args),
+    Train(Box<train::Args>),
     /// Export a trained SMART model (burnpack record, vocabulary) for the web explorer.
     Export(export::Args),
     /// Build the k-disks motion vocabulary (SMART tokens), report its reconstruction error, fit
@@ -108,7 +108,7 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Compare(a) => compare::run(a),
         Command::Rollout(a) => rollout::run(a),
         Command::Calibrate(a) => calibrate::run(a),
-        Command::Train(a) => train::run(a),
+        Command::Train(a) => train::run(*a),
         Command::Export(a) => export::run(a),
         Command::Vocab(a) => vocab::run(a),
         Command::Data(a) => data::run(a),

@@ -15,6 +15,7 @@
 use crate::batch::{
     FIRST_TARGET, MapCpu, NodeCpu, SceneSample, agent_input, motion_feature, token_row,
 };
+use crate::brake_teacher::{BrakePlan, teacher_pose};
 use crate::config::SmartConfig;
 use crate::neighbour_slots::{SlotBuilder, relative};
 use crate::smart::Smart;
@@ -80,6 +81,32 @@ pub fn closed_loop_sample(
     cfg: &SmartConfig,
     sample: &SceneSample,
     setting: ClosedLoop,
+    device: &Device,
+) -> (SceneSample, DriftStats) {
+    closed_loop_sample_braked(
+        model,
+        token_table,
+        vocab,
+        cfg,
+        sample,
+        setting,
+        None,
+        device,
+    )
+}
+
+/// [`closed_loop_sample`] with `brake`'s leader braked ([`crate::brake_teacher`]): its poses
+/// are forced to the braked path (its tokens the nearest ones, its targets masked), and from
+/// the onset its chain of followers aims at the teacher's pose instead of the logged one.
+#[allow(clippy::too_many_arguments)]
+pub fn closed_loop_sample_braked(
+    model: &Smart,
+    token_table: &Tensor<2>,
+    vocab: &MotionVocab,
+    cfg: &SmartConfig,
+    sample: &SceneSample,
+    setting: ClosedLoop,
+    brake: Option<&BrakePlan>,
     device: &Device,
 ) -> (SceneSample, DriftStats) {
     let k = sample.num_tokens();
@@ -165,19 +192,42 @@ pub fn closed_loop_sample(
             .try_to_vec::<f32>()
             .unwrap_or_default();
         let row_len = cfg.vocab_size;
+        // the teacher's poses for the braked leader's followers, from the rollout so far
+        let taught: Vec<Option<PlanePose>> = (0..n)
+            .map(|ai| {
+                let plan = brake?;
+                plan.teaches(ai, next)?;
+                teacher_pose(&out, plan, ai, next)
+            })
+            .collect();
         for (ai, a) in out.agents.iter_mut().enumerate() {
             if !rolled[ai] {
                 continue;
             }
             let from = a.poses[next];
-            let logged = sample.agents[ai]
-                .pose_valid
-                .get(next + 1)
-                .copied()
-                .unwrap_or(false)
-                .then(|| sample.agents[ai].poses[next + 1]);
+            if let Some(forced) = brake
+                .filter(|p| p.leader == ai)
+                .and_then(|p| p.leader_pose(next + 1))
+            {
+                a.tokens[next] = vocab.nearest_end(from, forced) as u32;
+                if let Some(tg) = a.targets.as_mut() {
+                    tg[next] = None;
+                }
+                a.target_speed_delta[next - 1] = None;
+                a.poses[next + 1] = forced;
+                continue;
+            }
+            let logged = match taught[ai] {
+                Some(goal) => Some(goal),
+                None => sample.agents[ai]
+                    .pose_valid
+                    .get(next + 1)
+                    .copied()
+                    .unwrap_or(false)
+                    .then(|| sample.agents[ai].poses[next + 1]),
+            };
             let log_agent = &sample.agents[ai];
-            if next > FIRST_TARGET && log_agent.pose_valid[next] {
+            if taught[ai].is_none() && next > FIRST_TARGET && log_agent.pose_valid[next] {
                 drift.add(DriftStats {
                     drift_m: f64::from(distance(from, log_agent.poses[next])),
                     steps: 1,
@@ -331,5 +381,73 @@ mod tests {
             &device,
         );
         assert!(wide.mean_m() < drift.mean_m(), "{wide:?} vs {drift:?}");
+    }
+
+    /// A braked leader drives its braked path with its targets masked; from the onset its
+    /// first follower rolls on with, and is trained towards, the token nearest the teacher's
+    /// pose (every token a candidate), which asks for far less travel than the log; the other
+    /// agents keep their logged targets.
+    #[test]
+    fn a_braked_leaders_follower_is_trained_towards_the_teachers_pose() {
+        use crate::brake_teacher::{BrakeTeacher, plan, teacher_pose};
+        use rand::SeedableRng;
+        use stopgo_core::policy::IdmParams;
+        let device = default_device().expect("backend");
+        let (vocab, samples) = crate::testdata::tokenized(8, 64);
+        let mut cfg = SmartConfig::tiny();
+        cfg.vocab_size = vocab.len();
+        let model = Smart::seeded(&cfg, &device, 5).valid();
+        let table = model.token_table(token_features(&vocab, &device));
+        let teacher = BrakeTeacher {
+            decel: (8.0, 8.0),
+            onset_tokens: (1, 1),
+            ..BrakeTeacher::with_share(1.0, IdmParams::default())
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let (s, p) = samples
+            .iter()
+            .find_map(|s| Some((s, plan(s, &teacher, &mut rng)?)))
+            .expect("a scene with a leader to brake");
+        let all = ClosedLoop {
+            top_k: vocab.len(),
+            all_params: false,
+        };
+        let (cl, _) =
+            closed_loop_sample_braked(&model, &table, &vocab, &cfg, s, all, Some(&p), &device);
+        let k = s.num_tokens();
+        let lead = &cl.agents[p.leader];
+        for b in FIRST_TARGET + 1..=k {
+            assert_eq!(Some(lead.poses[b]), p.leader_pose(b), "boundary {b}");
+        }
+        let tg = lead.targets.as_ref().unwrap();
+        assert!(tg[FIRST_TARGET..].iter().all(Option::is_none));
+
+        let f = p.chain[0];
+        let (a, log) = (&cl.agents[f], &s.agents[f]);
+        let targets = a.targets.as_ref().unwrap();
+        for (t, target) in targets.iter().enumerate().take(k).skip(p.onset) {
+            let goal = teacher_pose(&cl, &p, f, t).expect("a teacher pose");
+            let want = vocab.nearest_end(a.poses[t], goal) as u32;
+            assert_eq!(*target, Some(want), "token {t}");
+            assert_eq!(a.tokens[t], want, "rolled on with it");
+        }
+        // the teacher asks for less than the logged travel (it brakes at up to 9 m/s²; this
+        // vocabulary has no tokens that brake that hard, so the rollout lags behind it)
+        let (mut taught, mut logged) = (0.0, 0.0);
+        for t in p.onset..k {
+            let goal = teacher_pose(&cl, &p, f, t).expect("a teacher pose");
+            taught += goal.distance(a.poses[t]);
+            logged += log.poses[t + 1].distance(log.poses[t]);
+        }
+        assert!(taught + 20.0 < logged, "{taught} vs logged {logged} m");
+        // an agent outside the plan keeps CAT-K's targets: the token nearest the log
+        let other = (0..cl.agents.len())
+            .find(|&i| i != p.leader && !p.chain.contains(&i) && s.agents[i].pose_valid[k])
+            .expect("an agent outside the platoon");
+        let (o, ol) = (&cl.agents[other], &s.agents[other]);
+        for t in FIRST_TARGET..k {
+            let want = vocab.nearest_end(o.poses[t], ol.poses[t + 1]) as u32;
+            assert_eq!(o.targets.as_ref().unwrap()[t], Some(want));
+        }
     }
 }

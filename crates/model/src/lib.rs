@@ -16,6 +16,7 @@ pub use smart::Smart;
 pub mod batch;
 #[cfg(any(test, feature = "testing"))]
 pub mod bench;
+pub mod brake_teacher;
 pub mod bundle;
 pub mod closed_loop;
 pub mod f16_file;

@@ -9,10 +9,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use stopgo_core::Scenario;
 use stopgo_core::data::SplitFiles;
+use stopgo_core::policy::IdmParams;
 use stopgo_core::tokenizer::{MapTokenConfig, MotionVocab, VocabConfig};
 use stopgo_model::SmartConfig;
 use stopgo_model::backend::{Backend, device, devices};
 use stopgo_model::batch::{SceneSample, braking_epoch, keyframe_share};
+use stopgo_model::brake_teacher::BrakeTeacher;
 use stopgo_model::closed_loop::ClosedLoop;
 use stopgo_model::loss::Loss;
 use stopgo_model::safety::{Safety, shortfalls};
@@ -232,6 +234,21 @@ pub struct Args {
         requires = "safety_weight"
     )]
     pub safety_progressive: f32,
+    /// Braked leaders with a car-following teacher (closed loop only): in this share of the
+    /// training scenes one vehicle (at ≥ 10 m/s with an in-lane follower 8–60 m behind,
+    /// seeded per step) brakes at a deceleration drawn from --brake-teacher-decel from 0.5–2 s
+    /// on until it stops, and holds; from then on its in-lane followers are trained towards
+    /// the pose IDM (--brake-teacher-idm) reaches from the rollout's own state, not towards
+    /// the log, which drives through the stopped car. A resumed run keeps its setting.
+    #[arg(long, value_name = "SHARE", requires = "closed_loop")]
+    pub brake_teacher: Option<f32>,
+    /// Range of the braked leaders' decelerations, m/s², drawn uniformly.
+    #[arg(long, value_name = "MIN,MAX", default_value = "4,8", value_parser = crate::data_synth::parse_range, requires = "brake_teacher")]
+    pub brake_teacher_decel: (f64, f64),
+    /// The teacher's IDM parameters, JSON as `stopgo calibrate` writes them (default: SUMO's
+    /// passenger-car IDM with a 30 m/s desired speed).
+    #[arg(long, value_name = "FILE", requires = "brake_teacher")]
+    pub brake_teacher_idm: Option<PathBuf>,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -420,7 +437,30 @@ impl Args {
             close_up_speed: self.safety_close_up_speed,
             progressive_m: self.safety_progressive,
         });
+        t.brake_teacher = self.brake_teacher().map_err(anyhow::Error::msg)?;
         Ok(job)
+    }
+}
+
+impl Args {
+    /// The braked-leader teacher the flags ask for, its IDM parameters read and checked.
+    fn brake_teacher(&self) -> std::result::Result<Option<BrakeTeacher>, String> {
+        let Some(share) = self.brake_teacher else {
+            return Ok(None);
+        };
+        let idm = match &self.brake_teacher_idm {
+            Some(path) => {
+                IdmParams::from_json_file(path).map_err(|e| format!("--brake-teacher-idm: {e}"))?
+            }
+            None => IdmParams::default(),
+        };
+        let (lo, hi) = self.brake_teacher_decel;
+        let b = BrakeTeacher {
+            decel: (lo as f32, hi as f32),
+            ..BrakeTeacher::with_share(share, idm)
+        };
+        b.validate().map_err(|e| format!("--brake-teacher: {e}"))?;
+        Ok(Some(b))
     }
 }
 
@@ -481,6 +521,7 @@ fn check_args(args: &Args) -> Result<()> {
         s.validate()
             .map_err(|e| anyhow::anyhow!("--safety-weight: {e}"))?;
     }
+    args.brake_teacher().map_err(anyhow::Error::msg)?;
     if args.braking_scenes == Some(0) {
         bail!("--braking-scenes must be at least 1 (1 repeats nothing)");
     }
@@ -537,5 +578,59 @@ mod tests {
                 ..TrainConfig::default()
             }
         );
+    }
+
+    fn train_args(extra: &[&str]) -> Args {
+        let mut words = vec!["train", "--data", "d", "--out", "o", "--closed-loop"];
+        words.extend_from_slice(extra);
+        let crate::Command::Train(a) = crate::parse_words(&words) else {
+            unreachable!()
+        };
+        *a
+    }
+
+    #[test]
+    fn brake_teacher_flags_make_the_teacher_and_bad_ones_are_refused() {
+        let a = train_args(&["--brake-teacher", "0.5", "--brake-teacher-decel", "3,7"]);
+        check_args(&a).expect("valid");
+        let want = BrakeTeacher {
+            decel: (3.0, 7.0),
+            ..BrakeTeacher::with_share(0.5, IdmParams::default())
+        };
+        assert_eq!(a.job().unwrap().train.brake_teacher, Some(want));
+        assert_eq!(train_args(&[]).job().unwrap().train.brake_teacher, None);
+
+        let refused = |extra: &[&str], says: &str| {
+            let e = check_args(&train_args(extra))
+                .expect_err("refused")
+                .to_string();
+            assert!(e.contains(says), "{e}");
+        };
+        refused(&["--brake-teacher", "0"], "share must be in (0, 1]");
+        refused(&["--brake-teacher", "1.5"], "share must be in (0, 1]");
+        refused(
+            &["--brake-teacher", "0.5", "--brake-teacher-decel", "8,4"],
+            "0 < LO ≤ HI",
+        );
+        refused(
+            &[
+                "--brake-teacher",
+                "0.5",
+                "--brake-teacher-idm",
+                "/no/such/idm.json",
+            ],
+            "--brake-teacher-idm",
+        );
+        // the teacher trains on rollouts: without --closed-loop clap refuses it
+        let words = [
+            "train",
+            "--data",
+            "d",
+            "--out",
+            "o",
+            "--brake-teacher",
+            "0.5",
+        ];
+        assert!(crate::try_parse_words(&words).is_err());
     }
 }

@@ -161,6 +161,18 @@ fn changed_kept_flag(
                 }),
         ),
         (
+            "--brake-teacher",
+            differs(
+                args.brake_teacher,
+                cfg.brake_teacher.map_or(0.0, |b| b.share),
+            ),
+            "training",
+            cfg.brake_teacher
+                .map_or("no braked leaders".to_string(), |b| {
+                    format!("braked leaders in a share {} of the scenes", b.share)
+                }),
+        ),
+        (
             "--closed-loop",
             switch(args.closed_loop && cfg.closed_loop.is_none()),
             "training",
@@ -446,7 +458,7 @@ mod tests {
     fn resume_args(words: &[&str]) -> Args {
         let base = ["train", "--data", "d", "--out", "o", "--resume"];
         match crate::parse_words(&[&base[..], words].concat()) {
-            crate::Command::Train(a) => a,
+            crate::Command::Train(a) => *a,
             _ => unreachable!(),
         }
     }

@@ -241,6 +241,24 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
             k.weight
         );
     }
+    if let Some(b) = trainer.cfg.brake_teacher {
+        let sample = &train[..train.len().min(SAFETY_SHARE_SCENES)];
+        let with_leader = stopgo_model::brake_teacher::scenes_with_leader(sample, &b);
+        eprintln!(
+            "braked leaders: in a share {} of the closed-loop scenes a leader brakes at {}–{} \
+             m/s² and IDM teaches its followers (v0 {:.1} m/s, T {:.2} s, s0 {:.2} m, a {:.2}, \
+             b {:.2} m/s²); {with_leader} of the first {} training scenes have such a leader",
+            b.share,
+            b.decel.0,
+            b.decel.1,
+            b.idm.v0,
+            b.idm.t,
+            b.idm.s0,
+            b.idm.a,
+            b.idm.b,
+            sample.len()
+        );
+    }
     if let Some(safety) = trainer.cfg.safety {
         let sample: Vec<&SceneSample> = train.iter().take(SAFETY_SHARE_SCENES).collect();
         let s = shortfalls(&sample, &trainer.vocab, &safety);

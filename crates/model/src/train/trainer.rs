@@ -8,8 +8,9 @@
 //! moments and the step counter, so step s after a resume sees exactly what it would have seen.
 
 use crate::batch::{Batch, SceneSample, build_batch, token_features};
+use crate::brake_teacher::{BrakeTeacher, plan};
 use crate::bundle::{Bundle, BundleError, BundleMeta, load_model, write_atomic};
-use crate::closed_loop::{ClosedLoop, DriftStats, closed_loop_sample};
+use crate::closed_loop::{ClosedLoop, DriftStats, closed_loop_sample_braked};
 use crate::config::SmartConfig;
 use crate::loss::{Loss, ScalarExt, token_accuracy};
 use crate::safety::{Safety, shortfalls};
@@ -18,8 +19,8 @@ use crate::smart::layers::with_dropout_seed;
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamWConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Bytes, Device, Tensor};
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -60,6 +61,10 @@ pub struct TrainConfig {
     /// The one-step safe-gap term ([`crate::safety`]), teacher-forced runs only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub safety: Option<Safety>,
+    /// Braked leaders with an IDM teacher for their followers ([`crate::brake_teacher`]),
+    /// closed-loop runs only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub brake_teacher: Option<BrakeTeacher>,
 }
 
 /// What a fine-tuning run changes in the source model's architecture.
@@ -143,6 +148,7 @@ impl Default for TrainConfig {
             keyframes: None,
             braking_scenes: None,
             safety: None,
+            brake_teacher: None,
         }
     }
 }
@@ -194,6 +200,12 @@ impl TrainConfig {
         }
         if let Some(s) = &self.safety {
             s.validate()?;
+        }
+        if let Some(b) = &self.brake_teacher {
+            if self.closed_loop.is_none() {
+                return Err("braked leaders with a teacher need closed-loop training".into());
+            }
+            b.validate()?;
         }
         Ok(())
     }
@@ -549,14 +561,23 @@ impl Trainer {
         let table = model.token_table(token_features(&self.vocab, &device));
         let rolled = idx
             .iter()
-            .map(|&i| {
-                let (s, d) = closed_loop_sample(
+            .enumerate()
+            .map(|(j, &i)| {
+                let brake = self.cfg.brake_teacher.and_then(|b| {
+                    let seed = sub_seed(self.cfg.seed ^ 0xB4A7E, self.state.step * 64 + j as u64);
+                    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                    (rng.random::<f32>() < b.share)
+                        .then(|| plan(&train[i], &b, &mut rng))
+                        .flatten()
+                });
+                let (s, d) = closed_loop_sample_braked(
                     &model,
                     &table,
                     &self.vocab,
                     &self.model_cfg,
                     &train[i],
                     setting,
+                    brake.as_ref(),
                     &device,
                 );
                 drift.add(d);
