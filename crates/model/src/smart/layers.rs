@@ -206,7 +206,8 @@ impl FourierEmbedding {
         let bands = self.freqs.dims()[1];
         let f = self.freqs.val().slice([i..i + 1, 0..bands]);
         let phase = xi.clone().matmul(f) * (2.0 * std::f64::consts::PI);
-        let feat = Tensor::cat(vec![phase.clone().cos(), phase.sin(), xi], 1);
+        let (cos, sin) = cos_sin(phase);
+        let feat = Tensor::cat(vec![cos, sin, xi], 1);
         self.mlps[i].forward(feat)
     }
 
@@ -404,6 +405,33 @@ impl SourceKv {
     }
 }
 
+/// cos and sin of `phase`, each evaluated once: under autodiff their derivatives (−sin and
+/// cos) are these values, kept for the backward pass instead of evaluated again there. The
+/// values are the plain ones (`phase − phase` is exactly 0); only the gradient's route differs.
+fn cos_sin(phase: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+    if !phase.device().is_autodiff() {
+        return (phase.clone().cos(), phase.sin());
+    }
+    let fixed = phase.clone().detach();
+    let (c, s) = (fixed.clone().cos(), fixed.clone().sin());
+    // zero, with gradient one
+    let delta = phase - fixed;
+    (c.clone() - delta.clone() * s.clone(), s + delta * c)
+}
+
+/// Epsilon of every layer norm (burn's default).
+const LN_EPS: f64 = 1e-5;
+
+/// Relative-position embeddings `[N, K, d]` normalised over their features without the affine
+/// part: what every layer's `ln_r` starts from. An edge set's embeddings are shared by all
+/// blocks, so this runs once per edge set instead of once per layer, and each
+/// [`AttentionLayer::forward`] folds its own γ and β into its edge projections.
+pub fn normalise_edges(r: Tensor<3>) -> Tensor<3> {
+    let d = r.dims()[2];
+    let ones = Tensor::ones([d], &r.device());
+    burn::tensor::module::layer_norm(r, ones, None, LN_EPS)
+}
+
 /// SMART's AttentionLayer over dense neighbour slots: every destination node has `K` source
 /// slots with a 0/1 mask, gated update, post-norm residuals and a 4d feed-forward block.
 #[derive(Module, Debug)]
@@ -473,25 +501,58 @@ impl AttentionLayer {
         }
     }
 
+    /// `lin` applied to `ln_r`'s output, as one projection of the normalised edges: weight
+    /// diag(γ) W and bias β W + b.
+    fn project_edges(&self, lin: &Linear, r_norm: Tensor<3>) -> Tensor<3> {
+        let w = lin.weight.val();
+        let [d, out] = w.dims();
+        let folded = w.clone() * self.ln_r.gamma.val().reshape([d, 1]);
+        let beta = self
+            .ln_r
+            .beta
+            .as_ref()
+            .map(|b| b.val().reshape([1, d]).matmul(w).reshape([out]));
+        let bias = match (beta, &lin.bias) {
+            (Some(b), Some(c)) => Some(b + c.val()),
+            (b, c) => b.or_else(|| c.as_ref().map(|c| c.val())),
+        };
+        burn::tensor::module::linear(r_norm, folded, bias)
+    }
+
     /// Updates destination nodes `x_dst` `[N, d]` from gathered source keys/values
-    /// `[N, K, H·h]`, relative-position embeddings `r` `[N, K, d]` and `mask` `[N, K]` (1 = edge).
+    /// `[N, K, H·h]`, relative-position embeddings `r_norm` `[N, K, d]` already normalised
+    /// ([`normalise_edges`]; this layer's `ln_r` affine part is applied here) and `mask`
+    /// `[N, K]` (1 = edge).
     pub fn forward(
         &self,
         x_dst: Tensor<2>,
         k_src: Tensor<3>,
         v_src: Tensor<3>,
-        r: Tensor<3>,
+        r_norm: Tensor<3>,
         mask: Tensor<2>,
     ) -> Tensor<2> {
-        let [n, k, w] = k_src.dims();
+        let key = k_src + self.project_edges(&self.to_k_r, r_norm.clone());
+        let val = v_src + self.project_edges(&self.to_v_r, r_norm);
+        self.forward_with_edges(x_dst, key, val, mask)
+    }
+
+    /// [`Self::forward`] from each edge's key and value `[N, K, H·h]` (source and relative
+    /// position together).
+    fn forward_with_edges(
+        &self,
+        x_dst: Tensor<2>,
+        key: Tensor<3>,
+        val: Tensor<3>,
+        mask: Tensor<2>,
+    ) -> Tensor<2> {
+        let [n, k, w] = key.dims();
         let (h, hd) = (self.num_heads, self.head_dim);
         let xd = match &self.ln_dst {
             Some(ln) => ln.forward(x_dst.clone()),
             None => self.ln_src.forward(x_dst.clone()),
         };
-        let r = self.ln_r.forward(r);
-        let key = (k_src + self.to_k_r.forward(r.clone())).reshape([n, k, h, hd]);
-        let val = (v_src + self.to_v_r.forward(r)).reshape([n, k, h, hd]);
+        let key = key.reshape([n, k, h, hd]);
+        let val = val.reshape([n, k, h, hd]);
         let q = self.to_q.forward(xd.clone()).reshape([n, 1, h, hd]);
         let scale = 1.0 / (hd as f64).sqrt();
         let scores = (q * key).sum_dim(3).reshape([n, k, h]) * scale;
@@ -553,6 +614,84 @@ mod tests {
         // beyond the ranges: the ends
         assert!(diff(col(vec![80.0, 1.0]), col(vec![64.0, 0.0])) < 1e-5);
         assert!(diff(col(vec![-3.0, -9.0]), col(vec![0.0, -4.0])) < 1e-5);
+    }
+
+    /// Folding `ln_r`'s γ and β into the edge projections, with the normalisation done once
+    /// per edge set, gives what the layer computed with its own `ln_r` before: the keys and
+    /// values `k + W_k ln_r(r)`, `v + W_v ln_r(r) + b_v` of SMART's attention, for a layer whose
+    /// γ, β and biases are far from their initial ones.
+    #[test]
+    fn folded_edge_norms_give_the_layer_norms_output() {
+        let device = default_device().expect("backend");
+        let (d, h, hd, n, k) = (64, 4, 16, 37, 9);
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut rand = |dims: &[usize], scale: f32| -> Vec<f32> {
+            (0..dims.iter().product::<usize>())
+                .map(|_| (rng.next_u32() as f32 / u32::MAX as f32 - 0.5) * 2.0 * scale)
+                .collect()
+        };
+        let t1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [d]), &device);
+        let mut layer = AttentionLayer::new(d, h, hd, 0.0, true, &device);
+        layer.ln_r.gamma = Param::from_tensor(t1(rand(&[d], 2.0)));
+        layer.ln_r.beta = Some(Param::from_tensor(t1(rand(&[d], 1.0))));
+        if let Some(b) = layer.to_v_r.bias.as_mut() {
+            *b = Param::from_tensor(t1(rand(&[d], 1.0)));
+        }
+        let t = |v: Vec<f32>, dims: [usize; 3]| {
+            Tensor::<3>::from_data(TensorData::new(v, dims), &device)
+        };
+        let r = t(rand(&[n, k, d], 3.0), [n, k, d]) + 0.7;
+        let ks = t(rand(&[n, k, h * hd], 1.0), [n, k, h * hd]);
+        let vs = t(rand(&[n, k, h * hd], 1.0), [n, k, h * hd]);
+        let x = Tensor::<2>::from_data(TensorData::new(rand(&[n, d], 1.0), [n, d]), &device);
+        let mask_v: Vec<f32> = (0..n * k).map(|i| f32::from(i % 4 != 1)).collect();
+        let mask = Tensor::<2>::from_data(TensorData::new(mask_v, [n, k]), &device);
+        let folded = layer.forward(
+            x.clone(),
+            ks.clone(),
+            vs.clone(),
+            normalise_edges(r.clone()),
+            mask.clone(),
+        );
+        // the layer as it was: its own ln_r, then the projections
+        let ln = layer.ln_r.forward(r);
+        let reference = layer.forward_with_edges(
+            x,
+            ks + layer.to_k_r.forward(ln.clone()),
+            vs + layer.to_v_r.forward(ln),
+            mask,
+        );
+        let diff: f32 = (folded.clone() - reference).abs().max().into_scalar();
+        let scale: f32 = folded.abs().max().into_scalar();
+        assert!(
+            diff < 1e-4 * scale.max(1.0),
+            "{diff} (outputs up to {scale})"
+        );
+    }
+
+    /// `cos_sin` gives cos and sin bit for bit, and under autodiff the gradient of a sum of
+    /// them is the analytic one (−a sin + b cos), as with burn's own cos and sin.
+    #[test]
+    fn cos_and_sin_evaluated_once_keep_values_and_gradients() {
+        let device = default_device().expect("backend").autodiff();
+        let xs: Vec<f32> = (0..300).map(|i| i as f32 * 0.173 - 25.0).collect();
+        let x =
+            Tensor::<2>::from_data(TensorData::new(xs.clone(), [30, 10]), &device).require_grad();
+        let (c, s) = cos_sin(x.clone());
+        let bits = |t: Tensor<2>| -> Vec<f32> { t.into_data().convert::<f32>().to_vec().unwrap() };
+        assert_eq!(bits(c.clone().detach()), bits(x.clone().detach().cos()));
+        assert_eq!(bits(s.clone().detach()), bits(x.clone().detach().sin()));
+        let grads = (c * 0.7 + s * -1.3).sum().backward();
+        let g = bits(x.grad(&grads).expect("gradient"));
+        for (gi, xi) in g.iter().zip(&xs) {
+            let want = -0.7 * xi.sin() - 1.3 * xi.cos();
+            assert!((gi - want).abs() < 1e-5, "x {xi}: {gi} vs {want}");
+        }
+        // without autodiff: the plain functions
+        let plain =
+            Tensor::<2>::from_data(TensorData::new(xs, [30, 10]), &default_device().unwrap());
+        let (c, _) = cos_sin(plain.clone());
+        assert_eq!(bits(c), bits(plain.cos()));
     }
 
     fn zero_share_and_kept_values(y: Tensor<2>) -> (f64, Vec<f32>) {

@@ -19,6 +19,7 @@ use burn::nn::Embedding;
 use burn::tensor::{Device, Int, Tensor};
 use layers::{
     AttentionLayer, FourierEmbedding, FourierTable, MlpEmbedding, MlpLayer, SourceKv, embedding,
+    normalise_edges,
 };
 
 /// Inputs per token feature (last-frame box contour, 4 corners × 2).
@@ -299,7 +300,7 @@ impl Smart {
         let mut x = self.map_token.forward(map.shape.clone()) + cat;
         let m = x.dims()[0];
         let k = map.nbr.k();
-        let r = self.map_rel.forward3(map.nbr.rel.clone());
+        let r = normalise_edges(self.map_rel.forward3(map.nbr.rel.clone()));
         for layer in &self.map_layers {
             let (ks, vs) = layer.project_src(x.clone()).gather(&map.nbr.idx, m, k);
             x = layer.forward(x, ks, vs, r.clone(), map.nbr.mask.clone());
@@ -349,9 +350,9 @@ impl Smart {
         let mut x = self.embed_agents(token_table, a, None);
         let n = x.dims()[0];
         let (kt, km, ka) = (a.temporal.k(), a.map.k(), a.agent.k());
-        let rt = self.temporal_rel.forward3(a.temporal.rel.clone());
-        let rm = self.pl2a_rel.forward3(a.map.rel.clone());
-        let ra = self.a2a_rel.forward3(a.agent.rel.clone());
+        let rt = normalise_edges(self.temporal_rel.forward3(a.temporal.rel.clone()));
+        let rm = normalise_edges(self.pl2a_rel.forward3(a.map.rel.clone()));
+        let ra = normalise_edges(self.a2a_rel.forward3(a.agent.rel.clone()));
         for b in &self.blocks {
             let (ks, vs) = b
                 .temporal
@@ -433,6 +434,11 @@ impl Smart {
                 self.a2a_rel.forward3(a.agent.rel.clone()),
             ),
         };
+        let (rt, rm, ra) = (
+            normalise_edges(rt),
+            normalise_edges(rm),
+            normalise_edges(ra),
+        );
         let device = x.device();
         for (l, b) in self.blocks.iter().enumerate() {
             let kv_new = b.temporal.project_src(x.clone());
