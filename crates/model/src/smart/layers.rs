@@ -678,7 +678,8 @@ mod tests {
         let x =
             Tensor::<2>::from_data(TensorData::new(xs.clone(), [30, 10]), &device).require_grad();
         let (c, s) = cos_sin(x.clone());
-        let bits = |t: Tensor<2>| -> Vec<f32> { t.into_data().convert::<f32>().to_vec().unwrap() };
+        let bits =
+            |t: Tensor<2>| -> Vec<f32> { t.into_data().convert::<f32>().iter::<f32>().collect() };
         assert_eq!(bits(c.clone().detach()), bits(x.clone().detach().cos()));
         assert_eq!(bits(s.clone().detach()), bits(x.clone().detach().sin()));
         let grads = (c * 0.7 + s * -1.3).sum().backward();
