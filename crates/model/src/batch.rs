@@ -97,6 +97,10 @@ pub struct AgentSample {
     /// `[t]` of a closed-loop sample: speed of node t's target − speed of its input token, m/s
     /// (the target's end pose placed from the rollout's pose); empty for logged samples.
     pub target_speed_delta: Vec<Option<f32>>,
+    /// `[k]` of a closed-loop sample whose run leaves the brake teacher's targets to the teacher
+    /// alone ([`crate::brake_teacher::BrakeTeacher::teacher_only`]): token step k's target is the
+    /// teacher's, and the safety term does not judge it. Empty otherwise.
+    pub taught: Vec<bool>,
 }
 
 impl AgentSample {
@@ -283,6 +287,7 @@ impl SceneSample {
                 pose_valid: agents.pose_valid[a].clone(),
                 targets: None,
                 target_speed_delta: Vec::new(),
+                taught: Vec::new(),
             })
             .collect();
         SceneSample {

@@ -40,6 +40,11 @@ pub struct BrakeTeacher {
     pub min_speed: f32,
     /// The teacher's car-following parameters (e.g. `stopgo calibrate`'s).
     pub idm: IdmParams,
+    /// The safety term leaves the targets the teacher sets to the teacher (it does not judge
+    /// those nodes), so the teacher's progressive brake is not overruled by the term's
+    /// early hard one.
+    #[serde(default)]
+    pub teacher_only: bool,
 }
 
 impl BrakeTeacher {
@@ -51,6 +56,7 @@ impl BrakeTeacher {
             onset_tokens: (1, 4),
             min_speed: 10.0,
             idm,
+            teacher_only: false,
         }
     }
 
@@ -365,6 +371,7 @@ mod tests {
             pose_valid: vec![true; k + 1],
             targets: None,
             target_speed_delta: Vec::new(),
+            taught: Vec::new(),
         }
     }
 

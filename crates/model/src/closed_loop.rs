@@ -227,6 +227,12 @@ pub fn closed_loop_sample_braked(
                     .then(|| sample.agents[ai].poses[next + 1]),
             };
             let log_agent = &sample.agents[ai];
+            if taught[ai].is_some() {
+                if a.taught.len() < k {
+                    a.taught.resize(k, false);
+                }
+                a.taught[next] = true;
+            }
             if taught[ai].is_none() && next > FIRST_TARGET && log_agent.pose_valid[next] {
                 drift.add(DriftStats {
                     drift_m: f64::from(distance(from, log_agent.poses[next])),
@@ -430,7 +436,12 @@ mod tests {
             let want = vocab.nearest_end(a.poses[t], goal) as u32;
             assert_eq!(*target, Some(want), "token {t}");
             assert_eq!(a.tokens[t], want, "rolled on with it");
+            assert!(a.taught[t], "token {t} is the teacher's");
         }
+        assert!(
+            a.taught[..p.onset].iter().all(|&x| !x),
+            "the log's before the onset"
+        );
         // the teacher asks for less than the logged travel (it brakes at up to 9 m/s²; this
         // vocabulary has no tokens that brake that hard, so the rollout lags behind it)
         let (mut taught, mut logged) = (0.0, 0.0);

@@ -293,6 +293,9 @@ pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety)
                 let Some(target) = target.filter(|_| valid && t + 1 >= FIRST_TARGET) else {
                     continue;
                 };
+                if a.taught.get(t + 1).copied().unwrap_or(false) {
+                    continue;
+                }
                 let Some(l) = leader_at(s, ai, t + 1) else {
                     continue;
                 };
@@ -428,7 +431,36 @@ mod tests {
             pose_valid: vec![true; xs.len()],
             targets: None,
             target_speed_delta: Vec::new(),
+            taught: Vec::new(),
         }
+    }
+
+    /// A node whose target the brake teacher set (`taught`) is left to the teacher: the same
+    /// follower behind the stopped leader pays nothing there, and still pays at the others.
+    #[test]
+    fn the_teachers_nodes_are_not_judged() {
+        let vocab = straight_vocab();
+        let safety = Safety {
+            reaction_s: 0.0,
+            ..Safety::with_weight(1.0)
+        };
+        let mut follower = agent(&[0.0, 10.0, 20.0, 30.0, 40.0], &[10, 10, 10, 10]);
+        let stopped = agent(&[50.0, 50.0, 50.0, 50.0, 50.0], &[0, 0, 0, 0]);
+        let judged = shortfalls(
+            &[&scene_of(vec![follower.clone(), stopped.clone()])],
+            &vocab,
+            &safety,
+        );
+        // node 1 predicts token 2: its row charges keeping 20 m/s
+        let row = |s: &Shortfalls| s.metres[vocab.len()..2 * vocab.len()].to_vec();
+        assert!(row(&judged)[10] > 0.0);
+        follower.taught = vec![false, false, true, false];
+        let left = shortfalls(&[&scene_of(vec![follower, stopped])], &vocab, &safety);
+        assert!(row(&left).iter().all(|&m| m == 0.0), "{:?}", row(&left));
+        assert_eq!(left.with_leader + 1, judged.with_leader);
+        // node 2 (token 3) is still judged
+        let next = |s: &Shortfalls| s.metres[2 * vocab.len()..3 * vocab.len()].to_vec();
+        assert_eq!(next(&left), next(&judged));
     }
 
     /// A follower at 20 m/s (token 10) 20 m behind a leader that has stopped: at boundary 3

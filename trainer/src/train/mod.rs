@@ -249,6 +249,11 @@ pub struct Args {
     /// passenger-car IDM with a 30 m/s desired speed).
     #[arg(long, value_name = "FILE", requires = "brake_teacher")]
     pub brake_teacher_idm: Option<PathBuf>,
+    /// The safety term (--safety-weight) leaves the nodes the teacher drives to the teacher:
+    /// it does not judge the braked leaders' followers, so the teacher's progressive brake is
+    /// not overruled by the term's early hard one. A resumed run keeps its setting.
+    #[arg(long, requires = "brake_teacher")]
+    pub brake_teacher_only: bool,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -457,6 +462,7 @@ impl Args {
         let (lo, hi) = self.brake_teacher_decel;
         let b = BrakeTeacher {
             decel: (lo as f32, hi as f32),
+            teacher_only: self.brake_teacher_only,
             ..BrakeTeacher::with_share(share, idm)
         };
         b.validate().map_err(|e| format!("--brake-teacher: {e}"))?;
@@ -599,6 +605,9 @@ mod tests {
         };
         assert_eq!(a.job().unwrap().train.brake_teacher, Some(want));
         assert_eq!(train_args(&[]).job().unwrap().train.brake_teacher, None);
+        let only = train_args(&["--brake-teacher", "0.5", "--brake-teacher-only"]);
+        let b = only.job().unwrap().train.brake_teacher.expect("a teacher");
+        assert!(b.teacher_only);
 
         let refused = |extra: &[&str], says: &str| {
             let e = check_args(&train_args(extra))

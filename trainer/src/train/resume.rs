@@ -173,6 +173,12 @@ fn changed_kept_flag(
                 }),
         ),
         (
+            "--brake-teacher-only",
+            switch(args.brake_teacher_only && !cfg.brake_teacher.is_some_and(|b| b.teacher_only)),
+            "training",
+            "the safety term judging the teacher's nodes too".to_string(),
+        ),
+        (
             "--closed-loop",
             switch(args.closed_loop && cfg.closed_loop.is_none()),
             "training",

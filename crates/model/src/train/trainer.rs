@@ -581,6 +581,10 @@ impl Trainer {
                     &device,
                 );
                 drift.add(d);
+                let mut s = s;
+                if !self.cfg.brake_teacher.is_some_and(|b| b.teacher_only) {
+                    s.agents.iter_mut().for_each(|a| a.taught.clear());
+                }
                 s
             })
             .collect();
