@@ -139,20 +139,14 @@ fn gap_along(me: PlanePose, lm: f32, other: PlanePose, lo: f32) -> f32 {
 }
 
 /// The followers chain behind `leader` at the current boundary: each the nearest agent whose
-/// in-lane leader is the one before.
-fn chain_behind(scene: &SceneSample, leader: usize, rolled: &[bool]) -> Vec<usize> {
+/// in-lane leader (`ahead_of`, per agent) is the one before.
+fn chain_behind(scene: &SceneSample, leader: usize, ahead_of: &[Option<usize>]) -> Vec<usize> {
     let k = FIRST_TARGET;
     let mut chain: Vec<usize> = Vec::new();
     let mut ahead = leader;
     loop {
         let next = (0..scene.agents.len())
-            .filter(|&f| {
-                f != leader
-                    && rolled[f]
-                    && !chain.contains(&f)
-                    && speed_into(scene, f, k).is_some()
-                    && leader_at(scene, f, k) == Some(ahead)
-            })
+            .filter(|&f| f != leader && !chain.contains(&f) && ahead_of[f] == Some(ahead))
             .min_by(|&x, &y| {
                 let d = |f: usize| scene.agents[f].poses[k].distance(scene.agents[ahead].poses[k]);
                 d(x).total_cmp(&d(y)).then(x.cmp(&y))
@@ -181,13 +175,21 @@ pub fn plan(scene: &SceneSample, teacher: &BrakeTeacher, rng: &mut impl Rng) -> 
         .iter()
         .map(|a| a.pose_valid.get(k).copied().unwrap_or(false))
         .collect();
+    // each rolled agent's in-lane leader at the current boundary, once
+    let ahead_of: Vec<Option<usize>> = (0..scene.agents.len())
+        .map(|f| {
+            (rolled[f] && speed_into(scene, f, k).is_some())
+                .then(|| leader_at(scene, f, k))
+                .flatten()
+        })
+        .collect();
     let mut candidates: Vec<(usize, Vec<usize>)> = Vec::new();
     for (j, a) in scene.agents.iter().enumerate() {
         let fast = speed_into(scene, j, k).is_some_and(|v| v >= teacher.min_speed);
         if a.type_row != 0 || !rolled[j] || !fast {
             continue;
         }
-        let chain = chain_behind(scene, j, &rolled);
+        let chain = chain_behind(scene, j, &ahead_of);
         let Some(&first) = chain.first() else {
             continue;
         };
