@@ -97,9 +97,11 @@ pub struct AgentSample {
     /// `[t]` of a closed-loop sample: speed of node t's target − speed of its input token, m/s
     /// (the target's end pose placed from the rollout's pose); empty for logged samples.
     pub target_speed_delta: Vec<Option<f32>>,
-    /// `[k]` of a closed-loop sample whose run leaves the brake teacher's targets to the teacher
-    /// alone ([`crate::brake_teacher::BrakeTeacher::teacher_only`]): token step k's target is the
-    /// teacher's, and the safety term does not judge it. Empty otherwise.
+    /// `[k]` of a closed-loop sample with a braked leader ([`crate::brake_teacher`]): token
+    /// step k's target is the teacher's. Its loss weighs
+    /// [`crate::brake_teacher::BrakeTeacher::weight`], and with
+    /// [`crate::brake_teacher::BrakeTeacher::teacher_only`] the safety term does not judge it.
+    /// Empty otherwise.
     pub taught: Vec<bool>,
 }
 
@@ -543,6 +545,9 @@ pub struct Batch {
     /// `[N, V]` shortfall of the one-step safe gap of every token ([`crate::safety`]), when
     /// the run trains with the safety term.
     pub shortfall: Option<Tensor<2>>,
+    /// `[N]` on the host: the node's trained target is the brake teacher's
+    /// ([`AgentSample::taught`]).
+    pub taught: Vec<bool>,
 }
 
 impl Batch {
@@ -556,6 +561,20 @@ impl Batch {
             .collect();
         let n = w.len();
         self.mask.clone() * Tensor::from_data(TensorData::new(w, [n]), &self.mask.device())
+    }
+
+    /// `mask` (`[N]` loss weights) times `weight` at the brake teacher's targets.
+    pub fn weigh_taught(&self, mask: Tensor<1>, weight: f32) -> Tensor<1> {
+        if weight == 1.0 || !self.taught.contains(&true) {
+            return mask;
+        }
+        let w: Vec<f32> = self
+            .taught
+            .iter()
+            .map(|&t| if t { weight } else { 1.0 })
+            .collect();
+        let n = w.len();
+        mask * Tensor::from_data(TensorData::new(w, [n]), &self.mask.device())
     }
 }
 
@@ -594,6 +613,7 @@ pub fn build_batch_with<R: Rng>(
     let mut targets = Vec::new();
     let mut mask = Vec::new();
     let mut speed_change = Vec::new();
+    let mut taught = Vec::new();
     let mut groups = Vec::new();
     let mut temporal = SlotBuilder::new(cfg.time_span, 4);
     let mut dropped = Vec::new();
@@ -631,6 +651,7 @@ pub fn build_batch_with<R: Rng>(
                 mask.push(if trained { 1.0f32 } else { 0.0 });
                 let change = trained.then(|| a.speed_change(t)).flatten();
                 speed_change.push(change.unwrap_or(0.0));
+                taught.push(trained && a.taught.get(t + 1).copied().unwrap_or(false));
                 group.push(base + ai * steps + t);
                 let drop = match rng.as_deref_mut() {
                     Some(r) if cfg.hist_drop_prob > 0.0 => r.random_bool(cfg.hist_drop_prob),
@@ -688,6 +709,7 @@ pub fn build_batch_with<R: Rng>(
         scenes: scenes.len(),
         speed_change,
         shortfall: None,
+        taught,
     }
 }
 /// Neighbour edges of one node: (source node, relative features).

@@ -45,6 +45,14 @@ pub struct BrakeTeacher {
     /// early hard one.
     #[serde(default)]
     pub teacher_only: bool,
+    /// Loss weight of the teacher's targets against the log's (1: the same). The taught
+    /// followers are a few percent of a batch's targets.
+    #[serde(default = "unit_weight")]
+    pub weight: f32,
+}
+
+fn unit_weight() -> f32 {
+    1.0
 }
 
 impl BrakeTeacher {
@@ -57,6 +65,7 @@ impl BrakeTeacher {
             min_speed: 10.0,
             idm,
             teacher_only: false,
+            weight: 1.0,
         }
     }
 
@@ -77,6 +86,12 @@ impl BrakeTeacher {
         if a > b || b > 12 {
             return Err(format!(
                 "brake-teacher onset must be a range of token steps LO ≤ HI ≤ 12, got {a},{b}"
+            ));
+        }
+        if !(self.weight.is_finite() && self.weight > 0.0 && self.weight <= 100.0) {
+            return Err(format!(
+                "brake-teacher weight must be in (0, 100], got {}",
+                self.weight
             ));
         }
         if !(self.min_speed.is_finite() && self.min_speed >= 0.0) {

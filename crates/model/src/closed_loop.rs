@@ -461,4 +461,62 @@ mod tests {
             assert_eq!(o.targets.as_ref().unwrap()[t], Some(want));
         }
     }
+
+    /// The batch of a braked scene marks the teacher's targets, and only those weigh the
+    /// run's `--brake-teacher-weight` in the loss mask; every other trained target weighs 1.
+    #[test]
+    fn the_teachers_targets_weigh_the_teacher_weight_in_the_batch() {
+        use crate::batch::build_batch;
+        use crate::brake_teacher::{BrakeTeacher, plan};
+        use rand::SeedableRng;
+        use stopgo_core::policy::IdmParams;
+        let device = default_device().expect("backend");
+        let (vocab, samples) = crate::testdata::tokenized(8, 64);
+        let mut cfg = SmartConfig::tiny();
+        cfg.vocab_size = vocab.len();
+        let model = Smart::seeded(&cfg, &device, 5).valid();
+        let table = model.token_table(token_features(&vocab, &device));
+        let teacher = BrakeTeacher {
+            onset_tokens: (1, 1),
+            ..BrakeTeacher::with_share(1.0, IdmParams::default())
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let (s, p) = samples
+            .iter()
+            .find_map(|s| Some((s, plan(s, &teacher, &mut rng)?)))
+            .expect("a scene with a leader to brake");
+        let setting = ClosedLoop {
+            top_k: 8,
+            all_params: false,
+        };
+        let (cl, _) =
+            closed_loop_sample_braked(&model, &table, &vocab, &cfg, s, setting, Some(&p), &device);
+        let b = build_batch::<rand_chacha::ChaCha8Rng>(&[&cl], &cfg, None, &device);
+        let steps = cl.num_tokens() - 1;
+        let mask: Vec<f32> = b.mask.clone().into_data().try_to_vec::<f32>().unwrap();
+        let weighed: Vec<f32> = b
+            .weigh_taught(b.mask.clone(), 8.0)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let mut taught = 0;
+        for (ai, a) in cl.agents.iter().enumerate() {
+            for t in 0..steps {
+                let i = ai * steps + t;
+                let teachers = p.chain.contains(&ai) && t + 1 >= p.onset && mask[i] > 0.0;
+                assert_eq!(b.taught[i], teachers, "agent {ai}, node {t}");
+                assert_eq!(b.taught[i], a.taught.get(t + 1) == Some(&true));
+                let want = if teachers { 8.0 } else { mask[i] };
+                assert_eq!(weighed[i], want, "agent {ai}, node {t}");
+                taught += usize::from(teachers);
+            }
+        }
+        assert!(taught >= 4, "{taught} taught targets");
+        let weight = |w: Vec<f32>| w.iter().sum::<f32>();
+        assert_eq!(
+            weight(weighed) - weight(mask),
+            7.0 * taught as f32,
+            "only the teacher's targets weigh more"
+        );
+    }
 }

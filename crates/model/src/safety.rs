@@ -273,8 +273,20 @@ pub fn leader_at(scene: &SceneSample, me: usize, k: usize) -> Option<usize> {
     best.map(|(_, j)| j)
 }
 
-/// The shortfall of every vocabulary token for every node of `scenes`, in batch order.
+/// The shortfall of every vocabulary token for every node of `scenes`, in batch order; the
+/// nodes whose target the brake teacher set ([`crate::batch::AgentSample::taught`]) are left
+/// to the teacher.
 pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety) -> Shortfalls {
+    shortfalls_judging(scenes, vocab, safety, false)
+}
+
+/// [`shortfalls`], judging the brake teacher's nodes as well when `judge_taught`.
+pub fn shortfalls_judging(
+    scenes: &[&SceneSample],
+    vocab: &MotionVocab,
+    safety: &Safety,
+    judge_taught: bool,
+) -> Shortfalls {
     let v = vocab.len();
     let ends = token_ends(vocab);
     let mut out = Shortfalls::default();
@@ -293,7 +305,7 @@ pub fn shortfalls(scenes: &[&SceneSample], vocab: &MotionVocab, safety: &Safety)
                 let Some(target) = target.filter(|_| valid && t + 1 >= FIRST_TARGET) else {
                     continue;
                 };
-                if a.taught.get(t + 1).copied().unwrap_or(false) {
+                if !judge_taught && a.taught.get(t + 1).copied().unwrap_or(false) {
                     continue;
                 }
                 let Some(l) = leader_at(s, ai, t + 1) else {
@@ -455,7 +467,11 @@ mod tests {
         let row = |s: &Shortfalls| s.metres[vocab.len()..2 * vocab.len()].to_vec();
         assert!(row(&judged)[10] > 0.0);
         follower.taught = vec![false, false, true, false];
-        let left = shortfalls(&[&scene_of(vec![follower, stopped])], &vocab, &safety);
+        let taught_scene = scene_of(vec![follower, stopped]);
+        let left = shortfalls(&[&taught_scene], &vocab, &safety);
+        // without --brake-teacher-only the term judges the teacher's nodes as any other
+        let all = shortfalls_judging(&[&taught_scene], &vocab, &safety, true);
+        assert_eq!(all.metres, judged.metres);
         assert!(row(&left).iter().all(|&m| m == 0.0), "{:?}", row(&left));
         assert_eq!(left.with_leader + 1, judged.with_leader);
         // node 2 (token 3) is still judged

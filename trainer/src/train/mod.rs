@@ -254,6 +254,11 @@ pub struct Args {
     /// not overruled by the term's early hard one. A resumed run keeps its setting.
     #[arg(long, requires = "brake_teacher")]
     pub brake_teacher_only: bool,
+    /// Loss weight of the teacher's targets against the log's (default 1). The braked
+    /// leaders' followers are a few percent of a batch's targets; a larger weight lets the
+    /// teacher's brake outweigh the model's habits. A resumed run keeps its setting.
+    #[arg(long, value_name = "W", requires = "brake_teacher")]
+    pub brake_teacher_weight: Option<f32>,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -463,6 +468,7 @@ impl Args {
         let b = BrakeTeacher {
             decel: (lo as f32, hi as f32),
             teacher_only: self.brake_teacher_only,
+            weight: self.brake_teacher_weight.unwrap_or(1.0),
             ..BrakeTeacher::with_share(share, idm)
         };
         b.validate().map_err(|e| format!("--brake-teacher: {e}"))?;
@@ -608,6 +614,10 @@ mod tests {
         let only = train_args(&["--brake-teacher", "0.5", "--brake-teacher-only"]);
         let b = only.job().unwrap().train.brake_teacher.expect("a teacher");
         assert!(b.teacher_only);
+        assert_eq!(b.weight, 1.0);
+        let heavy = train_args(&["--brake-teacher", "0.5", "--brake-teacher-weight", "8"]);
+        let b = heavy.job().unwrap().train.brake_teacher.expect("a teacher");
+        assert_eq!(b.weight, 8.0);
 
         let refused = |extra: &[&str], says: &str| {
             let e = check_args(&train_args(extra))
@@ -616,6 +626,10 @@ mod tests {
             assert!(e.contains(says), "{e}");
         };
         refused(&["--brake-teacher", "0"], "share must be in (0, 1]");
+        refused(
+            &["--brake-teacher", "0.5", "--brake-teacher-weight", "0"],
+            "weight must be in (0, 100]",
+        );
         refused(&["--brake-teacher", "1.5"], "share must be in (0, 1]");
         refused(
             &["--brake-teacher", "0.5", "--brake-teacher-decel", "8,4"],

@@ -173,6 +173,18 @@ fn changed_kept_flag(
                 }),
         ),
         (
+            "--brake-teacher-weight",
+            differs(
+                args.brake_teacher_weight,
+                cfg.brake_teacher.map_or(1.0, |b| b.weight),
+            ),
+            "training",
+            format!(
+                "the teacher's targets weighing {}",
+                cfg.brake_teacher.map_or(1.0, |b| b.weight)
+            ),
+        ),
+        (
             "--brake-teacher-only",
             switch(args.brake_teacher_only && !cfg.brake_teacher.is_some_and(|b| b.teacher_only)),
             "training",

@@ -13,7 +13,7 @@ use crate::bundle::{Bundle, BundleError, BundleMeta, load_model, write_atomic};
 use crate::closed_loop::{ClosedLoop, DriftStats, closed_loop_sample_braked};
 use crate::config::SmartConfig;
 use crate::loss::{Loss, ScalarExt, token_accuracy};
-use crate::safety::{Safety, shortfalls};
+use crate::safety::{Safety, shortfalls_judging};
 use crate::smart::Smart;
 use crate::smart::layers::with_dropout_seed;
 use burn::module::{Module, ModuleVisitor, Param};
@@ -534,7 +534,8 @@ impl Trainer {
     /// `batch` of `scenes` with the safety term's shortfalls when the run has one.
     fn with_shortfalls(&self, mut batch: Batch, scenes: &[&SceneSample]) -> Batch {
         if let Some(safety) = &self.cfg.safety {
-            let s = shortfalls(scenes, &self.vocab, safety);
+            let judge_taught = !self.cfg.brake_teacher.is_some_and(|b| b.teacher_only);
+            let s = shortfalls_judging(scenes, &self.vocab, safety, judge_taught);
             let n = s.metres.len() / self.vocab.len().max(1);
             let device = batch.mask.device();
             batch.shortfall = Some(Tensor::from_data(
@@ -581,10 +582,6 @@ impl Trainer {
                     &device,
                 );
                 drift.add(d);
-                let mut s = s;
-                if !self.cfg.brake_teacher.is_some_and(|b| b.teacher_only) {
-                    s.agents.iter_mut().for_each(|a| a.taught.clear());
-                }
                 s
             })
             .collect();
@@ -687,6 +684,10 @@ impl Trainer {
         let mask = match self.cfg.keyframes {
             Some(k) => b.keyframe_mask(k.weight, k.min_change),
             None => b.mask.clone(),
+        };
+        let mask = match self.cfg.brake_teacher {
+            Some(t) => b.weigh_taught(mask, t.weight),
+            None => mask,
         };
         let safety_logits = b.shortfall.as_ref().map(|_| logits.clone());
         let mut loss = self.cfg.loss.masked_mean(logits, b.targets.clone(), mask);
@@ -918,6 +919,7 @@ impl Trainer {
 pub(crate) mod tests {
     use super::*;
     use crate::backend::default_device;
+    use crate::safety::shortfalls;
     use crate::testdata::freeway;
     use stopgo_core::tokenizer::VocabConfig;
 
