@@ -75,7 +75,8 @@ pub struct Args {
     /// Evaluate shipped models instead of training: DIR/<loss>/ (default `models/`) holds each
     /// loss's exported SMART (`stopgo export` of a run: config.json, vocab.json, model.bpk,
     /// with the run's metrics.csv, val.csv and RUN.md naming its command, commit and data
-    /// seed). Losses without a folder there are left out with a notice. The models were
+    /// seed). Losses without a folder there are left out with a notice. DIR/reactive/, when
+    /// there, adds the fine-tune that stops for a braking leader as one more row. The models were
     /// trained on the built-in data of `--budget 1 --seed 7`; other data or seeds are
     /// evaluated but warned about.
     #[arg(long, value_name = "DIR", num_args = 0..=1, default_missing_value = "models",
@@ -320,6 +321,40 @@ pub(crate) fn pretrained_models(dir: &Path, losses: &[Loss]) -> Result<Vec<(Loss
         );
     }
     Ok(found)
+}
+
+/// Folder (under `--pretrained DIR`) and Table 2 label of the shipped fine-tune that reacts
+/// to a braking leader (closed loop with braked leaders and an IDM teacher; its `RUN.md`).
+pub(crate) const REACTIVE: (&str, &str) = ("reactive", "SMART (reactive fine-tune)");
+
+/// The shipped reactive fine-tune in `dir` ([`REACTIVE`]), if there is one: its row follows
+/// the losses' rows. A folder whose config cannot be read is an error, not a missing row.
+pub(crate) fn pretrained_reactive(dir: &Path) -> Result<Option<PathBuf>> {
+    let d = dir.join(REACTIVE.0);
+    let cfg = d.join(stopgo_model::bundle::CONFIG_FILE);
+    match std::fs::read(&cfg) {
+        Ok(bytes) => {
+            let meta = stopgo_model::bundle::parse_meta(&bytes, &cfg)?;
+            eprintln!(
+                "== {}: shipped model {} ({}, loss {}, {} optimizer steps, {})",
+                REACTIVE.1,
+                d.display(),
+                meta.model.name,
+                meta.loss,
+                meta.steps,
+                meta.precision
+            );
+            Ok(Some(d))
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            eprintln!(
+                "notice: no shipped reactive fine-tune ({} is missing): its row is left out",
+                cfg.display()
+            );
+            Ok(None)
+        }
+        Err(e) => Err(e).with_context(|| format!("reading {}", cfg.display())),
+    }
 }
 
 /// Labels of the reference rows.

@@ -133,6 +133,9 @@ pub(super) fn smart_models(
             methods.push((smart_label(loss), format!("smart:{}", dir.display())));
             vocab.get_or_insert(dir.join("vocab.json"));
         }
+        if let Some(dir) = pretrained_reactive(shipped)? {
+            methods.push((REACTIVE.1.to_string(), format!("smart:{}", dir.display())));
+        }
         return Ok((methods, vocab));
     }
     if a.baselines_only {

@@ -30,7 +30,7 @@ fn unobserved_evaluated_objects_are_left_out() {
 
 /// `--pretrained DIR` takes each loss's exported model from DIR/<loss>, skips a missing loss,
 /// refuses a folder whose model has another loss, and names the export command when DIR
-/// holds none.
+/// holds none; DIR/reactive adds the reactive fine-tune when it is there.
 #[test]
 fn pretrained_models_are_found_per_loss() {
     use stopgo_model::config::SmartConfig;
@@ -73,6 +73,19 @@ fn pretrained_models_are_found_per_loss() {
     let found = pretrained_models(&dir, &all).unwrap();
     assert_eq!(found.len(), 1, "only ls is shipped");
     assert_eq!((found[0].0, found[0].1.clone()), (all[1], dir.join("ls")));
+    assert_eq!(
+        pretrained_reactive(&dir).unwrap(),
+        None,
+        "no reactive fine-tune yet"
+    );
+    save(Loss::Ce, REACTIVE.0);
+    assert_eq!(
+        pretrained_reactive(&dir).unwrap(),
+        Some(dir.join("reactive"))
+    );
+    std::fs::write(dir.join("reactive/config.json"), "{").unwrap();
+    let err = pretrained_reactive(&dir).unwrap_err().to_string();
+    assert!(err.contains("config.json"), "{err}");
     save(Loss::parse("sce").unwrap(), "ce");
     let err = pretrained_models(&dir, &all).unwrap_err().to_string();
     assert!(err.contains("\"sce\", not ce"), "{err}");
