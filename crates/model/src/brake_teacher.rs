@@ -49,6 +49,13 @@ pub struct BrakeTeacher {
     /// followers are a few percent of a batch's targets.
     #[serde(default = "unit_weight")]
     pub weight: f32,
+    /// The taught followers roll on with the token nearest the teacher's pose among the
+    /// model's this many most likely (`None`: the closed loop's top-K). 1 rolls them on with
+    /// the model's own most likely token, as DAgger does: the rollout visits the states the
+    /// model's own answer leads to (a late brake, a short gap) and the teacher says what to
+    /// do there.
+    #[serde(default)]
+    pub top_k: Option<usize>,
 }
 
 fn unit_weight() -> f32 {
@@ -66,6 +73,7 @@ impl BrakeTeacher {
             idm,
             teacher_only: false,
             weight: 1.0,
+            top_k: None,
         }
     }
 
@@ -94,6 +102,9 @@ impl BrakeTeacher {
                 self.weight
             ));
         }
+        if self.top_k == Some(0) {
+            return Err("brake-teacher top-k must be at least 1".to_string());
+        }
         if !(self.min_speed.is_finite() && self.min_speed >= 0.0) {
             return Err(format!(
                 "brake-teacher minimum speed must be a non-negative number of m/s, got {}",
@@ -119,6 +130,8 @@ pub struct BrakePlan {
     leader_path: Vec<PlanePose>,
     /// The teacher's car-following parameters.
     pub idm: IdmParams,
+    /// [`BrakeTeacher::top_k`].
+    pub top_k: Option<usize>,
 }
 
 impl BrakePlan {
@@ -237,6 +250,7 @@ pub fn plan(scene: &SceneSample, teacher: &BrakeTeacher, rng: &mut impl Rng) -> 
         decel,
         leader_path,
         idm: teacher.idm,
+        top_k: teacher.top_k,
     })
 }
 

@@ -244,7 +244,11 @@ pub fn closed_loop_sample_braked(
                 .unwrap_or_default();
             let mut best: Vec<usize> = (0..row.len()).collect();
             best.sort_by(|&x, &y| row[y].total_cmp(&row[x]).then(x.cmp(&y)));
-            best.truncate(setting.top_k.max(1));
+            let top_k = match (taught[ai], brake.and_then(|p| p.top_k)) {
+                (Some(_), Some(k)) => k,
+                _ => setting.top_k,
+            };
+            best.truncate(top_k.max(1));
             let (chosen, target) = match logged {
                 Some(goal) => {
                     let want = from.to_local(goal).contour(box_l, box_w);
@@ -518,5 +522,68 @@ mod tests {
             7.0 * taught as f32,
             "only the teacher's targets weigh more"
         );
+    }
+
+    /// With the teacher's top-K at 1 the taught follower rolls on with the model's own token,
+    /// not the teacher's (DAgger), and its targets are still the teacher's pose from wherever
+    /// that rollout has got to.
+    #[test]
+    fn with_the_teachers_top_k_at_one_the_follower_rolls_on_with_its_own_token() {
+        use crate::brake_teacher::{BrakeTeacher, plan, teacher_pose};
+        use rand::SeedableRng;
+        use stopgo_core::policy::IdmParams;
+        let device = default_device().expect("backend");
+        let (vocab, samples) = crate::testdata::tokenized(8, 64);
+        let mut cfg = SmartConfig::tiny();
+        cfg.vocab_size = vocab.len();
+        let model = Smart::seeded(&cfg, &device, 5).valid();
+        let table = model.token_table(token_features(&vocab, &device));
+        let teacher = BrakeTeacher {
+            decel: (8.0, 8.0),
+            onset_tokens: (1, 1),
+            top_k: Some(1),
+            ..BrakeTeacher::with_share(1.0, IdmParams::default())
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let (s, p) = samples
+            .iter()
+            .find_map(|s| Some((s, plan(s, &teacher, &mut rng)?)))
+            .expect("a scene with a leader to brake");
+        let all = ClosedLoop {
+            top_k: vocab.len(),
+            all_params: false,
+        };
+        let (cl, _) =
+            closed_loop_sample_braked(&model, &table, &vocab, &cfg, s, all, Some(&p), &device);
+        let f = p.chain[0];
+        let a = &cl.agents[f];
+        let targets = a.targets.as_ref().unwrap();
+        let mut own = 0;
+        for (t, target) in targets
+            .iter()
+            .enumerate()
+            .take(s.num_tokens())
+            .skip(p.onset)
+        {
+            let goal = teacher_pose(&cl, &p, f, t).expect("a teacher pose");
+            let want = vocab.nearest_end(a.poses[t], goal) as u32;
+            assert_eq!(*target, Some(want), "token {t}: the teacher's target");
+            assert!(a.taught[t]);
+            own += usize::from(a.tokens[t] != want);
+        }
+        assert!(
+            own >= 2,
+            "rolled on with the teacher's token at all but {own} steps"
+        );
+        // the same plan with the closed loop's top-K rolls on with the teacher's tokens
+        let mut with_k = p.clone();
+        with_k.top_k = None;
+        let (cl, _) =
+            closed_loop_sample_braked(&model, &table, &vocab, &cfg, s, all, Some(&with_k), &device);
+        let a = &cl.agents[f];
+        let targets = a.targets.as_ref().unwrap();
+        for t in p.onset..s.num_tokens() {
+            assert_eq!(targets[t], Some(a.tokens[t]), "token {t}");
+        }
     }
 }

@@ -259,6 +259,13 @@ pub struct Args {
     /// teacher's brake outweigh the model's habits. A resumed run keeps its setting.
     #[arg(long, value_name = "W", requires = "brake_teacher")]
     pub brake_teacher_weight: Option<f32>,
+    /// The taught followers roll on with the token nearest the teacher's pose among the
+    /// model's K most likely (default: --closed-loop-top-k). 1 rolls them on with the model's
+    /// own most likely token, as DAgger does, so training visits the states the model's own
+    /// answer leads to (a late brake, a short gap) and the teacher says what to do there. A
+    /// resumed run keeps its setting.
+    #[arg(long, value_name = "K", requires = "brake_teacher")]
+    pub brake_teacher_top_k: Option<usize>,
     /// CPU backend: flex (default: measured 2.3× faster than ndarray, see `--bench`) or
     /// ndarray; wgpu needs a build with the `wgpu` feature.
     #[arg(long, default_value = "flex", value_parser = ["ndarray", "flex", "wgpu"])]
@@ -469,6 +476,7 @@ impl Args {
             decel: (lo as f32, hi as f32),
             teacher_only: self.brake_teacher_only,
             weight: self.brake_teacher_weight.unwrap_or(1.0),
+            top_k: self.brake_teacher_top_k,
             ..BrakeTeacher::with_share(share, idm)
         };
         b.validate().map_err(|e| format!("--brake-teacher: {e}"))?;
@@ -618,6 +626,15 @@ mod tests {
         let heavy = train_args(&["--brake-teacher", "0.5", "--brake-teacher-weight", "8"]);
         let b = heavy.job().unwrap().train.brake_teacher.expect("a teacher");
         assert_eq!(b.weight, 8.0);
+        assert_eq!(b.top_k, None);
+        let dagger = train_args(&["--brake-teacher", "0.5", "--brake-teacher-top-k", "1"]);
+        let b = dagger
+            .job()
+            .unwrap()
+            .train
+            .brake_teacher
+            .expect("a teacher");
+        assert_eq!(b.top_k, Some(1));
 
         let refused = |extra: &[&str], says: &str| {
             let e = check_args(&train_args(extra))
@@ -626,6 +643,10 @@ mod tests {
             assert!(e.contains(says), "{e}");
         };
         refused(&["--brake-teacher", "0"], "share must be in (0, 1]");
+        refused(
+            &["--brake-teacher", "0.5", "--brake-teacher-top-k", "0"],
+            "top-k must be at least 1",
+        );
         refused(
             &["--brake-teacher", "0.5", "--brake-teacher-weight", "0"],
             "weight must be in (0, 100]",

@@ -185,6 +185,22 @@ fn changed_kept_flag(
             ),
         ),
         (
+            "--brake-teacher-top-k",
+            differs(
+                args.brake_teacher_top_k.map(|k| k.to_string()),
+                cfg.brake_teacher
+                    .and_then(|b| b.top_k)
+                    .map_or("the closed loop's".to_string(), |k| k.to_string()),
+            ),
+            "training",
+            format!(
+                "the taught followers rolling on among the model's top {}",
+                cfg.brake_teacher
+                    .and_then(|b| b.top_k)
+                    .map_or("K of the closed loop".to_string(), |k| k.to_string())
+            ),
+        ),
+        (
             "--brake-teacher-only",
             switch(args.brake_teacher_only && !cfg.brake_teacher.is_some_and(|b| b.teacher_only)),
             "training",

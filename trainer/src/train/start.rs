@@ -247,8 +247,8 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
         eprintln!(
             "braked leaders: in a share {} of the closed-loop scenes a leader brakes at {}–{} \
              m/s² and IDM teaches its followers (v0 {:.1} m/s, T {:.2} s, s0 {:.2} m, a {:.2}, \
-             b {:.2} m/s²), its targets weighing {}{}; {with_leader} of the first {} training \
-             scenes have such a leader",
+             b {:.2} m/s²), its targets weighing {}{}{}; {with_leader} of the first {} \
+             training scenes have such a leader",
             b.share,
             b.decel.0,
             b.decel.1,
@@ -263,6 +263,9 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
             } else {
                 ""
             },
+            b.top_k.map_or(String::new(), |k| format!(
+                ", the taught followers rolling on among the model's top {k}"
+            )),
             sample.len()
         );
     }
