@@ -582,8 +582,13 @@ mod tests {
             closed_loop_sample_braked(&model, &table, &vocab, &cfg, s, all, Some(&with_k), &device);
         let a = &cl.agents[f];
         let targets = a.targets.as_ref().unwrap();
-        for t in p.onset..s.num_tokens() {
-            assert_eq!(targets[t], Some(a.tokens[t]), "token {t}");
+        for (t, target) in targets
+            .iter()
+            .enumerate()
+            .take(s.num_tokens())
+            .skip(p.onset)
+        {
+            assert_eq!(*target, Some(a.tokens[t]), "token {t}");
         }
     }
 }
