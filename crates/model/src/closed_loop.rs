@@ -393,37 +393,83 @@ mod tests {
         assert!(wide.mean_m() < drift.mean_m(), "{wide:?} vs {drift:?}");
     }
 
+    /// A seeded tiny model over 8 tokenized scenes and the first of them with a leader to
+    /// brake under `teacher` (plan seed 2): what the braked-leader tests roll out.
+    struct BrakedScene {
+        vocab: MotionVocab,
+        cfg: SmartConfig,
+        model: Smart,
+        table: Tensor<2>,
+        device: Device,
+        scene: SceneSample,
+        plan: BrakePlan,
+    }
+
+    impl BrakedScene {
+        fn new(teacher: &crate::brake_teacher::BrakeTeacher) -> Self {
+            use rand::SeedableRng;
+            let device = default_device().expect("backend");
+            let (vocab, samples) = crate::testdata::tokenized(8, 64);
+            let mut cfg = SmartConfig::tiny();
+            cfg.vocab_size = vocab.len();
+            let model = Smart::seeded(&cfg, &device, 5).valid();
+            let table = model.token_table(token_features(&vocab, &device));
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+            let (scene, plan) = samples
+                .into_iter()
+                .find_map(|s| {
+                    let p = crate::brake_teacher::plan(&s, teacher, &mut rng)?;
+                    Some((s, p))
+                })
+                .expect("a scene with a leader to brake");
+            BrakedScene {
+                vocab,
+                cfg,
+                model,
+                table,
+                device,
+                scene,
+                plan,
+            }
+        }
+
+        /// The closed-loop sample under `plan` with the closed loop's top-K at `top_k`.
+        fn roll(&self, top_k: usize, plan: &BrakePlan) -> SceneSample {
+            let setting = ClosedLoop {
+                top_k,
+                all_params: false,
+            };
+            let (m, c, v) = (&self.model, &self.cfg, &self.vocab);
+            closed_loop_sample_braked(
+                m,
+                &self.table,
+                v,
+                c,
+                &self.scene,
+                setting,
+                Some(plan),
+                &self.device,
+            )
+            .0
+        }
+    }
+
     /// A braked leader drives its braked path with its targets masked; from the onset its
     /// first follower rolls on with, and is trained towards, the token nearest the teacher's
     /// pose (every token a candidate), which asks for far less travel than the log; the other
     /// agents keep their logged targets.
     #[test]
     fn a_braked_leaders_follower_is_trained_towards_the_teachers_pose() {
-        use crate::brake_teacher::{BrakeTeacher, plan, teacher_pose};
-        use rand::SeedableRng;
+        use crate::brake_teacher::{BrakeTeacher, teacher_pose};
         use stopgo_core::policy::IdmParams;
-        let device = default_device().expect("backend");
-        let (vocab, samples) = crate::testdata::tokenized(8, 64);
-        let mut cfg = SmartConfig::tiny();
-        cfg.vocab_size = vocab.len();
-        let model = Smart::seeded(&cfg, &device, 5).valid();
-        let table = model.token_table(token_features(&vocab, &device));
         let teacher = BrakeTeacher {
             decel: (8.0, 8.0),
             onset_tokens: (1, 1),
             ..BrakeTeacher::with_share(1.0, IdmParams::default())
         };
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
-        let (s, p) = samples
-            .iter()
-            .find_map(|s| Some((s, plan(s, &teacher, &mut rng)?)))
-            .expect("a scene with a leader to brake");
-        let all = ClosedLoop {
-            top_k: vocab.len(),
-            all_params: false,
-        };
-        let (cl, _) =
-            closed_loop_sample_braked(&model, &table, &vocab, &cfg, s, all, Some(&p), &device);
+        let b = BrakedScene::new(&teacher);
+        let (s, p, vocab) = (&b.scene, &b.plan, &b.vocab);
+        let cl = b.roll(vocab.len(), p);
         let k = s.num_tokens();
         let lead = &cl.agents[p.leader];
         for b in FIRST_TARGET + 1..=k {
@@ -436,7 +482,7 @@ mod tests {
         let (a, log) = (&cl.agents[f], &s.agents[f]);
         let targets = a.targets.as_ref().unwrap();
         for (t, target) in targets.iter().enumerate().take(k).skip(p.onset) {
-            let goal = teacher_pose(&cl, &p, f, t).expect("a teacher pose");
+            let goal = teacher_pose(&cl, p, f, t).expect("a teacher pose");
             let want = vocab.nearest_end(a.poses[t], goal) as u32;
             assert_eq!(*target, Some(want), "token {t}");
             assert_eq!(a.tokens[t], want, "rolled on with it");
@@ -450,7 +496,7 @@ mod tests {
         // vocabulary has no tokens that brake that hard, so the rollout lags behind it)
         let (mut taught, mut logged) = (0.0, 0.0);
         for t in p.onset..k {
-            let goal = teacher_pose(&cl, &p, f, t).expect("a teacher pose");
+            let goal = teacher_pose(&cl, p, f, t).expect("a teacher pose");
             taught += goal.distance(a.poses[t]);
             logged += log.poses[t + 1].distance(log.poses[t]);
         }
@@ -471,31 +517,16 @@ mod tests {
     #[test]
     fn the_teachers_targets_weigh_the_teacher_weight_in_the_batch() {
         use crate::batch::build_batch;
-        use crate::brake_teacher::{BrakeTeacher, plan};
-        use rand::SeedableRng;
+        use crate::brake_teacher::BrakeTeacher;
         use stopgo_core::policy::IdmParams;
-        let device = default_device().expect("backend");
-        let (vocab, samples) = crate::testdata::tokenized(8, 64);
-        let mut cfg = SmartConfig::tiny();
-        cfg.vocab_size = vocab.len();
-        let model = Smart::seeded(&cfg, &device, 5).valid();
-        let table = model.token_table(token_features(&vocab, &device));
         let teacher = BrakeTeacher {
             onset_tokens: (1, 1),
             ..BrakeTeacher::with_share(1.0, IdmParams::default())
         };
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
-        let (s, p) = samples
-            .iter()
-            .find_map(|s| Some((s, plan(s, &teacher, &mut rng)?)))
-            .expect("a scene with a leader to brake");
-        let setting = ClosedLoop {
-            top_k: 8,
-            all_params: false,
-        };
-        let (cl, _) =
-            closed_loop_sample_braked(&model, &table, &vocab, &cfg, s, setting, Some(&p), &device);
-        let b = build_batch::<rand_chacha::ChaCha8Rng>(&[&cl], &cfg, None, &device);
+        let bs = BrakedScene::new(&teacher);
+        let (p, cfg) = (&bs.plan, &bs.cfg);
+        let cl = bs.roll(8, p);
+        let b = build_batch::<rand_chacha::ChaCha8Rng>(&[&cl], cfg, None, &bs.device);
         let steps = cl.num_tokens() - 1;
         let mask: Vec<f32> = b.mask.clone().into_data().try_to_vec::<f32>().unwrap();
         let weighed: Vec<f32> = b
@@ -529,32 +560,17 @@ mod tests {
     /// that rollout has got to.
     #[test]
     fn with_the_teachers_top_k_at_one_the_follower_rolls_on_with_its_own_token() {
-        use crate::brake_teacher::{BrakeTeacher, plan, teacher_pose};
-        use rand::SeedableRng;
+        use crate::brake_teacher::{BrakeTeacher, teacher_pose};
         use stopgo_core::policy::IdmParams;
-        let device = default_device().expect("backend");
-        let (vocab, samples) = crate::testdata::tokenized(8, 64);
-        let mut cfg = SmartConfig::tiny();
-        cfg.vocab_size = vocab.len();
-        let model = Smart::seeded(&cfg, &device, 5).valid();
-        let table = model.token_table(token_features(&vocab, &device));
         let teacher = BrakeTeacher {
             decel: (8.0, 8.0),
             onset_tokens: (1, 1),
             top_k: Some(1),
             ..BrakeTeacher::with_share(1.0, IdmParams::default())
         };
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
-        let (s, p) = samples
-            .iter()
-            .find_map(|s| Some((s, plan(s, &teacher, &mut rng)?)))
-            .expect("a scene with a leader to brake");
-        let all = ClosedLoop {
-            top_k: vocab.len(),
-            all_params: false,
-        };
-        let (cl, _) =
-            closed_loop_sample_braked(&model, &table, &vocab, &cfg, s, all, Some(&p), &device);
+        let b = BrakedScene::new(&teacher);
+        let (s, p, vocab) = (&b.scene, &b.plan, &b.vocab);
+        let cl = b.roll(vocab.len(), p);
         let f = p.chain[0];
         let a = &cl.agents[f];
         let targets = a.targets.as_ref().unwrap();
@@ -565,7 +581,7 @@ mod tests {
             .take(s.num_tokens())
             .skip(p.onset)
         {
-            let goal = teacher_pose(&cl, &p, f, t).expect("a teacher pose");
+            let goal = teacher_pose(&cl, p, f, t).expect("a teacher pose");
             let want = vocab.nearest_end(a.poses[t], goal) as u32;
             assert_eq!(*target, Some(want), "token {t}: the teacher's target");
             assert!(a.taught[t]);
@@ -578,8 +594,7 @@ mod tests {
         // the same plan with the closed loop's top-K rolls on with the teacher's tokens
         let mut with_k = p.clone();
         with_k.top_k = None;
-        let (cl, _) =
-            closed_loop_sample_braked(&model, &table, &vocab, &cfg, s, all, Some(&with_k), &device);
+        let cl = b.roll(vocab.len(), &with_k);
         let a = &cl.agents[f];
         let targets = a.targets.as_ref().unwrap();
         for (t, target) in targets
