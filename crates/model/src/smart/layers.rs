@@ -292,8 +292,24 @@ impl FourierEmbedding {
                 (first - p) as f32
             })
             .collect();
+        // each point's row beside the step to the next point (zero after an input's last)
+        let steps: Vec<Tensor<2>> = rows
+            .iter()
+            .map(|r| {
+                let [p, d] = r.dims();
+                let next = Tensor::cat(
+                    vec![
+                        r.clone().slice([1..p, 0..d]),
+                        r.clone().slice([p - 1..p, 0..d]),
+                    ],
+                    0,
+                );
+                next - r.clone()
+            })
+            .collect();
         FourierTable {
             table: Tensor::cat(rows, 0),
+            steps: Tensor::cat(steps, 0),
             lo: cols(ranges.iter().map(|r| r.0).collect()),
             inv_step: cols(
                 ranges
@@ -325,6 +341,8 @@ pub const MAX_TABLE_POINTS: usize = 65537;
 pub struct FourierTable {
     /// Input i's values at its points, one row each, input after input.
     table: Tensor<2>,
+    /// Each row's step to the next point's (zero after an input's last point).
+    steps: Tensor<2>,
     /// `[1, inputs]` each range's start, points per unit, first row and last point.
     lo: Tensor<2>,
     inv_step: Tensor<2>,
@@ -359,8 +377,7 @@ impl FourierTable {
         let frac = (u - below.clone()).reshape([n * c, 1]);
         let idx = (below + self.offset.clone()).int().reshape([n * c]);
         let a = self.table.clone().select(0, idx.clone());
-        let b = self.table.clone().select(0, idx + 1);
-        let e = a.clone() + (b - a) * frac;
+        let e = a + self.steps.clone().select(0, idx) * frac;
         let mut s = e.reshape([n, c, d]).sum_dim(1).reshape([n, d]);
         if let Some(cat) = categorical {
             s = cat + s;
@@ -432,6 +449,49 @@ pub fn normalise_edges(r: Tensor<3>) -> Tensor<3> {
     burn::tensor::module::layer_norm(r, ones, None, LN_EPS)
 }
 
+/// `x` `[N, K, d]` through weight `[d, out]` and bias as one `[N·K, d]` product: Burn keeps a
+/// 3-d input whose K is a multiple of 32 as N small products.
+fn project_rows(x: Tensor<3>, weight: Tensor<2>, bias: Tensor<1>) -> Tensor<3> {
+    let [n, k, d] = x.dims();
+    let out = weight.dims()[1];
+    burn::tensor::module::linear(x.reshape([n * k, d]), weight, Some(bias)).reshape([n, k, out])
+}
+
+/// One edge set's key and value projections of the same layer in every block, with each
+/// layer's `ln_r` folded in once per model (inference) instead of at every step.
+#[derive(Debug, Clone)]
+pub struct EdgeProjection {
+    /// Per block: key weight and bias, value weight and bias.
+    blocks: Vec<[(Tensor<2>, Tensor<1>); 2]>,
+}
+
+impl EdgeProjection {
+    /// The projections of `layers`, one per block in block order.
+    pub fn new<'a>(layers: impl IntoIterator<Item = &'a AttentionLayer>) -> Self {
+        EdgeProjection {
+            blocks: layers
+                .into_iter()
+                .map(|l| {
+                    [
+                        l.folded_edge_projection(&l.to_k_r),
+                        l.folded_edge_projection(&l.to_v_r),
+                    ]
+                })
+                .collect(),
+        }
+    }
+
+    /// Block `block`'s key and value parts `[N, K, H·h]` of normalised edges `[N, K, d]`
+    /// ([`normalise_edges`]).
+    pub fn project(&self, block: usize, r_norm: &Tensor<3>) -> (Tensor<3>, Tensor<3>) {
+        let [(wk, bk), (wv, bv)] = &self.blocks[block];
+        (
+            project_rows(r_norm.clone(), wk.clone(), bk.clone()),
+            project_rows(r_norm.clone(), wv.clone(), bv.clone()),
+        )
+    }
+}
+
 /// SMART's AttentionLayer over dense neighbour slots: every destination node has `K` source
 /// slots with a 0/1 mask, gated update, post-norm residuals and a 4d feed-forward block.
 #[derive(Module, Debug)]
@@ -501,9 +561,9 @@ impl AttentionLayer {
         }
     }
 
-    /// `lin` applied to `ln_r`'s output, as one projection of the normalised edges: weight
-    /// diag(γ) W and bias β W + b.
-    fn project_edges(&self, lin: &Linear, r_norm: Tensor<3>) -> Tensor<3> {
+    /// `lin` after `ln_r`'s affine part, as one projection of the normalised edges: weight
+    /// diag(γ) W and bias β W + b (zero when there is neither).
+    fn folded_edge_projection(&self, lin: &Linear) -> (Tensor<2>, Tensor<1>) {
         let w = lin.weight.val();
         let [d, out] = w.dims();
         let folded = w.clone() * self.ln_r.gamma.val().reshape([d, 1]);
@@ -511,12 +571,21 @@ impl AttentionLayer {
             .ln_r
             .beta
             .as_ref()
-            .map(|b| b.val().reshape([1, d]).matmul(w).reshape([out]));
+            .map(|b| b.val().reshape([1, d]).matmul(w.clone()).reshape([out]));
         let bias = match (beta, &lin.bias) {
-            (Some(b), Some(c)) => Some(b + c.val()),
-            (b, c) => b.or_else(|| c.as_ref().map(|c| c.val())),
+            (Some(b), Some(c)) => b + c.val(),
+            (b, c) => b
+                .or_else(|| c.as_ref().map(|c| c.val()))
+                .unwrap_or_else(|| Tensor::zeros([out], &w.device())),
         };
-        burn::tensor::module::linear(r_norm, folded, bias)
+        (folded, bias)
+    }
+
+    /// `lin` applied to `ln_r`'s output ([`Self::folded_edge_projection`]), as one 2-d
+    /// product over every (node, slot) row.
+    fn project_edges(&self, lin: &Linear, r_norm: Tensor<3>) -> Tensor<3> {
+        let (weight, bias) = self.folded_edge_projection(lin);
+        project_rows(r_norm, weight, bias)
     }
 
     /// Updates destination nodes `x_dst` `[N, d]` from gathered source keys/values
@@ -534,6 +603,21 @@ impl AttentionLayer {
         let key = k_src + self.project_edges(&self.to_k_r, r_norm.clone());
         let val = v_src + self.project_edges(&self.to_v_r, r_norm);
         self.forward_with_edges(x_dst, key, val, mask)
+    }
+
+    /// [`Self::forward`] with this layer's edge projection folded beforehand
+    /// ([`EdgeProjection`], at `block`).
+    pub fn forward_projected(
+        &self,
+        x_dst: Tensor<2>,
+        k_src: Tensor<3>,
+        v_src: Tensor<3>,
+        r_norm: &Tensor<3>,
+        edges: (&EdgeProjection, usize),
+        mask: Tensor<2>,
+    ) -> Tensor<2> {
+        let (key_r, val_r) = edges.0.project(edges.1, r_norm);
+        self.forward_with_edges(x_dst, k_src + key_r, v_src + val_r, mask)
     }
 
     /// [`Self::forward`] from each edge's key and value `[N, K, H·h]` (source and relative

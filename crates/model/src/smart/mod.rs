@@ -18,8 +18,8 @@ use burn::module::Module;
 use burn::nn::Embedding;
 use burn::tensor::{Device, Int, Tensor};
 use layers::{
-    AttentionLayer, FourierEmbedding, FourierTable, MlpEmbedding, MlpLayer, SourceKv, embedding,
-    normalise_edges,
+    AttentionLayer, EdgeProjection, FourierEmbedding, FourierTable, MlpEmbedding, MlpLayer,
+    SourceKv, embedding, normalise_edges,
 };
 
 /// Inputs per token feature (last-frame box contour, 4 corners × 2).
@@ -120,13 +120,15 @@ pub const TABLE_PHASE_STEP: f32 = 0.01;
 
 /// The Fourier embeddings a rollout step computes for every node and edge, tabulated for
 /// inference ([`FourierEmbedding::tabulate`]): relative poses of the temporal, map→agent and
-/// agent↔agent slots, and the motion feature.
+/// agent↔agent slots, and the motion feature; and each edge set's projections
+/// ([`Smart::edge_projections`]), folded once per model.
 #[derive(Debug, Clone)]
 pub struct StepTables {
     pub temporal: FourierTable,
     pub pl2a: FourierTable,
     pub a2a: FourierTable,
     pub motion: FourierTable,
+    pub edges: [EdgeProjection; 3],
 }
 
 impl StepCache {
@@ -406,7 +408,18 @@ impl Smart {
             pl2a: tab(&self.pl2a_rel, &[(0.0, cfg.pl2a_radius), turn, turn]),
             a2a: tab(&self.a2a_rel, &a2a),
             motion: tab(&self.motion_emb, &[(0.0, 64.0), turn]),
+            edges: self.edge_projections(),
         }
+    }
+
+    /// The temporal, map→agent and agent↔agent edge projections of every block, folded
+    /// ([`EdgeProjection`]).
+    pub fn edge_projections(&self) -> [EdgeProjection; 3] {
+        [
+            EdgeProjection::new(self.blocks.iter().map(|b| &b.temporal)),
+            EdgeProjection::new(self.blocks.iter().map(|b| &b.map)),
+            EdgeProjection::new(self.blocks.iter().map(|b| &b.agent)),
+        ]
     }
 
     /// Runs only the newest token step (one node per agent, `a.temporal.idx` ignored: slot o
@@ -433,6 +446,14 @@ impl Smart {
                 self.pl2a_rel.forward3(a.map.rel.clone()),
                 self.a2a_rel.forward3(a.agent.rel.clone()),
             ),
+        };
+        let fresh;
+        let proj = match tables {
+            Some(t) => &t.edges,
+            None => {
+                fresh = self.edge_projections();
+                &fresh
+            }
         };
         let (rt, rm, ra) = (
             normalise_edges(rt),
@@ -461,17 +482,22 @@ impl Smart {
             if hist.len() > cache.span {
                 hist.remove(0);
             }
-            x = b.temporal.forward(
+            x = b.temporal.forward_projected(
                 x,
                 Tensor::stack(ks, 1),
                 Tensor::stack(vs, 1),
-                rt.clone(),
+                &rt,
+                (&proj[0], l),
                 a.temporal.mask.clone(),
             );
             let (ks, vs) = cache.map_kv[l].gather(&a.map.idx, n, km);
-            x = b.map.forward(x, ks, vs, rm.clone(), a.map.mask.clone());
+            x = b
+                .map
+                .forward_projected(x, ks, vs, &rm, (&proj[1], l), a.map.mask.clone());
             let (ks, vs) = b.agent.project_src(x.clone()).gather(&a.agent.idx, n, ka);
-            x = b.agent.forward(x, ks, vs, ra.clone(), a.agent.mask.clone());
+            x = b
+                .agent
+                .forward_projected(x, ks, vs, &ra, (&proj[2], l), a.agent.mask.clone());
         }
         self.head.forward(x)
     }
