@@ -111,6 +111,16 @@ fn op_after(frame: &str, prefix: &str) -> Option<(String, String)> {
     Some((module, func))
 }
 
+/// Frames of the optimizer's work: AdamW, its per-parameter mapper, the gradient conversion and
+/// clipping.
+const OPTIMIZER_FRAMES: [&str; 5] = [
+    "burn_optim::optim::adam",
+    "ModuleOptimizerMapper",
+    "GradientsParamsConverter",
+    "burn_optim::grad_clipping",
+    "burn_optim::optim::simple",
+];
+
 /// Classifies one sampled stack, innermost frame first. Frame names are as the unwinder gives
 /// them: full paths for real functions, bare names (with generic arguments) for inlined ones.
 pub fn classify(stack: &[String]) -> (OpKind, Pass) {
@@ -123,7 +133,9 @@ pub fn classify(stack: &[String]) -> (OpKind, Pass) {
                 || f.ends_with(&format!("::{name}"))
         })
     };
-    if any("burn_optim::") {
+    // the optimizer's own frames (burn_optim's types also appear in the generic arguments of
+    // frames that wrap a whole step, e.g. `with_dropout_seed<(GradientsParams, _), _>`)
+    if OPTIMIZER_FRAMES.iter().any(|n| any(n)) {
         return (OpKind::Optimizer, Pass::Forward);
     }
     if any("execute_steps") || any("as burn_autodiff::ops::backward::Backward") {
@@ -308,6 +320,26 @@ mod tests {
             execute,
         ]);
         assert_eq!(classify(&relu_bw), (OpKind::Elementwise, Pass::Backward));
+        // a step run inside a wrapper whose generic arguments name burn_optim's types is not
+        // the optimizer's work; AdamW's own frames are
+        let seeded = "with_dropout_seed<(burn_optim::optim::grads::GradientsParams, stopgo_model::train::trainer::StepStats), stopgo_model::train::trainer::{impl#1}::gradients::{closure_env#1}>";
+        assert_eq!(
+            classify(&stack(&[
+                "gemm_f32::microkernel::fma::f32::x2x6",
+                "burn_flex::ops::matmul::matmul_gemm",
+                "forward<2>",
+                seeded,
+            ])),
+            (OpKind::Matmul, Pass::Forward)
+        );
+        assert_eq!(
+            classify(&stack(&[
+                "burn_flex::ops::binary::binary_op",
+                "step_dyn<burn_optim::optim::adamw::AdamW>",
+                "map<burn_optim::optim::module::module_optimizer::ModuleOptimizerMapper>",
+            ])),
+            (OpKind::Optimizer, Pass::Forward)
+        );
         let select_bw = stack(&[
             "burn_flex::ops::gather_scatter::select_add",
             "step<burn_flex::backend::Flex, burn_autodiff::ops::tensor::{impl#0}::float_select::Select, (), 1>",

@@ -8,7 +8,7 @@ use burn::nn::{
 };
 use burn::tensor::activation::{relu, sigmoid, softmax};
 use burn::tensor::{Device, Tensor, TensorData};
-use rand::{RngCore, SeedableRng};
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 thread_local! {
@@ -37,17 +37,10 @@ fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
         r.as_mut().map(|rng| {
             let threshold = (keep * 4_294_967_296.0).min(4_294_967_295.0) as u32;
             let scale = (1.0 / keep) as f32;
-            let n: usize = dims.iter().product();
-            let m: Vec<f32> = (0..n)
-                .map(|_| {
-                    if rng.next_u32() < threshold {
-                        scale
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
-            TensorData::new(m, dims)
+            TensorData::new(
+                dropout_mask(rng, dims.iter().product(), threshold, scale),
+                dims,
+            )
         })
     });
     match mask {
@@ -57,6 +50,17 @@ fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
         }
         None => d.forward(x),
     }
+}
+
+/// `n` mask values from `rng`'s next `n` words: `scale` where a word is below `threshold`, else
+/// 0. The words are drawn in one fill, the same stream as `n` calls of `next_u32`.
+fn dropout_mask(rng: &mut ChaCha8Rng, n: usize, threshold: u32, scale: f32) -> Vec<f32> {
+    let mut words = vec![0u32; n];
+    rng.fill(&mut words[..]);
+    words
+        .iter()
+        .map(|&w| if w < threshold { scale } else { 0.0 })
+        .collect()
 }
 
 fn linear(d_in: usize, d_out: usize, bias: bool, device: &Device) -> Linear {
@@ -663,6 +667,7 @@ impl AttentionLayer {
 mod tests {
     use super::*;
     use crate::backend::default_device;
+    use rand::RngCore;
 
     /// A tabulated embedding (frequencies drawn 50× wider than the initial ones, as a trained
     /// model's can be) gives the computed one at its points, stays within 1e-3 of it between
@@ -698,6 +703,32 @@ mod tests {
         // beyond the ranges: the ends
         assert!(diff(col(vec![80.0, 1.0]), col(vec![64.0, 0.0])) < 1e-5);
         assert!(diff(col(vec![-3.0, -9.0]), col(vec![0.0, -4.0])) < 1e-5);
+    }
+
+    /// The dropout mask drawn in one fill is the one drawn word by word, so training with
+    /// it is the same as before, and it keeps about `1 − p` of the values.
+    #[test]
+    fn dropout_masks_drawn_in_one_fill_are_those_drawn_word_by_word() {
+        let (threshold, scale) = ((0.9 * 4_294_967_296.0) as u32, 1.0 / 0.9);
+        let mut filled = ChaCha8Rng::seed_from_u64(11);
+        let mut stepped = ChaCha8Rng::seed_from_u64(11);
+        // odd lengths and a stream already part-way into a block
+        for n in [1usize, 7, 64, 1000, 4097] {
+            let got = dropout_mask(&mut filled, n, threshold, scale);
+            let want: Vec<f32> = (0..n)
+                .map(|_| {
+                    if stepped.next_u32() < threshold {
+                        scale
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            assert_eq!(got, want, "{n} words");
+        }
+        let kept = dropout_mask(&mut filled, 100_000, threshold, scale);
+        let share = kept.iter().filter(|&&m| m > 0.0).count() as f64 / 1e5;
+        assert!((share - 0.9).abs() < 0.01, "{share}");
     }
 
     /// Folding `ln_r`'s γ and β into the edge projections, with the normalisation done once

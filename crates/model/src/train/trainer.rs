@@ -615,8 +615,9 @@ impl Trainer {
         let seed =
             |i: usize| sub_seed(self.cfg.seed ^ 0xD809_0D7A, self.state.step * 64 + i as u64);
         if shards.len() == 1 {
-            // one shard: dropout from the backend RNG seeded for this step, as before threads
-            return self.shard_gradients(&shards[0], 1.0, false);
+            // one shard: the seeded masks too (drawn in one fill, a tenth of the time burn's
+            // per-element Bernoulli draws take)
+            return with_dropout_seed(seed(0), || self.shard_gradients(&shards[0], 1.0, false));
         }
         let parts: Vec<(Option<GradientsParams>, StepStats)> = std::thread::scope(|sc| {
             let handles: Vec<_> = shards
