@@ -461,28 +461,70 @@ fn project_rows(x: Tensor<3>, weight: Tensor<2>, bias: Tensor<1>) -> Tensor<3> {
     burn::tensor::module::linear(x.reshape([n * k, d]), weight, Some(bias)).reshape([n, k, out])
 }
 
+/// Slots per node from which a rollout step's attention takes each head's query back through
+/// the edge projection instead of projecting every edge ([`AttentionLayer::forward_projected`]).
+/// Below it the two small per-node products cost as much as the projections they replace
+/// (measured: the same rollout time with 16 map slots, about 5 % less with 24 agent slots).
+pub const REASSOCIATE_SLOTS: usize = 24;
+
 /// One edge set's key and value projections of the same layer in every block, with each
 /// layer's `ln_r` folded in once per model (inference) instead of at every step.
 #[derive(Debug, Clone)]
 pub struct EdgeProjection {
     /// Per block: key weight and bias, value weight and bias.
     blocks: Vec<[(Tensor<2>, Tensor<1>); 2]>,
+    /// Per block, the same weights per head as block-diagonal matrices: the key weight's
+    /// transpose `[H·h, H·d]` (head j's query `[h]` → its `[d]` row through `W_k,jᵀ`) and the
+    /// value weight `[H·d, H·h]` (head j's weighted edge sum `[d]` → `[h]`).
+    per_head: Vec<[Tensor<2>; 2]>,
+}
+
+/// Head j's columns `j·h..(j+1)·h` of `w` `[d, H·h]` as block-diagonal matrices: their
+/// transposes along the diagonal of `[H·h, H·d]`, and themselves along that of `[H·d, H·h]`.
+fn per_head_blocks(w: &Tensor<2>, heads: usize) -> [Tensor<2>; 2] {
+    let [d, width] = w.dims();
+    let hd = width / heads;
+    let device = w.device();
+    let head = |j: usize| w.clone().slice([0..d, j * hd..(j + 1) * hd]);
+    let zeros = |r: usize, c: usize| Tensor::<2>::zeros([r, c], &device);
+    let row = |parts: Vec<Tensor<2>>| Tensor::cat(parts, 1);
+    let transposed = (0..heads)
+        .map(|j| {
+            row(vec![
+                zeros(hd, j * d),
+                head(j).transpose(),
+                zeros(hd, (heads - 1 - j) * d),
+            ])
+        })
+        .collect();
+    let straight = (0..heads)
+        .map(|j| {
+            row(vec![
+                zeros(d, j * hd),
+                head(j),
+                zeros(d, (heads - 1 - j) * hd),
+            ])
+        })
+        .collect();
+    [Tensor::cat(transposed, 0), Tensor::cat(straight, 0)]
 }
 
 impl EdgeProjection {
     /// The projections of `layers`, one per block in block order.
     pub fn new<'a>(layers: impl IntoIterator<Item = &'a AttentionLayer>) -> Self {
-        EdgeProjection {
-            blocks: layers
-                .into_iter()
-                .map(|l| {
-                    [
-                        l.folded_edge_projection(&l.to_k_r),
-                        l.folded_edge_projection(&l.to_v_r),
-                    ]
-                })
-                .collect(),
+        let (mut blocks, mut per_head) = (Vec::new(), Vec::new());
+        for l in layers {
+            let (key, val) = (
+                l.folded_edge_projection(&l.to_k_r),
+                l.folded_edge_projection(&l.to_v_r),
+            );
+            per_head.push([
+                per_head_blocks(&key.0, l.num_heads)[0].clone(),
+                per_head_blocks(&val.0, l.num_heads)[1].clone(),
+            ]);
+            blocks.push([key, val]);
         }
+        EdgeProjection { blocks, per_head }
     }
 
     /// Block `block`'s key and value parts `[N, K, H·h]` of normalised edges `[N, K, d]`
@@ -610,7 +652,11 @@ impl AttentionLayer {
     }
 
     /// [`Self::forward`] with this layer's edge projection folded beforehand
-    /// ([`EdgeProjection`], at `block`).
+    /// ([`EdgeProjection`], at `block`). From [`REASSOCIATE_SLOTS`] slots on, the edges are
+    /// not projected: each head's score of an edge `q·(W_k r + b_k)` is taken as
+    /// `(W_kᵀ q)·r + q·b_k`, and its value part of the update `Σ a (W_v r + b_v)` as
+    /// `W_v (Σ a r) + (Σ a) b_v` (the same sums in another order: a `d`-row per head and node
+    /// instead of an `H·h`-row per edge).
     pub fn forward_projected(
         &self,
         x_dst: Tensor<2>,
@@ -620,8 +666,74 @@ impl AttentionLayer {
         edges: (&EdgeProjection, usize),
         mask: Tensor<2>,
     ) -> Tensor<2> {
-        let (key_r, val_r) = edges.0.project(edges.1, r_norm);
-        self.forward_with_edges(x_dst, k_src + key_r, v_src + val_r, mask)
+        let [n, k, d] = r_norm.dims();
+        if k < REASSOCIATE_SLOTS {
+            let (key_r, val_r) = edges.0.project(edges.1, r_norm);
+            return self.forward_with_edges(x_dst, k_src + key_r, v_src + val_r, mask);
+        }
+        let (h, hd) = (self.num_heads, self.head_dim);
+        let w = h * hd;
+        let [(_, bk), (_, bv)] = &edges.0.blocks[edges.1];
+        let [wk_t, wv] = &edges.0.per_head[edges.1];
+        let xd = self.dst_norm(x_dst.clone());
+        let q = self.to_q.forward(xd.clone());
+        let scale = 1.0 / (hd as f64).sqrt();
+        // score = q·k_src + (W_kᵀ q)·r + q·b_k, per head
+        let from_src = (q.clone().reshape([n, 1, h, hd]) * k_src.reshape([n, k, h, hd]))
+            .sum_dim(3)
+            .reshape([n, k, h]);
+        let q_back = q.clone().matmul(wk_t.clone()).reshape([n, h, d]);
+        let from_edge = q_back
+            .matmul(r_norm.clone().swap_dims(1, 2))
+            .swap_dims(1, 2);
+        let from_bias = (q * bk.clone().reshape([1, w]))
+            .reshape([n, h, hd])
+            .sum_dim(2)
+            .reshape([n, 1, h]);
+        let scores = (from_src + from_edge + from_bias) * scale;
+        let att = self.attend(scores, mask);
+        // update = Σ a v_src + W_v (Σ a r) + (Σ a) b_v, per head
+        let from_src = (att.clone().reshape([n, k, h, 1]) * v_src.reshape([n, k, h, hd]))
+            .sum_dim(1)
+            .reshape([n, w]);
+        let weighted = att.clone().swap_dims(1, 2).matmul(r_norm.clone());
+        let from_edge = weighted.reshape([n, h * d]).matmul(wv.clone());
+        let from_bias =
+            (att.sum_dim(1).reshape([n, h, 1]) * bv.clone().reshape([1, h, hd])).reshape([n, w]);
+        self.update(x_dst, xd, from_src + from_edge + from_bias)
+    }
+
+    /// The destination nodes normalised as the layer reads them.
+    fn dst_norm(&self, x_dst: Tensor<2>) -> Tensor<2> {
+        match &self.ln_dst {
+            Some(ln) => ln.forward(x_dst),
+            None => self.ln_src.forward(x_dst),
+        }
+    }
+
+    /// Attention weights `[N, K, H]` from scaled scores: softmax over the unmasked slots.
+    fn attend(&self, scores: Tensor<3>, mask: Tensor<2>) -> Tensor<3> {
+        let [n, k, _] = scores.dims();
+        let m = mask.reshape([n, k, 1]);
+        let scores = scores + (m.clone() - 1.0) * 1e9;
+        let att = softmax(scores, 1) * m;
+        dropout(&self.attn_drop, att)
+    }
+
+    /// The gated update of `x_dst` from the aggregated values `agg` `[N, H·h]` (`xd`: the
+    /// normalised destinations), then the feed-forward block.
+    fn update(&self, x_dst: Tensor<2>, xd: Tensor<2>, agg: Tensor<2>) -> Tensor<2> {
+        let g = sigmoid(
+            self.to_g
+                .forward(Tensor::cat(vec![agg.clone(), xd.clone()], 1)),
+        );
+        let upd = agg.clone() + g * (self.to_s.forward(xd) - agg);
+        let x = x_dst + self.ln_post.forward(self.to_out.forward(upd));
+        let ff = self.ff2.forward(dropout(
+            &self.ff_drop,
+            relu(self.ff1.forward(self.ff_pre.forward(x.clone()))),
+        ));
+        x.clone() + self.ff_post.forward(ff)
     }
 
     /// [`Self::forward`] from each edge's key and value `[N, K, H·h]` (source and relative
@@ -635,31 +747,15 @@ impl AttentionLayer {
     ) -> Tensor<2> {
         let [n, k, w] = key.dims();
         let (h, hd) = (self.num_heads, self.head_dim);
-        let xd = match &self.ln_dst {
-            Some(ln) => ln.forward(x_dst.clone()),
-            None => self.ln_src.forward(x_dst.clone()),
-        };
+        let xd = self.dst_norm(x_dst.clone());
         let key = key.reshape([n, k, h, hd]);
         let val = val.reshape([n, k, h, hd]);
         let q = self.to_q.forward(xd.clone()).reshape([n, 1, h, hd]);
         let scale = 1.0 / (hd as f64).sqrt();
         let scores = (q * key).sum_dim(3).reshape([n, k, h]) * scale;
-        let m = mask.reshape([n, k, 1]);
-        let scores = scores + (m.clone() - 1.0) * 1e9;
-        let att = softmax(scores, 1) * m;
-        let att = dropout(&self.attn_drop, att);
+        let att = self.attend(scores, mask);
         let agg = (att.reshape([n, k, h, 1]) * val).sum_dim(1).reshape([n, w]);
-        let g = sigmoid(
-            self.to_g
-                .forward(Tensor::cat(vec![agg.clone(), xd.clone()], 1)),
-        );
-        let upd = agg.clone() + g * (self.to_s.forward(xd) - agg);
-        let x = x_dst + self.ln_post.forward(self.to_out.forward(upd));
-        let ff = self.ff2.forward(dropout(
-            &self.ff_drop,
-            relu(self.ff1.forward(self.ff_pre.forward(x.clone()))),
-        ));
-        x.clone() + self.ff_post.forward(ff)
+        self.update(x_dst, xd, agg)
     }
 }
 
@@ -737,8 +833,18 @@ mod tests {
     /// γ, β and biases are far from their initial ones.
     #[test]
     fn folded_edge_norms_give_the_layer_norms_output() {
+        for k in [9, REASSOCIATE_SLOTS + 4] {
+            folded_edges_give_the_layers_output(k);
+        }
+    }
+
+    /// [`folded_edge_norms_give_the_layer_norms_output`] with `k` slots: the layer's
+    /// `forward`, and its `forward_projected` with the projection folded once (from
+    /// [`REASSOCIATE_SLOTS`] on re-associated), against the layer with its own `ln_r`; the
+    /// first node has no edge at all.
+    fn folded_edges_give_the_layers_output(k: usize) {
         let device = default_device().expect("backend");
-        let (d, h, hd, n, k) = (64, 4, 16, 37, 9);
+        let (d, h, hd, n) = (64, 4, 16, 37);
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         let mut rand = |dims: &[usize], scale: f32| -> Vec<f32> {
             (0..dims.iter().product::<usize>())
@@ -759,13 +865,24 @@ mod tests {
         let ks = t(rand(&[n, k, h * hd], 1.0), [n, k, h * hd]);
         let vs = t(rand(&[n, k, h * hd], 1.0), [n, k, h * hd]);
         let x = Tensor::<2>::from_data(TensorData::new(rand(&[n, d], 1.0), [n, d]), &device);
-        let mask_v: Vec<f32> = (0..n * k).map(|i| f32::from(i % 4 != 1)).collect();
+        let mask_v: Vec<f32> = (0..n * k)
+            .map(|i| f32::from(i >= k && i % 4 != 1))
+            .collect();
         let mask = Tensor::<2>::from_data(TensorData::new(mask_v, [n, k]), &device);
         let folded = layer.forward(
             x.clone(),
             ks.clone(),
             vs.clone(),
             normalise_edges(r.clone()),
+            mask.clone(),
+        );
+        let projection = EdgeProjection::new([&layer]);
+        let projected = layer.forward_projected(
+            x.clone(),
+            ks.clone(),
+            vs.clone(),
+            &normalise_edges(r.clone()),
+            (&projection, 0),
             mask.clone(),
         );
         // the layer as it was: its own ln_r, then the projections
@@ -776,12 +893,14 @@ mod tests {
             vs + layer.to_v_r.forward(ln),
             mask,
         );
-        let diff: f32 = (folded.clone() - reference).abs().max().into_scalar();
-        let scale: f32 = folded.abs().max().into_scalar();
-        assert!(
-            diff < 1e-4 * scale.max(1.0),
-            "{diff} (outputs up to {scale})"
-        );
+        let scale: f32 = reference.clone().abs().max().into_scalar();
+        for (name, got) in [("forward", folded), ("forward_projected", projected)] {
+            let diff: f32 = (got - reference.clone()).abs().max().into_scalar();
+            assert!(
+                diff < 1e-4 * scale.max(1.0),
+                "{name}, {k} slots: {diff} (outputs up to {scale})"
+            );
+        }
     }
 
     /// `cos_sin` gives cos and sin bit for bit, and under autodiff the gradient of a sum of
