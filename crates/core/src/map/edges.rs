@@ -4,7 +4,7 @@
 use crate::geometry::project_on_segment;
 use crate::scenario::{MapFeature, MapFeatureKind};
 use glam::{DVec2, DVec3};
-use std::collections::HashMap;
+use rustc_hash::FxHashMap;
 
 #[derive(Debug, Clone, Copy)]
 struct Segment {
@@ -33,7 +33,8 @@ pub struct Projection {
 #[derive(Debug, Clone)]
 pub struct EdgeIndex {
     segments: Vec<Segment>,
-    grid: HashMap<(i64, i64), Vec<u32>>,
+    /// Segments per cell (Fx-hashed: the default SipHash took as long as the distances).
+    grid: FxHashMap<(i64, i64), Vec<u32>>,
     cell: f64,
 }
 
@@ -76,7 +77,7 @@ impl EdgeIndex {
             }
         }
         let cell = 25.0;
-        let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+        let mut grid: FxHashMap<(i64, i64), Vec<u32>> = FxHashMap::default();
         for (i, s) in segments.iter().enumerate() {
             let lo = s.a.min(s.b);
             let hi = s.a.max(s.b);
@@ -96,6 +97,13 @@ impl EdgeIndex {
     /// Whether there are no edges.
     pub fn is_empty(&self) -> bool {
         self.segments.is_empty()
+    }
+
+    /// Distance from `p` to segment `s` (the first value of [`Self::signed_t`], without the
+    /// side test the nearest-segment search does not need).
+    fn distance(s: &Segment, p: DVec2) -> f64 {
+        let (_, q) = project_on_segment(p, s.a, s.b - s.a);
+        (p - q).length()
     }
 
     fn signed(&self, s: &Segment, p: DVec2) -> (f64, f64) {
@@ -168,7 +176,7 @@ impl EdgeIndex {
                         continue;
                     }
                     for &i in self.grid.get(&(x, y)).map_or(&[][..], |v| v.as_slice()) {
-                        let dist = self.signed(&self.segments[i as usize], p).0;
+                        let dist = Self::distance(&self.segments[i as usize], p);
                         if best.is_none_or(|b| dist < b.1 - 1e-12) {
                             best = Some((i as usize, dist));
                         }
@@ -185,7 +193,7 @@ impl EdgeIndex {
         self.segments
             .iter()
             .enumerate()
-            .map(|(i, s)| (i, self.signed(s, p).0))
+            .map(|(i, s)| (i, Self::distance(s, p)))
             .min_by(|a, b| a.1.total_cmp(&b.1))
     }
 }

@@ -5,7 +5,7 @@
 use crate::geometry::{project_on_segment, wrap_angle_incl_pi};
 use crate::scenario::{Lane, LaneType, MapFeatureKind, Scenario};
 use glam::{DVec2, DVec3};
-use std::collections::HashMap;
+use rustc_hash::FxHashMap;
 
 const MPH_TO_MPS: f64 = 0.44704;
 
@@ -114,10 +114,10 @@ pub struct LaneProjection {
 #[derive(Debug, Clone)]
 pub struct LaneIndex {
     lanes: Vec<LaneGeometry>,
-    by_id: HashMap<i64, usize>,
+    by_id: FxHashMap<i64, usize>,
     cell: f64,
     /// Cell → (lane, segment) pairs whose samples fall in the cell.
-    grid: HashMap<(i64, i64), Vec<(u32, u32)>>,
+    grid: FxHashMap<(i64, i64), Vec<(u32, u32)>>,
 }
 
 impl LaneIndex {
@@ -170,12 +170,13 @@ impl LaneIndex {
             });
             exit_ids.push(lane.exit_lanes.clone());
         }
-        let by_id: HashMap<i64, usize> = geoms.iter().enumerate().map(|(i, g)| (g.id, i)).collect();
+        let by_id: FxHashMap<i64, usize> =
+            geoms.iter().enumerate().map(|(i, g)| (g.id, i)).collect();
         for (g, exits) in geoms.iter_mut().zip(exit_ids) {
             g.exits = exits.iter().filter_map(|e| by_id.get(e).copied()).collect();
         }
         let cell = 8.0;
-        let mut grid: HashMap<(i64, i64), Vec<(u32, u32)>> = HashMap::new();
+        let mut grid: FxHashMap<(i64, i64), Vec<(u32, u32)>> = FxHashMap::default();
         for (li, g) in geoms.iter().enumerate() {
             for si in 0..g.segments() {
                 let (a, b) = (g.points[si], g.points[si + 1]);

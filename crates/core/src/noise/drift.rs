@@ -6,7 +6,7 @@ use crate::rng::{normal, stream};
 use crate::scenario::RawTrack;
 use crate::scenario::{MapFeature, MapFeatureKind, STEP_SECONDS};
 use glam::{DVec2, DVec3};
-use std::collections::HashMap;
+use rustc_hash::FxHashMap;
 
 /// Tilt series are sampled at this interval and interpolated linearly.
 const SERIES_DT_S: f64 = 1.0;
@@ -16,7 +16,7 @@ pub(crate) struct Poles {
     /// Per pole: tilt error (radians) every `SERIES_DT_S`.
     tilt: Vec<Vec<f64>>,
     cell: f64,
-    grid: HashMap<(i64, i64), Vec<usize>>,
+    grid: FxHashMap<(i64, i64), Vec<usize>>,
     height: f64,
     stitched: bool,
 }
@@ -121,7 +121,7 @@ impl Poles {
             })
             .collect();
         let cell = c.pole_spacing_m;
-        let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+        let mut grid: FxHashMap<(i64, i64), Vec<usize>> = FxHashMap::default();
         for (i, p) in positions.iter().enumerate() {
             grid.entry(cell_of(*p, cell)).or_default().push(i);
         }
