@@ -521,8 +521,8 @@ pub fn agent_input(
             device,
         ),
         temporal: temporal.to_tensors(device),
-        map: pl2a.to_tensors(device),
-        agent: a2a.to_tensors(device),
+        map: pl2a.to_tensors_trimmed(device),
+        agent: a2a.to_tensors_trimmed(device),
     }
 }
 
@@ -800,8 +800,10 @@ mod tests {
             .convert::<f32>()
             .try_to_vec::<f32>()
             .unwrap();
-        // the follower's first slot is the nearer vehicle beside it, the second its leader
-        let k = cfg.a2a_neighbours;
+        // the follower's first slot is the nearer vehicle beside it, the second its leader;
+        // each of the three sees the other two, so two of the slots are used
+        let k = 2;
+        assert!(cfg.a2a_neighbours > k);
         let slot = |j: usize| &rel[j * 5..j * 5 + 5];
         assert!(
             (slot(1)[0] - 20.0).abs() < 1e-3 && (slot(1)[3] + 10.0).abs() < 1e-3,

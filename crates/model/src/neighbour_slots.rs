@@ -116,6 +116,36 @@ impl SlotBuilder {
         self.push_row(&e);
     }
 
+    /// Slots per row that some row uses: one past the last unmasked slot of any row (at
+    /// least 1).
+    pub fn used(&self) -> usize {
+        let k = self.k.max(1);
+        self.mask
+            .chunks(k)
+            .map(|row| row.iter().rposition(|&m| m > 0.0).map_or(0, |j| j + 1))
+            .max()
+            .unwrap_or(0)
+            .max(1)
+    }
+
+    /// [`Self::to_tensors`] without the trailing slots no row uses ([`Self::used`]): a
+    /// masked slot adds nothing to an attention (its weight is exactly zero), so the layers
+    /// give the same output without it and skip its embedding and projections.
+    pub fn to_tensors_trimmed(&self, device: &Device) -> Slots {
+        let used = self.used();
+        if used >= self.k {
+            return self.to_tensors(device);
+        }
+        let mut t = SlotBuilder::new(used, self.channels);
+        for r in 0..self.rows() {
+            let (a, c) = (r * self.k, self.channels);
+            t.idx.extend_from_slice(&self.idx[a..a + used]);
+            t.mask.extend_from_slice(&self.mask[a..a + used]);
+            t.rel.extend_from_slice(&self.rel[a * c..(a + used) * c]);
+        }
+        t.to_tensors(device)
+    }
+
     /// Moves the slots to the device.
     pub fn to_tensors(&self, device: &Device) -> Slots {
         let n = self.rows();
@@ -288,6 +318,36 @@ mod tests {
             assert_eq!(got.mask, want.mask, "case {case}");
             assert_eq!(got.rel, want.rel, "case {case}");
         }
+    }
+
+    /// Trimming keeps every row's used slots and drops only the trailing slots no row uses.
+    #[test]
+    fn trimmed_slots_drop_only_the_slots_no_row_uses() {
+        let device = crate::backend::default_device().expect("backend");
+        let f = |x: f32| [x, x + 0.5, x + 0.25, 0.0, 0.0];
+        let mut b = SlotBuilder::new(6, 3);
+        b.push_row(&[(4, f(1.0)), (2, f(2.0))]);
+        b.push_row(&[]);
+        b.push_slots(&[(0, 1, f(3.0)), (2, 5, f(4.0))]);
+        assert_eq!(b.used(), 3);
+        let t = b.to_tensors_trimmed(&device);
+        assert_eq!(t.k(), 3);
+        let ints = |x: Tensor<1, Int>| x.into_data().convert::<i64>().try_to_vec::<i64>().unwrap();
+        let floats = |x: Tensor<2>| x.into_data().convert::<f32>().try_to_vec::<f32>().unwrap();
+        assert_eq!(ints(t.idx), vec![4, 2, 0, 0, 0, 0, 1, 0, 5]);
+        assert_eq!(floats(t.mask), vec![1., 1., 0., 0., 0., 0., 1., 0., 1.]);
+        let rel = t
+            .rel
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .unwrap();
+        assert_eq!(&rel[..3], &[1.0, 1.5, 1.25]);
+        assert_eq!(&rel[24..27], &[4.0, 4.5, 4.25]);
+        // no row with an edge: one masked slot stays
+        let mut empty = SlotBuilder::new(4, 3);
+        empty.push_row(&[]);
+        assert_eq!(empty.to_tensors_trimmed(&device).k(), 1);
     }
 
     #[test]

@@ -595,6 +595,45 @@ mod tests {
         assert!(rows(true) > 0.1, "{}", rows(true));
     }
 
+    /// A masked slot adds nothing: the batch's map→agent and agent↔agent slots (trimmed to
+    /// the slots some node uses) padded with masked slots give the same logits.
+    #[test]
+    fn masked_slots_add_nothing_so_trimmed_slots_give_the_same_logits() {
+        let device = default_device().expect("backend");
+        let (vocab, samples) = crate::testdata::tokenized(1, 64);
+        let mut cfg = SmartConfig::tiny();
+        cfg.vocab_size = vocab.len();
+        let model = Smart::new(&cfg, &device);
+        let table = model.token_table(token_features(&vocab, &device));
+        let b = build_batch::<ChaCha8Rng>(&[&samples[0]], &cfg, None, &device);
+        let pad = |sl: &Slots, extra: usize| {
+            let [n, k, c] = sl.rel.dims();
+            Slots {
+                idx: Tensor::cat(
+                    vec![
+                        sl.idx.clone().reshape([n, k]),
+                        Tensor::<2, Int>::zeros([n, extra], &device),
+                    ],
+                    1,
+                )
+                .reshape([n * (k + extra)]),
+                mask: Tensor::cat(vec![sl.mask.clone(), Tensor::zeros([n, extra], &device)], 1),
+                rel: Tensor::cat(
+                    vec![sl.rel.clone(), Tensor::ones([n, extra, c], &device) * 7.0],
+                    1,
+                ),
+            }
+        };
+        let mut padded = b.agents.clone();
+        padded.map = pad(&b.agents.map, 3);
+        padded.agent = pad(&b.agents.agent, 5);
+        let map = model.encode_map(&b.map);
+        let want = model.forward(map.clone(), &table, &b.agents);
+        let got = model.forward(map, &table, &padded);
+        got.into_data()
+            .assert_approx_eq::<f32>(&want.into_data(), Tolerance::absolute(1e-5));
+    }
+
     #[test]
     fn cached_steps_reproduce_the_full_forward() {
         let device = default_device().expect("backend");
