@@ -479,34 +479,31 @@ pub struct EdgeProjection {
     per_head: Vec<[Tensor<2>; 2]>,
 }
 
-/// Head j's columns `j·h..(j+1)·h` of `w` `[d, H·h]` as block-diagonal matrices: their
-/// transposes along the diagonal of `[H·h, H·d]`, and themselves along that of `[H·d, H·h]`.
-fn per_head_blocks(w: &Tensor<2>, heads: usize) -> [Tensor<2>; 2] {
+/// Head j's columns `j·h..(j+1)·h` of `w` `[d, H·h]` laid along the diagonal of a block
+/// matrix: transposed, `[H·h, H·d]`; else as they are, `[H·d, H·h]`.
+fn per_head_diagonal(w: &Tensor<2>, heads: usize, transposed: bool) -> Tensor<2> {
     let [d, width] = w.dims();
     let hd = width / heads;
     let device = w.device();
-    let head = |j: usize| w.clone().slice([0..d, j * hd..(j + 1) * hd]);
-    let zeros = |r: usize, c: usize| Tensor::<2>::zeros([r, c], &device);
-    let row = |parts: Vec<Tensor<2>>| Tensor::cat(parts, 1);
-    let transposed = (0..heads)
+    let rows = (0..heads)
         .map(|j| {
-            row(vec![
-                zeros(hd, j * d),
-                head(j).transpose(),
-                zeros(hd, (heads - 1 - j) * d),
-            ])
+            let head = w.clone().slice([0..d, j * hd..(j + 1) * hd]);
+            let (head, r, c) = if transposed {
+                (head.transpose(), hd, d)
+            } else {
+                (head, d, hd)
+            };
+            Tensor::cat(
+                vec![
+                    Tensor::zeros([r, j * c], &device),
+                    head,
+                    Tensor::zeros([r, (heads - 1 - j) * c], &device),
+                ],
+                1,
+            )
         })
         .collect();
-    let straight = (0..heads)
-        .map(|j| {
-            row(vec![
-                zeros(d, j * hd),
-                head(j),
-                zeros(d, (heads - 1 - j) * hd),
-            ])
-        })
-        .collect();
-    [Tensor::cat(transposed, 0), Tensor::cat(straight, 0)]
+    Tensor::cat(rows, 0)
 }
 
 impl EdgeProjection {
@@ -519,8 +516,8 @@ impl EdgeProjection {
                 l.folded_edge_projection(&l.to_v_r),
             );
             per_head.push([
-                per_head_blocks(&key.0, l.num_heads)[0].clone(),
-                per_head_blocks(&val.0, l.num_heads)[1].clone(),
+                per_head_diagonal(&key.0, l.num_heads, true),
+                per_head_diagonal(&val.0, l.num_heads, false),
             ]);
             blocks.push([key, val]);
         }
