@@ -268,7 +268,9 @@ $("mode").onchange = (e) => { try { ex.set_mode(e.target.value); sync(); } catch
 const canvas = $("scene");
 let drag = null;
 canvas.onmousedown = (e) => { drag = { x: e.offsetX, y: e.offsetY, moved: 0 }; };
-addEventListener("mouseup", () => { setTimeout(() => { drag = null; }, 0); });
+// Cleared after the click that ends a drag has seen it; only this drag is cleared, since under load the
+// browser may run the next mousedown (input goes first) before this timer.
+addEventListener("mouseup", () => { const ended = drag; setTimeout(() => { if (drag === ended) drag = null; }, 0); });
 canvas.onmousemove = (e) => {
   if (drag && e.buttons) {
     const dx = e.offsetX - drag.x, dy = e.offsetY - drag.y;

@@ -176,6 +176,24 @@ try {
   const c1 = await ex("ex.view_center()");
   check("drag pans the view by the dragged metres", Math.abs((c0[0] - c1[0]) - 100 / scaleZoom) < 0.5 && (await ex("ex.following()")) === -1, `(${(c0[0] - c1[0]).toFixed(2)} m)`);
 
+  // The same drag when the press arrives before the timer of the click that ended the last one
+  // (what a loaded browser does: input runs before timers): the whole drag still pans.
+  const c2 = await ex("ex.view_center()");
+  await page.evaluate(async () => {
+    const c = document.getElementById("scene");
+    const r = c.getBoundingClientRect();
+    const at = (type, dx, buttons) => new MouseEvent(type, { clientX: r.left + 300 + dx, clientY: r.top + 200, buttons, bubbles: true });
+    window.dispatchEvent(new MouseEvent("mouseup"));
+    c.dispatchEvent(at("mousedown", 0, 1));
+    for (let i = 1; i <= 5; i++) {
+      await new Promise((res) => setTimeout(res, 0));
+      c.dispatchEvent(at("mousemove", 20 * i, 1));
+    }
+    c.dispatchEvent(at("mouseup", 100, 0));
+  });
+  const c3 = await ex("ex.view_center()");
+  check("a drag pressed before the last click's timer ran pans by all of it", Math.abs((c2[0] - c3[0]) - 100 / scaleZoom) < 0.5, `(${(c2[0] - c3[0]).toFixed(2)} m)`);
+
   // Wheel zooms about the pointer; a click on the overview strip moves the camera there.
   await page.mouse.move(box.x + 500, box.y + 200);
   await page.mouse.wheel(0, -100);
