@@ -182,16 +182,8 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
             },
         )
         .context("building the motion vocabulary")?;
-        let mut model_cfg = SmartConfig::preset(&job.config).context("unknown config")?;
-        model_cfg.vocab_size = vocab.len();
-        if !job.dropout {
-            model_cfg.dropout = 0.0;
-            model_cfg.hist_drop_prob = 0.0;
-        }
-        model_cfg.token_ids = job.token_ids;
-        model_cfg.a2a_velocity = job.a2a_velocity;
         Trainer::new(
-            model_cfg,
+            new_model_config(job, vocab.len())?,
             job.train.clone(),
             vocab,
             MapTokenConfig::default(),
@@ -361,6 +353,21 @@ pub fn train(job: &TrainJob, resumed_with: Option<&Args>) -> Result<()> {
     }
 }
 
+/// The model of a new run: `job`'s preset with its vocabulary size; `--no-dropout` turns both
+/// dropouts off, and `--token-ids` / `--a2a-velocity` turn those parts on (a preset that has
+/// them keeps them: nano has per-token rows).
+fn new_model_config(job: &TrainJob, vocab_len: usize) -> Result<SmartConfig> {
+    let mut cfg = SmartConfig::preset(&job.config).context("unknown config")?;
+    cfg.vocab_size = vocab_len;
+    if !job.dropout {
+        cfg.dropout = 0.0;
+        cfg.hist_drop_prob = 0.0;
+    }
+    cfg.token_ids |= job.token_ids;
+    cfg.a2a_velocity |= job.a2a_velocity;
+    Ok(cfg)
+}
+
 pub(super) fn burn_params(t: &Trainer) -> usize {
     use stopgo_model::burn::module::Module;
     t.model.num_params()
@@ -369,6 +376,36 @@ pub(super) fn burn_params(t: &Trainer) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A new nano run has the preset's per-token rows without `--token-ids` (they were dropped
+    /// unless the flag was given); the flag adds them to a preset without them.
+    #[test]
+    fn a_new_run_keeps_its_presets_token_rows_and_flags_only_add() {
+        let job = |config: &str, token_ids: bool| {
+            let mut j = TrainJob::new(
+                PathBuf::from("data"),
+                PathBuf::from("out"),
+                Loss::default(),
+                config,
+            );
+            j.token_ids = token_ids;
+            j
+        };
+        let nano = new_model_config(&job("nano", false), 500).unwrap();
+        assert!(nano.token_ids && SmartConfig::nano().token_ids);
+        assert_eq!(nano.vocab_size, 500);
+        assert!(
+            !new_model_config(&job("tiny", false), 512)
+                .unwrap()
+                .token_ids
+        );
+        assert!(new_model_config(&job("tiny", true), 512).unwrap().token_ids);
+        let mut still = job("nano", false);
+        still.dropout = false;
+        let c = new_model_config(&still, 512).unwrap();
+        assert_eq!((c.dropout, c.hist_drop_prob), (0.0, 0.0));
+        assert!(new_model_config(&job("huge", false), 512).is_err());
+    }
 
     #[test]
     fn test_shards_are_never_training_data() {
