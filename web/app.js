@@ -313,8 +313,10 @@ requestAnimationFrame(frame);
 // --- worker pool: one worker per core, each with its own wasm instance (and SMART model)
 // `?workers=N` overrides the pool size (e.g. 1 to compare with a single worker).
 const poolSize = Math.max(1, Math.min(Number(new URLSearchParams(location.search).get("workers")) || navigator.hardwareConcurrency || 1, 16));
-// SMART rollouts per worker message (one network batch); `?chunk=N` overrides, for timing.
-const smartChunk = Math.max(1, Math.min(Number(new URLSearchParams(location.search).get("chunk")) || 8, 32));
+// SMART rollouts per worker message (one network batch): by default each worker runs its share
+// as one batch (a batch of 16 costs about what two of 8 do less one batch's fixed cost);
+// `?chunk=N` caps it, for timing (smaller batches show the first rollout sooner).
+const smartChunk = Math.max(1, Math.min(Number(new URLSearchParams(location.search).get("chunk")) || 32, 32));
 // A worker whose wasm trapped (a Rust panic) answers with the message and is replaced by a
 // fresh one; its job fails with that message, the others run on.
 const pool = [];
@@ -386,8 +388,9 @@ function simulate(method, rollouts, seed, brake, horizon, onRollout = () => {}, 
     const parts = new Array(rollouts);
     let next = 0, done = 0, failed = false;
     const used = pool.slice(0, Math.min(pool.length, rollouts));
-    // SMART runs several rollouts as one batch through the network: a worker takes up to 8
-    // at a time (results still stream in as each batch lands); the other methods go singly.
+    // SMART runs several rollouts as one batch through the network: each worker takes its
+    // share at once (up to ?chunk=N; results stream in as each batch lands); the other
+    // methods go singly.
     const chunk = method === "smart" ? Math.max(1, Math.min(smartChunk, Math.ceil(rollouts / used.length))) : 1;
     handlers.set(id, (d, w) => {
       if (failed) return;
