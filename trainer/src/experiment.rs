@@ -138,9 +138,9 @@ impl Plan {
             Plan {
                 // at least half an hour: three cycles of ten 60 s blocks, so three test blocks
                 synth_hours: b.clamp(0.5, 100.0),
-                // 800 scenes per loss in batches of 2: flex trains nano at ≈ 0.9 scenes/s per
-                // process, two losses at once (`--train-jobs 2`): ≈ 30 min for four losses
-                train_steps: Some(((800.0 * b / DEFAULT_BATCH_SIZE as f64).round() as u64).max(4)),
+                // 2,400 scenes per loss in batches of 2: flex trains nano at ≈ 1.9 scenes/s per
+                // process, two losses at once (`--train-jobs 2`): ≈ 42 min for four losses
+                train_steps: Some(((2400.0 * b / DEFAULT_BATCH_SIZE as f64).round() as u64).max(4)),
                 train_scenarios: Some(((3000.0 * b).round() as usize).max(8)),
                 epochs: 32,
                 // a seeded sample over the whole test split (48 at budget 1)
@@ -161,6 +161,7 @@ mod tests {
         let p2 = Plan::new(0.1, false, None).unwrap();
         assert!(p2.train_steps < p1.train_steps && p2.synth_hours < p1.synth_hours);
         assert_eq!(p1.eval_scenarios, Some(48));
+        assert_eq!(p1.train_steps, Some(1200));
         assert!(Plan::new(f64::NAN, false, None).is_err());
         assert_eq!(Plan::new(1.0, true, None).unwrap().config, "paper");
         assert_eq!(Plan::new(1.0, true, Some("nano")).unwrap().config, "nano");
