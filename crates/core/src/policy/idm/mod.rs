@@ -10,6 +10,7 @@ pub use law::IdmLaw;
 pub use policy::IdmPolicy;
 
 use crate::error::{Error, Result};
+use crate::scenario::STEP_SECONDS;
 use serde::{Deserialize, Serialize};
 
 /// How positions follow speeds (SUMO's `--step-method.ballistic`).
@@ -48,6 +49,15 @@ pub struct IdmParams {
     pub position_update: PositionUpdate,
     /// How far ahead a leader is searched, m (policy only).
     pub look_ahead: f64,
+    /// Seconds between a driver's decisions (SUMO `actionStepLength`; policy only): the
+    /// acceleration chosen at a decision is held until the next one. A multiple of the 0.1 s
+    /// step; 0.1 (the default) decides at every step. 0.5 decides at SMART's token cadence.
+    #[serde(skip_serializing_if = "decides_every_step")]
+    pub action_step: f64,
+}
+
+fn decides_every_step(action_step: &f64) -> bool {
+    *action_step == STEP_SECONDS
 }
 
 impl Default for IdmParams {
@@ -65,6 +75,7 @@ impl Default for IdmParams {
             stepping: 0.25,
             position_update: PositionUpdate::Euler,
             look_ahead: 100.0,
+            action_step: STEP_SECONDS,
         }
     }
 }
@@ -75,7 +86,7 @@ pub const MIN_STEPPING: f64 = 1e-3;
 impl IdmParams {
     /// Checks every parameter is finite and in its physical range.
     pub fn validate(&self) -> Result<()> {
-        let checks: [(&str, f64, bool); 10] = [
+        let checks: [(&str, f64, bool); 11] = [
             ("v0", self.v0, self.v0 > 0.0),
             ("speed_factor", self.speed_factor, self.speed_factor > 0.0),
             ("t", self.t, self.t >= 0.0),
@@ -86,6 +97,7 @@ impl IdmParams {
             ("b_emergency", self.b_emergency, self.b_emergency > 0.0),
             ("stepping", self.stepping, self.stepping > 0.0),
             ("look_ahead", self.look_ahead, self.look_ahead >= 0.0),
+            ("action_step", self.action_step, self.action_step > 0.0),
         ];
         for (name, value, ok) in checks {
             if !value.is_finite() || !ok {
@@ -106,7 +118,22 @@ impl IdmParams {
                 ),
             ));
         }
+        let per_step = self.action_step / STEP_SECONDS;
+        if per_step < 1.0 - 1e-9 || (per_step - per_step.round()).abs() > 1e-6 {
+            return Err(Error::invalid(
+                "IDM parameters",
+                format!(
+                    "action_step = {} s must be a whole multiple of the {STEP_SECONDS} s step",
+                    self.action_step
+                ),
+            ));
+        }
         Ok(())
+    }
+
+    /// Simulation steps per decision ([`IdmParams::action_step`]), at least 1.
+    pub fn steps_per_action(&self) -> usize {
+        ((self.action_step / STEP_SECONDS).round() as usize).max(1)
     }
 
     /// Reads parameters from a JSON file (fields missing from the file keep their defaults).

@@ -124,8 +124,12 @@ impl IdmPolicy {
 }
 
 impl Policy for IdmPolicy {
+    /// `idm`, or `idm@action_step=S` when drivers decide less often than every step.
     fn name(&self) -> String {
-        "idm".into()
+        match self.params.steps_per_action() {
+            1 => "idm".into(),
+            _ => format!("idm@action_step={}", self.params.action_step),
+        }
     }
 
     fn begin<'a>(
@@ -163,6 +167,7 @@ impl Policy for IdmPolicy {
             current: scenario.current_index,
             order: Vec::new(),
             next_v: Vec::new(),
+            accel: vec![0.0; lane_state.len()],
             emitted: vec![None; lane_state.len()],
             lane_state,
         }))
@@ -188,6 +193,8 @@ struct IdmController {
     /// Scratch: (lane, s, index into lane_state), sorted.
     order: Vec<(usize, f64, usize)>,
     next_v: Vec<f64>,
+    /// Per lane agent, the acceleration of its last decision (held between decisions).
+    accel: Vec<f64>,
     /// Per lane agent, the position this controller emitted last step.
     emitted: Vec<Option<DVec3>>,
 }
@@ -248,9 +255,18 @@ impl Controller for IdmController {
         self.order
             .sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)).then(x.2.cmp(&y.2)));
         self.next_v.clear();
+        // the first step from the current one is a decision, then every action step
+        let decides = (trace.last_step().saturating_sub(self.current))
+            .is_multiple_of(self.params.steps_per_action());
         for i in 0..self.lane_state.len() {
             let a = &self.lane_state[i];
-            let v = self.params.next_speed(a.v, a.v0, self.leader(i), dt);
+            let v = if decides {
+                let v = self.params.next_speed(a.v, a.v0, self.leader(i), dt);
+                self.accel[i] = (v - a.v) / dt;
+                v
+            } else {
+                (a.v + self.accel[i] * dt).max(0.0)
+            };
             self.next_v.push(v);
         }
         let idx = &self.prepared.index;
@@ -418,6 +434,10 @@ mod tests {
 
     /// 8 s of IDM with the what-if brake of object 100 (6 m/s² from step 20).
     fn run_with_leader_braking(sc: &Scenario) -> Vec<Vec<Pose>> {
+        run_with_leader_braking_as(sc, IdmParams::default())
+    }
+
+    fn run_with_leader_braking_as(sc: &Scenario, params: IdmParams) -> Vec<Vec<Pose>> {
         use crate::policy::whatif::{Braking, HardBrake};
         let brake = HardBrake {
             object_id: 100,
@@ -426,7 +446,7 @@ mod tests {
             hold_steps: 0,
         };
         let policy = Braking {
-            inner: IdmPolicy::new(IdmParams::default()).unwrap(),
+            inner: IdmPolicy::new(params).unwrap(),
             brake,
         };
         run(sc, &policy)
@@ -484,6 +504,88 @@ mod tests {
             let gap = trace[a - 1][90].position.x - trace[a][90].position.x;
             assert!(gap > 4.5, "follower {a} collided: gap {gap}");
         }
+    }
+
+    /// SUMO's action step: with 0.5 s the follower decides at steps 10, 15, 20, … (the current
+    /// step is 10) and holds each decision's acceleration for five steps, so it answers the
+    /// leader's brake (from step 20) at a decision, up to 0.5 s after deciding every step.
+    #[test]
+    fn an_action_step_holds_each_decisions_acceleration() {
+        let mut sc = with_lanes(straight_scenario(&[(20.0, true), (20.0, true)]));
+        for s in &mut sc.tracks[0].states {
+            (s.center.x, s.center.y) = (s.center.x + 50.0, 0.0);
+        }
+        for s in &mut sc.tracks[1].states {
+            s.center.y = 0.0;
+        }
+        let every = run_with_leader_braking(&sc);
+        let half = run_with_leader_braking_as(
+            &sc,
+            IdmParams {
+                action_step: 0.5,
+                ..IdmParams::default()
+            },
+        );
+        let v = |tr: &[Vec<Pose>], t: usize| (tr[1][t].position.x - tr[1][t - 1].position.x) / 0.1;
+        // step t's speed is decided at step t − 1; within a block the speed changes by a constant
+        for block in (10..85).step_by(5) {
+            let dv: Vec<f64> = (block + 1..block + 5)
+                .map(|t| v(&half, t + 1) - v(&half, t))
+                .collect();
+            assert!(
+                dv.iter()
+                    .all(|d| (d - dv[0]).abs() < 1e-9 || v(&half, block + 5) == 0.0),
+                "block from step {block}: speed changes {dv:?}"
+            );
+        }
+        let first_brake = |tr: &[Vec<Pose>]| {
+            (21..=90)
+                .find(|&t| v(tr, t + 1) - v(tr, t) < -0.05)
+                .unwrap()
+        };
+        let (at_every, at_half) = (first_brake(&every), first_brake(&half));
+        // the held follower first brakes at a decision (speeds 11–15 are one block), and
+        // not sooner than the one deciding every step
+        assert_eq!(
+            (at_half + 1 - 11) % 5,
+            0,
+            "0.5 s: first brake into step {}",
+            at_half + 1
+        );
+        assert!(
+            at_half >= at_every && at_half < at_every + 5,
+            "first brakes at steps {at_every} (every step) and {at_half} (0.5 s)"
+        );
+        // both stop behind the leader
+        for tr in [&every, &half] {
+            assert!(tr[0][90].position.x - tr[1][90].position.x > 4.5);
+        }
+        let bad = IdmParams {
+            action_step: 0.25,
+            ..IdmParams::default()
+        };
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("action_step") && e.contains("multiple"), "{e}");
+        assert!(
+            IdmParams {
+                action_step: f64::NAN,
+                ..IdmParams::default()
+            }
+            .validate()
+            .is_err()
+        );
+        // the default is not written, so saved parameter files stay as they were
+        assert_eq!(IdmPolicy::new(IdmParams::default()).unwrap().name(), "idm");
+        let held = IdmParams {
+            action_step: 0.5,
+            ..IdmParams::default()
+        };
+        assert_eq!(IdmPolicy::new(held).unwrap().name(), "idm@action_step=0.5");
+        let json = serde_json::to_string(&IdmParams::default()).unwrap();
+        assert!(!json.contains("action_step"), "{json}");
+        let back: IdmParams =
+            serde_json::from_str(&json.replace('}', ",\"action_step\":0.5}")).unwrap();
+        assert_eq!(back.steps_per_action(), 5);
     }
 
     #[test]
