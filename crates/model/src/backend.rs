@@ -53,6 +53,36 @@ impl Backend {
     pub fn default_available() -> Option<Backend> {
         Self::available().into_iter().next()
     }
+
+    /// The CPU matrix kernels this backend runs on this machine: flex's GEMM takes its AVX-512
+    /// kernels where the CPU has them (x86-64 builds carry them, burn-flex `x86-v4`), else
+    /// AVX2 + FMA, else its portable ones. `None` where it is not worked out (ndarray, wgpu).
+    pub fn matmul_kernels(self) -> Option<&'static str> {
+        if self != Backend::Flex {
+            return None;
+        }
+        #[cfg(target_arch = "x86_64")]
+        {
+            // pulp's x86-64-v4 level, which gemm's AVX-512 kernels need
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512bw")
+                && std::arch::is_x86_feature_detected!("avx512cd")
+                && std::arch::is_x86_feature_detected!("avx512dq")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+            {
+                return Some("AVX-512");
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Some("AVX2 + FMA");
+            }
+        }
+        #[cfg(target_arch = "aarch64")]
+        return Some("NEON");
+        #[allow(unreachable_code)]
+        Some("portable")
+    }
 }
 
 /// The device of a backend, or `None` if this build lacks it.

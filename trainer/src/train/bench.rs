@@ -102,6 +102,9 @@ pub(super) fn profile(args: &Args, mut cfg: SmartConfig, data: &Path) -> Result<
         p.batch_size,
         data.display()
     );
+    if let Some(k) = backend.matmul_kernels() {
+        println!("  matrix kernels: {k} (the GEMMs below and the step's products)");
+    }
     println!(
         "  per scene: {:.1} agents, {:.0} agent nodes, {:.0} map tokens ({:.0} within reach of an agent)",
         p.agents_per_scene, p.nodes_per_scene, p.map_tokens_per_scene, p.map_tokens_kept_per_scene
