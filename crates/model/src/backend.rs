@@ -63,13 +63,8 @@ impl Backend {
         }
         #[cfg(target_arch = "x86_64")]
         {
-            // pulp's x86-64-v4 level, which gemm's AVX-512 kernels need
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512bw")
-                && std::arch::is_x86_feature_detected!("avx512cd")
-                && std::arch::is_x86_feature_detected!("avx512dq")
-                && std::arch::is_x86_feature_detected!("avx512vl")
-            {
+            // gemm's own run-time check for its AVX-512 kernels
+            if std::arch::is_x86_feature_detected!("avx512f") {
                 return Some("AVX-512");
             }
             if std::arch::is_x86_feature_detected!("avx2")
