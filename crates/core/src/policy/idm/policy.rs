@@ -452,9 +452,8 @@ mod tests {
         run(sc, &policy)
     }
 
-    #[test]
-    fn followers_react_to_a_what_if_brake() {
-        // Leader 50 m ahead of its follower in lane 1, both at 20 m/s; the leader brakes.
+    /// A leader 50 m ahead of its follower in lane 1, both at 20 m/s.
+    fn leader_50_m_ahead() -> Scenario {
         let mut sc = with_lanes(straight_scenario(&[(20.0, true), (20.0, true)]));
         for s in &mut sc.tracks[0].states {
             (s.center.x, s.center.y) = (s.center.x + 50.0, 0.0);
@@ -462,6 +461,12 @@ mod tests {
         for s in &mut sc.tracks[1].states {
             s.center.y = 0.0;
         }
+        sc
+    }
+
+    #[test]
+    fn followers_react_to_a_what_if_brake() {
+        let sc = leader_50_m_ahead();
         let trace = run_with_leader_braking(&sc);
         let x = |a: usize, t: usize| trace[a][t].position.x;
         assert!((x(0, 90) - x(0, 89)).abs() < 1e-9, "the leader stopped");
@@ -511,13 +516,7 @@ mod tests {
     /// leader's brake (from step 20) at a decision, up to 0.5 s after deciding every step.
     #[test]
     fn an_action_step_holds_each_decisions_acceleration() {
-        let mut sc = with_lanes(straight_scenario(&[(20.0, true), (20.0, true)]));
-        for s in &mut sc.tracks[0].states {
-            (s.center.x, s.center.y) = (s.center.x + 50.0, 0.0);
-        }
-        for s in &mut sc.tracks[1].states {
-            s.center.y = 0.0;
-        }
+        let sc = leader_50_m_ahead();
         let every = run_with_leader_braking(&sc);
         let half = run_with_leader_braking_as(
             &sc,
